@@ -1,0 +1,77 @@
+"""Reading TOML configuration with errors that name the file, the key and the bad value.
+
+The one configuration file a user passes with ``--config`` may hold these tables, each
+validated by the module that owns it:
+
+``[parameters.<group>]``   overrides of the TF85 parameter set (``enginehealth.model.parameters``)
+``[scenarios.<name>]``     user scenarios (``enginehealth.model.scenarios``)
+``[inference]``            zone table and likelihoods (``enginehealth.inference``)
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from enginehealth.errors import ConfigError
+
+TOP_LEVEL_TABLES = ("parameters", "scenarios", "inference")
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; unreadable files and syntax errors become :class:`ConfigError`.
+
+    The syntax error message of :mod:`tomllib` already carries line and column.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config file ({exc.strerror or exc})") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    check_keys(data, TOP_LEVEL_TABLES, where=str(path))
+    return data
+
+
+def closest(name: str, candidates: Iterable[str]) -> str:
+    """A ' (did you mean ...?)' hint, or an empty string when nothing is close."""
+    matches = difflib.get_close_matches(name, list(candidates), n=3, cutoff=0.5)
+    return f" (did you mean {', '.join(repr(m) for m in matches)}?)" if matches else ""
+
+
+def check_keys(table: Mapping[str, Any], allowed: Iterable[str], where: str) -> None:
+    """Reject keys not in ``allowed``, naming the location and the allowed keys."""
+    allowed = list(allowed)
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(
+                f"{where}: unknown key {key!r}{closest(key, allowed)}; "
+                f"allowed keys: {', '.join(allowed)}"
+            )
+
+
+def number(value: Any, where: str, lo: float | None = None, hi: float | None = None,
+           lo_open: bool = False) -> float:
+    """A finite real number within [lo, hi] (``lo_open`` makes the lower bound strict)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{where}: expected a number, got {type(value).__name__} {value!r}")
+    value = float(value)
+    if value != value or value in (float("inf"), float("-inf")):
+        raise ConfigError(f"{where}: expected a finite number, got {value!r}")
+    too_low = lo is not None and (value <= lo if lo_open else value < lo)
+    too_high = hi is not None and value > hi
+    if too_low or too_high:
+        left = "(" if lo_open else "["
+        lo_s = "-inf" if lo is None else f"{lo:g}"
+        hi_s = "inf" if hi is None else f"{hi:g}"
+        raise ConfigError(f"{where}: value {value:g} is outside the allowed range "
+                          f"{left}{lo_s}, {hi_s}]")
+    return value

@@ -1,0 +1,66 @@
+"""Atomic output: nothing half-written is ever left where a user would read it."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from enginehealth.errors import ConfigError
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path`` and rename it into place."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def check_output_dir(out: str | Path) -> Path:
+    """Refuse an ``--out`` that is a file or whose parent cannot be written."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a directory")
+    parent = out.resolve().parent
+    if not parent.is_dir():
+        raise ConfigError(f"--out {out}: parent directory {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (out.exists() and not os.access(out, os.W_OK)):
+        raise ConfigError(f"--out {out}: directory is not writable")
+    return out
+
+
+@contextlib.contextmanager
+def staged_directory(out: str | Path) -> Iterator[Path]:
+    """Yield a temporary directory beside ``out``; on success its entries replace ``out``'s.
+
+    On any exception the staging directory is removed and ``out`` is left as it was.
+    Entries that the run writes replace same-named entries of an existing ``out``;
+    other entries already in ``out`` are kept.
+    """
+    out = check_output_dir(out)
+    parent = out.resolve().parent
+    stage = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}.staging."))
+    try:
+        yield stage
+        out.mkdir(exist_ok=True)
+        for entry in sorted(stage.iterdir()):
+            target = out / entry.name
+            if target.is_dir() and not target.is_symlink():
+                old = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}.old."))
+                os.replace(target, old / entry.name)
+                os.replace(entry, target)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(entry, target)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
