@@ -1,0 +1,95 @@
+"""Crank-slider kinematics and cylinder pressure over the true 720-degree cycle.
+
+Crank angle ``phi`` [rad] counts from firing TDC; the four-stroke cycle is 4 pi
+(expansion 0..pi, exhaust pi..2pi, intake 2pi..3pi, compression 3pi..4pi). All
+functions take CasADi symbols (or floats) and SI parameters.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import casadi as ca
+
+from enginehealth.model.smooth import logistic, ramp
+
+DEG = math.pi / 180.0
+
+
+def piston_position(phi: Any, r: Any, l_rod: Any) -> Any:
+    """Exact piston distance from TDC [m].
+
+    ``r (1 - cos phi) + l (1 - sqrt(1 - lambda^2 sin^2 phi))``.
+    """
+    lam = r / l_rod
+    return r * (1.0 - ca.cos(phi)) + l_rod * (1.0 - ca.sqrt(1.0 - (lam * ca.sin(phi)) ** 2))
+
+
+def torque_arm(phi: Any, r: Any, l_rod: Any) -> Any:
+    """Crank-slider factor d(piston position)/d(phi) [m/rad]: torque = axial force x this.
+
+    Exactly ``r (sin phi + lambda sin 2 phi / (2 sqrt(1 - lambda^2 sin^2 phi)))``; the
+    source paper's ``T_c = F_p r`` keeps only the amplitude ``r``.
+    """
+    lam = r / l_rod
+    return r * (ca.sin(phi)
+                + lam * ca.sin(2.0 * phi) / (2.0 * ca.sqrt(1.0 - (lam * ca.sin(phi)) ** 2)))
+
+
+def reciprocating_inertia_force(phi: Any, omega: Any, m_rec: Any, r: Any, l_rod: Any) -> Any:
+    """d'Alembert force of the reciprocating mass along the bore, towards BDC positive [N].
+
+    ``-m_rec r omega^2 (cos phi + lambda cos 2 phi)`` (second-order expansion of the
+    exact crank-slider acceleration, as in domain.md §1).
+    """
+    lam = r / l_rod
+    return -m_rec * r * omega ** 2 * (ca.cos(phi) + lam * ca.cos(2.0 * phi))
+
+
+def wiebe(theta: Any, start: Any, duration: Any, a: Any, m: Any) -> Any:
+    """Mass fraction burned 1 - exp(-a ((theta - start)/duration)^(m+1)), smooth at the start."""
+    z = ramp((theta - start) / duration, 1e-3)
+    return 1.0 - ca.exp(-a * z ** (m + 1.0))
+
+
+def cycle_angle(phi: Any) -> Any:
+    """Map crank angle phi >= -2 pi to theta in [-2 pi, 2 pi) (0 = firing TDC)."""
+    return ca.fmod(phi + 6.0 * math.pi, 4.0 * math.pi) - 2.0 * math.pi
+
+
+def cylinder_pressure(phi: Any, load: Any, pv: dict[str, Any]) -> Any:
+    """Absolute cylinder pressure [Pa] over the 720-degree cycle.
+
+    Closed cycle (IVC..EVO): polytropic compression/expansion from the intake pressure
+    at IVC, ``p_mot = p_in (V_ivc / V)^n``, multiplied by the pressure ratio of
+    combustion ``1 + (PR - 1) x_b`` (Matekunas' pressure-ratio form), with x_b a double
+    Wiebe function and PR - 1 proportional to load. Gas exchange: intake pressure.
+    The two are blended with smooth logistic valve events, so the force is C-infinity.
+
+    ``pv`` maps parameter names (see ``parameters.py``) to symbols or floats; ``load`` is
+    the fuel fraction of full load in [0, 1].
+    """
+    theta = cycle_angle(phi)
+    r = pv["stroke_m"] / 2.0
+    area = math.pi / 4.0 * pv["bore_m"] ** 2
+    v_d = area * pv["stroke_m"]
+    v_c = v_d / (pv["compression_ratio"] - 1.0)
+
+    def volume(angle: Any) -> Any:
+        return v_c + area * piston_position(angle, r, pv["conrod_length_m"])
+
+    ivc = (pv["ivc_deg"] - 720.0) * DEG  # valve timing is given on the 0..720 scale
+    evo = pv["evo_deg"] * DEG
+    p_in = pv["intake_pressure_pa"]
+    p_motored = p_in * (volume(ivc) / volume(theta)) ** pv["polytropic_exponent"]
+    soc = pv["start_of_combustion_deg"] * DEG
+    beta = pv["premixed_fraction"]
+    x_b = (beta * wiebe(theta, soc, pv["premixed_duration_deg"] * DEG, pv["wiebe_a"],
+                        pv["wiebe_m_premixed"])
+           + (1.0 - beta) * wiebe(theta, soc, pv["diffusion_duration_deg"] * DEG,
+                                  pv["wiebe_a"], pv["wiebe_m_diffusion"]))
+    ratio = 1.0 + (pv["full_load_pressure_ratio"] - 1.0) * load * x_b
+    width = pv["gas_exchange_width_deg"] * DEG
+    closed = logistic((theta - ivc) / width) * logistic((evo - theta) / width)
+    return p_in + closed * (p_motored * ratio - p_in)

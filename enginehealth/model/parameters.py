@@ -1,0 +1,309 @@
+"""The TF85 parameter set: every value with its unit, its allowed range and its source.
+
+Parameters are grouped by subsystem. Each entry is a :class:`Param`; the unit is part of
+the key (``"crank_radius_m"``), SI throughout. Sources follow ``shared/domain.md``:
+
+* ``datasheet`` -- Yanmar TF85 dealer listing,
+* ``derived``   -- computed from datasheet values (see the small functions below),
+* ``standard``  -- ISO 6336-1 or the Yanmar service manuals,
+* ``estimate``  -- engineering judgement (domain.md §2), to be replaced by better data,
+* ``calibrated``-- chosen so that the model reproduces the source study's qualitative
+  results (README, "Calibration").
+
+A :class:`ParameterSet` is immutable; :meth:`ParameterSet.with_overrides` returns a new,
+validated set, and :meth:`ParameterSet.from_toml_table` reads ``[parameters.<group>]``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from types import MappingProxyType
+from typing import Any
+
+from enginehealth.config import check_keys, closest, number
+from enginehealth.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Param:
+    """One physical parameter.
+
+    Attributes
+    ----------
+    value : float
+        Value in the SI unit named by the key's suffix.
+    lo, hi : float
+        Allowed closed range (physical or plausibility bounds).
+    source : str
+        ``datasheet``, ``derived``, ``standard``, ``estimate`` or ``calibrated``.
+    note : str
+        What it is and where the number comes from.
+    """
+
+    value: float
+    lo: float
+    hi: float
+    source: str
+    note: str
+
+
+def _p(value: float, lo: float, hi: float, source: str, note: str) -> Param:
+    return Param(float(value), float(lo), float(hi), source, note)
+
+
+# --------------------------------------------------------------------------------------
+# Default TF85 values. Group names double as TOML table names: [parameters.<group>].
+# --------------------------------------------------------------------------------------
+_DEFAULTS: dict[str, dict[str, Param]] = {
+    "crank_slider": {
+        "bore_m": _p(0.085, 0.03, 0.3, "datasheet", "cylinder bore, 85 mm"),
+        "stroke_m": _p(0.087, 0.03, 0.4, "datasheet", "piston stroke, 87 mm"),
+        "conrod_length_m": _p(0.145, 0.05, 1.0, "estimate",
+                              "con-rod centre distance; lambda = r/l about 0.30"),
+        "reciprocating_mass_kg": _p(1.9, 0.1, 50.0, "estimate",
+                                    "piston+pin+rings 0.9 kg plus con-rod share 1.0 kg"),
+    },
+    "combustion": {
+        "compression_ratio": _p(19.0, 12.0, 25.0, "estimate",
+                                "17.5-20 on similar single-cylinder marine diesels"),
+        "intake_pressure_pa": _p(1.0e5, 0.5e5, 4.0e5, "estimate",
+                                 "naturally aspirated: ambient, 1 bar"),
+        "polytropic_exponent": _p(1.35, 1.1, 1.45, "estimate",
+                                  "compression/expansion polytropic index n"),
+        "full_load_pressure_ratio": _p(3.3, 1.0, 5.0, "calibrated",
+                                       "fired/motored pressure ratio after combustion at full "
+                                       "load; "
+                                       "gives 75 bar peak at 9 deg aTDC, 35 N m indicated"),
+        "start_of_combustion_deg": _p(-4.0, -30.0, 10.0, "estimate",
+                                      "crank angle of start of combustion (0 = firing TDC)"),
+        "premixed_fraction": _p(0.15, 0.0, 1.0, "estimate", "double Wiebe premixed share"),
+        "premixed_duration_deg": _p(10.0, 2.0, 40.0, "estimate", "premixed burn duration"),
+        "diffusion_duration_deg": _p(60.0, 10.0, 120.0, "estimate",
+                                     "diffusion burn duration"),
+        "wiebe_a": _p(6.9, 1.0, 10.0, "estimate", "Wiebe efficiency factor, 99.9 % burned"),
+        "wiebe_m_premixed": _p(2.0, 0.0, 5.0, "estimate", "Wiebe form factor, premixed"),
+        "wiebe_m_diffusion": _p(1.0, 0.0, 5.0, "estimate", "Wiebe form factor, diffusion"),
+        "gas_exchange_width_deg": _p(8.0, 1.0, 30.0, "estimate",
+                                     "smooth width of the valve events in the pressure model"),
+    },
+    "piston": {
+        "piston_mass_kg": _p(0.9, 0.1, 20.0, "estimate", "piston, pin and rings"),
+        "piston_stiffness_n_m": _p(2.0e8, 1.0e6, 1.0e11, "estimate",
+                                   "axial stiffness of con-rod, pin and bearing oil films; "
+                                   "steel rod EA/L about 4e8 N/m in series with oil films"),
+        "piston_damping_n_s_m": _p(4.0e3, 0.0, 1.0e6, "calibrated",
+                                   "piston/liner and bearing damping, about 15 % critical"),
+    },
+    "crankshaft": {
+        "crank_inertia_kg_m2": _p(0.015, 1e-4, 1.0, "estimate", "crank throw, J_c"),
+        "crank_stiffness_n_m_rad": _p(1.2e5, 1e3, 1e8, "estimate",
+                                      "torsional stiffness throw-flywheel, G*Ip/L for a "
+                                      "40 mm journal over 150 mm"),
+        "crank_damping_n_m_s_rad": _p(4.0, 0.0, 1e4, "calibrated",
+                                      "main-bearing oil film and material damping, about "
+                                      "7 % critical"),
+    },
+    "timing_gear": {
+        "crank_gear_base_radius_m": _p(0.025, 0.005, 0.2, "estimate",
+                                       "crank gear base radius; the cam gear is twice as "
+                                       "large (ratio 2:1)"),
+        "mesh_stiffness_per_width_n_m2": _p(1.75e10, 1e9, 1e11, "standard",
+                                            "ISO 6336-1 c_gamma_alpha, 17.5 N/(mm um)"),
+        "face_width_m": _p(0.015, 0.002, 0.1, "estimate", "gear face width"),
+        "mesh_damping_n_s_m": _p(400.0, 0.0, 1e5, "estimate",
+                                 "mesh damping incl. lubrication losses, about 1.5 % "
+                                 "critical for the mesh mode (1.5 kHz)"),
+        "oil_squeeze_damping_n_s_m": _p(20.0, 0.0, 1e4, "estimate",
+                                        "oil damping while the teeth are apart"),
+        "backlash_m": _p(1.0e-4, 1e-6, 1e-3, "standard",
+                         "0.05-0.15 mm new (Yanmar service manuals)"),
+        "backlash_smoothing": _p(0.03, 0.005, 0.2, "estimate",
+                                 "smooth dead-zone width as a fraction of the backlash"),
+    },
+    "camshaft": {
+        "cam_inertia_kg_m2": _p(2.0e-3, 1e-5, 0.1, "estimate",
+                                "camshaft with gear and lobes"),
+        "cam_bearing_damping_n_m_s_rad": _p(0.05, 0.0, 100.0, "estimate",
+                                            "camshaft journal oil damping"),
+        "cam_drag_torque_n_m": _p(0.3, 0.0, 20.0, "estimate",
+                                  "mean friction torque of camshaft and accessories"),
+        "cam_base_radius_m": _p(0.015, 0.005, 0.05, "estimate",
+                                "base circle radius; sensor-equivalent radius"),
+    },
+    "valve_train": {
+        "tappet_mass_kg": _p(0.08, 0.005, 1.0, "estimate", "tappet plus half the pushrod"),
+        "rocker_mass_kg": _p(0.06, 0.005, 1.0, "estimate",
+                             "rocker inertia over the pushrod arm squared plus half the "
+                             "pushrod"),
+        "valve_mass_kg": _p(0.07, 0.005, 1.0, "estimate",
+                            "valve 0.05 kg plus a third of the spring and the retainer"),
+        "rocker_ratio": _p(1.4, 1.0, 2.5, "estimate", "valve lift over pushrod lift"),
+        "max_valve_lift_m": _p(8.5e-3, 1e-3, 0.03, "estimate", "maximum valve lift"),
+        "cam_contact_stiffness_n_m": _p(8.0e7, 1e6, 1e10, "estimate",
+                                        "Hertzian line contact cam/tappet"),
+        "pushrod_stiffness_n_m": _p(3.0e7, 1e6, 1e10, "estimate",
+                                    "steel pushrod EA/L with end cups"),
+        "rocker_contact_stiffness_n_m": _p(3.0e7, 1e6, 1e10, "estimate",
+                                           "rocker tip / valve stem contact and bending"),
+        "seat_stiffness_n_m": _p(1.0e8, 1e6, 1e10, "estimate", "valve / seat contact"),
+        "valve_spring_stiffness_n_m": _p(3.0e4, 1e3, 1e6, "estimate", "about 30 N/mm"),
+        "valve_spring_preload_n": _p(200.0, 0.0, 2000.0, "estimate", "installed preload"),
+        "contact_damping_ratio": _p(0.08, 0.0, 1.0, "estimate",
+                                    "damping ratio of each contact and the pushrod"),
+        "contact_smoothing_m": _p(2.0e-7, 1e-9, 1e-5, "estimate",
+                                  "width of the smooth one-sided contact law"),
+        "ivo_deg": _p(345.0, 300.0, 380.0, "estimate", "intake opens 15 deg bTDC (gas exchange)"),
+        "ivc_deg": _p(580.0, 540.0, 620.0, "estimate", "intake closes 40 deg aBDC"),
+        "evo_deg": _p(135.0, 90.0, 180.0, "estimate", "exhaust opens 45 deg bBDC"),
+        "evc_deg": _p(372.0, 340.0, 400.0, "estimate", "exhaust closes 12 deg aTDC"),
+    },
+    "sensors": {
+        "piston_path_gain": _p(0.08, 1e-4, 10.0, "calibrated",
+                               "transmission from piston secondary motion to the block "
+                               "sensor (README, Calibration)"),
+        "crankshaft_path_gain": _p(0.05, 1e-4, 10.0, "calibrated",
+                                   "transmission from crank-pin torsional velocity to the "
+                                   "main-bearing sensor"),
+        "camshaft_path_gain": _p(0.1, 1e-4, 10.0, "calibrated",
+                                 "transmission from cam base-circle velocity to the "
+                                 "cam-bearing sensor"),
+        "timing_gear_path_gain": _p(0.04, 1e-4, 10.0, "calibrated",
+                                    "transmission from mesh transmission-error rate to the "
+                                    "gear-case sensor"),
+        "valve_train_path_gain": _p(0.15, 1e-4, 10.0, "calibrated",
+                                    "transmission from valve vibration to the cylinder-head "
+                                    "sensor"),
+    },
+}
+
+SOURCES = ("datasheet", "derived", "standard", "estimate", "calibrated")
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """An immutable, validated set of engine parameters grouped by subsystem."""
+
+    groups: Mapping[str, Mapping[str, Param]]
+
+    def __post_init__(self) -> None:
+        frozen = {g: MappingProxyType(dict(v)) for g, v in self.groups.items()}
+        object.__setattr__(self, "groups", MappingProxyType(frozen))
+        self.validate()
+
+    # -- construction -------------------------------------------------------------
+    @classmethod
+    def default(cls) -> ParameterSet:
+        """The TF85 defaults (sources in each :class:`Param`)."""
+        return cls(_DEFAULTS)
+
+    def with_overrides(self, overrides: Mapping[str, Mapping[str, Any]],
+                       where: str = "parameters") -> ParameterSet:
+        """A new set with ``{group: {name: value}}`` replaced; validates names and ranges."""
+        check_keys(overrides, self.groups.keys(), where)
+        new = {g: dict(v) for g, v in self.groups.items()}
+        for group, table in overrides.items():
+            if not isinstance(table, Mapping):
+                raise ConfigError(f"{where}.{group}: expected a table of parameters")
+            check_keys(table, new[group].keys(), f"{where}.{group}")
+            for name, value in table.items():
+                old = new[group][name]
+                v = number(value, f"{where}.{group}.{name}", old.lo, old.hi)
+                new[group][name] = replace(old, value=v, source="user")
+        return ParameterSet(new)
+
+    @classmethod
+    def from_toml_table(cls, table: Mapping[str, Any], where: str) -> ParameterSet:
+        """Defaults overridden by a ``[parameters]`` TOML table."""
+        return cls.default().with_overrides(table, where)
+
+    # -- access ---------------------------------------------------------------------
+    def __getitem__(self, name: str) -> float:
+        for table in self.groups.values():
+            if name in table:
+                return table[name].value
+        raise KeyError(f"unknown parameter {name!r}{closest(name, self.names())}")
+
+    def names(self) -> list[str]:
+        """All parameter names in group order."""
+        return [n for table in self.groups.values() for n in table]
+
+    def param(self, name: str) -> Param:
+        """The :class:`Param` record of ``name``."""
+        for table in self.groups.values():
+            if name in table:
+                return table[name]
+        raise KeyError(f"unknown parameter {name!r}{closest(name, self.names())}")
+
+    def table(self) -> list[dict[str, Any]]:
+        """Rows (group, name, value, source, note) for reports."""
+        return [
+            {"group": g, "name": n, "value": p.value, "source": p.source, "note": p.note}
+            for g, t in self.groups.items() for n, p in t.items()
+        ]
+
+    # -- validation -------------------------------------------------------------------
+    def validate(self) -> None:
+        """Check every value against its range and the cross-parameter constraints."""
+        names = self.names()
+        if len(names) != len(set(names)):
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise ConfigError(f"parameter names must be unique across groups: {dup}")
+        for group, table in self.groups.items():
+            for name, p in table.items():
+                if not (p.lo <= p.value <= p.hi) or not math.isfinite(p.value):
+                    raise ConfigError(f"parameter {group}.{name} = {p.value:g} is outside "
+                                      f"the allowed range [{p.lo:g}, {p.hi:g}]")
+        lam = crank_ratio(self)
+        if lam >= 0.5:
+            raise ConfigError(f"crank_slider: crank radius / con-rod length = {lam:.3f} must be "
+                              "below 0.5 (stroke_m / 2 < conrod_length_m / 2)")
+        vt = self.groups["valve_train"]
+        if not vt["ivo_deg"].value < vt["ivc_deg"].value:
+            raise ConfigError("valve_train: ivo_deg must come before ivc_deg")
+        if not vt["evo_deg"].value < vt["evc_deg"].value:
+            raise ConfigError("valve_train: evo_deg must come before evc_deg")
+
+
+# --------------------------------------------------------------------------------------
+# Derived quantities: small pure functions of named parameters.
+# --------------------------------------------------------------------------------------
+def crank_radius_m(ps: ParameterSet) -> float:
+    """Crank radius r = stroke / 2 [m] (43.5 mm for the TF85)."""
+    return ps["stroke_m"] / 2.0
+
+
+def crank_ratio(ps: ParameterSet) -> float:
+    """lambda = r / l [-]."""
+    return crank_radius_m(ps) / ps["conrod_length_m"]
+
+
+def piston_area_m2(ps: ParameterSet) -> float:
+    """A_p = pi bore^2 / 4 [m^2] (5.675e-3 m^2 for the TF85)."""
+    return math.pi * ps["bore_m"] ** 2 / 4.0
+
+
+def displacement_m3(ps: ParameterSet) -> float:
+    """Swept volume A_p * stroke [m^3] (493 cm^3 for the TF85)."""
+    return piston_area_m2(ps) * ps["stroke_m"]
+
+
+def clearance_volume_m3(ps: ParameterSet) -> float:
+    """V_c = V_d / (CR - 1) [m^3]."""
+    return displacement_m3(ps) / (ps["compression_ratio"] - 1.0)
+
+
+def mesh_stiffness_n_m(ps: ParameterSet) -> float:
+    """Mesh stiffness k_g = c_gamma_alpha * face width [N/m] (ISO 6336-1)."""
+    return ps["mesh_stiffness_per_width_n_m2"] * ps["face_width_m"]
+
+
+def cam_gear_base_radius_m(ps: ParameterSet) -> float:
+    """Cam gear base radius = 2 x crank gear base radius [m] (2:1 timing ratio)."""
+    return 2.0 * ps["crank_gear_base_radius_m"]
+
+
+def max_cam_lift_m(ps: ParameterSet) -> float:
+    """Tappet (cam) lift = valve lift / rocker ratio [m]."""
+    return ps["max_valve_lift_m"] / ps["rocker_ratio"]

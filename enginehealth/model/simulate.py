@@ -1,0 +1,224 @@
+"""CVODES simulation of scenarios: one integrator for all, the whole grid in one call.
+
+The engine equations are integrated in *cycle time* ``s = t / T_cycle`` (``T_cycle =
+120 / rpm``), so one CVODES integrator with one output grid of ``samples_per_cycle``
+points per 720-degree cycle serves every speed: a scenario changes ``p`` only. The
+samples are uniform in time for each scenario, at ``fs = samples_per_cycle * rpm / 120``
+(32 kHz at 1600 rpm with the default 2400 samples per cycle, i.e. 0.3 deg).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from enginehealth import COMPONENTS
+from enginehealth.errors import ConfigError, SolverError
+from enginehealth.model.engine import EngineModel, engine_model
+from enginehealth.model.parameters import ParameterSet
+from enginehealth.model.result import SimulationResult
+from enginehealth.model.scenarios import Scenario
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Integrator and output settings.
+
+    Attributes
+    ----------
+    cycles : int
+        Steady-state 720-degree cycles kept in the result.
+    warmup_cycles : int
+        Cycles simulated first and discarded (start-up transient from rest deviations).
+    samples_per_cycle : int
+        Output samples per cycle; ``fs = samples_per_cycle * rpm / 120`` [Hz]. The default
+        2400 gives >= 20 kHz for every speed >= 500 rpm, resolving the 10-1000 Hz ISO
+        band and the valve-train modes (1.5-7.6 kHz).
+    reltol, abstol : float
+        CVODES tolerances; ``abstol`` applies to scaled states (1e-3 = 1 nm, 1 um/s,
+        1 nrad, 1 urad/s), ``reltol`` relative.
+    max_num_steps : int
+        CVODES step budget for the whole grid.
+    cvodes_options : dict
+        Further options passed to ``casadi.integrator`` verbatim.
+    """
+
+    cycles: int = 8
+    warmup_cycles: int = 3
+    samples_per_cycle: int = 2400
+    reltol: float = 1e-6
+    abstol: float = 1e-3
+    max_num_steps: int = 10_000_000
+    cvodes_options: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        checks = [
+            ("cycles", self.cycles, 1, 1000), ("warmup_cycles", self.warmup_cycles, 0, 1000),
+            ("samples_per_cycle", self.samples_per_cycle, 360, 100_000),
+        ]
+        for name, value, lo, hi in checks:
+            if not isinstance(value, int) or not lo <= value <= hi:
+                raise ConfigError(f"simulation setting {name} = {value!r} must be an integer "
+                                  f"in [{lo}, {hi}]")
+        for name, value in (("reltol", self.reltol), ("abstol", self.abstol)):
+            if not 0.0 < value < 1.0:
+                raise ConfigError(f"simulation setting {name} = {value!r} must be in (0, 1)")
+
+    def key(self) -> tuple[Any, ...]:
+        """Hashable identity, for caching integrators."""
+        d = asdict(self)
+        d["cvodes_options"] = tuple(sorted(self.cvodes_options.items()))
+        return tuple(sorted(d.items()))
+
+
+def _cvodes_options(settings: SimulationSettings) -> dict[str, Any]:
+    return {"abstol": settings.abstol, "reltol": settings.reltol,
+            "max_num_steps": settings.max_num_steps, **settings.cvodes_options}
+
+
+@lru_cache(maxsize=8)
+def _cycle_integrator(key: tuple[Any, ...]) -> ca.Function:
+    """CVODES over the cycle-time grid; built once per settings and shared by scenarios."""
+    settings = SimulationSettings(**{k: (dict(v) if k == "cvodes_options" else v)
+                                     for k, v in key})
+    model = engine_model()
+    t, x, p = model.rhs.sx_in()
+    s = ca.SX.sym("s")
+    period = 120.0 / p[model.index("rpm")]
+    ode = period * model.rhs(s * period, x, p)
+    n = (settings.warmup_cycles + settings.cycles) * settings.samples_per_cycle
+    grid = np.arange(1, n + 1) / settings.samples_per_cycle
+    return ca.integrator("engine_cycles", "cvodes", {"t": s, "x": x, "p": p, "ode": ode},
+                         0.0, grid, _cvodes_options(settings))
+
+
+def integrate_time(p: np.ndarray, t_grid: np.ndarray,
+                   settings: SimulationSettings | None = None,
+                   x0: np.ndarray | None = None) -> np.ndarray:
+    """Integrate the model in physical time over ``t_grid`` [s] (first entry = start).
+
+    For analytic tests and speed zero (``rpm = 0``), where cycle time is undefined.
+    Returns scaled states, shape (n_states, len(t_grid)).
+    """
+    settings = settings or SimulationSettings()
+    model = engine_model()
+    t, x, pp = model.rhs.sx_in()
+    t_grid = np.asarray(t_grid, dtype=float)
+    x0 = np.zeros(len(model.state_names)) if x0 is None else np.asarray(x0, dtype=float)
+    f = ca.integrator("engine_time", "cvodes", {"t": t, "x": x, "p": pp,
+                                                "ode": model.rhs(t, x, pp)},
+                      float(t_grid[0]), t_grid[1:], _cvodes_options(settings))
+    try:
+        xf = np.array(f(x0=x0, p=p)["xf"])
+    except RuntimeError as exc:
+        raise SolverError(f"CVODES failed in a time-domain run: {_short(exc)}; hint: loosen "
+                          "reltol/abstol or raise max_num_steps") from None
+    return np.hstack([x0[:, None], xf])
+
+
+def _short(exc: Exception) -> str:
+    text = str(exc).strip().splitlines()
+    return text[-1] if text else type(exc).__name__
+
+
+def simulate(scenario: Scenario, params: ParameterSet | None = None,
+             settings: SimulationSettings | None = None) -> SimulationResult:
+    """Simulate one scenario and return its steady-state cycles.
+
+    Raises
+    ------
+    SolverError
+        When CVODES fails; the message names the scenario and suggests a fix.
+    """
+    settings = settings or SimulationSettings()
+    model = engine_model()
+    p = model.parameter_vector(scenario.parameters(params or ParameterSet.default()),
+                               **scenario.operating())
+    integrator = _cycle_integrator(settings.key())
+    x0 = np.zeros(len(model.state_names))
+    start = time.perf_counter()
+    try:
+        xf = np.array(integrator(x0=x0, p=p)["xf"])
+    except RuntimeError as exc:
+        raise SolverError(
+            f"scenario {scenario.name!r}: CVODES failed ({_short(exc)}); hint: raise "
+            "max_num_steps, loosen reltol/abstol, or check the scenario's parameters "
+            "(very stiff contacts or a tiny backlash smoothing make the problem harder)"
+        ) from None
+    wall = time.perf_counter() - start
+    stats = integrator.stats()
+    n_keep = settings.cycles * settings.samples_per_cycle
+    xk = xf[:, -n_keep:]
+    period = 120.0 / scenario.rpm
+    fs = settings.samples_per_cycle / period
+    # absolute time of the kept samples; reported time restarts at 0 at the first kept one
+    t_abs = (settings.warmup_cycles * settings.samples_per_cycle
+             + np.arange(1, n_keep + 1)) / fs
+    y = np.array(model.outputs.map(n_keep)(t_abs, xk, p))
+    idx = model.output_index
+    return SimulationResult(
+        scenario=scenario.name, rpm=scenario.rpm, fs_hz=fs,
+        t_s=np.arange(n_keep) / fs,
+        crank_deg=y[idx["crank_deg"]],
+        velocity_mm_s={c: y[idx[f"{c}_velocity_mm_s"]] for c in COMPONENTS},
+        displacement_m={c: y[idx[f"{c}_displacement_m"]] for c in COMPONENTS},
+        acceleration_m_s2={c: y[idx[f"{c}_accel_m_s2"]] for c in COMPONENTS},
+        pressure_pa=y[idx["cylinder_pressure_pa"]],
+        seed=scenario.seed,
+        info={"wall_s": wall, "steps": int(stats.get("nsteps", -1)),
+              "rhs_evals": int(stats.get("nfevals", -1)),
+              "jacobian_evals": int(stats.get("n_call_jacF", -1)),
+              "simulated_s": (settings.warmup_cycles + settings.cycles) * period,
+              "reltol": settings.reltol, "abstol": settings.abstol,
+              "samples_per_cycle": settings.samples_per_cycle,
+              "warmup_cycles": settings.warmup_cycles, "cycles": settings.cycles},
+    )
+
+
+def _worker(args: tuple[Scenario, ParameterSet | None, SimulationSettings]) -> SimulationResult:
+    return simulate(*args)
+
+
+def simulate_many(scenarios: Sequence[Scenario], params: ParameterSet | None = None,
+                  settings: SimulationSettings | None = None, jobs: int | None = None,
+                  progress: Callable[[SimulationResult], None] | None = None,
+                  ) -> list[SimulationResult]:
+    """Simulate several scenarios in parallel across the cores (one process each).
+
+    Results come back in the order of ``scenarios``; ``progress`` is called as each
+    finishes. ``jobs=1`` runs serially in this process.
+    """
+    settings = settings or SimulationSettings()
+    jobs = jobs or min(len(scenarios), os.cpu_count() or 1)
+    if jobs <= 1 or len(scenarios) <= 1:
+        out = []
+        for s in scenarios:
+            out.append(simulate(s, params, settings))
+            if progress:
+                progress(out[-1])
+        return out
+    engine_model()  # build before forking so that workers inherit it
+    ctx = multiprocessing.get_context("fork")
+    results: dict[int, SimulationResult] = {}
+    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures = {pool.submit(_worker, (s, params, settings)): i
+                   for i, s in enumerate(scenarios)}
+        for fut in cf.as_completed(futures):
+            results[futures[fut]] = fut.result()
+            if progress:
+                progress(results[futures[fut]])
+    return [results[i] for i in range(len(scenarios))]
+
+
+def model() -> EngineModel:
+    """The shared engine model (re-exported for callers of this module)."""
+    return engine_model()
