@@ -1,0 +1,427 @@
+"""Anomaly against the healthy baseline: has a component's vibration changed, and how?
+
+ISO 10816-6 warns that valve and piston faults may not show in broadband casing
+vibration, and the source study's piston fault stays inside the standard's Good /
+Satisfactory zones. A fixed zone table therefore misses it; a comparison with the same
+engine's healthy vibration at the same speed does not. This module compares one
+component's signal with the healthy baseline's and says whether, where and in what way
+it departs.
+
+What is compared
+----------------
+From each signal (band-limited as ISO 10816-3 measures it, through
+:func:`enginehealth.inference.metrics.signal_metrics`): the velocity RMS, the RMS in each
+of the 16 crank-angle sectors of 45 degrees, the kurtosis and the crest factor; and from
+the ISO band of its spectrum (10–1000 Hz, 2–1000 Hz below 600 rpm) the spectral centroid,
+i.e. the power-weighted mean frequency [Hz], and the peak in each sector.
+
+Two kinds of change are told apart, as the source study tells its two faults apart:
+
+``amplitude``
+    the level rises (the piston fault "changes amplitude most");
+``spread``
+    the energy spreads: spikes, a more impulsive waveform, energy moved to higher
+    frequencies (the crankshaft fault "changes how vibration spreads").
+
+Thresholds (:class:`AnomalyThresholds`) and why
+------------------------------------------------
+``overall_ratio = 1.25``
+    ISO 10816-1 / 10816-3 ("criterion II", change in vibration magnitude) regard a
+    change from the established baseline of more than 25 % of the zone B upper limit as
+    significant even while the level stays inside a zone, and 25 % above baseline is the
+    usual trending alarm of condition monitoring. Here the 25 % is taken of the baseline
+    itself: the TF85 is below the standard's scope (its zones are a convention) and its
+    healthy levels sit deep in zone A, where 25 % of the zone B limit (1.1 mm/s) would
+    hide the study's piston fault. A ratio of 1.25 is about 2 dB of velocity.
+``sector_ratio = 1.5`` with ``sector_min_fraction = 0.5``
+    a sector is one sixteenth of the cycle, so its RMS scatters more than the overall
+    value and a fault confined to it (piston slap over 135–360 deg) dilutes in the
+    overall RMS; a stricter 50 % rise is asked of a sector, and only where the sector
+    carries meaningful energy: its RMS must be at least half the baseline's overall
+    RMS (at least a quarter of an average sector's energy), so that quiet sectors
+    doubling from almost nothing do not count. Sector ratios are regularised,
+    ``(s + e) / (b + e)`` with ``e = 0.05`` times the baseline's overall RMS, for the
+    same reason.
+``kurtosis_rise = 1.0``
+    kurtosis is 1.5 for a pure tone and 3 for Gaussian noise; impulsive (bearing-defect)
+    vibration is usually taken as above 4. A rise of 1.0 is two thirds of the way from
+    a tone to noise, far beyond the scatter of a repeated healthy cycle (which is zero
+    for the deterministic model).
+``crest_ratio = 1.5``
+    spikes raise the peak-to-RMS ratio, but so does a level rise confined to part of the
+    cycle: a sine doubled over a fraction ``p`` of the cycle has crest factor
+    ``2 sqrt(2) / sqrt(1 + 3 p)``, 44 % above the sine's for ``p = 5/16`` (the study's
+    135–360 deg piston fault). A rise must exceed 50 % to count as spikes. The same
+    construction bounds the kurtosis: ``1.5 (1 + 15 p) / (1 + 3 p)^2`` rises by at most
+    0.84 over any ``p``, below ``kurtosis_rise``.
+``centroid_ratio = 1.25``
+    the same 25 % significance as the level, applied to the spectral centroid (energy
+    moved up in frequency); it is scale-free, so a pure level change leaves it at 1.
+``peak_ratio = 1.5``
+    used only to say *where* a spread anomaly sits: sectors whose peak grew by 50 % and
+    exceeds the baseline's largest peak of the whole cycle.
+
+A rise in level (``amplitude``) is flagged by the overall ratio or by any meaningful
+sector; a spread by kurtosis, crest factor or centroid. Both together give kind
+``"both"``. Decreases are not flagged. Comparing a signal with itself gives ratios of
+exactly 1 and changes of exactly 0, so a healthy scenario, its own baseline, never flags.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from enginehealth import COMPONENTS
+from enginehealth.errors import InputError
+from enginehealth.inference.metrics import band_limit, iso_band_hz, signal_metrics
+
+#: Sector width of the crank-angle analysis [deg] (16 sectors over the 720-degree cycle).
+SECTOR_DEG = 45.0
+CYCLE_DEG = 720.0
+
+#: Below this RMS [mm/s] a signal counts as silent; a silent baseline makes ratios undefined.
+SILENT_MM_S = 1e-6
+
+
+@dataclass(frozen=True)
+class AnomalyThresholds:
+    """Thresholds of the comparison with the baseline (justified in the module docstring).
+
+    Attributes
+    ----------
+    overall_ratio : float
+        Overall velocity RMS / baseline RMS that flags an amplitude anomaly [-].
+    sector_ratio : float
+        Sector RMS ratio that flags an amplitude anomaly in that sector [-].
+    sector_min_fraction : float
+        A sector counts only when its RMS is at least this fraction of the baseline's
+        overall RMS [-].
+    sector_floor_fraction : float
+        Regularisation ``e`` of sector ratios as a fraction of the baseline's overall RMS [-].
+    kurtosis_rise : float
+        Increase of kurtosis over the baseline that flags a spread anomaly [-].
+    crest_ratio : float
+        Crest factor / baseline crest factor that flags a spread anomaly [-].
+    centroid_ratio : float
+        Spectral centroid / baseline centroid that flags a spread anomaly [-].
+    peak_ratio : float
+        Sector peak / baseline sector peak that places a spread anomaly in a sector [-].
+    """
+
+    overall_ratio: float = 1.25
+    sector_ratio: float = 1.5
+    sector_min_fraction: float = 0.5
+    sector_floor_fraction: float = 0.05
+    kurtosis_rise: float = 1.0
+    crest_ratio: float = 1.5
+    centroid_ratio: float = 1.25
+    peak_ratio: float = 1.5
+
+
+DEFAULT_THRESHOLDS = AnomalyThresholds()
+
+
+@dataclass(frozen=True)
+class Features:
+    """What the comparison reads from one component's signal.
+
+    Attributes
+    ----------
+    vrms_mm_s : float
+        Band-limited velocity RMS [mm/s].
+    sector_rms_mm_s : tuple of float
+        Band-limited RMS in each 45-degree sector of 0–720° [mm/s].
+    sector_peak_mm_s : tuple of float
+        Largest absolute band-limited velocity in each sector [mm/s] (0 for an empty sector).
+    kurtosis : float
+        Kurtosis of the band-limited signal [-] (as the metrics module defines it).
+    crest_factor : float
+        Peak / RMS of the band-limited signal [-].
+    centroid_hz : float
+        Power-weighted mean frequency of the ISO band [Hz] (0 for a silent signal).
+    """
+
+    vrms_mm_s: float
+    sector_rms_mm_s: tuple[float, ...]
+    sector_peak_mm_s: tuple[float, ...]
+    kurtosis: float
+    crest_factor: float
+    centroid_hz: float
+
+
+@dataclass(frozen=True)
+class Anomaly:
+    """How a component's vibration departs from the healthy baseline at the same speed.
+
+    Attributes
+    ----------
+    component : str
+        Component compared.
+    flag : bool
+        True when any threshold is crossed.
+    kind : str
+        ``"none"``, ``"amplitude"``, ``"spread"`` or ``"both"``.
+    deviation_ratio : float
+        Velocity RMS / baseline velocity RMS [-].
+    vrms_mm_s, baseline_vrms_mm_s : float
+        The two RMS values [mm/s].
+    sector_ratios : tuple of float
+        Regularised sector RMS ratios [-], one per 45-degree sector.
+    sectors : tuple of int
+        0-based indices of the sectors where the anomaly shows (sector ``i`` covers
+        ``[45 i, 45 (i + 1))`` degrees).
+    kurtosis_change : float
+        Kurtosis minus the baseline's [-].
+    crest_ratio, centroid_ratio : float
+        Crest factor and spectral centroid relative to the baseline [-].
+    amplitude, spread : bool
+        Which kind of evidence crossed its threshold.
+    explanation : str
+        One paragraph for the reports.
+    """
+
+    component: str
+    flag: bool
+    kind: str
+    deviation_ratio: float
+    vrms_mm_s: float
+    baseline_vrms_mm_s: float
+    sector_ratios: tuple[float, ...]
+    sectors: tuple[int, ...]
+    kurtosis_change: float
+    crest_ratio: float
+    centroid_ratio: float
+    amplitude: bool
+    spread: bool
+    explanation: str = field(default="", compare=False)
+
+    @property
+    def sector_ranges_deg(self) -> list[tuple[float, float]]:
+        """The flagged sectors merged into contiguous crank-angle ranges [deg]."""
+        return sector_ranges(self.sectors, len(self.sector_ratios))
+
+
+def sector_ranges(sectors: tuple[int, ...] | list[int], n_sectors: int = 16
+                  ) -> list[tuple[float, float]]:
+    """Merge 0-based sector indices into contiguous ``(start, end)`` ranges [deg]."""
+    width = CYCLE_DEG / n_sectors
+    out: list[tuple[float, float]] = []
+    for i in sorted(set(sectors)):
+        lo, hi = i * width, (i + 1) * width
+        if out and abs(out[-1][1] - lo) < 1e-9:
+            out[-1] = (out[-1][0], hi)
+        else:
+            out.append((lo, hi))
+    return out
+
+
+def format_ranges(ranges: list[tuple[float, float]]) -> str:
+    """``[(135, 360)]`` -> ``"135–360°"``; empty -> ``"whole cycle"``."""
+    if not ranges:
+        return "whole cycle"
+    return ", ".join(f"{a:g}–{b:g}°" for a, b in ranges)
+
+
+def spectral_centroid(signal_mm_s: np.ndarray, fs_hz: float, band_hz: tuple[float, float]
+                      ) -> float:
+    """Power-weighted mean frequency of the signal within ``band_hz`` [Hz].
+
+    Parameters
+    ----------
+    signal_mm_s : ndarray
+        Velocity [mm/s], uniformly sampled.
+    fs_hz : float
+        Sample rate [Hz].
+    band_hz : (float, float)
+        Band edges [Hz]; bins outside are ignored (an ideal band-pass).
+
+    Returns
+    -------
+    float
+        ``sum(f P(f)) / sum(P(f))`` over the band, 0 when the band holds no power.
+    """
+    x = np.asarray(signal_mm_s, dtype=float)
+    power = np.abs(np.fft.rfft(x - x.mean())) ** 2
+    f = np.fft.rfftfreq(x.size, 1.0 / fs_hz)
+    inband = (f >= band_hz[0]) & (f <= band_hz[1])
+    total = float(power[inband].sum())
+    if total <= 0.0:
+        return 0.0
+    return float((f[inband] * power[inband]).sum() / total)
+
+
+def signal_features(signal_mm_s: np.ndarray, fs_hz: float, rpm: float,
+                    crank_deg: np.ndarray) -> Features:
+    """The features :func:`compare_features` compares, from one velocity signal.
+
+    Parameters
+    ----------
+    signal_mm_s : ndarray
+        Vibration velocity [mm/s], uniformly sampled over whole 720-degree cycles.
+    fs_hz : float
+        Sample rate [Hz].
+    rpm : float
+        Crank speed [rev/min] (selects the ISO band).
+    crank_deg : ndarray
+        Crank angle of each sample within the cycle [deg], 0 <= angle < 720.
+
+    Returns
+    -------
+    Features
+    """
+    x = np.asarray(signal_mm_s, dtype=float)
+    crank = np.asarray(crank_deg, dtype=float)
+    if x.shape != crank.shape or x.ndim != 1 or x.size < 16:
+        raise InputError(f"signal and crank angle must be 1-D arrays of the same length "
+                         f"(>= 16 samples); got shapes {x.shape} and {crank.shape}")
+    m = signal_metrics(x, crank, fs_hz, rpm)
+    band = iso_band_hz(rpm)
+    n_sectors = len(m.sector_rms_mm_s)
+    idx = np.clip((np.mod(crank, CYCLE_DEG) // (CYCLE_DEG / n_sectors)).astype(int),
+                  0, n_sectors - 1)
+    bl = np.abs(band_limit(x, fs_hz, rpm))
+    peaks = np.zeros(n_sectors)
+    np.maximum.at(peaks, idx, bl)
+    return Features(
+        vrms_mm_s=float(m.vrms_mm_s),
+        sector_rms_mm_s=tuple(float(v) if np.isfinite(v) else 0.0 for v in m.sector_rms_mm_s),
+        sector_peak_mm_s=tuple(float(v) for v in peaks),
+        kurtosis=float(m.kurtosis),
+        crest_factor=float(m.crest_factor),
+        centroid_hz=spectral_centroid(x, fs_hz, band),
+    )
+
+
+def _ratio(value: float, base: float, floor: float) -> float:
+    """``value / base`` with a silent baseline handled: 1 when both are below ``floor``."""
+    if base <= floor:
+        return 1.0 if value <= floor else value / floor
+    return value / base
+
+
+def _finite(value: float) -> float:
+    """NaN (the shape statistics of a silent signal) counts as 0."""
+    return float(value) if np.isfinite(value) else 0.0
+
+
+def _difference(value: float, base: float) -> float:
+    """``value - base``; 0 when either is undefined (a silent signal has no kurtosis)."""
+    return float(value - base) if np.isfinite(value) and np.isfinite(base) else 0.0
+
+
+def compare_features(component: str, features: Features, baseline: Features,
+                     thresholds: AnomalyThresholds = DEFAULT_THRESHOLDS) -> Anomaly:
+    """Compare one component's features with its healthy baseline's.
+
+    Parameters
+    ----------
+    component : str
+        Component name (one of ``COMPONENTS``), used in the explanation.
+    features, baseline : Features
+        Of the signal under test and of the healthy baseline at the same speed.
+    thresholds : AnomalyThresholds
+        Decision thresholds.
+
+    Returns
+    -------
+    Anomaly
+    """
+    if component not in COMPONENTS:
+        raise InputError(f"unknown component {component!r}; allowed: {', '.join(COMPONENTS)}")
+    n = len(features.sector_rms_mm_s)
+    if n != len(baseline.sector_rms_mm_s):
+        raise InputError(f"{component}: {n} sectors against {len(baseline.sector_rms_mm_s)} "
+                         f"in the baseline")
+    th = thresholds
+    vb = baseline.vrms_mm_s
+    ratio = _ratio(features.vrms_mm_s, vb, SILENT_MM_S)
+
+    s = np.asarray(features.sector_rms_mm_s)
+    b = np.asarray(baseline.sector_rms_mm_s)
+    eps = th.sector_floor_fraction * vb + SILENT_MM_S
+    sector_ratios = (s + eps) / (b + eps)
+    meaningful = s >= th.sector_min_fraction * vb
+    amp_sectors = np.flatnonzero((sector_ratios >= th.sector_ratio) & meaningful)
+
+    kurt_change = _difference(features.kurtosis, baseline.kurtosis)
+    crest = _ratio(_finite(features.crest_factor), _finite(baseline.crest_factor), 1e-12)
+    centroid = _ratio(features.centroid_hz, baseline.centroid_hz, 1e-12)
+
+    amplitude = bool(ratio >= th.overall_ratio or amp_sectors.size > 0)
+    spread = bool(kurt_change >= th.kurtosis_rise or crest >= th.crest_ratio
+                  or centroid >= th.centroid_ratio)
+    sectors = set(int(i) for i in amp_sectors)
+    if spread:
+        p = np.asarray(features.sector_peak_mm_s)
+        pb = np.asarray(baseline.sector_peak_mm_s)
+        peps = th.sector_floor_fraction * float(pb.max(initial=0.0)) + SILENT_MM_S
+        spikes = np.flatnonzero(((p + peps) / (pb + peps) >= th.peak_ratio)
+                                & (p >= pb.max(initial=0.0)))
+        sectors.update(int(i) for i in spikes)
+    kind = {(False, False): "none", (True, False): "amplitude",
+            (False, True): "spread", (True, True): "both"}[(amplitude, spread)]
+    sector_tuple = tuple(sorted(sectors))
+    explanation = _explain(component, kind, ratio, features, baseline, sector_ratios,
+                           sector_tuple, kurt_change, crest, centroid, th)
+    return Anomaly(
+        component=component, flag=kind != "none", kind=kind, deviation_ratio=float(ratio),
+        vrms_mm_s=features.vrms_mm_s, baseline_vrms_mm_s=vb,
+        sector_ratios=tuple(float(v) for v in sector_ratios), sectors=sector_tuple,
+        kurtosis_change=float(kurt_change), crest_ratio=float(crest),
+        centroid_ratio=float(centroid), amplitude=amplitude, spread=spread,
+        explanation=explanation,
+    )
+
+
+def _explain(component: str, kind: str, ratio: float, f: Features, b: Features,
+             sector_ratios: np.ndarray, sectors: tuple[int, ...], kurt_change: float,
+             crest: float, centroid: float, th: AnomalyThresholds) -> str:
+    n = len(sector_ratios)
+    worst = int(np.argmax(sector_ratios))
+    w = CYCLE_DEG / n
+    facts = (f"velocity RMS {f.vrms_mm_s:.3f} mm/s is {ratio:.2f} x the healthy baseline's "
+             f"{b.vrms_mm_s:.3f} mm/s (threshold {th.overall_ratio:g} x); largest sector "
+             f"ratio {sector_ratios[worst]:.2f} x at {worst * w:g}–{(worst + 1) * w:g}° "
+             f"(threshold {th.sector_ratio:g} x); kurtosis {kurt_change:+.2f} "
+             f"(threshold +{th.kurtosis_rise:g}); crest factor {crest:.2f} x and spectral "
+             f"centroid {centroid:.2f} x (thresholds {th.crest_ratio:g} x, "
+             f"{th.centroid_ratio:g} x)")
+    if kind == "none":
+        return f"{component}: no significant change from the healthy baseline — {facts}."
+    what = {"amplitude": "the vibration level rose",
+            "spread": "the vibration spread across frequency (spikes, impulsiveness)",
+            "both": "the vibration level rose and spread across frequency"}[kind]
+    where = format_ranges(sector_ranges(sectors, n))
+    return f"{component}: anomaly — {what}, at {where}; {facts}."
+
+
+def detect_anomaly(signal_mm_s: np.ndarray, baseline_mm_s: np.ndarray, fs_hz: float,
+                   rpm: float, crank_deg: np.ndarray, baseline_crank_deg: np.ndarray,
+                   component: str, thresholds: AnomalyThresholds = DEFAULT_THRESHOLDS
+                   ) -> Anomaly:
+    """Compare a component's velocity signal with the healthy baseline's at the same speed.
+
+    Parameters
+    ----------
+    signal_mm_s, baseline_mm_s : ndarray
+        Velocity of the component under test and of the healthy baseline [mm/s].
+    fs_hz : float
+        Sample rate of both [Hz].
+    rpm : float
+        Crank speed of both [rev/min].
+    crank_deg, baseline_crank_deg : ndarray
+        Crank angle of each sample, 0 <= angle < 720 [deg].
+    component : str
+        Component name.
+    thresholds : AnomalyThresholds
+        Decision thresholds.
+
+    Returns
+    -------
+    Anomaly
+    """
+    f = signal_features(signal_mm_s, fs_hz, rpm, crank_deg)
+    b = signal_features(baseline_mm_s, fs_hz, rpm, baseline_crank_deg)
+    return compare_features(component, f, b, thresholds)
