@@ -157,12 +157,13 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
     wall = time.perf_counter() - start
     stats = integrator.stats()
     n_keep = settings.cycles * settings.samples_per_cycle
-    xk = xf[:, -n_keep:]
+    first = settings.warmup_cycles * settings.samples_per_cycle
+    # keep [first, first + n_keep): whole cycles starting at firing TDC (crank 0 deg)
+    xk = np.hstack([x0[:, None], xf])[:, first:first + n_keep]
     period = 120.0 / scenario.rpm
     fs = settings.samples_per_cycle / period
     # absolute time of the kept samples; reported time restarts at 0 at the first kept one
-    t_abs = (settings.warmup_cycles * settings.samples_per_cycle
-             + np.arange(1, n_keep + 1)) / fs
+    t_abs = (first + np.arange(n_keep)) / fs
     y = np.array(model.outputs.map(n_keep)(t_abs, xk, p))
     idx = model.output_index
     return SimulationResult(

@@ -1,0 +1,266 @@
+"""Command line: parse, call, print, map errors. No engineering logic lives here.
+
+Exit codes: 0 success, 1 data / configuration / solver error, 2 usage error.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import click
+
+from enginehealth import COMPONENTS, __version__
+from enginehealth.errors import EngineHealthError
+
+CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+
+
+def _config_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    return click.option(
+        "--config", "config_path", type=click.Path(dir_okay=False, path_type=Path),
+        help="TOML file with [parameters.*], [scenarios.*] and [inference] tables.")(f)
+
+
+def _scenario_args(f: Callable[..., Any]) -> Callable[..., Any]:
+    f = click.option("--all", "all_", is_flag=True,
+                     help="Run every preset and every scenario of --config.")(f)
+    f = click.argument("scenario_names", metavar="SCENARIO...", nargs=-1)(f)
+    return f
+
+
+def _quiet_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    return click.option("-q", "--quiet", is_flag=True, help="No progress bar or summary.")(f)
+
+
+def _errors(f: Callable[..., Any]) -> Callable[..., Any]:
+    """Turn the package's errors into clean messages with exit code 1."""
+    @functools.wraps(f)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return f(*args, **kwargs)
+        except EngineHealthError as exc:
+            raise click.ClickException(str(exc)) from None
+    return wrapper
+
+
+class _Context:
+    """What every command loads: config, parameters, scenarios, inference settings."""
+
+    def __init__(self, config_path: Path | None) -> None:
+        from enginehealth.config import load_toml
+        from enginehealth.model.parameters import ParameterSet
+        from enginehealth.model.scenarios import load_scenarios
+
+        where = str(config_path) if config_path else "defaults"
+        self.config: dict[str, Any] = load_toml(config_path) if config_path else {}
+        self.params = ParameterSet.from_toml_table(self.config.get("parameters", {}),
+                                                   f"{where}: parameters")
+        self.scenarios = load_scenarios(self.config, where)
+        self._where = where
+
+    @functools.cached_property
+    def inference(self) -> Any:
+        """Zone table and likelihoods (validated on first use, before any simulation)."""
+        from enginehealth.inference.settings import InferenceSettings
+        table = self.config.get("inference")
+        if table is None:
+            return InferenceSettings.default()
+        return InferenceSettings.from_config(table, f"{self._where}: inference")
+
+    def select(self, names: Sequence[str], all_: bool) -> list[Any]:
+        from enginehealth.model.scenarios import resolve
+        if all_ and names:
+            raise click.UsageError("give scenario names or --all, not both")
+        return resolve(list(names) if names else list(self.scenarios), self.scenarios)
+
+
+def _progress(total: int, quiet: bool, label: str) -> Any:
+    """A progress bar on an interactive terminal, silent otherwise."""
+    show = not quiet and sys.stderr.isatty()
+    return click.progressbar(length=total, label=label, file=sys.stderr,
+                             hidden=not show, show_pos=True)
+
+
+def _run(ctx: _Context, scenarios: list[Any], quiet: bool) -> list[Any]:
+    from enginehealth.model.simulate import simulate_many
+    with _progress(len(scenarios), quiet, "simulating") as bar:
+        return simulate_many(scenarios, ctx.params, progress=lambda _r: bar.update(1))
+
+
+@click.group(context_settings=CONTEXT)
+@click.version_option(__version__, "-V", "--version", prog_name="enginehealth")
+def cli() -> None:
+    """Early, explained vibration warnings for the Yanmar TF85 auxiliary diesel engine.
+
+    \b
+    Examples:
+      enginehealth report                      # all presets -> ./enginehealth-report
+      enginehealth report piston-fault --out out/
+      enginehealth simulate medium-rpm --out sim/
+      enginehealth scenarios
+      enginehealth parameters --group valve_train
+    """
+
+
+@cli.command(context_settings=CONTEXT)
+@_scenario_args
+@_config_option
+@click.option("--out", "out", type=click.Path(path_type=Path), default=Path("enginehealth-out"),
+              show_default=True, help="Output directory.")
+@_quiet_option
+@_errors
+def simulate(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None, out: Path,
+             quiet: bool) -> None:
+    """Simulate scenarios and write OUT/<scenario>/timeseries.csv.
+
+    Without SCENARIO names every preset (and every scenario in --config) is run.
+
+    \b
+    Columns: t_s, crank_deg (0-720, 0 = firing TDC), <component>_velocity_mm_s for
+    piston, crankshaft, camshaft, timing_gear, valve_train, then displacements [m],
+    accelerations [m/s^2] and cylinder_pressure_bar.
+
+    \b
+    Examples:
+      enginehealth simulate --all --out sim/
+      enginehealth simulate medium-rpm piston-fault
+    """
+    from enginehealth.fileio import check_output_dir
+    from enginehealth.reports.timeseries import write_simulations
+
+    ctx = _Context(config_path)
+    scenarios = ctx.select(scenario_names, all_)
+    check_output_dir(out)  # fail before the long run
+    results = _run(ctx, scenarios, quiet)
+    paths = write_simulations(out, results)
+    if not quiet:
+        for r, path in zip(results, paths, strict=True):
+            click.echo(f"{r.scenario}: {r.n_cycles:.0f} cycles at {r.fs_hz:.0f} Hz, "
+                       f"{r.info['steps']} CVODES steps, {r.info['wall_s']:.2f} s -> {path}")
+
+
+@cli.command(context_settings=CONTEXT)
+@_scenario_args
+@_config_option
+@click.option("--out", "out", type=click.Path(path_type=Path),
+              default=Path("enginehealth-report"), show_default=True, help="Output directory.")
+@_quiet_option
+@_errors
+def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None, out: Path,
+           quiet: bool) -> None:
+    """Simulate, score and write the FMEA report (the main job).
+
+    Without SCENARIO names every preset (and every scenario in --config) is run.
+    Faulty scenarios are compared with their healthy baseline at the same speed,
+    which is simulated too when not asked for.
+
+    \b
+    Writes: OUT/summary.csv, OUT/fmea.md, and per scenario OUT/<scenario>/ with
+    sectors.csv, timeseries.csv, report.md and PNG figures.
+
+    \b
+    Examples:
+      enginehealth report
+      enginehealth report medium-rpm piston-fault --out report/
+      enginehealth report --config my-engine.toml --all
+    """
+    from enginehealth.fileio import check_output_dir
+    from enginehealth.model.scenarios import resolve
+    from enginehealth.reports.assessment import assess_results
+    from enginehealth.reports.writer import write_report
+
+    ctx = _Context(config_path)
+    scenarios = ctx.select(scenario_names, all_)
+    ctx.inference  # noqa: B018 - validate the [inference] table before the long run
+    check_output_dir(out)  # fail before the long run
+    wanted = {s.name for s in scenarios}
+    extra = [b for b in resolve(sorted({s.baseline_name for s in scenarios} - wanted),
+                                ctx.scenarios)]
+    results = _run(ctx, scenarios + extra, quiet)
+    by_name = {r.scenario: r for r in results}
+    baselines = {s.name: by_name[s.baseline_name] for s in scenarios}
+    kept = [by_name[s.name] for s in scenarios]
+    assessment = assess_results(kept, baselines, ctx.inference)
+    write_report(out, assessment, kept, baselines, _meta(ctx, scenarios))
+    if not quiet:
+        from enginehealth.reports.tables import console_summary
+        click.echo(console_summary(assessment))
+        click.echo(f"report written to {out}/ (summary.csv, fmea.md, one folder per scenario)")
+
+
+def _meta(ctx: _Context, scenarios: list[Any]) -> dict[str, Any]:
+    import importlib.metadata as md
+    versions = {}
+    for pkg in ("casadi", "numpy", "scipy", "pandas", "scikit-fuzzy", "tabulate", "click",
+                "matplotlib"):
+        try:
+            versions[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:  # pragma: no cover - all are dependencies
+            versions[pkg] = "not installed"
+    return {
+        "version": __version__,
+        "package_versions": versions,
+        "seeds": {s.name: s.seed for s in scenarios},
+        "scenarios": [s.to_dict() for s in scenarios],
+        "parameters": ctx.params.table(),
+        "zone_table": ctx.inference.zone_table,
+        "likelihood": dict(ctx.inference.likelihood),
+    }
+
+
+@cli.command(context_settings=CONTEXT)
+@_config_option
+@_errors
+def scenarios(config_path: Path | None) -> None:
+    """List the preset scenarios (and those of --config)."""
+    from tabulate import tabulate
+    ctx = _Context(config_path)
+    rows = [(s.name, f"{s.rpm:g}", f"{s.load:g}", "yes" if s.healthy else "no",
+             s.baseline_name, s.seed, s.description) for s in ctx.scenarios.values()]
+    click.echo(tabulate(rows, headers=["name", "rpm", "load", "healthy", "baseline", "seed",
+                                       "description"], tablefmt="github"))
+
+
+@cli.command(context_settings=CONTEXT)
+@_config_option
+@click.option("--group", default=None, help="Only this parameter group.")
+@_errors
+def parameters(config_path: Path | None, group: str | None) -> None:
+    """List the engine parameters with unit-bearing names, values and sources."""
+    from tabulate import tabulate
+
+    from enginehealth.config import closest
+    ctx = _Context(config_path)
+    rows = [r for r in ctx.params.table() if group is None or r["group"] == group]
+    if not rows:
+        groups = list(ctx.params.groups)
+        raise click.UsageError(f"unknown group {group!r}{closest(group or '', groups)}; "
+                               f"groups: {', '.join(groups)}")
+    click.echo(tabulate([(r["group"], r["name"], f"{r['value']:.6g}", r["source"], r["note"])
+                         for r in rows],
+                        headers=["group", "name", "value", "source", "note"],
+                        tablefmt="github"))
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Console-script entry point; never shows a traceback for a known error."""
+    try:
+        cli.main(args=list(argv) if argv is not None else None, prog_name="enginehealth")
+    except KeyboardInterrupt:
+        click.echo("interrupted; no output was written", err=True)
+        sys.exit(130)
+    except Exception as exc:  # a bug, not bad input: still no traceback for the crew
+        if os.environ.get("ENGINEHEALTH_DEBUG"):
+            raise
+        click.echo(f"enginehealth: internal error: {type(exc).__name__}: {exc}\n"
+                   "No output was written. Please report this; set ENGINEHEALTH_DEBUG=1 "
+                   "to see the traceback.", err=True)
+        sys.exit(1)
+
+
+__all__ = ["cli", "main", "COMPONENTS"]

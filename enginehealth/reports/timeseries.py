@@ -1,0 +1,32 @@
+"""The ``timeseries.csv`` contract: one fixed text format for simulate and report."""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from pathlib import Path
+
+from enginehealth.fileio import staged_directory
+from enginehealth.model.result import SimulationResult
+
+#: Seven significant digits: sub-microsecond time at 44 kHz, 1e-7 relative velocity;
+#: fixed so that the same inputs give byte-identical files.
+FLOAT_FORMAT = "%.7g"
+
+
+def timeseries_csv(result: SimulationResult) -> str:
+    """``result.to_frame()`` as CSV text (columns: see ``SimulationResult.to_frame``)."""
+    buf = io.StringIO()
+    result.to_frame().to_csv(buf, index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
+    return buf.getvalue()
+
+
+def write_simulations(out: str | Path, results: Sequence[SimulationResult]) -> list[Path]:
+    """Write ``out/<scenario>/timeseries.csv`` for each result, atomically."""
+    out = Path(out)
+    with staged_directory(out) as stage:
+        for r in results:
+            (stage / r.scenario).mkdir()
+            (stage / r.scenario / "timeseries.csv").write_text(timeseries_csv(r),
+                                                                encoding="utf-8")
+    return [out / r.scenario / "timeseries.csv" for r in results]
