@@ -176,8 +176,8 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
 
     ctx = _Context(config_path)
     scenarios = ctx.select(scenario_names, all_)
-    ctx.inference  # noqa: B018 - validate the [inference] table before the long run
     check_output_dir(out)  # fail before the long run
+    ctx.inference  # noqa: B018 - validate the [inference] table before the long run
     wanted = {s.name for s in scenarios}
     extra = [b for b in resolve(sorted({s.baseline_name for s in scenarios} - wanted),
                                 ctx.scenarios)]

@@ -12,12 +12,16 @@ from enginehealth.model.result import SimulationResult
 #: Seven significant digits: sub-microsecond time at 44 kHz, 1e-7 relative velocity;
 #: fixed so that the same inputs give byte-identical files.
 FLOAT_FORMAT = "%.7g"
+TIME_FORMAT = "{:.9f}"
 
 
 def timeseries_csv(result: SimulationResult) -> str:
     """``result.to_frame()`` as CSV text (columns: see ``SimulationResult.to_frame``)."""
     buf = io.StringIO()
-    result.to_frame().to_csv(buf, index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
+    frame = result.to_frame()
+    # time to the nanosecond so that uniform sampling survives the text round trip
+    frame["t_s"] = frame["t_s"].map(TIME_FORMAT.format)
+    frame.to_csv(buf, index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     return buf.getvalue()
 
 

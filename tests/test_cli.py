@@ -1,0 +1,133 @@
+"""CLI contract: help everywhere, exit codes 0 / 1 / 2, clear messages, no traceback,
+no partial output. Runs short simulations only through the simulate command."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from enginehealth import __version__
+from enginehealth.cli import cli
+
+
+@pytest.fixture()
+def runner() -> CliRunner:
+    return CliRunner()
+
+
+def _no_traceback(result) -> None:
+    assert "Traceback" not in result.output
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+
+
+def test_version(runner):
+    res = runner.invoke(cli, ["--version"])
+    assert res.exit_code == 0 and __version__ in res.output
+
+
+@pytest.mark.parametrize("command", sorted(cli.commands))
+def test_every_command_has_help_with_text(runner, command):
+    res = runner.invoke(cli, [command, "-h"])
+    assert res.exit_code == 0
+    assert cli.commands[command].help, f"{command} has no docstring help"
+    assert "Usage:" in res.output
+
+
+def test_group_help_has_examples(runner):
+    res = runner.invoke(cli, ["--help"])
+    assert res.exit_code == 0 and "Examples:" in res.output
+
+
+def test_unknown_scenario_suggests_closest(runner, tmp_path):
+    res = runner.invoke(cli, ["simulate", "medium-rmp", "--out", str(tmp_path / "o")])
+    assert res.exit_code == 1
+    assert "unknown scenario 'medium-rmp'" in res.output and "medium-rpm" in res.output
+    assert not (tmp_path / "o").exists()
+    _no_traceback(res)
+
+
+def test_usage_error_is_exit_2(runner):
+    res = runner.invoke(cli, ["simulate", "--no-such-option"])
+    assert res.exit_code == 2
+    res = runner.invoke(cli, ["simulate", "medium-rpm", "--all"])
+    assert res.exit_code == 2 and "not both" in res.output
+
+
+def test_out_is_a_file(runner, tmp_path):
+    target = tmp_path / "file.txt"
+    target.write_text("keep me")
+    res = runner.invoke(cli, ["report", "medium-rpm", "--out", str(target)])
+    assert res.exit_code == 1 and "not a directory" in res.output
+    assert target.read_text() == "keep me"
+    _no_traceback(res)
+
+
+def test_out_parent_missing(runner, tmp_path):
+    res = runner.invoke(cli, ["simulate", "medium-rpm", "--out", str(tmp_path / "a" / "b")])
+    assert res.exit_code == 1 and "does not exist" in res.output
+
+
+@pytest.mark.parametrize(("text", "needle"), [
+    ("[scenarios.x\nrpm = 1", "line 1"),                           # TOML syntax, with line
+    ("[unknown]\n", "unknown key 'unknown'"),                       # unknown top-level table
+    ("[parameters.piston]\npiston_mass_kg = -1\n", "outside the allowed range"),
+    ("[parameters.piston]\npiston_mas_kg = 1\n", "did you mean 'piston_mass_kg'"),
+    ("[scenarios.slow]\nrpm = 'fast'\n", "expected a number"),
+    ("[scenarios.slow]\nrpm = 100\n", "outside the allowed range [300, 2600]"),
+    ("[scenarios.slow]\nrpm = 900\nrmp = 3\n", "unknown key 'rmp'"),
+])
+def test_bad_config_is_clear(runner, tmp_path, text, needle):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    res = runner.invoke(cli, ["simulate", "medium-rpm", "--config", str(cfg),
+                              "--out", str(tmp_path / "o")])
+    assert res.exit_code == 1, res.output
+    assert str(cfg) in res.output and needle in res.output, res.output
+    assert not (tmp_path / "o").exists()
+    _no_traceback(res)
+
+
+def test_missing_config_file(runner, tmp_path):
+    res = runner.invoke(cli, ["scenarios", "--config", str(tmp_path / "nope.toml")])
+    assert res.exit_code == 1 and "cannot read config file" in res.output
+
+
+def test_scenarios_lists_presets_and_user_scenarios(runner, tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[scenarios.idle]\nrpm = 800\ndescription = "idle check"\n')
+    res = runner.invoke(cli, ["scenarios", "--config", str(cfg)])
+    assert res.exit_code == 0
+    for name in ("high-rpm", "medium-rpm", "low-rpm", "piston-fault", "crankshaft-fault",
+                 "idle"):
+        assert name in res.output
+
+
+def test_parameters_lists_sources(runner):
+    res = runner.invoke(cli, ["parameters", "--group", "crank_slider"])
+    assert res.exit_code == 0 and "bore_m" in res.output and "datasheet" in res.output
+    res = runner.invoke(cli, ["parameters", "--group", "crank"])
+    assert res.exit_code == 2
+
+
+def test_simulate_writes_contract_columns(runner, tmp_path):
+    cfg = tmp_path / "c.toml"
+    # a user scenario proves the TOML path end to end; short run via few cycles is not a
+    # CLI option, so keep the default settings but one scenario only
+    cfg.write_text('[scenarios.check]\nrpm = 1800\nload = 0.5\n')
+    out = tmp_path / "sim"
+    res = runner.invoke(cli, ["simulate", "check", "--config", str(cfg), "--out", str(out),
+                              "--quiet"])
+    assert res.exit_code == 0, res.output
+    import pandas as pd
+    frame = pd.read_csv(out / "check" / "timeseries.csv")
+    expected = ["t_s", "crank_deg"] + [f"{c}_velocity_mm_s" for c in
+                                       ("piston", "crankshaft", "camshaft", "timing_gear",
+                                        "valve_train")]
+    assert list(frame.columns[:7]) == expected
+    assert frame["crank_deg"].between(0, 720, inclusive="left").all()
+    # uniform time at fs = 2400 samples per cycle * rpm / 120
+    dt = frame["t_s"].diff().dropna()
+    assert dt.sub(120 / 1800 / 2400).abs().max() < 2e-9  # ns printing, 1e-9 per value
+    assert not any(p.name.startswith(".") for p in Path(tmp_path).iterdir())
