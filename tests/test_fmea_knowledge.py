@@ -57,9 +57,16 @@ def test_the_studys_actions_are_kept():
 
 
 def test_piston_slap_shows_where_the_study_saw_the_piston_fault():
-    """The study: the piston fault thickens the waveform from about 135 deg to 360 deg."""
+    """The study (one revolution plotted over 0-360 deg): the piston fault thickens the
+    waveform from about 135 deg to 360 deg, i.e. 135-360 and 495-720 deg of the cycle."""
     sig = load_knowledge().mode("piston_slap").signature
-    assert sig.sector_indices() == frozenset({3, 4, 5, 6, 7})  # 135-180 ... 315-360
+    assert sig.sector_indices() == frozenset({3, 4, 5, 6, 7, 11, 12, 13, 14, 15})
+
+
+def test_crankshaft_loosened_shows_after_each_dead_centre():
+    """Bearing load reverses near 0, 180, 360 and 540 deg: the first sector after each."""
+    sig = load_knowledge().mode("crankshaft_loosened").signature
+    assert sig.sector_indices() == frozenset({0, 4, 8, 12})
 
 
 def test_sector_indices_by_construction():
