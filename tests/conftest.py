@@ -72,7 +72,7 @@ def make_synthetic_result(
     )
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def synthetic_result() -> Callable[..., SimulationResult]:
     """Factory of synthetic results (see :func:`make_synthetic_result`)."""
     return make_synthetic_result

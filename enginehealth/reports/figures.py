@@ -1,0 +1,178 @@
+"""PNG figures of a scenario, the four views of the source study, baseline overlaid.
+
+``vibration.png``
+    vibration velocity of each component against crank angle over the 720-degree cycle
+    (all kept cycles drawn over one another, so a "thicker" waveform shows as such);
+``rms_trace.png``
+    running velocity RMS (window of one revolution) against time, with the ISO zone limits;
+``impact_trace.png``
+    fuzzy impact of the running RMS (1..5);
+``risk_trace.png``
+    fuzzy risk score of the impact trace and the component's likelihood (1..25), with the
+    risk-level band edges.
+
+Each figure has one panel per component and draws the healthy baseline in grey behind
+the scenario. matplotlib is imported inside the plotting functions only (Agg canvas, no
+pyplot state), and figures are deterministic: fixed size and dpi, no software or date
+metadata, so the same data give the same bytes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from enginehealth import COMPONENTS
+from enginehealth.model.result import SimulationResult
+
+#: File names of the four views, in the order the reports list them.
+FIGURE_NAMES: tuple[str, ...] = ("vibration.png", "rms_trace.png", "impact_trace.png",
+                                 "risk_trace.png")
+
+FIGSIZE_IN = (8.0, 10.0)
+DPI = 80
+BASELINE_COLOUR = "0.6"
+SCENARIO_COLOUR = "tab:red"
+
+#: Risk-score edges between the levels 1|2, 2|3, 3|4, 4|5 (bands 1–5, 6–11, 12–15, 16–19).
+RISK_BAND_EDGES = (5.5, 11.5, 15.5, 19.5)
+
+
+def _new_figure() -> tuple[Any, Any]:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI)
+    FigureCanvasAgg(fig)
+    # a fixed layout: deterministic and much cheaper than constrained layout
+    fig.subplots_adjust(left=0.13, right=0.98, top=0.95, bottom=0.06, hspace=0.12)
+    axes = fig.subplots(len(COMPONENTS), 1, sharex=True)
+    return fig, axes
+
+
+def _save(fig: Any, path: Path) -> None:
+    fig.savefig(path, format="png", dpi=DPI, metadata={"Software": None})
+
+
+def _cycle_lines(crank_deg: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Insert NaN where the crank angle wraps from 720 to 0, so cycles are drawn apart."""
+    crank = np.asarray(crank_deg, dtype=float)
+    v = np.asarray(values, dtype=float)
+    wraps = np.flatnonzero(np.diff(crank) < 0.0) + 1
+    return np.insert(crank, wraps, np.nan), np.insert(v, wraps, np.nan)
+
+
+def plot_vibration(path: str | Path, result: SimulationResult, baseline: SimulationResult
+                   ) -> None:
+    """Velocity of each component against crank angle, 0–720° [mm/s], baseline overlaid.
+
+    Parameters
+    ----------
+    path : path
+        PNG file to write.
+    result, baseline : SimulationResult
+        Scenario and its healthy baseline at the same speed.
+    """
+    fig, axes = _new_figure()
+    same = baseline.scenario == result.scenario
+    for ax, c in zip(axes, COMPONENTS, strict=True):
+        if not same:
+            ax.plot(*_cycle_lines(baseline.crank_deg, baseline.velocity_mm_s[c]),
+                    color=BASELINE_COLOUR, lw=0.6, label=f"baseline ({baseline.scenario})")
+        ax.plot(*_cycle_lines(result.crank_deg, result.velocity_mm_s[c]),
+                color=SCENARIO_COLOUR, lw=0.5, alpha=0.8, label=result.scenario)
+        ax.set_ylabel(f"{c}\n[mm/s]")
+        ax.grid(True, lw=0.3)
+    axes[-1].set_xlim(0.0, 720.0)
+    axes[-1].set_xticks(np.arange(0.0, 721.0, 90.0))
+    axes[-1].set_xlabel("crank angle [deg] (0 = firing TDC)")
+    axes[0].legend(loc="upper right", fontsize=7)
+    fig.suptitle(f"{result.scenario}: vibration velocity over the cycle ({result.rpm:g} rpm)")
+    _save(fig, Path(path))
+
+
+def plot_trace(path: str | Path, scenario: str, trace: pd.DataFrame,
+               baseline_trace: pd.DataFrame | None, suffix: str, ylabel: str, title: str,
+               limits: Sequence[float] = (), limit_labels: Sequence[str] = (),
+               floor: float = 0.0, min_top: float = 1.0) -> None:
+    """One trace column per component against time, baseline overlaid, with limit lines.
+
+    Parameters
+    ----------
+    path : path
+        PNG file to write.
+    scenario : str
+        Scenario name (legend, title).
+    trace, baseline_trace : DataFrame
+        Traces from :class:`~enginehealth.reports.assessment.Assessment` (``t_s`` [s] and
+        ``<component><suffix>`` columns); the baseline may be None (a healthy scenario).
+    suffix : str
+        Column suffix, e.g. ``"_running_rms_mm_s"``.
+    ylabel, title : str
+        Axis label (with unit) and figure title.
+    limits, limit_labels : sequence
+        Horizontal reference lines (zone limits, band edges) and their labels; only those
+        below the top of the axis are drawn.
+    floor, min_top : float
+        Bottom of the y axis, and the least top of the y axis.
+    """
+    fig, axes = _new_figure()
+    for ax, c in zip(axes, COMPONENTS, strict=True):
+        col = f"{c}{suffix}"
+        top = float(trace[col].max())
+        if baseline_trace is not None:
+            ax.plot(baseline_trace["t_s"], baseline_trace[col], color=BASELINE_COLOUR, lw=0.8,
+                    label="baseline")
+            top = max(top, float(baseline_trace[col].max()))
+        ax.plot(trace["t_s"], trace[col], color=SCENARIO_COLOUR, lw=0.8, label=scenario)
+        top = max(min_top, 1.15 * top)
+        for value, label in zip(limits, limit_labels, strict=False):
+            if value < top:
+                ax.axhline(value, color="k", ls="--", lw=0.6)
+                ax.text(0.005, value, f" {label}", transform=ax.get_yaxis_transform(),
+                        va="bottom", fontsize=6)
+        ax.set_ylim(floor, top)
+        ax.set_ylabel(f"{c}\n{ylabel}")
+        ax.grid(True, lw=0.3)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(loc="upper right", fontsize=7)
+    fig.suptitle(title)
+    _save(fig, Path(path))
+
+
+def write_figures(directory: str | Path, result: SimulationResult, baseline: SimulationResult,
+                  trace: pd.DataFrame, baseline_trace: pd.DataFrame,
+                  zone_limits: Sequence[float]) -> list[str]:
+    """Write the four views of one scenario into ``directory``; return their file names.
+
+    Parameters
+    ----------
+    directory : path
+        Existing directory.
+    result, baseline : SimulationResult
+        Scenario and its healthy baseline.
+    trace, baseline_trace : DataFrame
+        Their traces (see :class:`~enginehealth.reports.assessment.Assessment`).
+    zone_limits : sequence of float
+        Zone boundaries A/B, B/C, C/D [mm/s] drawn on the RMS plot.
+    """
+    d = Path(directory)
+    base = None if baseline.scenario == result.scenario else baseline_trace
+    s = result.scenario
+    plot_vibration(d / FIGURE_NAMES[0], result, baseline)
+    plot_trace(d / FIGURE_NAMES[1], s, trace, base, "_running_rms_mm_s", "RMS [mm/s]",
+               f"{s}: running velocity RMS (window one revolution)", limits=zone_limits,
+               min_top=1.15 * zone_limits[0] if len(zone_limits) else 1.0,
+               limit_labels=("Good | Satisfactory", "Satisfactory | Unsatisfactory",
+                             "Unsatisfactory | Unacceptable"))
+    plot_trace(d / FIGURE_NAMES[2], s, trace, base, "_impact", "impact [1..5]",
+               f"{s}: fuzzy impact of the running RMS", floor=0.0, min_top=5.5)
+    plot_trace(d / FIGURE_NAMES[3], s, trace, base, "_risk_score", "risk [1..25]",
+               f"{s}: fuzzy risk score", limits=RISK_BAND_EDGES,
+               limit_labels=("level 1 | 2", "level 2 | 3", "level 3 | 4", "level 4 | 5"),
+               floor=0.0, min_top=6.5)
+    return list(FIGURE_NAMES)
