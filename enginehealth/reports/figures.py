@@ -11,8 +11,8 @@
     fuzzy risk score of the impact trace and the component's likelihood (1..25), with the
     risk-level band edges.
 
-Each figure has one panel per component and draws the healthy baseline in grey behind
-the scenario. matplotlib is imported inside the plotting functions only (Agg canvas, no
+Each figure has one panel per component and draws the healthy baseline as a thin dark line over
+the scenario's red. matplotlib is imported inside the plotting functions only (Agg canvas, no
 pyplot state), and figures are deterministic: fixed size and dpi, no software or date
 metadata, so the same data give the same bytes.
 """
@@ -35,8 +35,9 @@ FIGURE_NAMES: tuple[str, ...] = ("vibration.png", "rms_trace.png", "impact_trace
 
 FIGSIZE_IN = (8.0, 10.0)
 DPI = 80
-BASELINE_COLOUR = "0.6"
+BASELINE_COLOUR = "0.15"
 SCENARIO_COLOUR = "tab:red"
+LIMIT_COLOUR = "tab:blue"
 
 #: Risk-score edges between the levels 1|2, 2|3, 3|4, 4|5 (bands 1–5, 6–11, 12–15, 16–19).
 RISK_BAND_EDGES = (5.5, 11.5, 15.5, 19.5)
@@ -80,11 +81,11 @@ def plot_vibration(path: str | Path, result: SimulationResult, baseline: Simulat
     fig, axes = _new_figure()
     same = baseline.scenario == result.scenario
     for ax, c in zip(axes, COMPONENTS, strict=True):
-        if not same:
-            ax.plot(*_cycle_lines(baseline.crank_deg, baseline.velocity_mm_s[c]),
-                    color=BASELINE_COLOUR, lw=0.6, label=f"baseline ({baseline.scenario})")
         ax.plot(*_cycle_lines(result.crank_deg, result.velocity_mm_s[c]),
                 color=SCENARIO_COLOUR, lw=0.5, alpha=0.8, label=result.scenario)
+        if not same:  # the baseline on top, thin and dark, so both stay visible
+            ax.plot(*_cycle_lines(baseline.crank_deg, baseline.velocity_mm_s[c]),
+                    color=BASELINE_COLOUR, lw=0.5, label=f"baseline ({baseline.scenario})")
         ax.set_ylabel(f"{c}\n[mm/s]")
         ax.grid(True, lw=0.3)
     axes[-1].set_xlim(0.0, 720.0)
@@ -125,14 +126,15 @@ def plot_trace(path: str | Path, scenario: str, trace: pd.DataFrame,
         col = f"{c}{suffix}"
         top = float(trace[col].max())
         if baseline_trace is not None:
-            ax.plot(baseline_trace["t_s"], baseline_trace[col], color=BASELINE_COLOUR, lw=0.8,
-                    label="baseline")
             top = max(top, float(baseline_trace[col].max()))
-        ax.plot(trace["t_s"], trace[col], color=SCENARIO_COLOUR, lw=0.8, label=scenario)
+        ax.plot(trace["t_s"], trace[col], color=SCENARIO_COLOUR, lw=0.9, label=scenario)
+        if baseline_trace is not None:
+            ax.plot(baseline_trace["t_s"], baseline_trace[col], color=BASELINE_COLOUR, lw=0.7,
+                    label="baseline")
         top = max(min_top, 1.15 * top)
         for value, label in zip(limits, limit_labels, strict=False):
             if value < top:
-                ax.axhline(value, color="k", ls="--", lw=0.6)
+                ax.axhline(value, color=LIMIT_COLOUR, ls="--", lw=0.7)
                 ax.text(0.005, value, f" {label}", transform=ax.get_yaxis_transform(),
                         va="bottom", fontsize=6)
         ax.set_ylim(floor, top)
