@@ -192,6 +192,10 @@ class ParameterSet:
         object.__setattr__(self, "groups", MappingProxyType(frozen))
         self.validate()
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # mapping proxies do not pickle; worker processes receive plain dicts
+        return (ParameterSet, ({g: dict(t) for g, t in self.groups.items()},))
+
     # -- construction -------------------------------------------------------------
     @classmethod
     def default(cls) -> ParameterSet:

@@ -1,0 +1,156 @@
+"""Golden regression of ``enginehealth report --all`` plus the independent reasons it is right.
+
+The full presets run once per test session (module fixture). The golden files in
+``tests/golden/`` are compared:
+
+* CSV numerically: absolute 2e-4 + relative 1e-4. The summary is rounded to 4 decimals,
+  so a value on a rounding boundary may move by one unit in the last place between
+  machines (CVODES and libm differ in the last bits); anything larger is a real change.
+* markdown exactly, after dropping the lines that carry package versions;
+* figures by existence and a minimum size (PNG bytes depend on the matplotlib build).
+
+Regenerate after an intended change (and say why in the commit message)::
+
+    ENGINEHEALTH_REGENERATE_GOLDEN=1 python3 -m pytest tests/test_golden.py
+
+Beside the regression, the assertions at the bottom pin *why* the golden results are
+right: what the source study reports for each scenario (domain notes §6), independent of
+the files.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from enginehealth import COMPONENTS
+from enginehealth.cli import cli
+
+GOLDEN = Path(__file__).parent / "golden"
+PRESETS = ("high-rpm", "medium-rpm", "low-rpm", "piston-fault", "crankshaft-fault")
+HEALTHY = ("high-rpm", "medium-rpm", "low-rpm")
+REGENERATE = os.environ.get("ENGINEHEALTH_REGENERATE_GOLDEN") == "1"
+VERSION_LINE = re.compile(r"(version|versions)\b", re.IGNORECASE)
+
+pytestmark = pytest.mark.golden
+
+
+def _golden_files(root: Path) -> list[Path]:
+    files = [root / "summary.csv", root / "fmea.md"]
+    for s in PRESETS:
+        files += [root / s / "sectors.csv", root / s / "report.md"]
+    return files
+
+
+@pytest.fixture(scope="module")
+def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("golden") / "report"
+    res = CliRunner().invoke(cli, ["report", "--all", "--out", str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    if REGENERATE:
+        for f in _golden_files(out):
+            target = GOLDEN / f.relative_to(out)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(f, target)
+    return out
+
+
+@pytest.fixture(scope="module")
+def summary(report_dir: Path) -> pd.DataFrame:
+    return pd.read_csv(report_dir / "summary.csv")
+
+
+def _normalise(text: str) -> list[str]:
+    return [ln for ln in text.splitlines() if not VERSION_LINE.search(ln)]
+
+
+def _compare_csv(new: Path, old: Path) -> None:
+    a, b = pd.read_csv(new), pd.read_csv(old)
+    assert list(a.columns) == list(b.columns), new.name
+    assert a.shape == b.shape, new.name
+    for col in a.columns:
+        if pd.api.types.is_numeric_dtype(b[col]) and not pd.api.types.is_bool_dtype(b[col]):
+            np.testing.assert_allclose(a[col].to_numpy(float), b[col].to_numpy(float),
+                                       rtol=1e-4, atol=2e-4, err_msg=f"{new}: {col}")
+        else:
+            assert a[col].astype(str).tolist() == b[col].astype(str).tolist(), f"{new}: {col}"
+
+
+@pytest.mark.parametrize("relpath", [str(p.relative_to(GOLDEN)) for p in _golden_files(GOLDEN)])
+def test_matches_golden(report_dir: Path, relpath: str) -> None:
+    new, old = report_dir / relpath, GOLDEN / relpath
+    assert new.is_file(), f"report did not write {relpath}"
+    assert old.is_file(), f"golden file {relpath} missing: regenerate (see module docstring)"
+    if relpath.endswith(".csv"):
+        _compare_csv(new, old)
+    else:
+        assert _normalise(new.read_text()) == _normalise(old.read_text()), relpath
+
+
+def test_figures_and_timeseries_exist(report_dir: Path) -> None:
+    for s in PRESETS:
+        pngs = sorted((report_dir / s).glob("*.png"))
+        assert len(pngs) >= 4, f"{s}: expected the study's four views, got {pngs}"
+        assert all(p.stat().st_size > 10_000 for p in pngs)
+        head = (report_dir / s / "timeseries.csv").open().readline().strip().split(",")
+        assert head[:7] == ["t_s", "crank_deg"] + [f"{c}_velocity_mm_s" for c in COMPONENTS]
+
+
+def test_summary_contract(summary: pd.DataFrame) -> None:
+    assert list(summary.columns) == [
+        "scenario", "component", "rpm", "vrms_mm_s", "zone", "impact", "likelihood",
+        "risk_score", "risk_level", "risk_label", "baseline_vrms_mm_s", "deviation_ratio",
+        "anomaly", "failure_mode", "action"]
+    assert len(summary) == len(PRESETS) * len(COMPONENTS)
+
+
+# ---- why the golden results are right (domain notes §6) -----------------------------
+
+def _rows(summary: pd.DataFrame, scenario: str) -> pd.DataFrame:
+    return summary[summary["scenario"] == scenario].set_index("component")
+
+
+def _flag(value: object) -> bool:
+    return str(value).strip().lower() in ("true", "yes", "1")
+
+
+@pytest.mark.parametrize("scenario", HEALTHY)
+def test_healthy_is_good_or_satisfactory_level_1_no_flag(summary, scenario):
+    rows = _rows(summary, scenario)
+    assert set(rows["zone"]) <= {"Good", "Satisfactory"}
+    assert (rows["risk_level"] == 1).all()
+    assert not any(_flag(v) for v in rows["anomaly"])
+    assert np.allclose(rows["deviation_ratio"], 1.0)  # a healthy scenario is its own baseline
+
+
+def test_vibration_grows_with_rpm(summary):
+    low, med, high = (_rows(summary, s)["vrms_mm_s"] for s in ("low-rpm", "medium-rpm",
+                                                                  "high-rpm"))
+    assert (low < med).all() and (med < high).all()
+
+
+def test_piston_fault_flags_the_piston_within_the_standard(summary):
+    rows = _rows(summary, "piston-fault")
+    piston = rows.loc["piston"]
+    assert _flag(piston["anomaly"]) and piston["deviation_ratio"] >= 1.25
+    assert piston["zone"] in ("Good", "Satisfactory")       # inside the standard
+    assert piston["risk_level"] == 1                          # likelihood is low
+    assert "piston" in str(piston["action"]).lower()          # inspect / recalibrate it
+    # the piston fault changes the piston's amplitude most
+    assert rows["deviation_ratio"].idxmax() == "piston"
+
+
+def test_crankshaft_fault_flags_the_crankshaft_with_a_lubrication_check(summary):
+    rows = _rows(summary, "crankshaft-fault")
+    crank = rows.loc["crankshaft"]
+    assert _flag(crank["anomaly"]) and crank["deviation_ratio"] > 1.0
+    assert crank["risk_level"] == 1
+    action = str(crank["action"]).lower()
+    assert "lubric" in action or "bearing" in action
