@@ -37,6 +37,16 @@ def torque_arm(phi: Any, r: Any, l_rod: Any) -> Any:
                 + lam * ca.sin(2.0 * phi) / (2.0 * ca.sqrt(1.0 - (lam * ca.sin(phi)) ** 2)))
 
 
+def rod_angle_tangent(phi: Any, r: Any, l_rod: Any) -> Any:
+    """tan(beta) of the con-rod angle: lambda sin phi / sqrt(1 - lambda^2 sin^2 phi) [-].
+
+    The rod force times this is the side (thrust) force on the piston; its sign change
+    near the dead centres is the thrust reversal that makes a loose piston slap.
+    """
+    lam = r / l_rod
+    return lam * ca.sin(phi) / ca.sqrt(1.0 - (lam * ca.sin(phi)) ** 2)
+
+
 def reciprocating_inertia_force(phi: Any, omega: Any, m_rec: Any, r: Any, l_rod: Any) -> Any:
     """d'Alembert force of the reciprocating mass along the bore, towards BDC positive [N].
 

@@ -10,6 +10,8 @@ index      state                                                      unit    sc
 4, 5       camshaft twist relative to half crank angle, and its rate   rad     1e-6, 1e-3
 6..11      intake valve train: tappet, rocker (pushrod side), valve    m, m/s  1e-6, 1e-3
 12..17     exhaust valve train, same order                             m, m/s  1e-6, 1e-3
+18, 19     piston lateral (secondary) motion across the skirt clearance m, m/s 1e-6, 1e-3
+20, 21     crank journal motion along the bore axis in its bearings    m, m/s  1e-6, 1e-3
 =========  =========================================================  ======  ========
 
 The integrator works on scaled states ``x_phys = scale * x`` so that one absolute
@@ -19,11 +21,19 @@ Equations
 ---------
 crank angle ``phi = omega t + phi0``, ``omega = 2 pi rpm / 60`` (flywheel at governed speed).
 
-* piston: ``m_p u'' = F_p - (k_p e + c_p e')`` with the con-rod/oil-film deformation
-  ``e = u - g(phi) th_c`` and ``F_p = (p_cyl - p_in) A_p + F_inertia + F_fault``;
-  ``g(phi)`` is the exact crank-slider factor (``cylinder.torque_arm``).
-* crankshaft: ``J_c th_c'' + c_c th_c' + k_c th_c = g(phi) (k_p e + c_p e') - r_b1 F_mesh
-  + T_fault``.
+* piston: ``m_p u'' = F_p - F_rod``, ``F_rod = k_p e + c_p e'`` with the con-rod/oil-film
+  deformation ``e = u - g(phi) th_c - z_j - tan(beta) y`` and ``F_p = (p_cyl - p_in) A_p +
+  F_inertia``; ``g(phi)`` is the exact crank-slider factor (``cylinder.torque_arm``),
+  ``beta`` the con-rod angle.
+* piston secondary motion: ``m_p y'' = tan(beta) F_rod - F_skirt(y, y') + F_fault``, the
+  skirt crossing its clearance (smooth dead zone): the thrust reversal near TDC makes the
+  piston slap; rough-contact noise and slap pulses of a fault act here.
+* crank journal: ``m_j z_j'' = F_rod - F_bearing(z_j, z_j')`` in the main-bearing
+  clearance (smooth dead zone): load reversals make a loosened bearing knock.
+* crankshaft: ``J_c th_c'' + c_c th_c' + k_c th_c = g(phi) F_rod - r_b1 F_mesh + T_fault``.
+
+The couplings through ``e`` are symmetric (``F_rod`` acts on every coordinate with the
+lever ``de/dq``), so the undamped, unforced system conserves energy.
 * timing gear (2:1): ``delta = r_b1 th_c - r_b2 th_m`` along the line of action,
   ``F_mesh = k_g D(delta) + (c_g D'(delta) + c_oil) delta'`` with ``D`` the smooth
   backlash dead zone and ``D'`` in [0, 1] the contact indicator.
@@ -43,8 +53,10 @@ Each component's vibration is the deviation from kinematic motion, times a calib
 transmission-path gain to the point a casing accelerometer would sit (README,
 "Calibration"):
 
-* ``piston``: piston bore-axis deviation velocity u' -- cylinder block, bore axis;
-* ``crankshaft``: twist rate times crank radius, th_c' r -- main bearing housing;
+* ``piston``: ``(u' + y') / sqrt 2`` -- cylinder block, sensor axis at 45 deg between the
+  bore axis and the thrust side, seeing the axial and the secondary (slap) motion;
+* ``crankshaft``: ``(th_c' r + z_j') / sqrt 2`` -- main bearing housing, seeing the twist
+  at crank radius and the journal's motion in its clearance;
 * ``camshaft``: camshaft twist rate times base-circle radius -- cam bearing;
 * ``timing_gear``: mesh transmission-error rate delta' -- gear case;
 * ``valve_train``: sum of both valves' deviation velocities -- cylinder head / rocker cover.
@@ -64,6 +76,7 @@ from enginehealth.model import cylinder, smooth, valvetrain
 from enginehealth.model.parameters import ParameterSet
 
 DEG = math.pi / 180.0
+SQRT2 = math.sqrt(2.0)
 
 #: Number of tones in the seeded multi-tone "rough contact" noise of the piston fault.
 N_NOISE_TONES = 24
@@ -80,6 +93,8 @@ STATE_NAMES: tuple[str, ...] = (
     "intake_valve_m", "intake_valve_m_s",
     "exhaust_tappet_m", "exhaust_tappet_m_s", "exhaust_rocker_m", "exhaust_rocker_m_s",
     "exhaust_valve_m", "exhaust_valve_m_s",
+    "piston_lateral_m", "piston_lateral_m_s",
+    "journal_m", "journal_m_s",
 )
 STATE_SCALES = np.array([1e-6 if i % 2 == 0 else 1e-3 for i in range(len(STATE_NAMES))])
 
@@ -183,6 +198,7 @@ class EngineModel:
         pv, t = s.pv, s.t
         xs = s.x * ca.DM(STATE_SCALES)  # physical states
         (u, v_u, th_c, w_c, th_m, w_m) = (xs[i] for i in range(6))
+        (y_l, v_l, z_j, v_j) = (xs[i] for i in range(18, 22))
         trains = {
             "intake": dict(zip(("zt", "vt", "zr", "vr", "zv", "vv"),
                                (xs[i] for i in range(6, 12)), strict=True)),
@@ -213,7 +229,7 @@ class EngineModel:
         noise *= math.sqrt(2.0 / N_NOISE_TONES)  # unit RMS for incommensurate tones
         window = smooth.periodic_window(phi, pv["piston_noise_start_deg"] * DEG,
                                         pv["piston_noise_end_deg"] * DEG, 20.0, 1.0)
-        f_fault = pv["piston_noise_rms_n"] * window * noise
+        f_fault = pv["piston_noise_rms_n"] * window * noise  # lateral: rough skirt/liner
         for k in range(N_PISTON_SLAPS):
             f_fault += pv["piston_slap_force_n"] * smooth.periodic_pulse(
                 phi, pv[f"piston_slap{k}_deg"] * DEG, pv["piston_slap_width_deg"] * DEG, 2.0)
@@ -221,16 +237,30 @@ class EngineModel:
         for k in range(N_CRANK_SPIKES):
             t_fault += pv["crank_spike_torque_n_m"] * smooth.periodic_pulse(
                 phi, pv[f"crank_spike{k}_deg"] * DEG, pv["crank_spike_width_deg"] * DEG, 2.0)
-        f_piston = f_gas + f_inertia + f_test + f_fault
+        f_piston = f_gas + f_inertia + f_test
 
-        # ---- piston and crank throw ------------------------------------------------
+        # ---- piston, its secondary motion, crank journal --------------------------------
         g = cylinder.torque_arm(phi, r, l_rod)
         g_dot = ca.jacobian(g, t)
+        tan_b = cylinder.rod_angle_tangent(phi, r, l_rod)
+        tan_b_dot = ca.jacobian(tan_b, t)
         k_p, c_p = pv["piston_stiffness_n_m"], pv["piston_damping_n_s_m"]
-        e = u - c_pc * g * th_c
-        e_dot = v_u - c_pc * (g * w_c + g_dot * th_c)
+        m_p = pv["piston_mass_kg"]
+        e = u - c_pc * (g * th_c + z_j + tan_b * y_l)
+        e_dot = v_u - c_pc * (g * w_c + g_dot * th_c + v_j + tan_b * v_l + tan_b_dot * y_l)
         f_rod = k_p * e + c_p * e_dot
-        a_u = (f_piston - f_rod) / pv["piston_mass_kg"]
+        a_u = (f_piston - f_rod) / m_p
+        frac = pv["backlash_smoothing"]
+        half_s, eps_s = 0.5 * pv["skirt_clearance_m"], frac * pv["skirt_clearance_m"]
+        f_skirt = (pv["skirt_stiffness_n_m"] * smooth.dead_zone(y_l, half_s, eps_s)
+                   + (pv["skirt_damping_n_s_m"] * smooth.dead_zone_slope(y_l, half_s, eps_s)
+                      + pv["skirt_oil_damping_n_s_m"]) * v_l)
+        a_l = (c_pc * tan_b * f_rod - f_skirt + f_fault) / m_p
+        half_b, eps_b = 0.5 * pv["bearing_clearance_m"], frac * pv["bearing_clearance_m"]
+        f_bearing = (pv["bearing_stiffness_n_m"] * smooth.dead_zone(z_j, half_b, eps_b)
+                     + (pv["bearing_damping_n_s_m"] * smooth.dead_zone_slope(z_j, half_b, eps_b)
+                        + pv["bearing_oil_damping_n_s_m"]) * v_j)
+        a_j = (c_pc * f_rod - f_bearing) / pv["journal_mass_kg"]
 
         # ---- timing gear -----------------------------------------------------------
         r_b1 = pv["crank_gear_base_radius_m"]
@@ -285,13 +315,15 @@ class EngineModel:
                           *[accel["intake"][k] if k.startswith("a") else trains["intake"][k]
                             for k in ("vt", "at", "vr", "ar", "vv", "av")],
                           *[accel["exhaust"][k] if k.startswith("a") else trains["exhaust"][k]
-                            for k in ("vt", "at", "vr", "ar", "vv", "av")])
+                            for k in ("vt", "at", "vr", "ar", "vv", "av")],
+                          v_l, a_l, v_j, a_j)
 
         # ---- sensor-equivalent outputs ---------------------------------------------------
         rb = pv["cam_base_radius_m"]
         raw = {
-            "piston": (u, v_u, a_u),
-            "crankshaft": (th_c * r, w_c * r, a_c * r),
+            "piston": ((u + y_l) / SQRT2, (v_u + v_l) / SQRT2, (a_u + a_l) / SQRT2),
+            "crankshaft": ((th_c * r + z_j) / SQRT2, (w_c * r + v_j) / SQRT2,
+                           (a_c * r + a_j) / SQRT2),
             "camshaft": (th_m * rb, w_m * rb, a_m * rb),
             "timing_gear": (delta, delta_dot, r_b1 * a_c - r_b2 * a_m),
             "valve_train": (trains["intake"]["zv"] + trains["exhaust"]["zv"],
@@ -307,19 +339,27 @@ class EngineModel:
             ys += [1e3 * gain * vel, gain * d, gain * acc]
         names += ["cylinder_pressure_pa", "crank_deg", "gas_torque_n_m", "mesh_force_n"]
         ys += [p_cyl, ca.fmod(phi / DEG + 720.0 * 8, 720.0), g * f_piston, f_mesh]
+        extra.update({
+            "piston_axial_velocity_m_s": v_u, "piston_lateral_velocity_m_s": v_l,
+            "crank_torsion_velocity_m_s": w_c * r, "journal_velocity_m_s": v_j,
+            "skirt_force_n": f_skirt, "bearing_force_n": f_bearing, "rod_force_n": f_rod,
+        })
         for k, val in extra.items():
             names.append(k)
             ys.append(val)
 
-        kinetic = 0.5 * (pv["piston_mass_kg"] * v_u ** 2 + j_c * w_c ** 2
-                         + pv["cam_inertia_kg_m2"] * w_m ** 2)
+        kinetic = 0.5 * (m_p * v_u ** 2 + m_p * v_l ** 2 + pv["journal_mass_kg"] * v_j ** 2
+                         + j_c * w_c ** 2 + pv["cam_inertia_kg_m2"] * w_m ** 2)
         for name in ("intake", "exhaust"):
             z = trains[name]
             kinetic += 0.5 * (pv["tappet_mass_kg"] * z["vt"] ** 2
                               + pv["rocker_mass_kg"] * z["vr"] ** 2
                               + pv["valve_mass_kg"] * z["vv"] ** 2)
         potential += (0.5 * k_p * e ** 2 + 0.5 * k_c * th_c ** 2
-                      + c_cc * k_g * smooth.dead_zone_potential(delta, half_gap, eps_g))
+                      + c_cc * k_g * smooth.dead_zone_potential(delta, half_gap, eps_g)
+                      + pv["skirt_stiffness_n_m"] * smooth.dead_zone_potential(y_l, half_s, eps_s)
+                      + pv["bearing_stiffness_n_m"]
+                      * smooth.dead_zone_potential(z_j, half_b, eps_b))
         return xdot, ca.vertcat(*ys), names, kinetic + potential
 
     # ------------------------------------------------------------------------------

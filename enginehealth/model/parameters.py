@@ -95,6 +95,16 @@ _DEFAULTS: dict[str, dict[str, Param]] = {
                                    "steel rod EA/L about 4e8 N/m in series with oil films"),
         "piston_damping_n_s_m": _p(4.0e3, 0.0, 1.0e6, "calibrated",
                                    "piston/liner and bearing damping, about 15 % critical"),
+        "skirt_clearance_m": _p(6.0e-5, 1e-6, 1e-3, "estimate",
+                                "diametral skirt-to-liner clearance: lateral free play of the "
+                                "piston (0.04-0.08 mm for an 85 mm aluminium piston)"),
+        "skirt_stiffness_n_m": _p(5.0e7, 1e5, 1e10, "estimate",
+                                  "oil film and liner wall once the skirt touches a side"),
+        "skirt_damping_n_s_m": _p(2.0e3, 0.0, 1e6, "estimate",
+                                  "skirt oil-film squeeze damping in contact, about 15 % "
+                                  "critical"),
+        "skirt_oil_damping_n_s_m": _p(100.0, 0.0, 1e5, "estimate",
+                                      "oil damping while the skirt crosses the clearance"),
     },
     "crankshaft": {
         "crank_inertia_kg_m2": _p(0.015, 1e-4, 1.0, "estimate", "crank throw, J_c"),
@@ -103,7 +113,18 @@ _DEFAULTS: dict[str, dict[str, Param]] = {
                                       "40 mm journal over 150 mm"),
         "crank_damping_n_m_s_rad": _p(4.0, 0.0, 1e4, "calibrated",
                                       "main-bearing oil film and material damping, about "
-                                      "7 % critical"),
+                                      "5 % critical"),
+        "journal_mass_kg": _p(6.0, 0.5, 100.0, "estimate",
+                              "crankshaft mass moving in the main-bearing clearance"),
+        "bearing_clearance_m": _p(6.0e-5, 1e-6, 1e-3, "estimate",
+                                  "diametral main-bearing clearance (0.04-0.1 mm typical)"),
+        "bearing_stiffness_n_m": _p(4.0e8, 1e6, 1e11, "estimate",
+                                    "oil-film stiffness of the loaded main bearings"),
+        "bearing_damping_n_s_m": _p(1.5e4, 0.0, 1e7, "estimate",
+                                    "main-bearing oil-film squeeze damping, about 15 % "
+                                    "critical"),
+        "bearing_oil_damping_n_s_m": _p(300.0, 0.0, 1e6, "estimate",
+                                        "oil damping while the journal crosses the clearance"),
     },
     "timing_gear": {
         "crank_gear_base_radius_m": _p(0.025, 0.005, 0.2, "estimate",
@@ -120,7 +141,8 @@ _DEFAULTS: dict[str, dict[str, Param]] = {
         "backlash_m": _p(1.0e-4, 1e-6, 1e-3, "standard",
                          "0.05-0.15 mm new (Yanmar service manuals)"),
         "backlash_smoothing": _p(0.03, 0.005, 0.2, "estimate",
-                                 "smooth dead-zone width as a fraction of the backlash"),
+                                 "smooth dead-zone width as a fraction of the gap (backlash, "
+                                 "skirt and bearing clearances)"),
     },
     "camshaft": {
         "cam_inertia_kg_m2": _p(2.0e-3, 1e-5, 0.1, "estimate",
@@ -160,10 +182,10 @@ _DEFAULTS: dict[str, dict[str, Param]] = {
         "evc_deg": _p(372.0, 340.0, 400.0, "estimate", "exhaust closes 12 deg aTDC"),
     },
     "sensors": {
-        "piston_path_gain": _p(0.08, 1e-4, 10.0, "calibrated",
+        "piston_path_gain": _p(0.04, 1e-4, 10.0, "calibrated",
                                "transmission from piston secondary motion to the block "
                                "sensor (README, Calibration)"),
-        "crankshaft_path_gain": _p(0.05, 1e-4, 10.0, "calibrated",
+        "crankshaft_path_gain": _p(0.055, 1e-4, 10.0, "calibrated",
                                    "transmission from crank-pin torsional velocity to the "
                                    "main-bearing sensor"),
         "camshaft_path_gain": _p(0.1, 1e-4, 10.0, "calibrated",

@@ -54,13 +54,19 @@ class Scenario:
     load : float
         Fuel fraction of full load [-], 0..1.
     piston_damping_factor, crankshaft_damping_factor : float
-        Damping degradation: multiplies ``piston_damping_n_s_m`` / ``crank_damping_n_m_s_rad``
-        (1 = healthy, 0.3 = 70 % of the damping lost), 0.01..2.
+        Damping degradation, 0.01..2 (1 = healthy, 0.3 = 70 % of the damping lost). The
+        piston factor multiplies the piston's axial and skirt oil-film damping
+        (``piston_damping_n_s_m``, ``skirt_damping_n_s_m``), the crankshaft factor its
+        torsional and main-bearing damping (``crank_damping_n_m_s_rad``,
+        ``bearing_damping_n_s_m``).
+    piston_clearance_factor, bearing_clearance_factor : float
+        Wear: multiplies the skirt-to-liner / main-bearing clearance, 0.5..5.
     piston_noise_rms_n : float
-        Rough piston/liner contact force noise [N RMS], applied from
+        Rough piston/liner contact force noise [N RMS], lateral, applied from
         ``piston_noise_start_deg`` to ``piston_noise_end_deg`` of every revolution.
     piston_slap_force_n : float
-        Peak [N] of a piston-slap pulse at each angle in ``piston_slap_deg`` (0..720).
+        Peak [N] of a lateral slap pulse at each angle in ``piston_slap_deg`` (0..720), an
+        optional scripted excitation on top of the slap the clearance produces itself.
     crank_spike_torque_n_m : float
         Peak [N m] of a bearing-knock torque spike at each angle in ``crank_spike_deg``.
     seed : int
@@ -75,6 +81,8 @@ class Scenario:
     load: float = 0.75
     piston_damping_factor: float = 1.0
     crankshaft_damping_factor: float = 1.0
+    piston_clearance_factor: float = 1.0
+    bearing_clearance_factor: float = 1.0
     piston_noise_rms_n: float = 0.0
     piston_noise_start_deg: float = 135.0
     piston_noise_end_deg: float = 360.0
@@ -89,6 +97,8 @@ class Scenario:
     def healthy(self) -> bool:
         """True when no damping is degraded and no fault excitation is present."""
         return (self.piston_damping_factor == 1.0 and self.crankshaft_damping_factor == 1.0
+                and self.piston_clearance_factor == 1.0
+                and self.bearing_clearance_factor == 1.0
                 and self.piston_noise_rms_n == 0.0 and self.piston_slap_force_n == 0.0
                 and self.crank_spike_torque_n_m == 0.0)
 
@@ -98,12 +108,20 @@ class Scenario:
         return self.baseline or self.name
 
     def parameters(self, base: ParameterSet) -> ParameterSet:
-        """``base`` with this scenario's damping degradation applied."""
+        """``base`` with this scenario's damping degradation and wear applied."""
+        pf, cf = self.piston_damping_factor, self.crankshaft_damping_factor
         return base.with_overrides({
-            "piston": {"piston_damping_n_s_m":
-                       base["piston_damping_n_s_m"] * self.piston_damping_factor},
-            "crankshaft": {"crank_damping_n_m_s_rad":
-                           base["crank_damping_n_m_s_rad"] * self.crankshaft_damping_factor},
+            "piston": {
+                "piston_damping_n_s_m": base["piston_damping_n_s_m"] * pf,
+                "skirt_damping_n_s_m": base["skirt_damping_n_s_m"] * pf,
+                "skirt_clearance_m": base["skirt_clearance_m"] * self.piston_clearance_factor,
+            },
+            "crankshaft": {
+                "crank_damping_n_m_s_rad": base["crank_damping_n_m_s_rad"] * cf,
+                "bearing_damping_n_s_m": base["bearing_damping_n_s_m"] * cf,
+                "bearing_clearance_m": (base["bearing_clearance_m"]
+                                        * self.bearing_clearance_factor),
+            },
         }, where=f"scenario {self.name}")
 
     def operating(self) -> dict[str, float]:
@@ -157,6 +175,8 @@ _RANGES: dict[str, tuple[float, float]] = {
     "load": (0.0, 1.0),
     "piston_damping_factor": (0.01, 2.0),
     "crankshaft_damping_factor": (0.01, 2.0),
+    "piston_clearance_factor": (0.5, 5.0),
+    "bearing_clearance_factor": (0.5, 5.0),
     "piston_noise_rms_n": (0.0, 5000.0),
     "piston_noise_start_deg": (0.0, 360.0),
     "piston_noise_end_deg": (0.0, 360.0),
@@ -214,18 +234,18 @@ PRESETS: dict[str, Scenario] = {
         Scenario("low-rpm", "healthy engine at low speed, 1000 rpm", rpm=1000.0),
         Scenario(
             "piston-fault",
-            "piston damping degraded to 30 % with rough piston/liner contact (135-360 deg "
-            "of each revolution) and piston slap at thrust reversal, 1600 rpm",
-            rpm=1600.0, piston_damping_factor=0.3, piston_noise_rms_n=400.0,
-            piston_slap_force_n=1500.0, piston_slap_deg=(12.0, 372.0), seed=20240601,
-            baseline="medium-rpm"),
+            "piston damping degraded to 30 % and skirt clearance doubled (worn skirt): "
+            "rough piston/liner contact over 135-360 deg of each revolution and piston "
+            "slap at thrust reversal, 1600 rpm",
+            rpm=1600.0, piston_damping_factor=0.3, piston_clearance_factor=2.0,
+            piston_noise_rms_n=150.0, seed=20240601, baseline="medium-rpm"),
         Scenario(
             "crankshaft-fault",
-            "crankshaft damping degraded to 30 % with bearing knock (sharp torque spikes "
-            "where the bearing load reverses), 1600 rpm",
-            rpm=1600.0, crankshaft_damping_factor=0.3, crank_spike_torque_n_m=40.0,
-            crank_spike_deg=(15.0, 200.0, 375.0, 545.0), seed=20240602,
-            baseline="medium-rpm"),
+            "crankshaft damping degraded to 30 % and main-bearing clearance x2.5 "
+            "(loosened bearing, poor lubrication): the journal knocks where the bearing "
+            "load reverses, 1600 rpm",
+            rpm=1600.0, crankshaft_damping_factor=0.3, bearing_clearance_factor=2.5,
+            seed=20240602, baseline="medium-rpm"),
     )
 }
 
