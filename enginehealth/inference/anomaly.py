@@ -425,3 +425,36 @@ def detect_anomaly(signal_mm_s: np.ndarray, baseline_mm_s: np.ndarray, fs_hz: fl
     f = signal_features(signal_mm_s, fs_hz, rpm, crank_deg)
     b = signal_features(baseline_mm_s, fs_hz, rpm, baseline_crank_deg)
     return compare_features(component, f, b, thresholds)
+
+
+#: A flagged component whose level change is below this fraction of the largest change
+#: in the same record is taken as fed by that component rather than as a source itself.
+#: Vibration generated at one part loses energy along every transmission path (the
+#: couplings of the model, the structure of the engine), so the source shows the largest
+#: relative change; within 20 % of it a second, independent source stays possible.
+TRANSMITTED_FRACTION = 0.8
+
+
+def attribute_sources(anomalies: dict[str, Anomaly],
+                      fraction: float = TRANSMITTED_FRACTION) -> dict[str, str | None]:
+    """For each flagged component, the component it is transmitted from (None = a source).
+
+    The source is the flagged component with the largest overall level change
+    ``deviation_ratio - 1``; another flagged component is *transmitted* when its own change
+    is below ``fraction`` of the source's. Components without a flag map to None.
+    """
+    if not 0.0 < fraction <= 1.0:
+        raise InputError(f"attribute_sources: fraction = {fraction!r} must be in (0, 1]")
+    flagged = {c: a for c, a in anomalies.items() if a.flag}
+    out: dict[str, str | None] = {c: None for c in anomalies}
+    if len(flagged) < 2:
+        return out
+    source = max(flagged, key=lambda c: (flagged[c].deviation_ratio, -COMPONENTS.index(c)
+                                         if c in COMPONENTS else 0))
+    top = flagged[source].deviation_ratio - 1.0
+    if top <= 0.0:
+        return out
+    for c, a in flagged.items():
+        if c != source and (a.deviation_ratio - 1.0) < fraction * top:
+            out[c] = source
+    return out

@@ -34,6 +34,7 @@ from enginehealth.inference.anomaly import (
     Anomaly,
     AnomalyThresholds,
     Features,
+    attribute_sources,
     compare_features,
     signal_features,
 )
@@ -88,6 +89,10 @@ class Assessment:
         Anomaly thresholds used.
     settings : Any
         The :class:`~enginehealth.inference.settings.InferenceSettings` used.
+    transmitted : dict[str, dict[str, str | None]]
+        Per scenario and component: the component whose fault this anomaly is
+        transmitted from (:func:`~enginehealth.inference.anomaly.attribute_sources`), or
+        None for a source or no anomaly.
     """
 
     summary: pd.DataFrame
@@ -100,6 +105,7 @@ class Assessment:
     knowledge: Knowledge
     thresholds: AnomalyThresholds
     settings: Any = field(repr=False)
+    transmitted: dict[str, dict[str, str | None]] = field(default_factory=dict)
 
     @property
     def scenarios(self) -> list[str]:
@@ -248,10 +254,15 @@ def assess_results(results: Sequence[SimulationResult],
     anomalies: dict[str, dict[str, Anomaly]] = {}
     matches: dict[str, dict[str, Match | None]] = {}
     sectors: dict[str, pd.DataFrame] = {}
+    transmitted: dict[str, dict[str, str | None]] = {}
     for r in results:
         base = baselines[r.scenario]
         anomalies[r.scenario], matches[r.scenario] = {}, {}
         sectors[r.scenario] = _sector_frame(features[r.scenario])
+        found = {c: compare_features(c, features[r.scenario][c], features[base.scenario][c],
+                                     thresholds) for c in COMPONENTS}
+        sources = attribute_sources(found)
+        transmitted[r.scenario] = sources
         for c in COMPONENTS:
             f, fb = features[r.scenario][c], features[base.scenario][c]
             vrms = f.vrms_mm_s
@@ -259,12 +270,18 @@ def assess_results(results: Sequence[SimulationResult],
             imp = float(np.asarray(impact(np.array([vrms]), zones=settings.zone_table))[0])
             score_a, level_a = risk(np.array([imp]), np.array([like]))
             score, level = float(np.asarray(score_a)[0]), int(np.asarray(level_a)[0])
-            an = compare_features(c, f, fb, thresholds)
-            m = knowledge.match(c, an.kind, an.sectors) if an.flag else None
+            an = found[c]
+            source = sources[c]
+            m = knowledge.match(c, an.kind, an.sectors) if an.flag and not source else None
             anomalies[r.scenario][c], matches[r.scenario][c] = an, m
             generic = RISK_LEVELS[level].action
             if not an.flag:
                 mode_name, action = "none", generic
+            elif source is not None:
+                src = source.replace("_", " ")
+                mode_name = f"transmitted from {source}"
+                action = (f"No separate action: this rise follows the {src} finding through "
+                          f"the engine's couplings; recheck after the {src} is corrected.")
             elif m is None:
                 mode_name = "unclassified"
                 action = (f"{generic} Inspect the {c.replace('_', ' ')}: its vibration departs "
@@ -301,4 +318,5 @@ def assess_results(results: Sequence[SimulationResult],
         matches=matches, baseline_of={r.scenario: baselines[r.scenario].scenario
                                       for r in results},
         knowledge=knowledge, thresholds=thresholds, settings=settings,
+        transmitted=transmitted,
     )

@@ -15,7 +15,7 @@ import pandas as pd
 from tabulate import tabulate
 
 from enginehealth import COMPONENTS
-from enginehealth.inference.anomaly import format_ranges, sector_ranges
+from enginehealth.inference.anomaly import TRANSMITTED_FRACTION, format_ranges, sector_ranges
 from enginehealth.model.result import SimulationResult
 from enginehealth.reports.assessment import Assessment
 from enginehealth.reports.knowledge import DEFAULT_KNOWLEDGE_PATH
@@ -93,7 +93,12 @@ def anomaly_lines(assessment: Assessment, scenario: str) -> list[str]:
         an = assessment.anomalies[scenario][c]
         m = assessment.matches[scenario][c]
         text = f"- {an.explanation}"
-        if an.flag:
+        source = assessment.transmitted.get(scenario, {}).get(c)
+        if an.flag and source is not None:
+            text += (f" Its change is below {TRANSMITTED_FRACTION:.0%} of the "
+                     f"{source.replace('_', ' ')}'s, the largest in this record: taken as "
+                     f"transmitted from the {source.replace('_', ' ')}.")
+        elif an.flag:
             if m is None:
                 text += " No failure mode of a fitting kind is known for this component."
             else:

@@ -1,0 +1,45 @@
+"""Source attribution: in a record where several components depart from their baseline,
+the largest relative change is the source and clearly smaller ones are transmitted."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from enginehealth.errors import InputError
+from enginehealth.inference.anomaly import TRANSMITTED_FRACTION, Anomaly, attribute_sources
+
+
+def _anomaly(component: str, ratio: float, flag: bool = True) -> Anomaly:
+    fields = {f.name: None for f in dataclasses.fields(Anomaly)}
+    fields.update(component=component, flag=flag, kind="amplitude" if flag else "none",
+                  deviation_ratio=ratio)
+    return Anomaly(**{k: v for k, v in fields.items()
+                      if k in {f.name for f in dataclasses.fields(Anomaly) if f.init}})
+
+
+def test_single_flag_is_its_own_source():
+    found = {"piston": _anomaly("piston", 1.9), "crankshaft": _anomaly("crankshaft", 1.0,
+                                                                       flag=False)}
+    assert attribute_sources(found) == {"piston": None, "crankshaft": None}
+
+
+def test_smaller_changes_are_transmitted_from_the_largest():
+    # crankshaft +47 %, gear +35 % (0.74 of it) -> transmitted; nothing flagged stays None
+    found = {"crankshaft": _anomaly("crankshaft", 1.47), "timing_gear": _anomaly(
+        "timing_gear", 1.35), "camshaft": _anomaly("camshaft", 1.0, flag=False)}
+    assert attribute_sources(found) == {"crankshaft": None, "timing_gear": "crankshaft",
+                                        "camshaft": None}
+
+
+def test_a_comparable_change_stays_an_independent_source():
+    # +45 % against +50 %: 0.9 of the largest, above the 0.8 fraction
+    assert TRANSMITTED_FRACTION == pytest.approx(0.8)
+    found = {"piston": _anomaly("piston", 1.50), "valve_train": _anomaly("valve_train", 1.45)}
+    assert attribute_sources(found) == {"piston": None, "valve_train": None}
+
+
+def test_bad_fraction_is_refused():
+    with pytest.raises(InputError, match="fraction"):
+        attribute_sources({}, fraction=0.0)
