@@ -1,0 +1,342 @@
+"""Fuzzy risk matrix: (impact 1..5, likelihood 1..5) -> risk score 1..25 and level 1..5.
+
+The matrix is the source study's (domain notes, section 4; :data:`RISK_MATRIX`). Like
+:mod:`enginehealth.inference.impact`, the system is defined with scikit-fuzzy membership
+functions and rules and evaluated by a vectorised replica of :mod:`skfuzzy.control`
+(checked against it to 1e-9).
+
+Design
+------
+Inputs: impact and likelihood on ``[1, 5]`` (step 0.01), five triangles each centred on
+1..5 (``trimf(k - 1, k, k + 1)`` cut to the universe, so the end terms are shoulders).
+They form a partition of unity, so at an integer cell exactly one rule fires, fully.
+
+Rules: one per cell, ``Likelihood i & Impact j -> rank RISK_MATRIX[i-1, j-1]``, 25 in all.
+The AND is the algebraic product (``and_func=np.multiply``), not the minimum. With the
+minimum, no choice of output terms keeps the score monotone in likelihood, because the
+matrix rows are not ordered cell by cell (rank 5 at (L1, I2) exceeds rank 2 at
+(L2, I1)): near impact 1.1, lowering likelihood from 2 to 1.95 gives the (L1, I1) and
+(L1, I2) rules the *same* small strength 0.05 under min, and the rank-5 rule pulls the
+score up (2.42 -> 2.47 with these output terms) although likelihood fell. With the
+product, rule strengths are the bilinear weights ``mu_i(L) mu_j(I)`` and the score is
+(very nearly) the bilinear interpolation of the matrix between cells, which is monotone
+in each input because the matrix increases along its rows and columns.
+``tests/test_risk.py`` checks both statements.
+
+Output: the risk score on ``[0.5, 25.5]`` (step 0.05) with one narrow, singleton-like
+trapezoid per rank ``r``: ``trapmf(r - 0.45, r - 0.40, r + 0.40, r + 0.45)``. The terms do
+not overlap, each is symmetric about its rank, and its clipped area is almost linear in
+its activation, so the centroid is the strength-weighted mean of the firing ranks: at an
+integer cell the score is the rank itself (to round-off), and it never leaves [1, 25].
+
+Levels: the score is banded 1-5, 6-11, 12-15, 16-19, 20-25 with the cuts at the
+half-integers 5.5, 11.5, 15.5, 19.5 (a cut value belongs to the upper level). A score
+within 0.5 of a cell's rank therefore always gets that rank's level.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import skfuzzy as fuzz
+from skfuzzy import control as ctrl
+
+from enginehealth.errors import InputError
+from enginehealth.inference.impact import IMPACT_TERMS, _CentroidEngine, _fuzzify
+from enginehealth.inference.likelihood import LIKELIHOOD_TERMS
+
+#: The study's risk matrix: rows likelihood 1 (Rare) .. 5 (Almost Certain), columns
+#: impact 1 (Very Low) .. 5 (Very High); entries are ranks 1..25.
+RISK_MATRIX: np.ndarray = np.array(
+    [
+        [1, 5, 10, 15, 20],
+        [2, 6, 11, 16, 21],
+        [3, 8, 13, 18, 23],
+        [4, 9, 14, 19, 24],
+        [7, 12, 17, 22, 25],
+    ],
+    dtype=int,
+)
+RISK_MATRIX.setflags(write=False)
+
+#: Input universe of impact and likelihood.
+SCALE_UNIVERSE = (100 + np.arange(401)) / 100.0
+#: Output universe of the risk score: 0.5 .. 25.5 in steps of 0.05.
+SCORE_UNIVERSE = (50 + 5 * np.arange(501)) / 100.0
+#: Half-widths of the plateau and of the foot of each rank's output term.
+TERM_PLATEAU, TERM_FOOT = 0.40, 0.45
+#: Score cuts between the levels.
+LEVEL_CUTS: tuple[float, ...] = (5.5, 11.5, 15.5, 19.5)
+
+__all__ = [
+    "LEVEL_CUTS",
+    "RISK_LEVELS",
+    "RISK_MATRIX",
+    "FuzzyRisk",
+    "RiskLevel",
+    "risk",
+    "risk_level",
+    "risk_rule_label",
+]
+
+
+@dataclass(frozen=True)
+class RiskLevel:
+    """One level of the risk ladder.
+
+    Attributes
+    ----------
+    level : int
+        1 (lowest) .. 5.
+    label : str
+        Name of the level.
+    score_range : tuple of int
+        Matrix ranks in the level (inclusive).
+    action : str
+        The maintenance action the level calls for.
+    """
+
+    level: int
+    label: str
+    score_range: tuple[int, int]
+    action: str
+
+
+#: The risk levels and their actions (domain notes, section 4).
+RISK_LEVELS: dict[int, RiskLevel] = {
+    1: RiskLevel(1, "Low", (1, 5), "Monitor performance"),
+    2: RiskLevel(2, "Low–Moderate", (6, 11), "Schedule an inspection"),
+    3: RiskLevel(3, "Moderate", (12, 15), "Plan corrective maintenance"),
+    4: RiskLevel(4, "High", (16, 19), "Act soon: reduce load and repair at the first "
+                                      "opportunity"),
+    5: RiskLevel(5, "Very High", (20, 25), "Stop the engine and repair"),
+}
+
+
+def risk_rule_label(likelihood: int, impact: int) -> str:
+    """Display name of the rule of a cell, e.g.
+    ``"Likelihood 2 (Unlikely) & Impact 1 (Very Low) -> 2"``."""
+    rank = RISK_MATRIX[likelihood - 1, impact - 1]
+    return (f"Likelihood {likelihood} ({LIKELIHOOD_TERMS[likelihood - 1]}) & "
+            f"Impact {impact} ({IMPACT_TERMS[impact - 1]}) -> {rank}")
+
+
+def _check_scale(func: str, name: str, value: Any) -> np.ndarray:
+    """A finite array on the 1..5 scale (1e-9 of round-off outside is clipped)."""
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{func}: {name} must be numeric, got "
+                         f"{type(value).__name__} {value!r}") from None
+    bad = ~(np.isfinite(v) & (v >= 1.0 - 1e-9) & (v <= 5.0 + 1e-9))
+    if bad.any():
+        flat = np.flatnonzero(bad.ravel())
+        raise InputError(
+            f"{func}: {name} must be finite and within the scale [1, 5], got "
+            f"{v.ravel()[flat[0]]!r} at index {flat[0]} ({flat.size} bad value(s) of {v.size})"
+        )
+    return np.clip(v, 1.0, 5.0)
+
+
+def risk_level(score: Any) -> np.ndarray:
+    """Risk level 1..5 of risk scores by the bands 1-5, 6-11, 12-15, 16-19, 20-25.
+
+    Parameters
+    ----------
+    score : array_like
+        Risk score(s) on [1, 25] (finite).
+
+    Returns
+    -------
+    ndarray of int
+        Level per score (cuts at 5.5, 11.5, 15.5, 19.5; a cut value is in the upper level).
+    """
+    try:
+        s = np.asarray(score, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"risk_level: score must be numeric, got {score!r}") from None
+    bad = ~(np.isfinite(s) & (s >= 1.0 - 1e-9) & (s <= 25.0 + 1e-9))
+    if bad.any():
+        first = np.flatnonzero(bad.ravel())[0]
+        raise InputError(f"risk_level: score must be finite and within [1, 25], got "
+                         f"{s.ravel()[first]!r} at index {first}")
+    return 1 + np.searchsorted(np.asarray(LEVEL_CUTS), s, side="right")
+
+
+class FuzzyRisk:
+    """The fuzzy risk matrix (see the module docstring for the design).
+
+    Parameters
+    ----------
+    and_method : {"product", "min"}
+        AND of the two antecedents. "product" (default) is the design; "min" is kept
+        only to show why it is not used (it breaks monotonicity in likelihood).
+
+    Attributes
+    ----------
+    universe : ndarray
+        Universe of both inputs (1..5).
+    impact_mf, likelihood_mf : dict[str, ndarray]
+        Input membership arrays on ``universe``.
+    score_universe : ndarray
+        Output universe (0.5..25.5).
+    score_mf : dict[str, ndarray]
+        Output membership arrays, keys ``"rank 1"`` .. ``"rank 25"``.
+    rule_names : tuple[str, ...]
+        One per cell, likelihood-major (L1 I1, L1 I2, ..., L5 I5).
+    """
+
+    def __init__(self, and_method: str = "product") -> None:
+        if and_method not in ("product", "min"):
+            raise InputError(f"FuzzyRisk: and_method must be 'product' or 'min', "
+                             f"got {and_method!r}")
+        self.and_method = and_method
+        self._and = np.multiply if and_method == "product" else np.fmin
+        x = SCALE_UNIVERSE.copy()
+        self.universe = x
+        tri = [fuzz.trimf(x, [max(1.0, k - 1.0), float(k), min(5.0, k + 1.0)])
+               for k in range(1, 6)]
+        self.impact_mf = dict(zip(IMPACT_TERMS, tri, strict=True))
+        self.likelihood_mf = dict(zip(LIKELIHOOD_TERMS, tri, strict=True))
+        self.score_universe = SCORE_UNIVERSE.copy()
+        self.score_mf = {
+            f"rank {r}": fuzz.trapmf(self.score_universe,
+                                     [(100 * r - 45) / 100, (100 * r - 40) / 100,
+                                      (100 * r + 40) / 100, (100 * r + 45) / 100])
+            for r in range(1, 26)
+        }
+        self.cells = tuple((li, ii) for li in range(1, 6) for ii in range(1, 6))
+        self.rule_names = tuple(risk_rule_label(li, ii) for li, ii in self.cells)
+        self._rank = np.array([RISK_MATRIX[li - 1, ii - 1] for li, ii in self.cells])
+        self._tri = np.vstack(tri)
+        self._engine = _CentroidEngine(
+            self.score_universe, np.vstack([self.score_mf[f"rank {r}"] for r in range(1, 26)]))
+
+    def __repr__(self) -> str:
+        return f"FuzzyRisk(and_method={self.and_method!r})"
+
+    def _inputs(self, func: str, impact: Any, likelihood: Any) -> tuple[np.ndarray, ...]:
+        i = _check_scale(func, "impact", impact)
+        li = _check_scale(func, "likelihood", likelihood)
+        i, li = np.broadcast_arrays(i, li)
+        return i, li
+
+    def _strengths(self, i: np.ndarray, li: np.ndarray) -> np.ndarray:
+        """Rule strengths, shape (25, n), for flat inputs, in the order of ``self.cells``."""
+        mi = _fuzzify(self.universe, self._tri, i)
+        ml = _fuzzify(self.universe, self._tri, li)
+        return self._and(ml[:, None, :], mi[None, :, :]).reshape(25, i.size)
+
+    def evaluate(self, impact: Any, likelihood: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Risk score and level.
+
+        Parameters
+        ----------
+        impact, likelihood : array_like
+            Impact and likelihood on [1, 5]; broadcast against each other.
+
+        Returns
+        -------
+        score : ndarray of float
+            Risk score on [1, 25], the broadcast shape.
+        level : ndarray of int
+            Risk level 1..5 (:data:`RISK_LEVELS`), same shape.
+        """
+        i, li = self._inputs("risk", impact, likelihood)
+        fi, fl = i.ravel(), li.ravel()
+        score = np.empty(fi.size)
+        step = self._engine.chunk
+        for start in range(0, fi.size, step):
+            sl = slice(start, start + step)
+            strength = self._strengths(fi[sl], fl[sl])
+            cuts = np.zeros_like(strength)
+            cuts[self._rank - 1] = strength  # one rule per rank
+            score[sl] = self._engine.centroid(cuts)
+        np.clip(score, 1.0, 25.0, out=score)  # analytically inside; clip round-off
+        score = score.reshape(i.shape)
+        return score, risk_level(score)
+
+    __call__ = evaluate
+
+    def rule_strengths(self, impact: Any, likelihood: Any) -> pd.DataFrame:
+        """Firing strength (0..1) of the 25 rules for each (impact, likelihood) pair.
+
+        Returns
+        -------
+        DataFrame
+            One row per (broadcast, flattened) input pair with a (impact, likelihood)
+            MultiIndex; one column per rule, named like
+            ``"Likelihood 2 (Unlikely) & Impact 1 (Very Low) -> 2"``.
+        """
+        i, li = self._inputs("rule_strengths", impact, likelihood)
+        fi, fl = i.ravel(), li.ravel()
+        index = pd.MultiIndex.from_arrays([fi, fl], names=["impact", "likelihood"])
+        return pd.DataFrame(self._strengths(fi, fl).T, columns=list(self.rule_names),
+                            index=index)
+
+    def control_system(self) -> ctrl.ControlSystem:
+        """The equivalent ``skfuzzy.control.ControlSystem`` (inputs ``impact`` and
+        ``likelihood``, output ``risk_score``), built from the same arrays."""
+        imp = ctrl.Antecedent(self.universe, "impact")
+        lik = ctrl.Antecedent(self.universe, "likelihood")
+        for name, mf in self.impact_mf.items():
+            imp[name] = mf
+        for name, mf in self.likelihood_mf.items():
+            lik[name] = mf
+        out = ctrl.Consequent(self.score_universe, "risk_score", defuzzify_method="centroid")
+        for name, mf in self.score_mf.items():
+            out[name] = mf
+        rules = [
+            ctrl.Rule(lik[LIKELIHOOD_TERMS[li - 1]] & imp[IMPACT_TERMS[ii - 1]],
+                      out[f"rank {RISK_MATRIX[li - 1, ii - 1]}"],
+                      label=label, and_func=self._and)
+            for (li, ii), label in zip(self.cells, self.rule_names, strict=True)
+        ]
+        return ctrl.ControlSystem(rules)
+
+    def evaluate_skfuzzy(self, impact: Any, likelihood: Any) -> np.ndarray:
+        """Reference score with ``skfuzzy.control.ControlSystemSimulation``, one pair at a
+        time (slow; for cross-checks and benchmarks). Returns the score only."""
+        i, li = self._inputs("evaluate_skfuzzy", impact, likelihood)
+        sim = ctrl.ControlSystemSimulation(self.control_system(), cache=False)
+        out = np.empty(i.size)
+        for n, (a, b) in enumerate(zip(i.ravel(), li.ravel(), strict=True)):
+            sim.input["impact"] = float(a)
+            sim.input["likelihood"] = float(b)
+            sim.compute()
+            out[n] = sim.output["risk_score"]
+        return out.reshape(i.shape)
+
+
+@functools.lru_cache(maxsize=1)
+def _system() -> FuzzyRisk:
+    return FuzzyRisk()
+
+
+def risk(impact: Any, likelihood: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Fuzzy risk score and level, vectorised and broadcastable.
+
+    Parameters
+    ----------
+    impact : array_like
+        Impact 1 (Very Low) .. 5 (Very High), e.g. from :func:`impact`.
+    likelihood : array_like
+        Likelihood 1 (Rare) .. 5 (Almost Certain), e.g. from :func:`likelihood_for`.
+
+    Returns
+    -------
+    score : ndarray of float
+        Risk score 1..25 (the matrix rank at integer cells).
+    level : ndarray of int
+        Risk level 1..5; see :data:`RISK_LEVELS` for labels and actions.
+
+    Raises
+    ------
+    InputError
+        For NaN, infinite or out-of-scale inputs.
+    """
+    return _system().evaluate(impact, likelihood)
