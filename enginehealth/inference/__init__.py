@@ -1,0 +1,101 @@
+"""Signal metrics, fuzzy ISO 10816-3 impact and the fuzzy risk matrix.
+
+``metrics``     velocity RMS in the ISO band, crank-angle sectors, orders (numpy only)
+``zones``       ISO 10816-3 zone tables A-D
+``impact``      velocity RMS -> impact 1..5 (Mamdani, scikit-fuzzy)
+``risk``        (impact, likelihood) -> risk score 1..25 and level 1..5
+``likelihood``  default failure likelihood per component (estimates)
+``settings``    zone table and likelihoods from the ``[inference]`` config table
+"""
+
+from enginehealth.inference.impact import (
+    IMPACT_RULES,
+    IMPACT_TERMS,
+    VELOCITY_TERMS,
+    FuzzyImpact,
+    impact,
+)
+from enginehealth.inference.likelihood import (
+    DEFAULT_LIKELIHOOD,
+    LIKELIHOOD_TERMS,
+    Likelihood,
+    likelihood_for,
+)
+from enginehealth.inference.metrics import (
+    SignalMetrics,
+    band_limit,
+    crest_factor,
+    dominant_order,
+    iso_band_hz,
+    kurtosis,
+    order_spectrum,
+    peak,
+    running_rms,
+    sector_edges_deg,
+    sector_rms,
+    signal_metrics,
+    velocity_rms,
+)
+from enginehealth.inference.risk import (
+    LEVEL_CUTS,
+    RISK_LEVELS,
+    RISK_MATRIX,
+    FuzzyRisk,
+    RiskLevel,
+    risk,
+    risk_level,
+)
+from enginehealth.inference.settings import InferenceSettings
+from enginehealth.inference.zones import (
+    DEFAULT_ZONE_TABLE,
+    ZONE_LETTERS,
+    ZONE_NAMES,
+    ZONE_TABLES,
+    ZoneTable,
+    get_zone_table,
+    next_severity_grade,
+    zone_letter_of,
+    zone_of,
+)
+
+__all__ = [
+    "DEFAULT_LIKELIHOOD",
+    "DEFAULT_ZONE_TABLE",
+    "IMPACT_RULES",
+    "IMPACT_TERMS",
+    "LEVEL_CUTS",
+    "LIKELIHOOD_TERMS",
+    "RISK_LEVELS",
+    "RISK_MATRIX",
+    "VELOCITY_TERMS",
+    "ZONE_LETTERS",
+    "ZONE_NAMES",
+    "ZONE_TABLES",
+    "FuzzyImpact",
+    "FuzzyRisk",
+    "InferenceSettings",
+    "Likelihood",
+    "RiskLevel",
+    "SignalMetrics",
+    "ZoneTable",
+    "band_limit",
+    "crest_factor",
+    "dominant_order",
+    "get_zone_table",
+    "impact",
+    "iso_band_hz",
+    "kurtosis",
+    "likelihood_for",
+    "next_severity_grade",
+    "order_spectrum",
+    "peak",
+    "risk",
+    "risk_level",
+    "running_rms",
+    "sector_edges_deg",
+    "sector_rms",
+    "signal_metrics",
+    "velocity_rms",
+    "zone_letter_of",
+    "zone_of",
+]

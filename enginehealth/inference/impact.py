@@ -340,7 +340,8 @@ def _check_vrms(func: str, vrms_mm_s: Any) -> np.ndarray:
         flat = np.flatnonzero(bad.ravel())
         raise InputError(
             f"{func}: vrms_mm_s must be a finite velocity RMS >= 0 mm/s, got "
-            f"{v.ravel()[flat[0]]!r} at index {flat[0]} ({flat.size} bad value(s) of {v.size})"
+            f"{float(v.ravel()[flat[0]])!r} at index {flat[0]} ({flat.size} bad value(s) of "
+            f"{v.size})"
         )
     return v
 

@@ -97,7 +97,7 @@ def _finite_array(func: str, name: str, value: Any, min_size: int = 1) -> np.nda
         flat = np.flatnonzero(bad.ravel())
         first = flat[0]
         raise InputError(
-            f"{func}: {name} must be finite, got {arr.ravel()[first]!r} at index {first} "
+            f"{func}: {name} must be finite, got {float(arr.ravel()[first])!r} at index {first} "
             f"({flat.size} non-finite value(s) of {arr.size})"
         )
     return arr

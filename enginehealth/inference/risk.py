@@ -137,7 +137,8 @@ def _check_scale(func: str, name: str, value: Any) -> np.ndarray:
         flat = np.flatnonzero(bad.ravel())
         raise InputError(
             f"{func}: {name} must be finite and within the scale [1, 5], got "
-            f"{v.ravel()[flat[0]]!r} at index {flat[0]} ({flat.size} bad value(s) of {v.size})"
+            f"{float(v.ravel()[flat[0]])!r} at index {flat[0]} ({flat.size} bad value(s) of "
+            f"{v.size})"
         )
     return np.clip(v, 1.0, 5.0)
 
@@ -163,7 +164,7 @@ def risk_level(score: Any) -> np.ndarray:
     if bad.any():
         first = np.flatnonzero(bad.ravel())[0]
         raise InputError(f"risk_level: score must be finite and within [1, 25], got "
-                         f"{s.ravel()[first]!r} at index {first}")
+                         f"{float(s.ravel()[first])!r} at index {first}")
     return 1 + np.searchsorted(np.asarray(LEVEL_CUTS), s, side="right")
 
 

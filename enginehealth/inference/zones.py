@@ -165,10 +165,14 @@ def _vrms_scalar(func: str, vrms_mm_s: Any) -> float:
     return v
 
 
+def _zone_index(func: str, vrms_mm_s: float, table: ZoneTable | str | None) -> int:
+    v = _vrms_scalar(func, vrms_mm_s)
+    return sum(v >= lim for lim in get_zone_table(table).limits_mm_s)
+
+
 def zone_index(vrms_mm_s: float, table: ZoneTable | str | None = None) -> int:
     """Crisp zone of a velocity RMS as an index 0..3 (A..D); see :func:`zone_of`."""
-    v = _vrms_scalar("zone_index", vrms_mm_s)
-    return sum(v >= lim for lim in get_zone_table(table).limits_mm_s)
+    return _zone_index("zone_index", vrms_mm_s, table)
 
 
 def zone_of(vrms_mm_s: float, table: ZoneTable | str | None = None) -> str:
@@ -193,9 +197,9 @@ def zone_of(vrms_mm_s: float, table: ZoneTable | str | None = None) -> str:
     InputError
         For NaN, infinite or negative ``vrms_mm_s``.
     """
-    return ZONE_NAMES[zone_index(vrms_mm_s, table)]
+    return ZONE_NAMES[_zone_index("zone_of", vrms_mm_s, table)]
 
 
 def zone_letter_of(vrms_mm_s: float, table: ZoneTable | str | None = None) -> str:
     """Crisp ISO zone letter (A..D) of a velocity RMS; see :func:`zone_of`."""
-    return ZONE_LETTERS[zone_index(vrms_mm_s, table)]
+    return ZONE_LETTERS[_zone_index("zone_letter_of", vrms_mm_s, table)]
