@@ -82,6 +82,20 @@ def test_score_is_monotone_between_cells(fr):
     assert score.min() >= 1.0 and score.max() <= 25.0
 
 
+def test_score_is_close_to_bilinear_interpolation_of_the_matrix(fr):
+    # product AND + equal, nearly rectangular rank terms: weights mu_i(L) mu_j(I)
+    g = np.linspace(1.0, 5.0, 81)
+    imp, lik = np.meshgrid(g, g)
+    score, _ = fr.evaluate(imp, lik)
+    i0 = np.minimum(np.floor(imp).astype(int), 4)
+    l0 = np.minimum(np.floor(lik).astype(int), 4)
+    ti, tl = imp - i0, lik - l0
+    m = np.array(PUBLISHED[::-1], dtype=float)  # rows likelihood 1..5
+    bilinear = ((1 - tl) * (1 - ti) * m[l0 - 1, i0 - 1] + (1 - tl) * ti * m[l0 - 1, i0]
+                + tl * (1 - ti) * m[l0, i0 - 1] + tl * ti * m[l0, i0])
+    assert np.abs(score - bilinear).max() <= 0.04
+
+
 def test_min_and_would_break_monotonicity_in_likelihood():
     # why the AND is the product (module docstring): rank 5 at (L1, I2) outranks rank 2
     # at (L2, I1), and min gives both row-1 rules the same strength

@@ -182,7 +182,6 @@ class _CentroidEngine:
         self._fall = (np.concatenate(fall_xp), np.concatenate(fall_fp))
         self._exc = (np.concatenate(exc_xp), np.concatenate(exc_area),
                      np.concatenate(exc_moment))
-        self._offset = 4.0 * np.arange(K)[:, None]
         # Dense evaluation (the whole node curve) when most nodes are shared; otherwise
         # the exclusive nodes come from the tables above and only shared nodes are built.
         self._dense = 2 * int(shared.sum()) >= N
@@ -255,18 +254,18 @@ class _CentroidEngine:
         K, M = cuts.shape
         x = self.x
         cp = np.concatenate([cuts, np.zeros((1, M))], axis=0)  # row K: the dummy term
+        # the terms that fired (at most P per sample), as lookup-table arguments
+        P = max(1, int(np.count_nonzero(cuts > 0.0, axis=0).max()))
+        top = np.argsort(-cuts, axis=0, kind="stable")[:P]
+        arg = np.take_along_axis(cuts, top, axis=0) + 4.0 * top
         # 1. curve through the (dense: all, sparse: shared) nodes, term by term
         y = self._clipped_max(cuts, self._n_nodes, self._slices)
         area, moment = self._wa @ y, self._wm @ y
-        if not self._dense:
-            arg = cuts + self._offset
+        if not self._dense:  # exclusive nodes: a term that did not fire adds nothing
             xp, fa, fm = self._exc
             area += np.interp(arg, xp, fa).sum(axis=0)
             moment += np.interp(arg, xp, fm).sum(axis=0)
         # 2. crossing points of the terms that fired (rising and falling flank)
-        P = max(1, int(np.count_nonzero(cuts > 0.0, axis=0).max()))
-        top = np.argsort(-cuts, axis=0, kind="stable")[:P]
-        arg = np.take_along_axis(cuts, top, axis=0) + 4.0 * top
         q = np.concatenate([np.interp(arg, *self._rise), np.interp(arg, *self._fall)], axis=0)
         q.sort(axis=0)
         s = np.clip(np.searchsorted(x, q, side="right") - 1, 0, x.size - 2)

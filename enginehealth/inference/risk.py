@@ -19,7 +19,7 @@ matrix rows are not ordered cell by cell (rank 5 at (L1, I2) exceeds rank 2 at
 (L1, I2) rules the *same* small strength 0.05 under min, and the rank-5 rule pulls the
 score up (2.42 -> 2.47 with these output terms) although likelihood fell. With the
 product, rule strengths are the bilinear weights ``mu_i(L) mu_j(I)`` and the score is
-(very nearly) the bilinear interpolation of the matrix between cells, which is monotone
+within 0.04 of the bilinear interpolation of the matrix between cells, which is monotone
 in each input because the matrix increases along its rows and columns.
 ``tests/test_risk.py`` checks both statements.
 
