@@ -6,6 +6,10 @@
 ``risk``        (impact, likelihood) -> risk score 1..25 and level 1..5
 ``likelihood``  default failure likelihood per component (estimates)
 ``settings``    zone table and likelihoods from the ``[inference]`` config table
+
+Note: the package attributes ``impact`` and ``risk`` are the *functions*; they shadow the
+submodules of the same name as attributes, so import classes and constants from the
+submodules explicitly (``from enginehealth.inference.impact import FuzzyImpact``).
 """
 
 from enginehealth.inference.impact import (
