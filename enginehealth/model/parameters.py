@@ -227,11 +227,15 @@ class ParameterSet:
     def with_overrides(self, overrides: Mapping[str, Mapping[str, Any]],
                        where: str = "parameters") -> ParameterSet:
         """A new set with ``{group: {name: value}}`` replaced; validates names and ranges."""
+        if not isinstance(overrides, Mapping):
+            raise ConfigError(f"{where}: expected a table of [parameters.<group>] tables, got "
+                              f"{type(overrides).__name__} {overrides!r}")
         check_keys(overrides, self.groups.keys(), where)
         new = {g: dict(v) for g, v in self.groups.items()}
         for group, table in overrides.items():
             if not isinstance(table, Mapping):
-                raise ConfigError(f"{where}.{group}: expected a table of parameters")
+                raise ConfigError(f"{where}.{group}: expected a table of parameters, got "
+                                  f"{type(table).__name__} {table!r}")
             check_keys(table, new[group].keys(), f"{where}.{group}")
             for name, value in table.items():
                 old = new[group][name]

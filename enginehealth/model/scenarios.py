@@ -18,6 +18,7 @@ is shared by all of them.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any
@@ -37,6 +38,8 @@ from enginehealth.model.parameters import ParameterSet
 #: ISO band's upper part and into the piston's first structural mode.
 NOISE_BAND_HZ = (150.0, 2500.0)
 RPM_RANGE = (300.0, 2600.0)   # TF85: idle ~775 rpm on analogues, rated 2200 rpm; margin both ways
+#: A scenario name becomes the folder DIR/<scenario>/: no separators, no leading dot.
+SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
 
 
 @dataclass(frozen=True)
@@ -188,7 +191,11 @@ _RANGES: dict[str, tuple[float, float]] = {
 def scenario_from_table(name: str, table: Mapping[str, Any], where: str) -> Scenario:
     """Build and validate a :class:`Scenario` from a TOML table (``where`` names its origin)."""
     if not isinstance(table, Mapping):
-        raise ConfigError(f"{where}: expected a table of scenario fields")
+        raise ConfigError(f"{where}: expected a table of scenario fields, got "
+                          f"{type(table).__name__} {table!r}")
+    if not SAFE_NAME.fullmatch(name):
+        raise ConfigError(f"{where}: scenario name {name!r} must be a plain folder name: "
+                          "letters, digits, '-', '_' or '.', not starting with '.'")
     allowed = [f.name for f in fields(Scenario) if f.name != "name"]
     check_keys(table, allowed, where)
     if "rpm" not in table:
@@ -202,7 +209,8 @@ def scenario_from_table(name: str, table: Mapping[str, Any], where: str) -> Scen
             kw[key] = number(value, k_where, lo, hi)
         elif key in ("piston_slap_deg", "crank_spike_deg"):
             if not isinstance(value, list):
-                raise ConfigError(f"{k_where}: expected a list of crank angles in degrees")
+                raise ConfigError(f"{k_where}: expected a list of crank angles in degrees, "
+                                  f"got {type(value).__name__} {value!r}")
             kw[key] = tuple(number(v, f"{k_where}[{i}]", 0.0, 720.0)
                             for i, v in enumerate(value))
         elif key == "seed":
@@ -219,6 +227,11 @@ def scenario_from_table(name: str, table: Mapping[str, Any], where: str) -> Scen
     if not start < end:
         raise ConfigError(f"{where}: piston_noise_start_deg ({start:g}) must be below "
                           f"piston_noise_end_deg ({end:g})")
+    for force, angles in (("piston_slap_force_n", "piston_slap_deg"),
+                          ("crank_spike_torque_n_m", "crank_spike_deg")):
+        if kw.get(force, 0.0) > 0.0 and not kw.get(angles):
+            raise ConfigError(f"{where}: {force} = {kw[force]:g} needs the crank angles to "
+                              f"apply it at: give {angles} = [deg, ...] (0..720)")
     _slots_even(kw.get("piston_slap_deg", ()), N_PISTON_SLAPS, f"{where}.piston_slap_deg")
     _slots_even(kw.get("crank_spike_deg", ()), N_CRANK_SPIKES, f"{where}.crank_spike_deg")
     return Scenario(**kw)
@@ -256,7 +269,8 @@ def load_scenarios(config: Mapping[str, Any] | None, where: str = "config") -> d
     scenarios = dict(PRESETS)
     table = (config or {}).get("scenarios", {})
     if not isinstance(table, Mapping):
-        raise ConfigError(f"{where}: 'scenarios' must be a table of [scenarios.<name>] tables")
+        raise ConfigError(f"{where}: 'scenarios' must be a table of [scenarios.<name>] tables, "
+                          f"got {type(table).__name__} {table!r}")
     for name, body in table.items():
         if name in PRESETS:
             raise ConfigError(f"{where}: scenarios.{name}: a preset already has this name; "
