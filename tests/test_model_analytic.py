@@ -154,14 +154,29 @@ def test_motored_peak_is_polytropic_compression_from_ivc(model):
     assert 40e5 < p_tdc < 60e5  # sanity: a CR-19 diesel motors to about 45-55 bar
 
 
-@pytest.mark.parametrize("rpm", [1000.0, 1600.0, 2200.0])
-def test_full_load_peak_pressure_and_angle(model, rpm):
-    """domain.md §2: peak firing pressure about 75 bar at about 8 deg after firing TDC."""
+def _peak(model, rpm: float) -> tuple[float, float]:
     deg = np.arange(-30.0, 60.0, 0.05)
     p = _pressure(model, rpm, 1.0, np.mod(deg, 720.0))
     i = int(np.argmax(p))
-    assert 70e5 <= p[i] <= 80e5
-    assert 5.0 <= deg[i] <= 12.0
+    return float(p[i]), float(deg[i])
+
+
+def test_full_load_peak_pressure_and_angle(model):
+    """domain.md §2: peak firing pressure about 75 bar at about 8 deg after firing TDC
+    (given for the engine's torque speed, 1600 rpm)."""
+    peak, angle = _peak(model, 1600.0)
+    assert 70e5 <= peak <= 80e5
+    assert 5.0 <= angle <= 12.0
+
+
+def test_peak_pressure_falls_with_speed(model):
+    """The ignition delay is about constant in milliseconds, so at a fixed injection
+    timing combustion starts later in crank degrees as speed rises and the peak falls
+    (and rises at low speed); it stays a plausible DI-diesel peak (55-95 bar) after TDC."""
+    peaks = [_peak(model, rpm) for rpm in (1000.0, 1600.0, 2200.0)]
+    assert peaks[0][0] > peaks[1][0] > peaks[2][0]
+    for peak, angle in peaks:
+        assert 55e5 <= peak <= 95e5 and 3.0 <= angle <= 15.0
 
 
 def test_peak_pressure_grows_with_load(model):

@@ -257,14 +257,20 @@ def _crest_and_kurtosis(v: np.ndarray) -> tuple[float, float]:
 
 def test_crankshaft_fault_raises_the_crankshaft_rms_and_spikiness(results):
     """domain.md §1/§6: the crankshaft fault gives an overall rise 'with sharp spikes at
-    some crank angles': RMS up, and the peaks stand out more (crest factor or kurtosis of
-    the ISO-band signal up)."""
+    particular crank angles'. The spikes are local: the healthy signal's largest peak is
+    the ring-down after firing, which the knock does not exceed, so global crest factor
+    and kurtosis fall (the lower damping fills the cycle). What marks the fault is that in
+    some 45-degree sectors, away from firing, the peak at least doubles against the same
+    sector of the healthy engine, while the firing sector's peak stays within 30 %."""
     base, fault = results["medium-rpm"], results["crankshaft-fault"]
     assert _iso(results, "crankshaft-fault", "crankshaft") > _iso(results, "medium-rpm",
                                                                   "crankshaft")
-    crest_b, kurt_b = _crest_and_kurtosis(iso_band(base.velocity_mm_s["crankshaft"],
-                                                   base.fs_hz))
-    crest_f, kurt_f = _crest_and_kurtosis(iso_band(fault.velocity_mm_s["crankshaft"],
-                                                   fault.fs_hz))
-    assert crest_f > crest_b or kurt_f > kurt_b, (
-        f"crest {crest_b:.2f} -> {crest_f:.2f}, kurtosis {kurt_b:.2f} -> {kurt_f:.2f}")
+    xb = iso_band(base.velocity_mm_s["crankshaft"], base.fs_hz)
+    xf = iso_band(fault.velocity_mm_s["crankshaft"], fault.fs_hz)
+    sb = (base.crank_deg // 45).astype(int)
+    sf = (fault.crank_deg // 45).astype(int)
+    pb = np.array([np.abs(xb[sb == k]).max() for k in range(16)])
+    pf = np.array([np.abs(xf[sf == k]).max() for k in range(16)])
+    ratio = pf / pb
+    assert ratio[1:].max() >= 2.0, ratio.round(2)
+    assert abs(ratio[0] - 1.0) < 0.3, ratio.round(2)

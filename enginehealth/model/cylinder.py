@@ -68,7 +68,17 @@ def cycle_angle(phi: Any) -> Any:
     return ca.fmod(phi + 6.0 * math.pi, 4.0 * math.pi) - 2.0 * math.pi
 
 
-def cylinder_pressure(phi: Any, load: Any, pv: dict[str, Any]) -> Any:
+#: Speed at which the burn durations are given [rev/min] (maximum-torque speed).
+REFERENCE_RPM = 1600.0
+
+
+def start_of_combustion_deg(rpm: Any, pv: dict[str, Any]) -> Any:
+    """Start of combustion [deg from firing TDC]: injection timing plus the ignition delay,
+    which is about constant in time and so spans ``6 rpm t_delay`` crank degrees."""
+    return pv["injection_timing_deg"] + 6.0 * rpm * pv["ignition_delay_ms"] * 1e-3
+
+
+def cylinder_pressure(phi: Any, load: Any, pv: dict[str, Any], rpm: Any = REFERENCE_RPM) -> Any:
     """Absolute cylinder pressure [Pa] over the 720-degree cycle.
 
     Closed cycle (IVC..EVO): polytropic compression/expansion from the intake pressure
@@ -77,8 +87,13 @@ def cylinder_pressure(phi: Any, load: Any, pv: dict[str, Any]) -> Any:
     Wiebe function and PR - 1 proportional to load. Gas exchange: intake pressure.
     The two are blended with smooth logistic valve events, so the force is C-infinity.
 
+    Speed enters through the combustion timing: the start of combustion moves later with
+    speed (:func:`start_of_combustion_deg`) and the burn durations in crank degrees grow
+    as ``(rpm / 1600)^duration_speed_exponent``; at 1600 rpm and full load the peak is
+    75 bar at 9 deg aTDC.
+
     ``pv`` maps parameter names (see ``parameters.py``) to symbols or floats; ``load`` is
-    the fuel fraction of full load in [0, 1].
+    the fuel fraction of full load in [0, 1]; ``rpm`` the crank speed [rev/min].
     """
     theta = cycle_angle(phi)
     r = pv["stroke_m"] / 2.0
@@ -93,11 +108,12 @@ def cylinder_pressure(phi: Any, load: Any, pv: dict[str, Any]) -> Any:
     evo = pv["evo_deg"] * DEG
     p_in = pv["intake_pressure_pa"]
     p_motored = p_in * (volume(ivc) / volume(theta)) ** pv["polytropic_exponent"]
-    soc = pv["start_of_combustion_deg"] * DEG
+    soc = start_of_combustion_deg(rpm, pv) * DEG
+    stretch = ca.fmax(rpm / REFERENCE_RPM, 0.05) ** pv["duration_speed_exponent"]
     beta = pv["premixed_fraction"]
-    x_b = (beta * wiebe(theta, soc, pv["premixed_duration_deg"] * DEG, pv["wiebe_a"],
-                        pv["wiebe_m_premixed"])
-           + (1.0 - beta) * wiebe(theta, soc, pv["diffusion_duration_deg"] * DEG,
+    x_b = (beta * wiebe(theta, soc, pv["premixed_duration_deg"] * DEG * stretch,
+                        pv["wiebe_a"], pv["wiebe_m_premixed"])
+           + (1.0 - beta) * wiebe(theta, soc, pv["diffusion_duration_deg"] * DEG * stretch,
                                   pv["wiebe_a"], pv["wiebe_m_diffusion"]))
     ratio = 1.0 + (pv["full_load_pressure_ratio"] - 1.0) * load * x_b
     width = pv["gas_exchange_width_deg"] * DEG

@@ -216,7 +216,7 @@ class EngineModel:
         area = math.pi / 4.0 * pv["bore_m"] ** 2
 
         # ---- excitation ---------------------------------------------------------
-        p_cyl = cylinder.cylinder_pressure(phi, pv["load"], pv)
+        p_cyl = cylinder.cylinder_pressure(phi, pv["load"], pv, pv["rpm"])
         f_gas = pv["gas_force_scale"] * (p_cyl - pv["intake_pressure_pa"]) * area
         f_inertia = pv["inertia_force_scale"] * cylinder.reciprocating_inertia_force(
             phi, omega, pv["reciprocating_mass_kg"], r, l_rod)

@@ -76,12 +76,21 @@ _DEFAULTS: dict[str, dict[str, Param]] = {
                                        "fired/motored pressure ratio after combustion at full "
                                        "load; "
                                        "gives 75 bar peak at 9 deg aTDC, 35 N m indicated"),
-        "start_of_combustion_deg": _p(-4.0, -30.0, 10.0, "estimate",
-                                      "crank angle of start of combustion (0 = firing TDC)"),
+        "injection_timing_deg": _p(-9.76, -30.0, 0.0, "estimate",
+                                   "static start of injection (0 = firing TDC); with the "
+                                   "ignition delay it puts the start of combustion at "
+                                   "-4 deg at 1600 rpm"),
+        "ignition_delay_ms": _p(0.6, 0.1, 3.0, "estimate",
+                                "ignition delay of a DI diesel, about constant in time, so "
+                                "combustion starts later in crank degrees at higher speed"),
+        "duration_speed_exponent": _p(0.25, 0.0, 1.0, "estimate",
+                                      "burn durations in crank degrees grow as "
+                                      "(rpm / 1600)^this (faster mixing does not keep up)"),
         "premixed_fraction": _p(0.15, 0.0, 1.0, "estimate", "double Wiebe premixed share"),
-        "premixed_duration_deg": _p(10.0, 2.0, 40.0, "estimate", "premixed burn duration"),
+        "premixed_duration_deg": _p(10.0, 2.0, 40.0, "estimate",
+                                    "premixed burn duration at 1600 rpm"),
         "diffusion_duration_deg": _p(60.0, 10.0, 120.0, "estimate",
-                                     "diffusion burn duration"),
+                                     "diffusion burn duration at 1600 rpm"),
         "wiebe_a": _p(6.9, 1.0, 10.0, "estimate", "Wiebe efficiency factor, 99.9 % burned"),
         "wiebe_m_premixed": _p(2.0, 0.0, 5.0, "estimate", "Wiebe form factor, premixed"),
         "wiebe_m_diffusion": _p(1.0, 0.0, 5.0, "estimate", "Wiebe form factor, diffusion"),
@@ -134,10 +143,11 @@ _DEFAULTS: dict[str, dict[str, Param]] = {
                                             "ISO 6336-1 c_gamma_alpha, 17.5 N/(mm um)"),
         "face_width_m": _p(0.015, 0.002, 0.1, "estimate", "gear face width"),
         "mesh_damping_n_s_m": _p(400.0, 0.0, 1e5, "estimate",
-                                 "mesh damping incl. lubrication losses, about 1.5 % "
-                                 "critical for the mesh mode (1.5 kHz)"),
-        "oil_squeeze_damping_n_s_m": _p(20.0, 0.0, 1e4, "estimate",
-                                        "oil damping while the teeth are apart"),
+                                 "mesh damping incl. lubrication losses, about 1.4 % "
+                                 "critical for the mesh mode (2.9 kHz)"),
+        "oil_squeeze_damping_n_s_m": _p(100.0, 0.0, 1e4, "estimate",
+                                        "oil squeeze damping while the teeth are apart; "
+                                        "at 20 N s/m the 1600 rpm rattle turns aperiodic"),
         "backlash_m": _p(1.0e-4, 1e-6, 1e-3, "standard",
                          "0.05-0.15 mm new (Yanmar service manuals)"),
         "backlash_smoothing": _p(0.03, 0.005, 0.2, "estimate",
