@@ -207,6 +207,13 @@ def _profile_command(section: Section, work: str) -> None:
 
 
 def _rtf_part(section: Section, cfg: Config) -> None:
+    from benchmarks.integrators import jit_workdir
+
+    with jit_workdir() as jit_dir:
+        _rtf_measure(section, cfg, jit_dir)
+
+
+def _rtf_measure(section: Section, cfg: Config, jit_dir: str) -> None:
     from benchmarks.integrators import cycle_integrator, jit_options
     from enginehealth.model.engine import engine_model
     from enginehealth.model.parameters import ParameterSet
@@ -216,7 +223,6 @@ def _rtf_part(section: Section, cfg: Config) -> None:
     model = engine_model()
     settings = SimulationSettings(**cfg.settings)
     simulate(PRESETS[cfg.presets[0]], settings=settings)  # build the shared integrator
-    jit_dir = tempfile.mkdtemp(prefix="bench_jit_")
     proposed: dict[str, Any] = {}
     build: dict[str, float] = {}
     if cfg.proposed and shutil.which("gcc"):
@@ -233,37 +239,34 @@ def _rtf_part(section: Section, cfg: Config) -> None:
          "whole simulate()", "RTF (whole call)", "steps"])
     rtfs: list[float] = []
     best: dict[str, list[float]] = {}
-    try:
-        for name in cfg.presets:
-            say(f"end_to_end: real-time factor {name}")
-            sc = PRESETS[name]
-            p = model.parameter_vector(sc.parameters(ParameterSet.default()), **sc.operating())
-            info: list[dict[str, Any]] = []
+    for name in cfg.presets:
+        say(f"end_to_end: real-time factor {name}")
+        sc = PRESETS[name]
+        p = model.parameter_vector(sc.parameters(ParameterSet.default()), **sc.operating())
+        info: list[dict[str, Any]] = []
 
-            def project(sc: Any = sc, info: list[dict[str, Any]] = info) -> None:
-                info.append(simulate(sc, settings=settings).info)
+        def project(sc: Any = sc, info: list[dict[str, Any]] = info) -> None:
+            info.append(simulate(sc, settings=settings).info)
 
-            funcs: dict[str, Callable[[], Any]] = {"project simulate()": project}
-            for label, integ in proposed.items():
-                funcs[label] = (lambda f=integ, pv=p: (
-                    np.asarray(f(x0=np.zeros(18), p=pv)["xf"]), f.stats()))
-            times, last = alternate(funcs, cfg.reps)
-            wall = median([i["wall_s"] for i in info])
-            sim_s = info[0]["simulated_s"]
-            whole = median(times["project simulate()"])
-            rtfs.append(sim_s / wall)
-            table.rows.append([name, f"{sim_s:.3f} s", "project simulate()", fmt_s(wall),
-                               f"{sim_s / wall:.2f}", fmt_s(whole), f"{sim_s / whole:.2f}",
-                               info[-1]["steps"]])
-            for label in proposed:
-                t = median(times[label])
-                best.setdefault(label, []).append(sim_s / t)
-                table.rows.append([name, f"{sim_s:.3f} s",
-                                   f"cycle integrator + {label} (build {fmt_s(build[label])})",
-                                   fmt_s(t), f"{sim_s / t:.2f}", "-", "-",
-                                   int(last[label][1]["nsteps"])])
-    finally:
-        shutil.rmtree(jit_dir, ignore_errors=True)
+        funcs: dict[str, Callable[[], Any]] = {"project simulate()": project}
+        for label, integ in proposed.items():
+            funcs[label] = (lambda f=integ, pv=p: (
+                np.asarray(f(x0=np.zeros(f.size1_in("x0")), p=pv)["xf"]), f.stats()))
+        times, last = alternate(funcs, cfg.reps)
+        wall = median([i["wall_s"] for i in info])
+        sim_s = info[0]["simulated_s"]
+        whole = median(times["project simulate()"])
+        rtfs.append(sim_s / wall)
+        table.rows.append([name, f"{sim_s:.3f} s", "project simulate()", fmt_s(wall),
+                           f"{sim_s / wall:.2f}", fmt_s(whole), f"{sim_s / whole:.2f}",
+                           info[-1]["steps"]])
+        for label in proposed:
+            t = median(times[label])
+            best.setdefault(label, []).append(sim_s / t)
+            table.rows.append([name, f"{sim_s:.3f} s",
+                               f"cycle integrator + {label} (build {fmt_s(build[label])})",
+                               fmt_s(t), f"{sim_s / t:.2f}", "-", "-",
+                               int(last[label][1]["nsteps"])])
     section.tables.append(table)
     section.target(f"real-time factor >= {RTF_TARGET:g} (worst preset, CVODES call)",
                    f"{min(rtfs):.2f}", min(rtfs) >= RTF_TARGET)

@@ -28,9 +28,12 @@ CVODES and the fastest scipy method at tighter tolerances.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
+import os
 import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,7 +92,7 @@ class Problem:
     p: np.ndarray
     t_grid: np.ndarray
     simulated_s: float
-    velocity: Callable[[np.ndarray], np.ndarray]   # states (18, n) -> velocities (5, n)
+    velocity: Callable[[np.ndarray], np.ndarray]   # states (n_x, n) -> velocities (5, n)
 
 
 def make_problem(name: str, cfg: Config) -> Problem:
@@ -121,6 +124,13 @@ def deviation(v: np.ndarray, ref: np.ndarray) -> float:
     return float(np.max(np.max(np.abs(v - ref), axis=1) / scale))
 
 
+def rms_deviation(v: np.ndarray, ref: np.ndarray) -> float:
+    """Largest over components of |rms(v) - rms(ref)| / rms(ref): what the scoring sees."""
+    r = np.sqrt(np.mean(np.square(ref), axis=1))
+    r[r == 0.0] = 1.0
+    return float(np.max(np.abs(np.sqrt(np.mean(np.square(v), axis=1)) - r) / r))
+
+
 # --------------------------------------------------------------------------------------
 # CVODES
 # --------------------------------------------------------------------------------------
@@ -147,7 +157,7 @@ def cvodes_integrator(prob: Problem, reltol: float = 1e-6, abstol: float = 1e-3,
 
 def cvodes_runner(integrator: Any, prob: Problem) -> Callable[[], tuple[np.ndarray, dict]]:
     """A callable integrating ``prob`` once: ``(states incl. x0, stats)``."""
-    x0 = np.zeros(18)
+    x0 = np.zeros(integrator.size1_in("x0"))
 
     def run() -> tuple[np.ndarray, dict]:
         xf = np.asarray(integrator(x0=x0, p=prob.p)["xf"])
@@ -182,9 +192,25 @@ def cycle_integrator(settings: Any, options: dict[str, Any] | None = None) -> An
 
 
 def jit_options(directory: str) -> dict[str, Any]:
-    """:data:`JIT_OPTIONS` with the generated files kept in ``directory``."""
+    """:data:`JIT_OPTIONS` with the compiled objects kept in ``directory``."""
     return {**JIT_OPTIONS, "jit_options": {**JIT_OPTIONS["jit_options"],
                                            "directory": directory}}
+
+
+@contextlib.contextmanager
+def jit_workdir() -> Iterator[str]:
+    """A temporary working directory for JIT builds, removed afterwards: CasADi writes
+    the generated ``jit_tmp*.c`` of an integrator's functions to the *current*
+    directory, which must not be the checkout."""
+    old = os.getcwd()
+    path = tempfile.mkdtemp(prefix="bench_jit_")
+    os.chdir(path)
+    try:
+        yield path
+    finally:
+        os.chdir(old)
+        gc.collect()  # let CasADi delete its own files before the directory goes
+        shutil.rmtree(path, ignore_errors=True)
 
 
 # --------------------------------------------------------------------------------------
@@ -214,6 +240,7 @@ def scipy_runner(prob: Problem, method: str, use_jac: bool, reltol: float = 1e-6
         return jac_f(tt, xx, pv).full()
 
     steps = [0]
+    x0 = np.zeros(len(model.state_names))
     base = METHODS[method]
 
     class Counting(base):  # type: ignore[misc, valid-type]
@@ -226,7 +253,7 @@ def scipy_runner(prob: Problem, method: str, use_jac: bool, reltol: float = 1e-6
     def run() -> tuple[np.ndarray, dict]:
         calls[:] = [0, 0]
         steps[0] = 0
-        sol = solve_ivp(fun, (float(prob.t_grid[0]), float(prob.t_grid[-1])), np.zeros(18),
+        sol = solve_ivp(fun, (float(prob.t_grid[0]), float(prob.t_grid[-1])), x0,
                         method=Counting, t_eval=prob.t_grid, rtol=reltol, atol=abstol,
                         jac=jac if use_jac else None)
         if sol.status != 0:
@@ -242,7 +269,6 @@ def scipy_runner(prob: Problem, method: str, use_jac: bool, reltol: float = 1e-6
 # --------------------------------------------------------------------------------------
 def _body(section: Section, cfg: Config) -> None:
     from enginehealth.model.engine import engine_model
-    from enginehealth.model.simulate import SimulationSettings, integrate_time
 
     engine_model()
     table = Table(
@@ -250,82 +276,100 @@ def _body(section: Section, cfg: Config) -> None:
         f"{cfg.samples_per_cycle} samples/cycle, reltol 1e-6, abstol 1e-3, median of "
         f"{cfg.reps})",
         ["preset", "side", "build", "wall", "vs CVODES", "steps", "RHS evals", "Jac evals",
-         "dev vs CVODES", "dev vs tight ref"])
+         "dev vs CVODES", "RMS dev vs CVODES", "dev vs tight ref"])
     profile = Table("CVODES per-step cost (SX reference, from CVODES stats)",
                     ["preset", "simulated", "steps", "steps per simulated s", "wall per step",
                      "RHS (t_wall_daeF)", "Jacobian (t_wall_jacF)", "rest (CVODES, output)",
                      "real-time factor"])
-    jit_dir = tempfile.mkdtemp(prefix="bench_jit_")
-    jit_opts = jit_options(jit_dir)
     speed_ratios: list[float] = []
     best_variant_ratios: dict[str, list[float]] = {}
     deviations: list[float] = []
-    try:
-        for name in cfg.presets:
-            say(f"integrators: {name}")
-            prob = make_problem(name, cfg)
-            ref_x = cvodes_runner(cvodes_integrator(prob, *TIGHT), prob)()[0]
-            ref_v = prob.velocity(ref_x)
-            variants: dict[str, tuple[dict[str, Any], str]] = {
-                "CVODES SX (reference)": ({}, "SX"),
-                "CVODES MX wrapper": ({}, "MX"),
-                "CVODES Adams": ({"linear_multistep_method": "adams"}, "SX"),
-            }
-            if cfg.jit and shutil.which("gcc"):
-                variants["CVODES SX + jit -O2"] = (jit_opts, "SX")
-                variants["CVODES Adams + jit -O2"] = (
-                    {**jit_opts, "linear_multistep_method": "adams"}, "SX")
-            funcs: dict[str, Callable[[], Any]] = {}
-            build: dict[str, float] = {}
-            for label, (opts, wrapper) in variants.items():
-                build[label], integ = timed(
-                    lambda o=opts, w=wrapper, pr=prob: cvodes_integrator(pr, wrapper=w,
-                                                                          options=o))
-                funcs[label] = cvodes_runner(integ, prob)
-            settings = SimulationSettings()
-            funcs["integrate_time (build + call)"] = lambda pr=prob, st=settings: (
-                integrate_time(pr.p, pr.t_grid, st), {})
-            for method in cfg.methods:
-                for use_jac in cfg.jacobians:
-                    label = f"scipy {method}, {'CasADi' if use_jac else 'FD'} Jacobian"
-                    funcs[label] = scipy_runner(prob, method, use_jac)
-            times, last = alternate(funcs, cfg.reps)
-            ref_label = "CVODES SX (reference)"
-            t_ref = median(times[ref_label])
-            v_cv = prob.velocity(last[ref_label][0])
-            scipy_best = min((median(times[k]) for k in times if k.startswith("scipy")),
-                             default=float("nan"))
-            speed_ratios.append(scipy_best / t_ref)
-            for label, samples in times.items():
-                x, stats = last[label]
-                t_med = median(samples)
-                v = prob.velocity(x)
-                dev_cv = deviation(v, v_cv)
-                if label.startswith("scipy"):
-                    deviations.append(dev_cv)
-                if label.startswith("CVODES") and label != ref_label:
-                    best_variant_ratios.setdefault(label, []).append(scipy_best / t_med)
-                table.rows.append([
-                    name, label, fmt_s(build[label]) if label in build else "-",
-                    fmt_s(t_med), fmt_x(t_med / t_ref), stats.get("steps", "-"),
-                    stats.get("rhs", "-"), stats.get("jac", "-"),
-                    "-" if label == ref_label else fmt_e(dev_cv), fmt_e(deviation(v, ref_v))])
-            st = last[ref_label][1]
-            rest = t_ref - st["t_rhs"] - st["t_jac"]
-            profile.rows.append([
-                name, f"{prob.simulated_s * 1e3:.1f} ms", st["steps"],
-                f"{st['steps'] / prob.simulated_s:,.0f}", fmt_s(t_ref / st["steps"]),
-                f"{fmt_s(st['t_rhs'])} ({st['t_rhs'] / t_ref:.0%}; "
-                f"{fmt_s(st['t_rhs'] / st['rhs'])}/eval)",
-                f"{fmt_s(st['t_jac'])} ({st['t_jac'] / t_ref:.0%})",
-                f"{fmt_s(rest)} ({rest / t_ref:.0%})",
-                f"{prob.simulated_s / t_ref:.2f}"])
-        section.tables += [table, profile]
-        if cfg.tolerance_study:
-            section.tables.append(_tolerance_study(cfg))
-    finally:
-        shutil.rmtree(jit_dir, ignore_errors=True)
+    rms_devs: list[float] = []
+    with jit_workdir() as jit_dir:
+        _measure(section, cfg, jit_opts=jit_options(jit_dir), table=table, profile=profile,
+                 speed_ratios=speed_ratios, best_variant_ratios=best_variant_ratios,
+                 deviations=deviations, rms_devs=rms_devs)
+    _verdicts(section, speed_ratios, best_variant_ratios, deviations, rms_devs)
 
+
+def _measure(section: Section, cfg: Config, jit_opts: dict[str, Any], table: Table,
+             profile: Table, speed_ratios: list[float],
+             best_variant_ratios: dict[str, list[float]], deviations: list[float],
+             rms_devs: list[float]) -> None:
+    """Every preset, alternating all sides; fills the tables and the lists."""
+    from enginehealth.model.simulate import SimulationSettings, integrate_time
+
+    for name in cfg.presets:
+        say(f"integrators: {name}")
+        prob = make_problem(name, cfg)
+        ref_x = cvodes_runner(cvodes_integrator(prob, *TIGHT), prob)()[0]
+        ref_v = prob.velocity(ref_x)
+        variants: dict[str, tuple[dict[str, Any], str]] = {
+            "CVODES SX (reference)": ({}, "SX"),
+            "CVODES MX wrapper": ({}, "MX"),
+            "CVODES Adams": ({"linear_multistep_method": "adams"}, "SX"),
+        }
+        if cfg.jit and shutil.which("gcc"):
+            variants["CVODES SX + jit -O2"] = (jit_opts, "SX")
+            variants["CVODES Adams + jit -O2"] = (
+                {**jit_opts, "linear_multistep_method": "adams"}, "SX")
+        funcs: dict[str, Callable[[], Any]] = {}
+        build: dict[str, float] = {}
+        for label, (opts, wrapper) in variants.items():
+            build[label], integ = timed(
+                lambda o=opts, w=wrapper, pr=prob: cvodes_integrator(pr, wrapper=w,
+                                                                      options=o))
+            funcs[label] = cvodes_runner(integ, prob)
+        settings = SimulationSettings()
+        funcs["integrate_time (build + call)"] = lambda pr=prob, st=settings: (
+            integrate_time(pr.p, pr.t_grid, st), {})
+        for method in cfg.methods:
+            for use_jac in cfg.jacobians:
+                label = f"scipy {method}, {'CasADi' if use_jac else 'FD'} Jacobian"
+                funcs[label] = scipy_runner(prob, method, use_jac)
+        times, last = alternate(funcs, cfg.reps)
+        ref_label = "CVODES SX (reference)"
+        t_ref = median(times[ref_label])
+        v_cv = prob.velocity(last[ref_label][0])
+        scipy_best = min((median(times[k]) for k in times if k.startswith("scipy")),
+                         default=float("nan"))
+        speed_ratios.append(scipy_best / t_ref)
+        for label, samples in times.items():
+            x, stats = last[label]
+            t_med = median(samples)
+            v = prob.velocity(x)
+            dev_cv = deviation(v, v_cv)
+            if label.startswith("scipy"):
+                deviations.append(dev_cv)
+                rms_devs.append(rms_deviation(v, v_cv))
+            if label.startswith("CVODES") and label != ref_label:
+                best_variant_ratios.setdefault(label, []).append(scipy_best / t_med)
+            table.rows.append([
+                name, label, fmt_s(build[label]) if label in build else "-",
+                fmt_s(t_med), fmt_x(t_med / t_ref), stats.get("steps", "-"),
+                stats.get("rhs", "-"), stats.get("jac", "-"),
+                "-" if label == ref_label else fmt_e(dev_cv),
+                "-" if label == ref_label else fmt_e(rms_deviation(v, v_cv)),
+                fmt_e(deviation(v, ref_v))])
+        st = last[ref_label][1]
+        t_last = times[ref_label][-1]  # the call the stats belong to
+        rest = t_last - st["t_rhs"] - st["t_jac"]
+        profile.rows.append([
+            name, f"{prob.simulated_s * 1e3:.1f} ms", st["steps"],
+            f"{st['steps'] / prob.simulated_s:,.0f}", fmt_s(t_last / st["steps"]),
+            f"{fmt_s(st['t_rhs'])} ({st['t_rhs'] / t_last:.0%}; "
+            f"{fmt_s(st['t_rhs'] / st['rhs'])}/eval)",
+            f"{fmt_s(st['t_jac'])} ({st['t_jac'] / t_last:.0%})",
+            f"{fmt_s(rest)} ({rest / t_last:.0%})",
+            f"{prob.simulated_s / t_ref:.2f}"])
+    section.tables += [table, profile]
+    if cfg.tolerance_study:
+        section.tables.append(_tolerance_study(cfg))
+
+
+def _verdicts(section: Section, speed_ratios: list[float],
+              best_variant_ratios: dict[str, list[float]], deviations: list[float],
+              rms_devs: list[float]) -> None:
     worst = min(speed_ratios)
     section.target(f"CVODES >= {SPEED_TARGET:g}x faster than the fastest scipy method "
                    "(worst preset)", fmt_x(worst), worst >= SPEED_TARGET)
@@ -336,12 +380,15 @@ def _body(section: Section, cfg: Config) -> None:
     dev = max(deviations)
     section.target(f"scipy agrees with CVODES within {AGREEMENT_TARGET:g} relative "
                    "(worst method and preset)", fmt_e(dev), dev <= AGREEMENT_TARGET)
+    section.notes.append(f"velocity RMS (what the scoring uses) of every scipy run is "
+                         f"within {fmt_e(max(rms_devs))} relative of CVODES's.")
     section.notes += [
         "`wall` is the integration call only; `build` is the integrator's construction "
         "(for jit: code generation + gcc), paid once per process and grid. "
         "`integrate_time (build + call)` is the project function as it stands.",
         "`dev` = max over the five component velocities of max|v - v_ref| / max|v_ref| on "
-        f"the output grid; tight ref = CVODES at reltol {TIGHT[0]:g}, abstol {TIGHT[1]:g}.",
+        "the output grid; `RMS dev` = max over components of |rms(v) - rms(v_ref)| / "
+        f"rms(v_ref); tight ref = CVODES at reltol {TIGHT[0]:g}, abstol {TIGHT[1]:g}.",
         "scipy RHS evals count every call of the CasADi RHS (including finite-difference "
         "Jacobian columns); steps are accepted steps counted in `_step_impl`.",
     ]

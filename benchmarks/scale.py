@@ -6,8 +6,8 @@ with short :class:`SimulationSettings` (``cycles=2, warmup_cycles=1``, 2400 samp
 cycle) so that N = 100 fits the budget; the settings are printed with the table.
 
 Four ways to run it, each configuration in a fresh child process (``python -m
-benchmarks.scale --child ...``) so that its peak RSS (``ru_maxrss`` of the child and of
-its pool workers) is its own:
+benchmarks.scale --child ...``) so that its memory (``VmRSS``/``VmHWM`` of the child,
+``ru_maxrss`` of its pool workers) is its own:
 
 * ``simulate_many(..., jobs=1)`` and ``jobs=2``: the project's API, which returns every
   :class:`SimulationResult` (all kept in memory); summary rows are written afterwards;
@@ -58,7 +58,7 @@ class Config:
     jobs: int = 2
 
 
-FULL = Config(sizes=(1, 10, 100), reps={1: 3, 10: 2, 100: 1},
+FULL = Config(sizes=(1, 10, 100), reps={1: 2, 10: 2, 100: 2},
               settings={"cycles": 2, "warmup_cycles": 1, "samples_per_cycle": 2400})
 QUICK = Config(sizes=(1, 4), reps={1: 1, 4: 1},
                settings={"cycles": 1, "warmup_cycles": 0, "samples_per_cycle": 360})
@@ -102,16 +102,29 @@ def _summary_worker(args: tuple[Any, Any]) -> dict[str, Any]:
     return summary_row(scenario, simulate(scenario, settings=settings))
 
 
-def _current_rss_mb() -> float:
-    """Current resident set size [MB] (``VmRSS``; 0 where /proc is missing)."""
+def _status_mb(field: str) -> float:
+    """``VmRSS`` / ``VmHWM`` of this process [MB] from /proc (NaN where missing)."""
     try:
         with open("/proc/self/status", encoding="ascii") as fh:
             for line in fh:
-                if line.startswith("VmRSS:"):
+                if line.startswith(field + ":"):
                     return int(line.split()[1]) / 1024.0
     except OSError:
         pass
-    return 0.0
+    return float("nan")
+
+
+def _reset_peak() -> bool:
+    """Reset this process's peak RSS (``VmHWM``) to its current RSS (Linux >= 4.0).
+
+    Needed because ``ru_maxrss`` survives ``exec``: a child started by a large parent
+    reports the parent's size. Workers forked afterwards inherit the reset value."""
+    try:
+        with open("/proc/self/clear_refs", "w", encoding="ascii") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
 
 
 def _result_bytes(result: Any) -> int:
@@ -138,7 +151,8 @@ def child(n: int, jobs: int, mode: str, settings_kw: dict[str, int]) -> dict[str
     out_dir = tempfile.mkdtemp(prefix="bench_sweep_")
     path = os.path.join(out_dir, "summary.csv")
     retained = 0
-    base = _current_rss_mb()
+    base = _status_mb("VmRSS")
+    reset = _reset_peak()
     start = time.perf_counter()
     with open(path, "w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, fieldnames=SUMMARY_FIELDS)
@@ -159,13 +173,16 @@ def child(n: int, jobs: int, mode: str, settings_kw: dict[str, int]) -> dict[str
                     writer.writerow(row)
                     fh.flush()
         wall = time.perf_counter() - start
+        end = _status_mb("VmRSS")  # results of simulate_many still referenced here
     rows = sum(1 for _ in open(path, encoding="utf-8")) - 1
     os.remove(path)
     os.rmdir(out_dir)
     return {
         "n": n, "jobs": jobs, "mode": mode, "wall": wall, "rows": rows,
-        "retained_mb": retained / 2**20, "rss_start_mb": base,
-        "rss_self_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "retained_mb": retained / 2**20, "rss_start_mb": base, "rss_end_mb": end,
+        "peak_reset": reset,
+        "rss_self_mb": (_status_mb("VmHWM") if reset
+                        else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0),
         "rss_children_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0,
     }
 
@@ -207,7 +224,7 @@ def _body(section: Section, cfg: Config) -> None:
         f"samples_per_cycle={st['samples_per_cycle']}; median over repetitions "
         f"{', '.join(f'N={n}: {cfg.reps.get(n, 1)}' for n in cfg.sizes)})",
         ["N", "mode", "jobs", "wall", "per run", "per run vs N=1", "parallel speed-up",
-         "RSS at start", "peak RSS parent", "peak RSS largest worker",
+         "RSS at start", "RSS at end", "peak RSS parent", "peak RSS largest worker",
          "peak above start", "results held", "rows written"])
     per_run: dict[tuple[int, str, int], float] = {}
     for (n, mode, jobs), ms in meas.items():
@@ -222,6 +239,7 @@ def _body(section: Section, cfg: Config) -> None:
                 f"{pr / per_run[(cfg.sizes[0], mode, jobs)]:.2f}",
                 "-" if jobs == 1 else f"{speedup:.2f}x",
                 f"{median([m['rss_start_mb'] for m in ms]):.0f} MB",
+                f"{max(m['rss_end_mb'] for m in ms):.0f} MB",
                 f"{max(m['rss_self_mb'] for m in ms):.0f} MB",
                 "-" if jobs == 1 or not max(m["rss_children_mb"] for m in ms)
                 else f"{max(m['rss_children_mb'] for m in ms):.0f} MB",
@@ -250,18 +268,27 @@ def _body(section: Section, cfg: Config) -> None:
             p0, p1 = peak(small, mode, jobs), peak(big, mode, jobs)
             per_scn = (p1 - p0) / (big - small)
             label = f"peak RSS growth N={small} -> {big}, {mode}, jobs={jobs}"
-            text = f"{p0:.0f} -> {p1:.0f} MB ({p1 - p0:+.1f} MB, {per_scn * 1024:+.0f} kB/scenario)"
+            text = (f"{p0:.0f} -> {p1:.0f} MB ({p1 - p0:+.1f} MB, "
+                    f"{per_scn * 1024:+.0f} kB/scenario)")
             if mode == "streamed":
                 section.target(f"{label} (bounded: < {MEMORY_BOUND_MB:g} MB)", text,
                                p1 - p0 < MEMORY_BOUND_MB)
             else:
-                section.notes.append(f"{label}: {text} (simulate_many returns every result; "
-                                     "compare the `results held` column)")
+                e0 = max(m["rss_end_mb"] for m in meas[(small, mode, jobs)])
+                e1 = max(m["rss_end_mb"] for m in meas[(big, mode, jobs)])
+                section.notes.append(
+                    f"{label}: {text}; RSS at the end {e0:.0f} -> {e1:.0f} MB "
+                    f"({(e1 - e0) / (big - small) * 1024:+.0f} kB/scenario): simulate_many "
+                    "returns every result, so what it holds grows with N (`results held`)")
     section.notes += [
         "per run = child-measured wall / N (imports and the model build excluded; pool "
         "start-up and the per-process integrator build included).",
-        "peak RSS: `ru_maxrss` of the child process (serial) and of its largest pool "
-        "worker (parallel, forked from the child, so shared pages count in both).",
+        "RSS at start / end: `VmRSS` of the child after imports and the model build / right "
+        "after the sweep, while simulate_many's results are still referenced. Peak RSS: "
+        "`VmHWM` of the child, reset (`/proc/self/clear_refs`) at the start of the sweep, "
+        "and `ru_maxrss` of its largest pool worker (RUSAGE_CHILDREN; the workers are "
+        "forked after the reset). Peak RSS per scenario = the peak of the process that "
+        "simulated.",
     ]
 
 
