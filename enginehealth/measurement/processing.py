@@ -1,0 +1,591 @@
+"""From a measured record to ISO-band velocity on a crank-angle grid.
+
+Three steps, each a small function:
+
+1. **Speed** (:func:`measure_speed`). From a reference pulse column when there is one
+   (``tdc_pulse``: one pulse per 720-degree cycle at firing TDC; ``rev_pulse``: one per
+   revolution at TDC, the first pulse taken as firing TDC, since a once-per-revolution
+   mark cannot tell firing from gas-exchange TDC); else from ``--rpm``; else from the
+   mean of an ``rpm`` column. A pulse is a rising edge through the midpoint between the
+   column's minimum and maximum, timed by linear interpolation between samples.
+2. **Crank-angle grid** (:func:`crank_grid`). The analysis grid has ``S`` samples per
+   720-degree cycle (:func:`analysis_samples_per_cycle`: a multiple of 16, so that every
+   45-degree sector holds the same number of samples, with ``S rpm / 120 >= 4096 Hz``,
+   i.e. more than twice the ISO band's 1000 Hz). With a pulse the grid is
+   *angle-domain*: between consecutive pulses the crank is taken to turn uniformly, so
+   every cycle gets exactly ``S`` samples from firing TDC on, whatever the speed
+   fluctuation between cycles. Without a pulse the crank angle is *assumed*: firing TDC at
+   the first sample and the given speed throughout (a note says so; sector results then
+   hold only if that is true).
+3. **Velocity** (:func:`band_velocity`). Frequency-domain integration within the ISO band
+   (10-1000 Hz; 2-1000 Hz below 600 rpm, :func:`enginehealth.inference.metrics.iso_band_hz`):
+   ``V(f) = 1000 A(f) / (j 2 pi f)`` [mm/s from m/s^2] for ``lo <= f <= hi`` and 0
+   elsewhere (the same brick-wall band as :func:`~enginehealth.inference.metrics.band_limit`);
+   velocity columns get the band only. The band-limited signal is then evaluated on the
+   grid by cubic (Keys) interpolation from an intermediate rate of at least 20 kHz (20
+   samples per period at 1000 Hz: interpolation error below 3e-4 of the amplitude),
+   obtained exactly by zero-padding or truncating the spectrum.
+
+Chunked processing
+------------------
+A record of up to :data:`BLOCK` samples (41 s at 25.6 kHz) is transformed in one piece,
+exactly (taken as periodic, like ``band_limit``). A longer one is processed in blocks of
+:data:`BLOCK` samples overlapping by :data:`MARGIN` samples on each side (overlap-save):
+each block's result is kept only in its core, away from the block's ends, where the
+circular wrap of the FFT does not reach. Memory therefore stays at the record itself plus
+a few blocks, whatever its length. The blockwise result differs from the whole-record
+transform only through the brick-wall filter's impulse response beyond the margin
+(2.56 s at 25.6 kHz); ``tests/test_measurement_processing.py`` bounds the difference.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.fft as sfft
+
+from enginehealth.errors import InputError
+from enginehealth.inference.metrics import ISO_BAND_HIGH_HZ, iso_band_hz
+from enginehealth.measurement.records import Channel, Record
+from enginehealth.measurement.validate import MIN_CYCLES, require_cycles, rows_text
+
+#: Lowest sample rate of the analysis grid [Hz] (above twice the ISO band's top).
+ANALYSIS_MIN_FS_HZ = 4096.0
+#: Samples per FFT block, and the overlap kept away from each block end.
+BLOCK = 1 << 20
+MARGIN = 1 << 16
+#: The smooth band of the integration reaches from ``TAPER_LOW`` times the ISO band's
+#: lower edge to ``TAPER_HIGH`` times its upper edge (see :func:`taper_band_hz`).
+TAPER_LOW = 0.5
+TAPER_HIGH = 1.25
+#: Periods of the lowest kept frequency in each block margin (see :func:`margin_samples`).
+MARGIN_PERIODS = 10.0
+#: Lowest rate [Hz] the band-limited signal is interpolated from.
+MIN_INTERP_RATE_HZ = 20_000.0
+#: A pulse interval more than this fraction away from the median is refused.
+PULSE_TOLERANCE = 0.2
+#: Speed fluctuation (max - min over mean) above which a note is added [-].
+SPEED_VARIATION_NOTE = 0.02
+#: Measured and given speeds further apart than this give a warning [-].
+SPEED_CROSS_CHECK = 0.02
+#: Measured speeds are rounded to this step [rev/min] (the model baseline's speed).
+RPM_STEP = 0.1
+#: FFT worker threads.
+WORKERS = 2
+
+__all__ = [
+    "ANALYSIS_MIN_FS_HZ",
+    "BLOCK",
+    "MARGIN",
+    "Analysed",
+    "Grid",
+    "Speed",
+    "analyse_record",
+    "analysis_samples_per_cycle",
+    "band_transform",
+    "band_velocity",
+    "crank_grid",
+    "measure_speed",
+    "pulse_edges",
+    "resample_periodic",
+]
+
+
+def analysis_samples_per_cycle(rpm: float) -> int:
+    """Samples per 720-degree cycle of the analysis grid at ``rpm`` [rev/min].
+
+    The smallest multiple of 16 with ``S * rpm / 120 >= ANALYSIS_MIN_FS_HZ`` (320 at
+    1600 rpm: 4267 Hz, 0.75 degree per sample).
+    """
+    if not rpm > 0:
+        raise InputError(f"engine speed must be > 0 rpm, got {rpm!r}")
+    return 16 * math.ceil(ANALYSIS_MIN_FS_HZ * 120.0 / rpm / 16.0)
+
+
+# --------------------------------------------------------------------------------------
+# speed
+# --------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Speed:
+    """The engine speed of a record and where it came from.
+
+    Attributes
+    ----------
+    rpm : float
+        Mean crank speed [rev/min] used for the analysis.
+    source : str
+        ``"tdc_pulse"``, ``"rev_pulse"``, ``"--rpm"`` or ``"rpm column"``.
+    edges_s : ndarray or None
+        Pulse times [s from the first sample], None without a pulse column.
+    pulses_per_cycle : int
+        1 (``tdc_pulse``) or 2 (``rev_pulse``); 0 without a pulse.
+    notes, warnings : tuple of str
+        For the report.
+    """
+
+    rpm: float
+    source: str
+    edges_s: np.ndarray | None = None
+    pulses_per_cycle: int = 0
+    notes: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+
+
+def pulse_edges(values: np.ndarray, fs_hz: float, where: str = "record",
+                column: str = "pulse") -> np.ndarray:
+    """Times of the rising edges of a pulse signal [s from the first sample].
+
+    The threshold is the midpoint between the signal's minimum and maximum; each edge is
+    timed by linear interpolation between the samples either side of it.
+
+    Raises
+    ------
+    InputError
+        A flat signal (no pulses).
+    """
+    lo, hi = float(np.min(values)), float(np.max(values))
+    if not hi > lo:
+        raise InputError(f"{where}: column {column} is constant: no pulse found")
+    thr = 0.5 * (lo + hi)
+    above = values >= thr
+    i = np.flatnonzero(~above[:-1] & above[1:]) + 1
+    v0, v1 = values[i - 1], values[i]
+    return (i - 1 + (thr - v0) / (v1 - v0)) / fs_hz
+
+
+def _check_pulses(edges: np.ndarray, record: Record, column: str, per_cycle: int) -> None:
+    where = record.path
+    if edges.size < per_cycle + 1:
+        raise InputError(f"{where}: column {column}: {edges.size} pulse(s) found; a complete "
+                         f"cycle needs {per_cycle + 1}, and the analysis at least "
+                         f"{MIN_CYCLES} cycles")
+    d = np.diff(edges)
+    med = float(np.median(d))
+    bad = np.flatnonzero(np.abs(d / med - 1.0) > PULSE_TOLERANCE)
+    if bad.size:
+        k = int(bad[0])
+        row = int(round(edges[k + 1] * record.fs_hz)) + 1
+        raise InputError(
+            f"{where}: column {column}: the pulse at {rows_text([row], record.lines)} comes "
+            f"{d[k]:.6g} s after the one before, against a median interval of {med:.6g} s "
+            f"(more than {PULSE_TOLERANCE:.0%} off): a missing or extra pulse?")
+
+
+def measure_speed(record: Record, rpm: float | None = None) -> Speed:
+    """The record's engine speed (module docstring, step 1).
+
+    Parameters
+    ----------
+    record : Record
+        The measured record.
+    rpm : float, optional
+        Speed given by the user [rev/min]; without a pulse column it is used as is, with
+        one it is only cross-checked (a warning when more than 2 % off).
+
+    Raises
+    ------
+    InputError
+        No way to know the speed, or an irregular pulse train.
+    """
+    notes: list[str] = []
+    warns: list[str] = []
+    where = record.path
+    pulse = record.find("pulse")
+    rpm_col = record.find("rpm")
+    if pulse is not None:
+        column, per_cycle = pulse.spec.column, pulse.spec.pulses_per_cycle
+        edges = pulse_edges(pulse.values, record.fs_hz, where, column)
+        _check_pulses(edges, record, column, per_cycle)
+        n_cycles = (edges.size - 1) // per_cycle
+        span = edges[n_cycles * per_cycle] - edges[0]
+        measured = 120.0 * n_cycles / span
+        per_interval = 120.0 / (per_cycle * np.diff(edges[:n_cycles * per_cycle + 1]))
+        variation = (per_interval.max() - per_interval.min()) / measured
+        used = round(measured / RPM_STEP) * RPM_STEP
+        notes.append(f"{where}: speed {used:g} rpm from {column} (mean over {n_cycles} "
+                     f"cycles); crank angle from the pulses by angle-domain resampling")
+        if per_cycle == 2:
+            notes.append(f"{where}: {column} marks every TDC; the first pulse is taken as "
+                         "firing TDC (a once-per-revolution pulse cannot tell firing from "
+                         "gas-exchange TDC: use tdc_pulse from the camshaft to be sure)")
+        if variation > SPEED_VARIATION_NOTE:
+            notes.append(f"{where}: the speed varies by {variation:.1%} between pulses "
+                         f"({per_interval.min():.1f}-{per_interval.max():.1f} rpm)")
+        if rpm is not None and abs(rpm / used - 1.0) > SPEED_CROSS_CHECK:
+            warns.append(f"{where}: --rpm {rpm:g} differs from the speed measured by "
+                         f"{column}, {used:g} rpm, by {abs(rpm / used - 1.0):.1%}; the "
+                         "measured speed is used")
+        return Speed(used, column, edges, per_cycle, tuple(notes), tuple(warns))
+    if rpm is not None:
+        if rpm_col is not None:
+            notes.append(f"{where}: --rpm {rpm:g} is used instead of the rpm column (mean "
+                         f"{float(np.mean(rpm_col.values)):.1f} rpm)")
+        return Speed(float(rpm), "--rpm", None, 0, tuple(notes), ())
+    if rpm_col is not None:
+        v = rpm_col.values
+        mean = float(np.mean(v))
+        if not mean > 0:
+            raise InputError(f"{where}: column rpm: mean speed {mean:g} rpm is not positive")
+        used = round(mean / RPM_STEP) * RPM_STEP
+        variation = float(v.max() - v.min()) / mean
+        notes.append(f"{where}: speed {used:g} rpm, the mean of the rpm column")
+        if variation > SPEED_VARIATION_NOTE:
+            notes.append(f"{where}: the rpm column varies by {variation:.1%} "
+                         f"({v.min():.1f}-{v.max():.1f} rpm)")
+        return Speed(used, "rpm column", None, 0, tuple(notes), ())
+    raise InputError(f"{where}: no engine speed: give --rpm, or add an 'rpm' column or a "
+                     "'tdc_pulse' / 'rev_pulse' column")
+
+
+# --------------------------------------------------------------------------------------
+# crank-angle grid
+# --------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Grid:
+    """Where the analysis samples fall in the record.
+
+    Attributes
+    ----------
+    positions : ndarray
+        Fractional source-sample index of every analysis sample (increasing).
+    samples_per_cycle : int
+        Analysis samples per 720-degree cycle; sample ``k`` is at crank angle
+        ``(k * 720 / samples_per_cycle) mod 720`` [deg].
+    n_cycles : int
+        Complete cycles on the grid.
+    start_s : float
+        Time of the first analysis sample (firing TDC) after the record's first sample [s].
+    notes : tuple of str
+        For the report.
+    """
+
+    positions: np.ndarray
+    samples_per_cycle: int
+    n_cycles: int
+    start_s: float
+    notes: tuple[str, ...] = ()
+
+    @property
+    def crank_deg(self) -> np.ndarray:
+        """Crank angle of each analysis sample [deg], 0 <= angle < 720."""
+        k = np.arange(self.positions.size) % self.samples_per_cycle
+        return k * (720.0 / self.samples_per_cycle)
+
+
+def crank_grid(record: Record, speed: Speed, samples_per_cycle: int) -> Grid:
+    """The analysis grid of a record (module docstring, step 2).
+
+    Raises
+    ------
+    InputError
+        Fewer than ``MIN_CYCLES`` complete cycles.
+    """
+    fs = record.fs_hz
+    S = int(samples_per_cycle)
+    if speed.edges_s is not None:
+        P = speed.pulses_per_cycle
+        if S % P:
+            raise InputError(f"samples per cycle {S} is not a multiple of {P}")
+        n_cycles = (speed.edges_s.size - 1) // P
+        require_cycles(n_cycles, record.path, speed.rpm)
+        e = speed.edges_s[:n_cycles * P + 1] * fs
+        frac = np.arange(S // P) / (S // P)
+        positions = (e[:-1, None] + frac[None, :] * np.diff(e)[:, None]).ravel()
+        start = float(speed.edges_s[0])
+        tail = record.duration_s - float(speed.edges_s[n_cycles * P])
+        notes = (f"{record.path}: {n_cycles} complete cycles from the first pulse at "
+                 f"{start:.4f} s; {start:.3f} s before it and {max(tail, 0.0):.3f} s after "
+                 "the last complete cycle are not used",)
+        return Grid(positions, S, n_cycles, start, notes)
+    cycles = record.duration_s * speed.rpm / 120.0
+    n_cycles = int(math.floor(cycles + 1e-9))
+    require_cycles(n_cycles, record.path, speed.rpm)
+    fs_a = S * speed.rpm / 120.0
+    positions = np.arange(n_cycles * S) * (fs / fs_a)
+    notes = (f"{record.path}: no tdc_pulse / rev_pulse column, so the crank angle is "
+             "assumed: firing TDC at the first sample and constant speed; the sector "
+             "results hold only if that is so",)
+    return Grid(positions, S, n_cycles, 0.0, notes)
+
+
+# --------------------------------------------------------------------------------------
+# velocity in the ISO band
+# --------------------------------------------------------------------------------------
+
+def _blocks(n: int, block: int, margin: int) -> list[tuple[int, int, int, int]]:
+    """(data start, data length, core start, core end) of each block."""
+    if n <= block:
+        return [(0, n, 0, n)]
+    if block <= 2 * margin:
+        raise InputError(f"block {block} must exceed twice the margin {margin}")
+    plan = []
+    c0 = 0
+    while c0 < n:
+        ds = max(0, c0 - margin)
+        if ds + block >= n:
+            ds, c1 = n - block, n
+        else:
+            c1 = ds + block - margin
+        plan.append((ds, block, c0, c1))
+        c0 = c1
+    return plan
+
+
+def _cubic(y: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Keys cubic convolution (a = -1/2) of periodic samples ``y`` at positions ``q``."""
+    n = y.size
+    i = np.floor(q).astype(np.intp)
+    s = q - i
+    i %= n
+    ym1, y0 = y[(i - 1) % n], y[i]
+    y1, y2 = y[(i + 1) % n], y[(i + 2) % n]
+    return y0 + 0.5 * s * (y1 - ym1 + s * (2.0 * ym1 - 5.0 * y0 + 4.0 * y1 - y2
+                                           + s * (3.0 * (y0 - y1) + y2 - ym1)))
+
+
+def taper_band_hz(rpm: float) -> tuple[float, float, float, float]:
+    """Edges [Hz] of the smooth band kept by :func:`band_velocity`: zero below ``a``, a
+    raised-cosine rise to 1 at ``b`` (the ISO band's lower edge), 1 up to ``c`` (its upper
+    edge), a raised-cosine fall to zero at ``d``."""
+    lo, hi = iso_band_hz(rpm)
+    return TAPER_LOW * lo, lo, hi, TAPER_HIGH * hi
+
+
+def taper_gain(f: np.ndarray, rpm: float) -> np.ndarray:
+    """Gain [-] of the smooth band of :func:`taper_band_hz` at frequencies ``f`` [Hz]."""
+    a, b, c, d = taper_band_hz(rpm)
+    g = np.zeros(f.shape)
+    g[(f >= b) & (f <= c)] = 1.0
+    rise = (f > a) & (f < b)
+    g[rise] = 0.5 - 0.5 * np.cos(np.pi * (f[rise] - a) / (b - a))
+    fall = (f > c) & (f < d)
+    g[fall] = 0.5 + 0.5 * np.cos(np.pi * (f[fall] - c) / (d - c))
+    return g
+
+
+def margin_samples(fs_hz: float, rpm: float, margin: int = MARGIN) -> int:
+    """Overlap kept from each block end [samples]: at least ``margin`` and
+    :data:`MARGIN_PERIODS` periods of the lower taper edge."""
+    a = taper_band_hz(rpm)[0]
+    return max(int(margin), int(math.ceil(MARGIN_PERIODS / a * fs_hz)))
+
+
+def _band_bins(length: int, fs_hz: float, rpm: float) -> tuple[int, int]:
+    a, _, _, d = taper_band_hz(rpm)
+    k_lo = int(math.floor(a * length / fs_hz)) + 1
+    k_hi = int(math.ceil(d * length / fs_hz)) - 1
+    return max(k_lo, 1), min(k_hi, (length - 1) // 2)
+
+
+def band_velocity(values: np.ndarray, quantity: str, fs_hz: float, rpm: float,
+                  positions: np.ndarray, block: int = BLOCK, margin: int = MARGIN
+                  ) -> np.ndarray:
+    """ISO-band velocity [mm/s] of one channel at fractional sample ``positions``.
+
+    Parameters
+    ----------
+    values : ndarray, shape (n,)
+        Acceleration [m/s^2] (``quantity="accel"``) or velocity [mm/s] (``"velocity"``),
+        uniformly sampled at ``fs_hz``.
+    quantity : str
+        ``"accel"`` or ``"velocity"``.
+    fs_hz : float
+        Sample rate [Hz].
+    rpm : float
+        Crank speed [rev/min]; selects the band.
+    positions : ndarray
+        Increasing fractional sample indices at which to evaluate the velocity.
+    block, margin : int
+        Block length and overlap [samples] (module docstring).
+
+    Returns
+    -------
+    ndarray, same shape as ``positions``
+        Velocity [mm/s], band-limited to ``iso_band_hz(rpm)``.
+    """
+    if quantity not in ("accel", "velocity"):
+        raise InputError(f"band_velocity: quantity must be 'accel' or 'velocity', "
+                         f"got {quantity!r}")
+    n = values.size
+    out = np.empty(positions.size)
+    margin = margin_samples(fs_hz, rpm, margin)
+    plan = _blocks(n, max(block, 4 * margin), margin)
+    for b, (ds, length, c0, c1) in enumerate(plan):
+        a = int(np.searchsorted(positions, c0, "left"))
+        z = positions.size if b == len(plan) - 1 else int(np.searchsorted(positions, c1,
+                                                                           "left"))
+        if z <= a:
+            continue
+        X = sfft.rfft(values[ds:ds + length], workers=WORKERS)
+        k_lo, k_hi = _band_bins(length, fs_hz, rpm)
+        f = np.arange(k_lo, k_hi + 1) * (fs_hz / length)
+        gain = taper_gain(f, rpm)
+        # intermediate length: >= MIN_INTERP_RATE_HZ and holding the whole band
+        m = max(int(math.ceil(length * MIN_INTERP_RATE_HZ / fs_hz)), 2 * k_hi + 2)
+        m = sfft.next_fast_len(m, real=True)
+        Y = np.zeros(m // 2 + 1, dtype=complex)
+        band = X[k_lo:k_hi + 1]
+        if quantity == "accel":
+            Y[k_lo:k_hi + 1] = band * (gain * 1000.0 / (2j * np.pi * f))
+        else:
+            Y[k_lo:k_hi + 1] = band * gain
+        y = sfft.irfft(Y, n=m, workers=WORKERS) * (m / length)
+        out[a:z] = _cubic(y, (positions[a:z] - ds) * (m / length))
+    return out
+
+
+def band_transform(x: np.ndarray, fs_hz: float, rpm: float, power: int) -> np.ndarray:
+    """Multiply the ISO band of a record by ``(j 2 pi f) ** power`` (others zeroed).
+
+    ``power = 1`` turns velocity [mm/s] into acceleration [mm/s^2], ``-1`` into
+    displacement [mm]; the record is taken as periodic.
+    """
+    X = np.fft.rfft(x)
+    f = np.fft.rfftfreq(x.size, 1.0 / fs_hz)
+    lo, hi = iso_band_hz(rpm)
+    keep = (f >= lo) & (f <= hi)
+    Y = np.zeros_like(X)
+    Y[keep] = X[keep] * (2j * np.pi * f[keep]) ** power
+    return np.fft.irfft(Y, n=x.size)
+
+
+def resample_periodic(x: np.ndarray, n_out: int, fs_hz: float, rpm: float | None = None
+                      ) -> np.ndarray:
+    """Resample a periodic record (whole cycles) to ``n_out`` samples over the same span.
+
+    Exact for a band-limited periodic signal: the spectrum is truncated (or zero-padded)
+    below both Nyquist frequencies. With ``rpm`` the result is also limited to the ISO
+    band (``iso_band_hz(rpm)``).
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        Samples over whole periods at ``fs_hz`` [Hz].
+    n_out : int
+        Samples of the result over the same span.
+    fs_hz : float
+        Sample rate of ``x`` [Hz].
+    rpm : float, optional
+        Selects the ISO band; None keeps DC and everything below the Nyquist limits.
+    """
+    n = x.size
+    X = np.fft.rfft(x)
+    keep = min(n, n_out) // 2          # bins strictly below both Nyquist frequencies
+    if min(n, n_out) % 2:
+        keep += 1
+    Y = np.zeros(n_out // 2 + 1, dtype=complex)
+    Y[:keep] = X[:keep]
+    if rpm is not None:
+        f = np.arange(Y.size) * (fs_hz / n)
+        lo, hi = iso_band_hz(rpm)
+        Y[(f < lo) | (f > hi)] = 0.0
+    return np.fft.irfft(Y, n=n_out) * (n_out / n)
+
+
+# --------------------------------------------------------------------------------------
+# the whole record
+# --------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Analysed:
+    """A record as ISO-band velocity on its crank-angle grid.
+
+    Attributes
+    ----------
+    path : str
+        Source file.
+    rpm : float
+        Crank speed [rev/min].
+    fs_hz : float
+        Analysis sample rate ``samples_per_cycle * rpm / 120`` [Hz].
+    samples_per_cycle : int
+        Samples per 720-degree cycle.
+    n_cycles : int
+        Complete cycles.
+    velocity_mm_s : dict[str, ndarray]
+        ISO-band velocity [mm/s] of each measured component.
+    crank_deg : ndarray
+        Crank angle of each sample [deg].
+    speed : Speed
+        How the speed was found.
+    source_fs_hz : float
+        The record's own sample rate [Hz].
+    start_s : float
+        Time of the first analysis sample in the record [s from its first sample].
+    columns : dict[str, str]
+        Component -> the record's column.
+    notes, warnings : tuple of str
+        For the report.
+    """
+
+    path: str
+    rpm: float
+    fs_hz: float
+    samples_per_cycle: int
+    n_cycles: int
+    velocity_mm_s: dict[str, np.ndarray]
+    crank_deg: np.ndarray
+    speed: Speed
+    source_fs_hz: float
+    start_s: float
+    columns: dict[str, str]
+    notes: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+
+
+def _check_rate(record: Record) -> None:
+    need = 2.0 * ISO_BAND_HIGH_HZ
+    if record.fs_hz < need:
+        raise InputError(f"{record.path}: sample rate {record.fs_hz:g} Hz is too low for the "
+                         f"ISO band up to {ISO_BAND_HIGH_HZ:g} Hz (needs at least "
+                         f"{need:g} Hz)")
+
+
+def analyse_record(record: Record, rpm: float | None = None,
+                   samples_per_cycle: int | None = None, speed: Speed | None = None,
+                   block: int = BLOCK, margin: int = MARGIN) -> Analysed:
+    """Speed, grid and ISO-band velocity of every vibration channel of a record.
+
+    Parameters
+    ----------
+    record : Record
+        A validated record.
+    rpm : float, optional
+        Speed given by the user [rev/min] (see :func:`measure_speed`).
+    samples_per_cycle : int, optional
+        Grid density; :func:`analysis_samples_per_cycle` of the speed by default.
+    speed : Speed, optional
+        A speed already measured (skips :func:`measure_speed`).
+    block, margin : int
+        Chunking (module docstring).
+
+    Returns
+    -------
+    Analysed
+    """
+    _check_rate(record)
+    speed = speed or measure_speed(record, rpm)
+    S = samples_per_cycle or analysis_samples_per_cycle(speed.rpm)
+    grid = crank_grid(record, speed, S)
+    velocity: dict[str, np.ndarray] = {}
+    columns: dict[str, str] = {}
+    for ch in record.vibration:
+        comp = ch.spec.component or ""
+        velocity[comp] = _channel_velocity(ch, record, speed, grid, block, margin)
+        columns[comp] = ch.spec.column
+    return Analysed(
+        path=record.path, rpm=speed.rpm, fs_hz=S * speed.rpm / 120.0, samples_per_cycle=S,
+        n_cycles=grid.n_cycles, velocity_mm_s=velocity, crank_deg=grid.crank_deg,
+        speed=speed, source_fs_hz=record.fs_hz, start_s=grid.start_s, columns=columns,
+        notes=record.notes + speed.notes + grid.notes,
+        warnings=record.warnings + speed.warnings)
+
+
+def _channel_velocity(ch: Channel, record: Record, speed: Speed, grid: Grid, block: int,
+                      margin: int) -> np.ndarray:
+    return band_velocity(ch.values, ch.spec.quantity or "", record.fs_hz, speed.rpm,
+                         grid.positions, block, margin)
