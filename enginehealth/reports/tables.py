@@ -146,6 +146,8 @@ def worksheet(assessment: Assessment) -> str:
     rows = []
     for m in assessment.knowledge.modes():
         comp_rows = summary[summary["component"] == m.component]
+        if comp_rows.empty:  # a component no assessed record measures (enginehealth assess)
+            continue
         indicated = [s for s in assessment.scenarios
                      if (mt := assessment.matches[s][m.component]) is not None
                      and mt.mode.id == m.id]
@@ -188,7 +190,10 @@ def _likelihood_rows(assessment: Assessment) -> list[list[str]]:
     rows = []
     summary = assessment.summary
     for c in COMPONENTS:
-        used = float(summary[summary["component"] == c]["likelihood"].iloc[0])
+        rows_c = summary[summary["component"] == c]
+        if rows_c.empty:  # a component no assessed record measures (enginehealth assess)
+            continue
+        used = float(rows_c["likelihood"].iloc[0])
         default = DEFAULT_LIKELIHOOD.get(c) if hasattr(DEFAULT_LIKELIHOOD, "get") else None
         reason = getattr(default, "reason", "") if default is not None else ""
         default_value = getattr(default, "value", None) if default is not None else None
