@@ -193,6 +193,73 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
         click.echo(f"report written to {out}/ (summary.csv, fmea.md, one folder per scenario)")
 
 
+@cli.command(context_settings=CONTEXT)
+@click.argument("records", metavar="RECORD...", nargs=-1, required=True)
+@click.option("--rpm", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Engine speed [rev/min] for records without an rpm or pulse column.")
+@click.option("--fs", "fs_hz", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Sample rate [Hz] of CSV records without a time_s column.")
+@click.option("--baseline", "baseline", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Earlier record of the same engine to compare with "
+                                 "(default: the model's healthy engine at the same speed).")
+@click.option("--channel-map", "channel_map",
+              type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="TOML channel map of WAV records (default: RECORD.toml beside each).")
+@click.option("--interpolate-gaps", is_flag=True,
+              help="Fill short gaps (missing samples, empty cells) by linear interpolation "
+                   "instead of refusing the record.")
+@_config_option
+@click.option("--out", "out", type=click.Path(path_type=Path),
+              default=Path("enginehealth-assessment"), show_default=True,
+              help="Output directory.")
+@_quiet_option
+@_errors
+def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
+           baseline: Path | None, channel_map: Path | None, interpolate_gaps: bool,
+           config_path: Path | None, out: Path, quiet: bool) -> None:
+    """Score measured vibration records and write the same report as `report`.
+
+    RECORD is a CSV or WAV file, a directory of them, or a quoted glob. CSV columns:
+    time_s (or --fs), <component>_accel_m_s2 / _accel_g / _velocity_mm_s for any of
+    piston, crankshaft, camshaft, timing_gear, valve_train, and optionally rpm and a
+    reference pulse (tdc_pulse: once per cycle at firing TDC; rev_pulse: once per
+    revolution). Each record is compared with the model's healthy engine at its speed,
+    or with --baseline.
+
+    \b
+    Writes: OUT/summary.csv (one row per record and measured component), OUT/fmea.md,
+    and per record OUT/<record>/ with sectors.csv, timeseries.csv, report.md, figures.
+
+    \b
+    Examples:
+      enginehealth assess run1.csv --rpm 1600
+      enginehealth assess logs/ --baseline logs/commissioning.csv --out trend/
+      enginehealth assess 'logs/*.wav' --channel-map logger.toml
+    """
+    from enginehealth.fileio import check_output_dir
+    from enginehealth.measurement.assess import assess_records, write_assessment
+    from enginehealth.measurement.records import expand_record_paths
+
+    ctx = _Context(config_path)
+    check_output_dir(out)  # fail before the long run
+    ctx.inference  # noqa: B018 - validate the [inference] table before the long run
+    paths = expand_record_paths(records)
+    with _progress(len(paths), quiet, "assessing") as bar:
+        assessed = assess_records(
+            paths, rpm=rpm, fs_hz=fs_hz, baseline=baseline, channel_map=channel_map,
+            interpolate_gaps=interpolate_gaps, params=ctx.params, inference=ctx.inference,
+            progress=lambda _p: bar.update(1))
+    for text in assessed.warnings:
+        click.echo(f"warning: {text}", err=True)
+    write_assessment(out, assessed, _meta(ctx, assessed.scenarios))
+    if not quiet:
+        from enginehealth.reports.tables import console_summary
+        for text in assessed.notes:
+            click.echo(f"note: {text}", err=True)
+        click.echo(console_summary(assessed.assessment))
+        click.echo(f"report written to {out}/ (summary.csv, fmea.md, one folder per record)")
+
+
 def _meta(ctx: _Context, scenarios: list[Any]) -> dict[str, Any]:
     import importlib.metadata as md
     versions = {}

@@ -1,0 +1,477 @@
+"""Assess measured records with the same scoring and reports as the model's scenarios.
+
+Each record becomes a :class:`~enginehealth.model.result.SimulationResult` on its
+crank-angle grid (:mod:`enginehealth.measurement.processing`) and goes through
+:func:`enginehealth.reports.assessment.assess_results` and
+:func:`enginehealth.reports.writer.write_report` unchanged, so ``enginehealth assess``
+writes exactly the files and columns of ``enginehealth report``, one summary row per
+record and measured component.
+
+How a record becomes a result
+-----------------------------
+* ``scenario`` is the file's stem (made safe as a folder name, and unique); ``rpm`` the
+  speed found for it; ``fs_hz = S * rpm / 120`` with ``S`` samples per 720-degree cycle
+  (:func:`~enginehealth.measurement.processing.analysis_samples_per_cycle`); ``t_s``
+  restarts at 0 at the first firing TDC; ``crank_deg`` is the grid's angle.
+* ``velocity_mm_s`` holds the ISO-band velocity of each measured component; displacement,
+  acceleration and pressure are zeros in the scored result (the report's excerpt below
+  carries the band-limited acceleration and displacement derived from the velocity),
+  ``seed`` is 0 and ``info`` holds the record's path, rate and speed source.
+
+Baseline
+--------
+Without ``--baseline`` each record is compared with the **model's healthy prediction at
+its speed**: ``Scenario("model-healthy-<rpm>rpm", rpm=rpm)`` simulated by
+:func:`~enginehealth.model.simulate.simulate`, then resampled from its 2400 samples per
+cycle to the record's ``S`` by truncating the spectrum of its whole, periodic cycles
+(exact for the ISO band) with the same smooth band as the record. Both start at firing
+TDC, so their crank angles align sample by sample and their sample rates are equal by
+construction. With ``--baseline EARLIER`` another record of the same engine is read and
+processed the same way on the same ``S`` samples per cycle, and compared on the crank
+angle: its time axis is rescaled to the record's speed (order normalisation), which is
+allowed for speeds at most :data:`BASELINE_SPEED_TOLERANCE` (5 %) apart.
+
+Components a record does not measure
+------------------------------------
+``assess_results`` scores all five components, so an unmeasured one is carried as a
+silent (zero) signal; a silent signal never flags (its ratios to the baseline are 0 and
+its shape statistics undefined, counted as no change). After the assessment such
+components are *left out*: their rows are removed from the summary and the fired rules,
+their anomaly text says "not measured", their sector columns and traces are NaN (empty
+cells in CSV), and in the report's time series and vibration figure their record trace
+is empty, so that only the model's prediction shows. Nothing about them is judged.
+
+Long records
+------------
+The whole record is scored. The report's ``<record>/timeseries.csv`` and
+``vibration.png`` show its first :data:`REPORT_CYCLES` cycles (the running-RMS, impact
+and risk figures show the whole record), so that a 10-minute record does not become a
+gigabyte of text; ``fmea.md`` says how many cycles were scored.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from enginehealth import COMPONENTS
+from enginehealth.errors import InputError
+from enginehealth.measurement.processing import (
+    Analysed,
+    analyse_record,
+    band_transform,
+    measure_speed,
+    resample_periodic,
+)
+from enginehealth.measurement.records import read_record
+from enginehealth.model.result import SimulationResult
+from enginehealth.reports.assessment import Assessment
+
+#: Cycles of each record written to the report's time series and vibration figure.
+REPORT_CYCLES = 100
+#: Largest relative speed difference between a record and its ``--baseline`` record.
+BASELINE_SPEED_TOLERANCE = 0.05
+#: Name of the model baseline at a speed.
+MODEL_BASELINE_NAME = "model-healthy-{rpm:g}rpm"
+
+__all__ = [
+    "BASELINE_SPEED_TOLERANCE",
+    "REPORT_CYCLES",
+    "AssessedRecords",
+    "assess_records",
+    "mark_absent",
+    "model_baseline",
+    "record_result",
+    "report_excerpt",
+]
+
+
+def _safe_name(stem: str) -> str:
+    name = re.sub(r"[^A-Za-z0-9._-]+", "-", stem).strip("-.")
+    return name or "record"
+
+
+def _unique(name: str, taken: set[str]) -> str:
+    out, k = name, 2
+    while out in taken:
+        out, k = f"{name}-{k}", k + 1
+    taken.add(out)
+    return out
+
+
+def record_result(name: str, analysed: Analysed) -> SimulationResult:
+    """A processed record as a :class:`SimulationResult` (module docstring).
+
+    Parameters
+    ----------
+    name : str
+        Scenario name for the report.
+    analysed : Analysed
+        From :func:`~enginehealth.measurement.processing.analyse_record`.
+    """
+    n = analysed.crank_deg.size
+    zeros = np.zeros(n)
+    zeros.setflags(write=False)
+    return SimulationResult(
+        scenario=name, rpm=float(analysed.rpm), fs_hz=float(analysed.fs_hz),
+        t_s=np.arange(n) / analysed.fs_hz, crank_deg=analysed.crank_deg,
+        velocity_mm_s={c: analysed.velocity_mm_s.get(c, zeros) for c in COMPONENTS},
+        displacement_m={c: zeros for c in COMPONENTS},
+        acceleration_m_s2={c: zeros for c in COMPONENTS},
+        pressure_pa=zeros, seed=0,
+        info={"record": analysed.path, "source_fs_hz": analysed.source_fs_hz,
+              "samples_per_cycle": analysed.samples_per_cycle, "cycles": analysed.n_cycles,
+              "speed_source": analysed.speed.source, "start_s": analysed.start_s,
+              "columns": dict(analysed.columns)},
+    )
+
+
+# --------------------------------------------------------------------------------------
+# baselines
+# --------------------------------------------------------------------------------------
+
+_MODEL_CACHE: dict[tuple[Any, ...], SimulationResult] = {}
+_MODEL_CACHE_SIZE = 8
+
+
+def model_baseline(rpm: float, samples_per_cycle: int, params: Any = None,
+                   settings: Any = None, where: str = "record") -> tuple[Any, SimulationResult]:
+    """The model's healthy engine at ``rpm``, on ``samples_per_cycle`` samples per cycle.
+
+    Parameters
+    ----------
+    rpm : float
+        Crank speed [rev/min], within the model's range (300..2600).
+    samples_per_cycle : int
+        Grid of the records it is compared with.
+    params : ParameterSet, optional
+        Engine parameters (defaults).
+    settings : SimulationSettings, optional
+        Simulation settings (defaults).
+    where : str
+        The record, for the error message.
+
+    Returns
+    -------
+    (Scenario, SimulationResult)
+        The healthy scenario (for the report's scenario table) and its result.
+
+    Raises
+    ------
+    InputError
+        A speed outside the model's range.
+    """
+    from enginehealth.model.parameters import ParameterSet
+    from enginehealth.model.scenarios import RPM_RANGE, Scenario
+    from enginehealth.model.simulate import SimulationSettings, simulate
+
+    lo, hi = RPM_RANGE
+    if not lo <= rpm <= hi:
+        raise InputError(f"{where}: speed {rpm:g} rpm is outside the model's range "
+                         f"[{lo:g}, {hi:g}] rpm, so the model has no healthy baseline for it; "
+                         "compare with an earlier record of the engine instead "
+                         "(--baseline EARLIER.csv)")
+    params = params or ParameterSet.default()
+    settings = settings or SimulationSettings()
+    scenario = Scenario(name=MODEL_BASELINE_NAME.format(rpm=rpm),
+                        description=f"the model's healthy engine at the measured speed, "
+                                    f"{rpm:g} rpm (baseline of measured records)", rpm=rpm)
+    key = (float(rpm), int(samples_per_cycle), settings.key(),
+           tuple((r["name"], r["value"]) for r in params.table()))
+    if key in _MODEL_CACHE:
+        return scenario, _MODEL_CACHE[key]
+    sim = simulate(scenario, params, settings)
+    n_out = settings.cycles * int(samples_per_cycle)
+    fs = samples_per_cycle * rpm / 120.0
+
+    def rs(x: np.ndarray, band: bool = True) -> np.ndarray:
+        return resample_periodic(x, n_out, sim.fs_hz, rpm if band else None)
+
+    k = np.arange(n_out)
+    result = SimulationResult(
+        scenario=scenario.name, rpm=float(rpm), fs_hz=fs, t_s=k / fs,
+        crank_deg=(k % samples_per_cycle) * (720.0 / samples_per_cycle),
+        velocity_mm_s={c: rs(sim.velocity_mm_s[c]) for c in COMPONENTS},
+        displacement_m={c: rs(sim.displacement_m[c]) for c in COMPONENTS},
+        acceleration_m_s2={c: rs(sim.acceleration_m_s2[c]) for c in COMPONENTS},
+        pressure_pa=rs(sim.pressure_pa, band=False), seed=scenario.seed,
+        info={**sim.info, "resampled_to_samples_per_cycle": int(samples_per_cycle)},
+    )
+    if len(_MODEL_CACHE) >= _MODEL_CACHE_SIZE:
+        _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))
+    _MODEL_CACHE[key] = result
+    return scenario, result
+
+
+def _record_baseline(name: str, analysed: Analysed, target: Analysed) -> SimulationResult:
+    """An earlier record, on the target's grid, re-timed to the target's speed."""
+    ratio = analysed.rpm / target.rpm
+    if abs(ratio - 1.0) > BASELINE_SPEED_TOLERANCE:
+        raise InputError(
+            f"{analysed.path}: baseline record runs at {analysed.rpm:g} rpm, {target.path} at "
+            f"{target.rpm:g} rpm ({abs(ratio - 1.0):.1%} apart, more than "
+            f"{BASELINE_SPEED_TOLERANCE:.0%}); compare records taken at the same speed")
+    missing = [c for c in target.velocity_mm_s if c not in analysed.velocity_mm_s]
+    if missing:
+        raise InputError(f"{analysed.path}: baseline record has no column for "
+                         f"{', '.join(missing)}, which {target.path} measures; a baseline "
+                         "record must measure the same components")
+    retimed = dataclasses.replace(analysed, rpm=target.rpm, fs_hz=target.fs_hz)
+    return record_result(name, retimed)
+
+
+# --------------------------------------------------------------------------------------
+# report views
+# --------------------------------------------------------------------------------------
+
+def report_excerpt(result: SimulationResult, present: Sequence[str],
+                   cycles: int = REPORT_CYCLES) -> SimulationResult:
+    """The first ``cycles`` cycles of a record's result, for the report's files.
+
+    Measured components get their band-limited acceleration [m/s^2] and displacement [m]
+    from the velocity (frequency domain, ISO band); unmeasured ones are NaN throughout,
+    which the time series writes as empty cells and the figure leaves blank.
+    """
+    S = int(round(result.fs_hz * 120.0 / result.rpm))
+    n = min(result.t_s.size, max(1, cycles) * S)
+    nan = np.full(n, np.nan)
+    vel, acc, disp = {}, {}, {}
+    for c in COMPONENTS:
+        if c in present:
+            v = np.array(result.velocity_mm_s[c][:n])
+            vel[c] = v
+            acc[c] = band_transform(v, result.fs_hz, result.rpm, 1) / 1000.0
+            disp[c] = band_transform(v, result.fs_hz, result.rpm, -1) / 1000.0
+        else:
+            vel[c] = acc[c] = disp[c] = nan
+    return dataclasses.replace(
+        result, t_s=result.t_s[:n], crank_deg=result.crank_deg[:n], velocity_mm_s=vel,
+        displacement_m=disp, acceleration_m_s2=acc, pressure_pa=result.pressure_pa[:n])
+
+
+def mark_absent(assessment: Assessment, absent: Mapping[str, Sequence[str]]) -> Assessment:
+    """Leave unmeasured components out of an assessment (module docstring).
+
+    Parameters
+    ----------
+    assessment : Assessment
+        From ``assess_results``.
+    absent : mapping of str to sequence of str
+        Scenario (record) name -> components it does not measure.
+    """
+    if not any(absent.values()):
+        return assessment
+    drop = {(s, c) for s, comps in absent.items() for c in comps}
+
+    def keep(frame: pd.DataFrame) -> pd.DataFrame:
+        mask = [(s, c) not in drop for s, c in zip(frame["scenario"], frame["component"],
+                                                   strict=True)]
+        return frame[np.array(mask, dtype=bool)].reset_index(drop=True)
+
+    anomalies = {s: dict(v) for s, v in assessment.anomalies.items()}
+    sectors = dict(assessment.sectors)
+    traces = dict(assessment.traces)
+    for s, comps in absent.items():
+        if not comps:
+            continue
+        sectors[s] = sectors[s].copy()
+        traces[s] = traces[s].copy()
+        for c in comps:
+            an = anomalies[s][c]
+            anomalies[s][c] = dataclasses.replace(
+                an, sector_ratios=tuple(math.nan for _ in an.sector_ratios),
+                explanation=f"{c}: not measured in this record (no {c} column); left out "
+                            "of the assessment.")
+            sectors[s][f"{c}_vrms_mm_s"] = np.nan
+            for col in [k for k in traces[s].columns if k.startswith(f"{c}_")]:
+                traces[s][col] = np.nan
+    return dataclasses.replace(assessment, summary=keep(assessment.summary),
+                               rules=keep(assessment.rules), anomalies=anomalies,
+                               sectors=sectors, traces=traces)
+
+
+# --------------------------------------------------------------------------------------
+# the whole job
+# --------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class AssessedRecords:
+    """Everything ``write_report`` needs for a set of records, and what to tell the user.
+
+    Attributes
+    ----------
+    assessment : Assessment
+        Scores of every record and measured component.
+    results : list of SimulationResult
+        The report view of each record (:func:`report_excerpt`).
+    baselines : dict[str, SimulationResult]
+        Record name -> report view of its baseline.
+    scenarios : list of Scenario
+        The model baselines' scenarios (empty with ``--baseline``).
+    records : dict[str, str]
+        Record name -> one line on the record (file, length, speed, grid, components).
+    notes, warnings : list of str
+        What was assumed or done, and doubts about the data.
+    """
+
+    assessment: Assessment
+    results: list[SimulationResult]
+    baselines: dict[str, SimulationResult]
+    scenarios: list[Any]
+    records: dict[str, str]
+    notes: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    def meta(self) -> dict[str, Any]:
+        """Entries for the report's ``meta`` (seeds, and one line per record)."""
+        seeds = {name: 0 for name in self.records}
+        seeds.update({s.name: s.seed for s in self.scenarios})
+        out: dict[str, Any] = {"seeds": seeds}
+        for name, text in self.records.items():
+            out[f"record {name}"] = text
+        for k, text in enumerate(self.notes, 1):
+            out[f"note {k}"] = text
+        for k, text in enumerate(self.warnings, 1):
+            out[f"warning {k}"] = text
+        return out
+
+
+def _describe(name: str, a: Analysed, baseline: str) -> str:
+    comps = ", ".join(f"{c} ({a.columns[c]})" for c in a.velocity_mm_s)
+    return (f"{a.path}: {a.n_cycles} cycles scored at {a.rpm:g} rpm (speed from "
+            f"{a.speed.source}), recorded at {a.source_fs_hz:g} Hz and analysed on "
+            f"{a.samples_per_cycle} samples per 720° cycle ({a.fs_hz:.6g} Hz); report time "
+            f"series and vibration figure show the first {min(a.n_cycles, REPORT_CYCLES)} "
+            f"cycles; measured: {comps}; baseline: {baseline}")
+
+
+def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
+                   fs_hz: float | None = None, baseline: str | Path | None = None,
+                   channel_map: str | Path | None = None, interpolate_gaps: bool = False,
+                   params: Any = None, inference: Any = None, settings: Any = None,
+                   knowledge: Any = None,
+                   progress: Callable[[str], None] | None = None) -> AssessedRecords:
+    """Read, process and score measured records against their baselines.
+
+    Parameters
+    ----------
+    paths : sequence of path
+        Record files (see :func:`~enginehealth.measurement.records.expand_record_paths`).
+    rpm : float, optional
+        Engine speed [rev/min] for records without a pulse (and cross-check with one).
+    fs_hz : float, optional
+        Sample rate [Hz] of CSV records without ``time_s``.
+    baseline : path, optional
+        An earlier record of the same engine to compare with instead of the model.
+    channel_map : path, optional
+        WAV channel map for every WAV record (default: the ``.toml`` beside each).
+    interpolate_gaps : bool
+        Fill short gaps by linear interpolation instead of refusing the record.
+    params : ParameterSet, optional
+        Engine parameters of the model baseline.
+    inference : InferenceSettings, optional
+        Zone table and likelihoods (defaults).
+    settings : SimulationSettings, optional
+        Simulation settings of the model baseline.
+    knowledge : Knowledge, optional
+        FMEA knowledge (packaged by default).
+    progress : callable, optional
+        Called with each record's path once it is processed.
+
+    Returns
+    -------
+    AssessedRecords
+
+    Raises
+    ------
+    InputError, ConfigError
+        Bad records, channel maps or speeds, naming file, column and row.
+    """
+    from enginehealth.inference.settings import InferenceSettings
+    from enginehealth.reports.assessment import assess_results
+
+    if not paths:
+        raise InputError("no record to assess")
+    inference = inference or InferenceSettings.default()
+    read_kw = {"fs_hz": fs_hz, "channel_map": channel_map, "interpolate_gaps": interpolate_gaps}
+    taken: set[str] = set()
+    names = [_unique(_safe_name(Path(p).stem), taken) for p in paths]
+    analysed: dict[str, Analysed] = {}
+    notes: list[str] = []
+    warns: list[str] = []
+    for name, path in zip(names, paths, strict=True):
+        rec = read_record(path, **read_kw)
+        a = analyse_record(rec, rpm=rpm)
+        del rec  # the raw record is no longer needed: keep memory bounded
+        analysed[name] = a
+        notes += list(a.notes)
+        warns += list(a.warnings)
+        if progress:
+            progress(str(path))
+
+    results: dict[str, SimulationResult] = {n: record_result(n, a) for n, a in analysed.items()}
+    baselines: dict[str, SimulationResult] = {}
+    base_label: dict[str, str] = {}
+    scenarios: list[Any] = []
+    if baseline is None:
+        for name, a in analysed.items():
+            scen, res = model_baseline(a.rpm, a.samples_per_cycle, params, settings, a.path)
+            if res.scenario in taken and res.scenario not in {s.name for s in scenarios}:
+                res = dataclasses.replace(res, scenario=_unique(res.scenario + "-model", taken))
+                scen = dataclasses.replace(scen, name=res.scenario)
+            if scen.name not in {s.name for s in scenarios}:
+                scenarios.append(scen)
+                taken.add(scen.name)
+            baselines[name] = res
+            base_label[name] = f"{res.scenario} (the model's healthy engine at this speed)"
+    else:
+        rec = read_record(baseline, **read_kw)
+        speed = measure_speed(rec, rpm)
+        stem = _safe_name(Path(baseline).stem)
+        by_grid: dict[tuple[float, int], SimulationResult] = {}
+        several = len({(a.rpm, a.samples_per_cycle) for a in analysed.values()}) > 1
+        for name, a in analysed.items():
+            key = (a.rpm, a.samples_per_cycle)
+            if key not in by_grid:
+                b = analyse_record(rec, samples_per_cycle=a.samples_per_cycle, speed=speed)
+                bname = f"baseline-{stem}" + (f"-at-{a.rpm:g}rpm" if several else "")
+                by_grid[key] = _record_baseline(_unique(bname, taken), b, a)
+                if len(by_grid) == 1:
+                    notes += list(b.notes)
+                    warns += list(b.warnings)
+            baselines[name] = by_grid[key]
+            base_label[name] = (f"{baselines[name].scenario} (record {rec.path}, re-timed to "
+                                f"{a.rpm:g} rpm)")
+        del rec
+
+    kept = [results[n] for n in names]
+    assessment = assess_results(kept, baselines, inference, knowledge=knowledge)
+    absent = {n: [c for c in COMPONENTS if c not in analysed[n].velocity_mm_s] for n in names}
+    assessment = mark_absent(assessment, absent)
+    views = [report_excerpt(results[n], list(analysed[n].velocity_mm_s)) for n in names]
+    base_views: dict[str, SimulationResult] = {}
+    for n in names:
+        b = baselines[n]
+        if baseline is not None:
+            b = report_excerpt(b, list(analysed[n].velocity_mm_s))
+        base_views[n] = b
+    records = {n: _describe(n, analysed[n], base_label[n]) for n in names}
+    return AssessedRecords(assessment, views, base_views, scenarios, records,
+                           list(dict.fromkeys(notes)), list(dict.fromkeys(warns)))
+
+
+def write_assessment(out: str | Path, assessed: AssessedRecords,
+                     meta: Mapping[str, Any]) -> None:
+    """Write the report of :func:`assess_records` with ``write_report`` (atomically)."""
+    from enginehealth.reports.writer import write_report
+
+    write_report(out, assessed.assessment, assessed.results, assessed.baselines,
+                 {**meta, **assessed.meta()})

@@ -1,0 +1,295 @@
+"""``enginehealth assess``: round trip through the model, report format, bad inputs, trends.
+
+The round trip writes a simulated preset as a measured record would be (acceleration with
+seeded sensor noise, time stamps) and expects the judgement ``report`` gives for the same
+simulation: same zones, anomaly flags and failure modes. The valve train is written as
+velocity: the model's sampled valve-train acceleration holds seat-impact spikes shorter
+than one sample (32 kHz), which alias into the ISO band (its integral reads 33 % above
+the velocity), whereas a real logger's anti-alias filter removes them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from enginehealth import COMPONENTS
+from enginehealth.cli import cli
+from enginehealth.inference.settings import InferenceSettings
+from enginehealth.measurement.assess import assess_records, model_baseline
+from enginehealth.model.scenarios import PRESETS
+from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.reports.assessment import SUMMARY_COLUMNS, assess_results
+
+SETTINGS = SimulationSettings(cycles=10)      # 10 cycles: the fewest a record may hold
+NOISE = 0.01                                  # sensor noise, fraction of the channel RMS
+
+
+def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
+    pd.DataFrame(columns).to_csv(path, index=False, float_format="%.10g", lineterminator="\n")
+    return path
+
+
+def as_record(result, path: Path, seed: int = 1) -> Path:
+    """A simulated result as a logger would write it (module docstring)."""
+    rng = np.random.default_rng(seed)
+    cols: dict[str, np.ndarray] = {"time_s": result.t_s}
+    for c in COMPONENTS:
+        if c == "valve_train":
+            x, name = result.velocity_mm_s[c], f"{c}_velocity_mm_s"
+        else:
+            x, name = result.acceleration_m_s2[c], f"{c}_accel_m_s2"
+        cols[name] = x + NOISE * np.sqrt(np.mean(x ** 2)) * rng.standard_normal(x.size)
+    return write_csv(path, cols)
+
+
+@pytest.fixture(scope="module")
+def sims():
+    return {n: simulate(PRESETS[n], settings=SETTINGS) for n in ("medium-rpm", "piston-fault")}
+
+
+@pytest.fixture(scope="module")
+def records(sims, tmp_path_factory):
+    d = tmp_path_factory.mktemp("records")
+    return {n: as_record(r, d / f"{n}.csv") for n, r in sims.items()}
+
+
+@pytest.fixture()
+def runner() -> CliRunner:
+    return CliRunner()
+
+
+def _no_traceback(res) -> None:
+    assert "Traceback" not in res.output
+    assert res.exception is None or isinstance(res.exception, SystemExit)
+
+
+# ---------------------------------------------------------------------------------------
+# round trip
+# ---------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["piston-fault", "medium-rpm"])
+def test_round_trip_gives_the_judgement_of_report(sims, records, name):
+    # what `report` computes for the same simulation: the scenario against medium-rpm
+    expected = assess_results([sims[name]], {name: sims["medium-rpm"]},
+                              InferenceSettings.default()).summary.set_index("component")
+    got = assess_records([records[name]], rpm=1600.0, settings=SETTINGS)
+    summary = got.assessment.summary.set_index("component")
+    assert list(summary.index) == list(COMPONENTS)
+    assert (summary["scenario"] == name).all()
+    for col in ("zone", "anomaly", "failure_mode"):
+        assert list(summary[col]) == list(expected[col]), col
+    assert np.allclose(summary["vrms_mm_s"], expected["vrms_mm_s"], rtol=0.03)
+    assert np.allclose(summary["baseline_vrms_mm_s"], expected["baseline_vrms_mm_s"],
+                       rtol=1e-6)
+    # the study's outcome (domain notes section 6): the piston fault flags the piston,
+    # the healthy engine flags nothing
+    flagged = set(summary.index[summary["anomaly"]])
+    assert flagged == ({"piston"} if name == "piston-fault" else set())
+
+
+def test_model_baseline_is_the_simulation_on_the_record_grid(sims):
+    scen, base = model_baseline(1600.0, 320, settings=SETTINGS)
+    assert scen.name == "model-healthy-1600rpm" and scen.healthy
+    assert base.fs_hz == pytest.approx(320 * 1600.0 / 120.0) and base.crank_deg[0] == 0.0
+    assert base.t_s.size == 10 * 320
+    from enginehealth.inference.metrics import velocity_rms
+    sim = sims["medium-rpm"]
+    for c in COMPONENTS:
+        assert velocity_rms(base.velocity_mm_s[c], base.fs_hz, 1600.0) == pytest.approx(
+            velocity_rms(sim.velocity_mm_s[c], sim.fs_hz, 1600.0), rel=1e-9)
+
+
+def test_cli_writes_the_report_format(runner, records, tmp_path):
+    out = tmp_path / "out"
+    res = runner.invoke(cli, ["assess", str(records["medium-rpm"]), "--rpm", "1600",
+                              "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    summary = pd.read_csv(out / "summary.csv")
+    assert tuple(summary.columns) == SUMMARY_COLUMNS
+    assert list(summary["component"]) == list(COMPONENTS)
+    assert not summary["anomaly"].any()
+    rec = out / "medium-rpm"
+    for f in ("sectors.csv", "timeseries.csv", "report.md", "vibration.png",
+              "rms_trace.png", "impact_trace.png", "risk_trace.png"):
+        assert (rec / f).is_file(), f
+    fmea = (out / "fmea.md").read_text()
+    assert "## Scenario medium-rpm" in fmea and "model-healthy-1600rpm" in fmea
+    assert "crank angle is assumed" in fmea and "10 cycles scored at 1600 rpm" in fmea
+    ts = pd.read_csv(rec / "timeseries.csv")
+    assert ts["crank_deg"].iloc[0] == 0.0 and len(ts) == 10 * 320   # 320 per cycle
+
+
+# ---------------------------------------------------------------------------------------
+# several records, absent components
+# ---------------------------------------------------------------------------------------
+
+def synthetic(path: Path, columns: list[str], rpm: float = 1600.0, cycles: int = 12,
+              fs: float = 12_800.0, seed: int = 0, pulse: bool = False,
+              fault: tuple[float, float, float] | None = None) -> Path:
+    """Order-based vibration (harmonics of the crank rotation) with optional TDC pulse and
+    a gain ``fault = (start_deg, end_deg, gain)`` over part of each cycle."""
+    rng = np.random.default_rng(seed)
+    first_tdc = 0.013 if pulse else 0.0
+    n = int((cycles * 120.0 / rpm + first_tdc + 0.01) * fs)
+    t = np.arange(n) / fs
+    theta = (t - first_tdc) * rpm * 6.0                     # crank angle [deg]
+    cols: dict[str, np.ndarray] = {"time_s": t}
+    for k, name in enumerate(columns):
+        v = sum(a * np.sin(2 * np.pi * order * theta / 360.0 + k)
+                for a, order in ((1.0, 4.0 + k), (0.4, 11.0 + 2 * k)))
+        v = v + 0.05 * rng.standard_normal(n)
+        if fault:
+            lo, hi, g = fault
+            ph = np.mod(theta, 720.0)
+            v = np.where((ph >= lo) & (ph < hi), g * v, v)
+        cols[name] = v
+    if pulse:
+        cols["tdc_pulse"] = (np.mod(theta, 720.0) < 10.0).astype(float)
+    return write_csv(path, cols)
+
+
+def test_several_records_one_row_per_record_and_measured_component(runner, tmp_path):
+    a = synthetic(tmp_path / "engine-a.csv", ["piston_velocity_mm_s",
+                                              "crankshaft_velocity_mm_s"])
+    b = synthetic(tmp_path / "engine-b.csv", ["valve_train_velocity_mm_s"], seed=3)
+    out = tmp_path / "out"
+    res = runner.invoke(cli, ["assess", str(tmp_path / "*.csv"), "--rpm", "1600",
+                              "--out", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    summary = pd.read_csv(out / "summary.csv")
+    assert list(zip(summary["scenario"], summary["component"], strict=True)) == [
+        ("engine-a", "piston"), ("engine-a", "crankshaft"), ("engine-b", "valve_train")]
+    fmea = (out / "fmea.md").read_text()
+    assert "camshaft: not measured in this record" in fmea
+    ts = pd.read_csv(out / "engine-a" / "timeseries.csv")
+    assert ts["camshaft_velocity_mm_s"].isna().all()
+    assert ts["piston_velocity_mm_s"].notna().all()
+    sectors = pd.read_csv(out / "engine-b" / "sectors.csv")
+    assert sectors["piston_vrms_mm_s"].isna().all() and sectors["valve_train_vrms_mm_s"].gt(0).all()
+    assert a.exists() and b.exists()
+
+
+# ---------------------------------------------------------------------------------------
+# trend against an earlier record
+# ---------------------------------------------------------------------------------------
+
+def test_baseline_record_trend(runner, tmp_path):
+    cols = ["piston_velocity_mm_s", "crankshaft_velocity_mm_s"]
+    earlier = synthetic(tmp_path / "earlier.csv", cols, rpm=1590.0, pulse=True, seed=1)
+    same = synthetic(tmp_path / "same.csv", cols, rpm=1610.0, pulse=True, seed=2)
+    worse = synthetic(tmp_path / "worse.csv", cols, rpm=1610.0, pulse=True, seed=2,
+                      fault=(270.0, 315.0, 3.0))
+    got = assess_records([same, worse], baseline=earlier)
+    s = got.assessment.summary
+    assert set(s["scenario"]) == {"same", "worse"}
+    assert got.assessment.baseline_of == {"same": "baseline-earlier",
+                                          "worse": "baseline-earlier"}
+    assert not s[s["scenario"] == "same"]["anomaly"].any()     # order-normalised: no change
+    w = s[s["scenario"] == "worse"].set_index("component")
+    assert bool(w.loc["piston", "anomaly"]) and bool(w.loc["crankshaft", "anomaly"])
+    assert got.assessment.anomalies["worse"]["piston"].sectors == (6,)   # 270-315 deg
+    out = tmp_path / "out"
+    res = runner.invoke(cli, ["assess", str(worse), "--baseline", str(earlier),
+                              "--out", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    assert (out / "worse" / "vibration.png").is_file()
+
+
+def test_baseline_record_at_another_speed_is_refused(tmp_path):
+    cols = ["piston_velocity_mm_s"]
+    earlier = synthetic(tmp_path / "earlier.csv", cols, rpm=1400.0, pulse=True)
+    now = synthetic(tmp_path / "now.csv", cols, rpm=1600.0, pulse=True)
+    with pytest.raises(Exception, match=r"runs at 1400 rpm.*1600 rpm.*more than 5%"):
+        assess_records([now], baseline=earlier)
+
+
+# ---------------------------------------------------------------------------------------
+# bad input: exit 1, a message naming file, column and row, no traceback, no output
+# ---------------------------------------------------------------------------------------
+
+def _good(n_cycles: int = 12) -> dict[str, np.ndarray]:
+    fs = 8000.0
+    t = np.arange(int(n_cycles * 120.0 / 1600.0 * fs)) / fs
+    return {"time_s": t, "piston_accel_g": np.sin(2 * np.pi * 160.0 * t)}
+
+
+def _case(kind: str, tmp_path: Path) -> tuple[str, list[str]]:
+    path = tmp_path / f"{kind}.csv"
+    cols = _good()
+    if kind == "missing-column":
+        cols = {"time_s": cols["time_s"]}
+        needles = ["no vibration column"]
+    elif kind == "misnamed-column":
+        cols["piston_acel_g"] = cols.pop("piston_accel_g")
+        needles = ["piston_acel_g", "did you mean 'piston_accel_g'"]
+    elif kind == "unknown-unit":
+        cols["piston_accel_ms2"] = cols.pop("piston_accel_g")
+        needles = ["piston_accel_ms2", "unknown unit 'ms2'"]
+    elif kind == "nan":
+        cols["piston_accel_g"][[99]] = np.nan
+        needles = ["piston_accel_g", "row 100 (line 101)"]
+    elif kind == "non-monotonic":
+        cols["time_s"][300] = cols["time_s"][298]
+        needles = ["time_s", "not strictly increasing at row 301 (line 302)"]
+    elif kind == "non-uniform":
+        cols["time_s"][400:] += 0.4 / 8000.0
+        needles = ["time_s", "not uniformly sampled at row 401 (line 402)"]
+    elif kind == "too-short":
+        cols = _good(6)
+        needles = ["6.00 complete engine cycles", "at least 10"]
+    if kind == "unreadable":
+        path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00")
+        needles = ["not a UTF-8 text CSV"]
+    elif kind == "wav-without-map":
+        from scipy.io import wavfile
+        path = tmp_path / "logger.wav"
+        wavfile.write(path, 8000, np.zeros((800, 2), dtype=np.int16))
+        needles = ["channel map", "logger.toml"]
+    elif kind == "no-such-file":
+        path = tmp_path / "nowhere.csv"
+        needles = ["no such record file"]
+    else:
+        write_csv(path, cols)
+    return str(path), [str(path.name)] + needles
+
+
+@pytest.mark.parametrize("kind", ["missing-column", "misnamed-column", "unknown-unit", "nan",
+                                  "non-monotonic", "non-uniform", "too-short", "unreadable",
+                                  "wav-without-map", "no-such-file"])
+def test_bad_input_exit_1_with_clear_message_and_no_output(runner, tmp_path, kind):
+    path, needles = _case(kind, tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("earlier run")
+    res = runner.invoke(cli, ["assess", path, "--rpm", "1600", "--out", str(out)])
+    assert res.exit_code == 1, res.output
+    for needle in needles:
+        assert needle in res.output, (needle, res.output)
+    _no_traceback(res)
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]
+
+
+@pytest.mark.parametrize("args", [["assess"], ["assess", "r.csv", "--rpm", "-5"],
+                                  ["assess", "r.csv", "--rpm", "fast"],
+                                  ["assess", "r.csv", "--no-such-option"]])
+def test_usage_errors_exit_2(runner, args):
+    res = runner.invoke(cli, args)
+    assert res.exit_code == 2
+    _no_traceback(res)
+
+
+def test_speed_outside_the_model_is_refused_before_simulating(runner, tmp_path):
+    fs = 4000.0
+    t = np.arange(int(6.5 * fs)) / fs                     # 10.8 cycles at 200 rpm
+    path = write_csv(tmp_path / "slow.csv", {"time_s": t, "piston_accel_g": np.sin(80 * t)})
+    res = runner.invoke(cli, ["assess", str(path), "--rpm", "200", "--out",
+                              str(tmp_path / "o")])
+    assert res.exit_code == 1
+    assert "outside the model's range" in res.output and "--baseline" in res.output
+    assert not (tmp_path / "o").exists()
