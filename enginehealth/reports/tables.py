@@ -290,13 +290,36 @@ def _knowledge_sources(assessment: Assessment) -> str:
     return ", ".join(names) or "none"
 
 
+def findings_table(assessment: Assessment) -> str:
+    """Findings at a glance: per scenario the highest risk level and each source anomaly
+    (transmitted ones are left to the scenario section) with its failure mode and action."""
+    rows = []
+    summary = assessment.summary
+    for s in assessment.scenarios:
+        part = summary[summary["scenario"] == s]
+        level = int(part["risk_level"].max())
+        label = str(part.loc[part["risk_level"].idxmax(), "risk_label"])
+        sources = part[part["anomaly"].astype(bool)
+                       & ~part["failure_mode"].astype(str).str.startswith("transmitted")]
+        if sources.empty:
+            rows.append([s, f"{level} ({label})", "no anomaly against the healthy baseline",
+                         "—", str(part.iloc[0]["action"])])
+            continue
+        for _, row in sources.iterrows():
+            rows.append([s, f"{level} ({label})",
+                         f"{row['component']}: {row['deviation_ratio']:.2f} x baseline, "
+                         f"zone {row['zone']}", row["failure_mode"], row["action"]])
+    return md_table(rows, ["scenario", "highest risk", "finding", "failure mode", "action"])
+
+
 def fmea_markdown(assessment: Assessment, results: Sequence[SimulationResult],
                   meta: Mapping[str, Any]) -> str:
     """The whole ``fmea.md``: per-scenario tables, the worksheet, fired rules, assumptions."""
     by_name = {r.scenario: r for r in results}
     out = ["# FMEA report — Yanmar TF85 auxiliary diesel", "",
            "Vibration zone, fuzzy impact and risk of each component, its anomaly against the "
-           "healthy engine at the same speed, the failure mode that fits, and what to do.", ""]
+           "healthy engine at the same speed, the failure mode that fits, and what to do.", "",
+           "## Findings at a glance", "", findings_table(assessment), ""]
     for s in assessment.scenarios:
         r = by_name[s]
         out += [f"## Scenario {s}", "",
