@@ -235,3 +235,18 @@ def test_bad_input_raises_input_error_naming_argument_and_value(call, words):
         call()
     for w in words:
         assert w in str(err.value)
+
+
+def test_periodic_running_rms_has_no_edge_bias():
+    """A sine over whole periods: with wrap-around every sample's window holds whole
+    periods, so the running RMS is A/sqrt(2) everywhere, ends included; without it the
+    ends see half windows."""
+    from enginehealth.inference.metrics import running_rms
+
+    fs, f, a = 10_000.0, 50.0, 2.0
+    t = np.arange(int(fs)) / fs                      # 1 s = 50 whole periods
+    x = a * np.sin(2 * np.pi * f * t)
+    wrapped = running_rms(x, fs, 1.0 / f, periodic=True)
+    assert np.allclose(wrapped, a / np.sqrt(2), rtol=1e-9)
+    cut = running_rms(x, fs, 1.0 / f)
+    assert not np.allclose(cut[:5], a / np.sqrt(2), rtol=1e-3)

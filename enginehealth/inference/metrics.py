@@ -256,7 +256,8 @@ def sector_rms(signal: Any, crank_deg: Any, n_sectors: int = N_SECTORS,
     return np.sqrt(mean_sq)
 
 
-def running_rms(signal: Any, fs_hz: float, window_s: float) -> np.ndarray:
+def running_rms(signal: Any, fs_hz: float, window_s: float,
+                periodic: bool = False) -> np.ndarray:
     """Centred moving RMS of a record, for plots.
 
     Parameters
@@ -273,13 +274,23 @@ def running_rms(signal: Any, fs_hz: float, window_s: float) -> np.ndarray:
     -------
     ndarray, shape (n,)
         RMS over samples ``i - (w - 1) // 2 .. i + w // 2``. Near the ends of the record
-        the window is cut to the samples that exist (it shrinks; no padding).
+        the window is cut to the samples that exist (it shrinks; no padding), unless
+        ``periodic``: then the record is taken as whole periods (a simulated steady
+        state) and the window wraps around, so the ends are not biased by a half window.
     """
     func = "running_rms"
     x = _signal(func, "signal", signal)
     fs = _positive(func, "fs_hz", fs_hz)
     w = max(1, int(round(_positive(func, "window_s", window_s) * fs)))
     n = x.size
+    if periodic and n > 1:
+        w = min(w, n)
+        before, after = (w - 1) // 2, w // 2
+        wrapped = np.concatenate((x[n - before:] if before else x[:0], x, x[:after]))
+        csum = np.concatenate(([0.0], np.cumsum(wrapped * wrapped)))
+        i = np.arange(n)
+        mean_sq = (csum[i + w] - csum[i]) / w
+        return np.sqrt(np.maximum(mean_sq, 0.0))
     csum = np.concatenate(([0.0], np.cumsum(x * x)))
     i = np.arange(n)
     lo = np.maximum(i - (w - 1) // 2, 0)

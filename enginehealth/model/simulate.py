@@ -181,7 +181,9 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
               "simulated_s": (settings.warmup_cycles + settings.cycles) * period,
               "reltol": settings.reltol, "abstol": settings.abstol,
               "samples_per_cycle": settings.samples_per_cycle,
-              "warmup_cycles": settings.warmup_cycles, "cycles": settings.cycles},
+              "warmup_cycles": settings.warmup_cycles, "cycles": settings.cycles,
+              # whole steady-state cycles: windowed metrics may wrap around the record
+              "periodic": True},
     )
 
 

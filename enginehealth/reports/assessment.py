@@ -156,7 +156,9 @@ def _traces(result: SimulationResult, settings: Any) -> pd.DataFrame:
     window_s = 60.0 / result.rpm
     rms = np.stack([
         np.asarray(running_rms(band_limit(result.velocity_mm_s[c], result.fs_hz, result.rpm),
-                               result.fs_hz, window_s), dtype=float)[keep]
+                               result.fs_hz, window_s,
+                               periodic=bool(result.info.get("periodic", False))),
+                   dtype=float)[keep]
         for c in COMPONENTS])
     imp = np.asarray(impact(rms, zones=settings.zone_table), dtype=float)
     like = np.broadcast_to(np.array([[_likelihood(c, settings)] for c in COMPONENTS]),
