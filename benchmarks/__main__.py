@@ -42,7 +42,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         text = module.run(quick=args.quick).to_markdown()
         print("\n" + text, flush=True)
         parts.append(text)
-    total = f"_all sections took {time.perf_counter() - start:.0f} s_"
+    total = f"_all sections took {time.perf_counter() - start:.0f} s"
+    try:
+        total += ", load average at the end " + " / ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        pass
+    total += "_"
     print("\n" + total)
     parts.append(total)
     if args.out:

@@ -63,7 +63,25 @@ def machine_info() -> dict[str, str]:
             info[lib] = md.version(lib)
         except md.PackageNotFoundError:
             info[lib] = "not installed"
+    info["enginehealth commit"] = source_revision()
     return info
+
+
+def source_revision() -> str:
+    """``git`` commit of the checkout being measured, ``+ uncommitted changes`` when the
+    package has local edits (other engineers work in the same tree)."""
+    import subprocess
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        head = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"],
+                              capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", root, "status", "--porcelain", "--",
+                                "enginehealth"], capture_output=True, text=True,
+                               check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + (" + uncommitted changes in enginehealth/" if dirty else "")
 
 
 def machine_markdown(info: dict[str, str] | None = None) -> str:

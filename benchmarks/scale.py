@@ -114,6 +114,15 @@ def _status_mb(field: str) -> float:
     return float("nan")
 
 
+def _cpu_s() -> float:
+    """User + system CPU seconds of this process and its reaped children."""
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        ru = resource.getrusage(who)
+        total += ru.ru_utime + ru.ru_stime
+    return total
+
+
 def _reset_peak() -> bool:
     """Reset this process's peak RSS (``VmHWM``) to its current RSS (Linux >= 4.0).
 
@@ -153,6 +162,7 @@ def child(n: int, jobs: int, mode: str, settings_kw: dict[str, int]) -> dict[str
     retained = 0
     base = _status_mb("VmRSS")
     reset = _reset_peak()
+    cpu0 = _cpu_s()
     start = time.perf_counter()
     with open(path, "w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, fieldnames=SUMMARY_FIELDS)
@@ -174,11 +184,12 @@ def child(n: int, jobs: int, mode: str, settings_kw: dict[str, int]) -> dict[str
                     fh.flush()
         wall = time.perf_counter() - start
         end = _status_mb("VmRSS")  # results of simulate_many still referenced here
+    cpu = _cpu_s() - cpu0  # after the pool is joined, so its workers are counted
     rows = sum(1 for _ in open(path, encoding="utf-8")) - 1
     os.remove(path)
     os.rmdir(out_dir)
     return {
-        "n": n, "jobs": jobs, "mode": mode, "wall": wall, "rows": rows,
+        "n": n, "jobs": jobs, "mode": mode, "wall": wall, "cpu": cpu, "rows": rows,
         "retained_mb": retained / 2**20, "rss_start_mb": base, "rss_end_mb": end,
         "peak_reset": reset,
         "rss_self_mb": (_status_mb("VmHWM") if reset
@@ -223,7 +234,8 @@ def _body(section: Section, cfg: Config) -> None:
         f"Sweep (cycles={st['cycles']}, warmup_cycles={st['warmup_cycles']}, "
         f"samples_per_cycle={st['samples_per_cycle']}; median over repetitions "
         f"{', '.join(f'N={n}: {cfg.reps.get(n, 1)}' for n in cfg.sizes)})",
-        ["N", "mode", "jobs", "wall", "per run", "per run vs N=1", "parallel speed-up",
+        ["N", "mode", "jobs", "wall", "CPU / wall", "per run", "per run vs N=1",
+         "parallel speed-up",
          "RSS at start", "RSS at end", "peak RSS parent", "peak RSS largest worker",
          "peak above start", "results held", "rows written"])
     per_run: dict[tuple[int, str, int], float] = {}
@@ -235,7 +247,8 @@ def _body(section: Section, cfg: Config) -> None:
             pr = per_run[(n, mode, jobs)]
             speedup = per_run[(n, mode, 1)] / pr if jobs > 1 else float("nan")
             table.rows.append([
-                n, mode, jobs, fmt_s(median([m["wall"] for m in ms])), fmt_s(pr),
+                n, mode, jobs, fmt_s(median([m["wall"] for m in ms])),
+                f"{median([m['cpu'] / m['wall'] for m in ms]):.2f}", fmt_s(pr),
                 f"{pr / per_run[(cfg.sizes[0], mode, jobs)]:.2f}",
                 "-" if jobs == 1 else f"{speedup:.2f}x",
                 f"{median([m['rss_start_mb'] for m in ms]):.0f} MB",
@@ -281,6 +294,9 @@ def _body(section: Section, cfg: Config) -> None:
                     f"({(e1 - e0) / (big - small) * 1024:+.0f} kB/scenario): simulate_many "
                     "returns every result, so what it holds grows with N (`results held`)")
     section.notes += [
+        "CPU / wall = CPU seconds of the child and its workers per wall second: the cores "
+        "this configuration actually got. Below ~1.9 for jobs=2, other work on the shared "
+        "machine took a core, and the speed-up shows that rather than the code.",
         "per run = child-measured wall / N (imports and the model build excluded; pool "
         "start-up and the per-process integrator build included).",
         "RSS at start / end: `VmRSS` of the child after imports and the model build / right "
