@@ -93,10 +93,10 @@ def test_round_trip_gives_the_judgement_of_report(sims, records, name):
 
 
 def test_model_baseline_is_the_simulation_on_the_record_grid(sims):
-    scen, base = model_baseline(1600.0, 320, settings=SETTINGS)
+    scen, base = model_baseline(1600.0, 240, settings=SETTINGS)
     assert scen.name == "model-healthy-1600rpm" and scen.healthy
-    assert base.fs_hz == pytest.approx(320 * 1600.0 / 120.0) and base.crank_deg[0] == 0.0
-    assert base.t_s.size == 10 * 320
+    assert base.fs_hz == pytest.approx(240 * 1600.0 / 120.0) and base.crank_deg[0] == 0.0
+    assert base.t_s.size == 10 * 240
     from enginehealth.inference.metrics import velocity_rms
     sim = sims["medium-rpm"]
     for c in COMPONENTS:
@@ -121,7 +121,7 @@ def test_cli_writes_the_report_format(runner, records, tmp_path):
     assert "## Scenario medium-rpm" in fmea and "model-healthy-1600rpm" in fmea
     assert "crank angle is assumed" in fmea and "10 cycles scored at 1600 rpm" in fmea
     ts = pd.read_csv(rec / "timeseries.csv")
-    assert ts["crank_deg"].iloc[0] == 0.0 and len(ts) == 10 * 320   # 320 per cycle
+    assert ts["crank_deg"].iloc[0] == 0.0 and len(ts) == 10 * 240   # 240 per cycle
 
 
 # ---------------------------------------------------------------------------------------

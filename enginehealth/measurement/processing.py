@@ -9,22 +9,28 @@ Three steps, each a small function:
    mean of an ``rpm`` column. A pulse is a rising edge through the midpoint between the
    column's minimum and maximum, timed by linear interpolation between samples.
 2. **Crank-angle grid** (:func:`crank_grid`). The analysis grid has ``S`` samples per
-   720-degree cycle (:func:`analysis_samples_per_cycle`: a multiple of 16, so that every
-   45-degree sector holds the same number of samples, with ``S rpm / 120 >= 4096 Hz``,
-   i.e. more than twice the ISO band's 1000 Hz). With a pulse the grid is
-   *angle-domain*: between consecutive pulses the crank is taken to turn uniformly, so
-   every cycle gets exactly ``S`` samples from firing TDC on, whatever the speed
-   fluctuation between cycles. Without a pulse the crank angle is *assumed*: firing TDC at
-   the first sample and the given speed throughout (a note says so; sector results then
-   hold only if that is true).
-3. **Velocity** (:func:`band_velocity`). Frequency-domain integration within the ISO band
-   (10-1000 Hz; 2-1000 Hz below 600 rpm, :func:`enginehealth.inference.metrics.iso_band_hz`):
-   ``V(f) = 1000 A(f) / (j 2 pi f)`` [mm/s from m/s^2] for ``lo <= f <= hi`` and 0
-   elsewhere (the same brick-wall band as :func:`~enginehealth.inference.metrics.band_limit`);
-   velocity columns get the band only. The band-limited signal is then evaluated on the
-   grid by cubic (Keys) interpolation from an intermediate rate of at least 20 kHz (20
-   samples per period at 1000 Hz: interpolation error below 3e-4 of the amplitude),
-   obtained exactly by zero-padding or truncating the spectrum.
+   720-degree cycle (:func:`analysis_samples_per_cycle`): a multiple of 16, so that every
+   45-degree sector holds the same number of samples, with ``S rpm / 120 >= 3072 Hz``,
+   above twice the 1250 Hz top of the integration band below, so that nothing aliases
+   and the mean square of the ISO-band signal, hence every RMS, is exact on the grid.
+   With a pulse the grid is *angle-domain*: between consecutive pulses the crank is
+   taken to turn uniformly, so every cycle gets exactly ``S`` samples from firing TDC on,
+   whatever the speed fluctuation between cycles. Without a pulse the crank angle is
+   *assumed*: firing TDC at the first sample and the given speed throughout (a note says
+   so; sector results then hold only if that is true).
+3. **Velocity** (:func:`band_velocities`). Frequency-domain integration,
+   ``V(f) = 1000 G(f) A(f) / (j 2 pi f)`` [mm/s from m/s^2] (velocity columns: ``G(f)
+   X(f)``), where the gain ``G`` is 1 over the whole ISO band (10-1000 Hz; 2-1000 Hz
+   below 600 rpm, :func:`enginehealth.inference.metrics.iso_band_hz`) and falls to 0 by
+   raised-cosine edges over half the lower edge to it and over 1-1.25 times the upper
+   edge (:func:`taper_gain`). The scoring then applies the exact ISO brick wall
+   (:func:`~enginehealth.inference.metrics.band_limit`), and because ``G = 1`` inside the
+   band the result is the same as a brick-wall integration; the smooth edges only keep
+   the filter's impulse response short, which is what lets long records be processed in
+   blocks (below). The band-limited signal is then evaluated on the grid by cubic (Keys)
+   interpolation from an intermediate rate of at least 20 kHz (20 samples per period at
+   1000 Hz: interpolation error below 3e-4 of the amplitude), obtained exactly by
+   zero-padding or truncating the spectrum.
 
 Chunked processing
 ------------------
@@ -32,15 +38,18 @@ A record of up to :data:`BLOCK` samples (41 s at 25.6 kHz) is transformed in one
 exactly (taken as periodic, like ``band_limit``). A longer one is processed in blocks of
 :data:`BLOCK` samples overlapping by :data:`MARGIN` samples on each side (overlap-save):
 each block's result is kept only in its core, away from the block's ends, where the
-circular wrap of the FFT does not reach. Memory therefore stays at the record itself plus
-a few blocks, whatever its length. The blockwise result differs from the whole-record
-transform only through the brick-wall filter's impulse response beyond the margin
-(2.56 s at 25.6 kHz); ``tests/test_measurement_processing.py`` bounds the difference.
+circular wrap of the FFT does not reach (the margin is at least 10 periods of the lowest
+frequency kept, :func:`margin_samples`). Memory therefore stays at the record itself plus
+a few blocks, whatever its length. Away from the record's ends the blockwise result
+equals the whole-record transform to 1e-3 of the RMS
+(``tests/test_measurement_processing.py``); at the ends both carry the wrap-around of a
+record that is not periodic.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,11 +57,11 @@ import scipy.fft as sfft
 
 from enginehealth.errors import InputError
 from enginehealth.inference.metrics import ISO_BAND_HIGH_HZ, iso_band_hz
-from enginehealth.measurement.records import Channel, Record
+from enginehealth.measurement.records import Record
 from enginehealth.measurement.validate import MIN_CYCLES, require_cycles, rows_text
 
 #: Lowest sample rate of the analysis grid [Hz] (above twice the ISO band's top).
-ANALYSIS_MIN_FS_HZ = 4096.0
+ANALYSIS_MIN_FS_HZ = 3072.0
 #: Samples per FFT block, and the overlap kept away from each block end.
 BLOCK = 1 << 20
 MARGIN = 1 << 16
@@ -85,6 +94,7 @@ __all__ = [
     "analyse_record",
     "analysis_samples_per_cycle",
     "band_transform",
+    "band_velocities",
     "band_velocity",
     "crank_grid",
     "measure_speed",
@@ -96,8 +106,8 @@ __all__ = [
 def analysis_samples_per_cycle(rpm: float) -> int:
     """Samples per 720-degree cycle of the analysis grid at ``rpm`` [rev/min].
 
-    The smallest multiple of 16 with ``S * rpm / 120 >= ANALYSIS_MIN_FS_HZ`` (320 at
-    1600 rpm: 4267 Hz, 0.75 degree per sample).
+    The smallest multiple of 16 with ``S * rpm / 120 >= ANALYSIS_MIN_FS_HZ`` (240 at
+    1600 rpm: 3200 Hz, 3 degrees per sample).
     """
     if not rpm > 0:
         raise InputError(f"engine speed must be > 0 rpm, got {rpm!r}")
@@ -335,16 +345,28 @@ def _blocks(n: int, block: int, margin: int) -> list[tuple[int, int, int, int]]:
     return plan
 
 
-def _cubic(y: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Keys cubic convolution (a = -1/2) of periodic samples ``y`` at positions ``q``."""
-    n = y.size
+def _cubic_weights(q: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (4, k) and weights (4, k) of Keys cubic convolution (a = -1/2) at
+    positions ``q`` of periodic samples of length ``n``."""
     i = np.floor(q).astype(np.intp)
     s = q - i
-    i %= n
-    ym1, y0 = y[(i - 1) % n], y[i]
-    y1, y2 = y[(i + 1) % n], y[(i + 2) % n]
-    return y0 + 0.5 * s * (y1 - ym1 + s * (2.0 * ym1 - 5.0 * y0 + 4.0 * y1 - y2
-                                           + s * (3.0 * (y0 - y1) + y2 - ym1)))
+    s2 = s * s
+    s3 = s2 * s
+    w = np.empty((4, q.size))
+    w[0] = -0.5 * s3 + s2 - 0.5 * s
+    w[1] = 1.5 * s3 - 2.5 * s2 + 1.0
+    w[2] = -1.5 * s3 + 2.0 * s2 + 0.5 * s
+    w[3] = 0.5 * s3 - 0.5 * s2
+    idx = np.empty((4, q.size), dtype=np.intp)
+    for k in range(4):
+        np.mod(i + (k - 1), n, out=idx[k])
+    return idx, w
+
+
+def _cubic(y: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Keys cubic convolution (a = -1/2) of periodic samples ``y`` at positions ``q``."""
+    idx, w = _cubic_weights(q, y.size)
+    return np.einsum("kj,kj->j", y[idx], w)
 
 
 def taper_band_hz(rpm: float) -> tuple[float, float, float, float]:
@@ -405,37 +427,69 @@ def band_velocity(values: np.ndarray, quantity: str, fs_hz: float, rpm: float,
     Returns
     -------
     ndarray, same shape as ``positions``
-        Velocity [mm/s], band-limited to ``iso_band_hz(rpm)``.
+        Velocity [mm/s] in the smooth band of :func:`taper_band_hz` (1 over the ISO band).
     """
-    if quantity not in ("accel", "velocity"):
-        raise InputError(f"band_velocity: quantity must be 'accel' or 'velocity', "
-                         f"got {quantity!r}")
-    n = values.size
-    out = np.empty(positions.size)
+    return band_velocities([(values, quantity)], fs_hz, rpm, positions, block, margin)[0]
+
+
+def band_velocities(channels: Sequence[tuple[np.ndarray, str]], fs_hz: float, rpm: float,
+                    positions: np.ndarray, block: int = BLOCK, margin: int = MARGIN
+                    ) -> list[np.ndarray]:
+    """:func:`band_velocity` of several channels of one record at once.
+
+    The channels share the block plan and the interpolation weights, and each block's
+    transforms run over all channels together (threaded across channels).
+
+    Parameters
+    ----------
+    channels : sequence of (ndarray, str)
+        Samples of each channel, all of the same length, and their quantity
+        (``"accel"`` [m/s^2] or ``"velocity"`` [mm/s]).
+    fs_hz, rpm, positions, block, margin
+        As for :func:`band_velocity`.
+
+    Returns
+    -------
+    list of ndarray
+        Velocity [mm/s] of each channel at ``positions``.
+    """
+    for _, quantity in channels:
+        if quantity not in ("accel", "velocity"):
+            raise InputError(f"band_velocity: quantity must be 'accel' or 'velocity', "
+                             f"got {quantity!r}")
+    n = channels[0][0].size
+    nc = len(channels)
+    out = np.empty((nc, positions.size))
     margin = margin_samples(fs_hz, rpm, margin)
     plan = _blocks(n, max(block, 4 * margin), margin)
+    buf = np.empty((nc, plan[0][1]))
     for b, (ds, length, c0, c1) in enumerate(plan):
         a = int(np.searchsorted(positions, c0, "left"))
         z = positions.size if b == len(plan) - 1 else int(np.searchsorted(positions, c1,
                                                                            "left"))
         if z <= a:
             continue
-        X = sfft.rfft(values[ds:ds + length], workers=WORKERS)
+        for k, (values, _) in enumerate(channels):
+            buf[k, :length] = values[ds:ds + length]
+        X = sfft.rfft(buf[:, :length], axis=-1, workers=WORKERS)
         k_lo, k_hi = _band_bins(length, fs_hz, rpm)
         f = np.arange(k_lo, k_hi + 1) * (fs_hz / length)
         gain = taper_gain(f, rpm)
+        integrate = gain * 1000.0 / (2j * np.pi * f)
         # intermediate length: >= MIN_INTERP_RATE_HZ and holding the whole band
         m = max(int(math.ceil(length * MIN_INTERP_RATE_HZ / fs_hz)), 2 * k_hi + 2)
         m = sfft.next_fast_len(m, real=True)
-        Y = np.zeros(m // 2 + 1, dtype=complex)
-        band = X[k_lo:k_hi + 1]
-        if quantity == "accel":
-            Y[k_lo:k_hi + 1] = band * (gain * 1000.0 / (2j * np.pi * f))
-        else:
-            Y[k_lo:k_hi + 1] = band * gain
-        y = sfft.irfft(Y, n=m, workers=WORKERS) * (m / length)
-        out[a:z] = _cubic(y, (positions[a:z] - ds) * (m / length))
-    return out
+        Y = np.zeros((nc, m // 2 + 1), dtype=complex)
+        for k, (_, quantity) in enumerate(channels):
+            Y[k, k_lo:k_hi + 1] = X[k, k_lo:k_hi + 1] * (integrate if quantity == "accel"
+                                                         else gain)
+        del X
+        y = sfft.irfft(Y, n=m, axis=-1, workers=WORKERS)
+        y *= m / length
+        idx, w = _cubic_weights((positions[a:z] - ds) * (m / length), m)
+        for k in range(nc):
+            out[k, a:z] = np.einsum("kj,kj->j", y[k][idx], w)
+    return list(out)
 
 
 def band_transform(x: np.ndarray, fs_hz: float, rpm: float, power: int) -> np.ndarray:
@@ -571,21 +625,14 @@ def analyse_record(record: Record, rpm: float | None = None,
     speed = speed or measure_speed(record, rpm)
     S = samples_per_cycle or analysis_samples_per_cycle(speed.rpm)
     grid = crank_grid(record, speed, S)
-    velocity: dict[str, np.ndarray] = {}
-    columns: dict[str, str] = {}
-    for ch in record.vibration:
-        comp = ch.spec.component or ""
-        velocity[comp] = _channel_velocity(ch, record, speed, grid, block, margin)
-        columns[comp] = ch.spec.column
+    vib = record.vibration
+    result = band_velocities([(ch.values, ch.spec.quantity or "") for ch in vib],
+                             record.fs_hz, speed.rpm, grid.positions, block, margin)
+    velocity = {ch.spec.component or "": v for ch, v in zip(vib, result, strict=True)}
+    columns = {ch.spec.component or "": ch.spec.column for ch in vib}
     return Analysed(
         path=record.path, rpm=speed.rpm, fs_hz=S * speed.rpm / 120.0, samples_per_cycle=S,
         n_cycles=grid.n_cycles, velocity_mm_s=velocity, crank_deg=grid.crank_deg,
         speed=speed, source_fs_hz=record.fs_hz, start_s=grid.start_s, columns=columns,
         notes=record.notes + speed.notes + grid.notes,
         warnings=record.warnings + speed.warnings)
-
-
-def _channel_velocity(ch: Channel, record: Record, speed: Speed, grid: Grid, block: int,
-                      margin: int) -> np.ndarray:
-    return band_velocity(ch.values, ch.spec.quantity or "", record.fs_hz, speed.rpm,
-                         grid.positions, block, margin)

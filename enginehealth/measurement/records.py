@@ -53,7 +53,7 @@ import math
 import tomllib
 import warnings
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -285,14 +285,25 @@ class Record:
         return next((c for c in self.channels if c.spec.kind == kind), None)
 
 
-@dataclass
 class _Columns:
-    """Blocks of each data column while a file is read."""
+    """The data columns while a file is read, filled block by block into arrays
+    allocated once from an estimate of the row count (grown if it was too small)."""
 
-    names: list[str]
-    blocks: dict[str, list[np.ndarray]] = field(default_factory=dict)
-    last_index: int = -1
-    last_values: dict[str, float] = field(default_factory=dict)
+    def __init__(self, names: list[str], capacity: int) -> None:
+        self.names = names
+        self.arrays = {n: np.empty(max(capacity, 16)) for n in names}
+        self.size = 0
+        self.last_index = -1
+
+    def _reserve(self, m: int) -> None:
+        cap = next(iter(self.arrays.values())).size
+        if self.size + m <= cap:
+            return
+        new_cap = max(int(cap * 1.25), self.size + m)
+        for name, old in self.arrays.items():
+            grown = np.empty(new_cap)
+            grown[:self.size] = old[:self.size]
+            self.arrays[name] = grown
 
     def add(self, values: dict[str, np.ndarray], index: np.ndarray | None) -> None:
         """Append a block; with ``index`` (regular sample numbers), fill missing samples."""
@@ -301,26 +312,45 @@ class _Columns:
             grid = np.arange(start, int(index[-1]) + 1, dtype=np.float64)
             xp = index.astype(np.float64)
             for name, v in values.items():
-                if self.last_index >= 0:
+                if self.size:
                     xv = np.concatenate(([float(self.last_index)], xp))
-                    fv = np.concatenate(([self.last_values[name]], v))
+                    fv = np.concatenate(([self.arrays[name][self.size - 1]], v))
                 else:
                     xv, fv = xp, v
                 values[name] = np.interp(grid, xv, fv)
-            self.last_index = int(index[-1])
-        else:
-            self.last_index += next(iter(values.values())).size
+        m = next(iter(values.values())).size
+        self._reserve(m)
         for name, v in values.items():
-            self.blocks.setdefault(name, []).append(v)
-            if v.size:
-                self.last_values[name] = float(v[-1])
+            self.arrays[name][self.size:self.size + m] = v
+        self.size += m
+        self.last_index = self.size - 1
 
     def column(self, name: str) -> np.ndarray:
-        """Concatenate one column and release its blocks (bounded peak memory)."""
-        blocks = self.blocks.pop(name, [])
-        out = np.concatenate(blocks) if blocks else np.zeros(0)
-        blocks.clear()
-        return out
+        """One column, trimmed to the rows read (a copy only when much was over-allocated)."""
+        arr = self.arrays.pop(name)
+        out = arr[:self.size]
+        return out.copy() if arr.size > 1.1 * self.size + 4096 else out
+
+
+def _estimate_rows(path: Path) -> int:
+    """Rows of a CSV file, estimated from the line length at its start, middle and end."""
+    probe = 1 << 18
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as fh:
+            if size <= 3 * probe:
+                return fh.read().count(b"\n") + 1
+            count = length = 0
+            for at in (0, size // 2, size - probe):
+                fh.seek(at)
+                part = fh.read(probe)
+                first = part.find(b"\n") + 1        # start at a whole line
+                last = part.rfind(b"\n") + 1
+                count += part.count(b"\n", first, last)
+                length += last - first
+    except OSError:
+        return 1 << 16
+    return int(size * count / max(length, 1) * 1.01) + 1024
 
 
 def _read_header(path: Path) -> list[str]:
@@ -400,20 +430,31 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
     _check_specs(specs, where, fs_hz is not None)
     has_time = TIME_COLUMN in names
     data_names = [n for n in names if n != TIME_COLUMN]
-    timebase = TimeBase(where, TIME_COLUMN, interpolate_gaps) if has_time else None
-    cols = _Columns(data_names)
-    rows = 0
-    try:
+    capacity = _estimate_rows(path)
+
+    def read(na_filter: bool) -> tuple[_Columns, TimeBase | None, int]:
+        timebase = TimeBase(where, TIME_COLUMN, interpolate_gaps) if has_time else None
+        cols = _Columns(data_names, capacity)
+        rows = 0
         with pd.read_csv(path, chunksize=chunk_rows, dtype=np.float64, engine="c",
-                         encoding="utf-8-sig", header=0, names=names) as reader:
+                         encoding="utf-8-sig", header=0, names=names,
+                         na_filter=na_filter) as reader:
             for frame in reader:
-                values = {n: np.array(frame[n].to_numpy(dtype=np.float64))
-                          for n in data_names}
+                values = {n: frame[n].to_numpy(dtype=np.float64) for n in data_names}
                 index = timebase.feed(frame[TIME_COLUMN].to_numpy(dtype=np.float64)) \
                     if timebase is not None else None
                 rows += len(frame)
-                del frame
                 cols.add(values, index)
+                del frame, values
+        return cols, timebase, rows
+
+    try:
+        try:
+            # fast path: no test for empty cells; "nan" and "inf" still parse as numbers
+            cols, timebase, rows = read(na_filter=False)
+        except ValueError:
+            # an empty cell or a word: parse again, empty cells as NaN
+            cols, timebase, rows = read(na_filter=True)
     except InputError:
         raise
     except pd.errors.EmptyDataError:

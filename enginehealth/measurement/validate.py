@@ -274,9 +274,8 @@ class TimeBase:
         steps = np.diff(tt)
         # row number of tt[j] is base + j; step i ends at tt[i + 1]
         base = self.rows if has_prev else 1
-        back = np.flatnonzero(steps <= 0.0)
-        if back.size:
-            i = int(back[0])
+        if not (steps > 0.0).all():
+            i = int(np.flatnonzero(steps <= 0.0)[0])
             raise InputError(
                 f"{self.path}: column {self.column} is not strictly increasing at "
                 f"{rows_text([base + i + 1])}: {tt[i + 1]:.9g} s after {tt[i]:.9g} s")
@@ -285,10 +284,20 @@ class TimeBase:
                 raise InputError(f"{self.path}: a record needs more than one row")
             self.t0_s = float(t[0])
             self.dt_s = float(np.median(steps))
-        ratio = steps / self.dt_s
+        lo, hi = (1.0 - TIME_TOLERANCE) * self.dt_s, (1.0 + TIME_TOLERANCE) * self.dt_s
+        if steps.size == 0 or (steps.min() > lo and steps.max() < hi):
+            # the common case, checked with two reductions: every step within tolerance
+            self.samples += t.size
+            self.rows += t.size
+            self.t_last_s = float(t[-1])
+            return None
+        ratio = steps * (1.0 / self.dt_s)
         k = np.rint(ratio)
-        bad_step = np.flatnonzero(np.abs(ratio - k) > TIME_TOLERANCE)
-        gaps = np.flatnonzero(k >= 2)
+        off = np.abs(ratio - k)
+        empty = np.zeros(0, dtype=np.intp)
+        bad_step = np.flatnonzero(off > TIME_TOLERANCE) if off.max() > TIME_TOLERANCE \
+            else empty
+        gaps = np.flatnonzero(k >= 2) if k.max() >= 2 else empty
         stop = [int(bad_step[0])] if bad_step.size else []
         if gaps.size and not self.allow_gaps:
             stop.append(int(gaps[0]))
