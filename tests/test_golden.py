@@ -6,7 +6,8 @@ The full presets run once per test session (module fixture). The golden files in
 * CSV numerically: absolute 2e-4 + relative 1e-4. The summary is rounded to 4 decimals,
   so a value on a rounding boundary may move by one unit in the last place between
   machines (CVODES and libm differ in the last bits); anything larger is a real change.
-* markdown exactly, after dropping the lines that carry package versions;
+* markdown: text exactly after dropping the lines that carry package versions, numbers
+  to one unit in their last printed place;
 * figures by existence and a minimum size (PNG bytes depend on the matplotlib build).
 
 Regenerate after an intended change (and say why in the commit message)::
@@ -67,8 +68,28 @@ def summary(report_dir: Path) -> pd.DataFrame:
     return pd.read_csv(report_dir / "summary.csv")
 
 
+NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
 def _normalise(text: str) -> list[str]:
     return [ln for ln in text.splitlines() if not VERSION_LINE.search(ln)]
+
+
+def _compare_markdown(new: str, old: str, relpath: str) -> None:
+    """Text exactly; the numbers in it to one unit in the last printed place.
+
+    Markdown prints 2-4 decimals; a value on a rounding boundary may flip its last digit
+    between machines, so each number is compared with a tolerance of one unit in its
+    last printed place (and 1e-4 relative), everything else character by character."""
+    a, b = _normalise(new), _normalise(old)
+    assert len(a) == len(b), f"{relpath}: {len(a)} lines, golden has {len(b)}"
+    for i, (la, lb) in enumerate(zip(a, b, strict=True)):
+        assert NUMBER.sub("#", la) == NUMBER.sub("#", lb), f"{relpath}:{i + 1}: {la!r}"
+        for na, nb in zip(NUMBER.findall(la), NUMBER.findall(lb), strict=True):
+            decimals = len(nb.split(".")[1].split("e")[0]) if "." in nb else 0
+            ulp = 10.0 ** -decimals
+            assert abs(float(na) - float(nb)) <= ulp + 1e-4 * abs(float(nb)), (
+                f"{relpath}:{i + 1}: {na} vs golden {nb}")
 
 
 def _compare_csv(new: Path, old: Path) -> None:
@@ -91,7 +112,7 @@ def test_matches_golden(report_dir: Path, relpath: str) -> None:
     if relpath.endswith(".csv"):
         _compare_csv(new, old)
     else:
-        assert _normalise(new.read_text()) == _normalise(old.read_text()), relpath
+        _compare_markdown(new.read_text(), old.read_text(), relpath)
 
 
 def test_figures_and_timeseries_exist(report_dir: Path) -> None:
@@ -99,7 +120,8 @@ def test_figures_and_timeseries_exist(report_dir: Path) -> None:
         pngs = sorted((report_dir / s).glob("*.png"))
         assert len(pngs) >= 4, f"{s}: expected the study's four views, got {pngs}"
         assert all(p.stat().st_size > 10_000 for p in pngs)
-        head = (report_dir / s / "timeseries.csv").open().readline().strip().split(",")
+        with (report_dir / s / "timeseries.csv").open() as fh:
+            head = fh.readline().strip().split(",")
         assert head[:7] == ["t_s", "crank_deg"] + [f"{c}_velocity_mm_s" for c in COMPONENTS]
 
 
@@ -154,3 +176,19 @@ def test_crankshaft_fault_flags_the_crankshaft_with_a_lubrication_check(summary)
     assert crank["risk_level"] == 1
     action = str(crank["action"]).lower()
     assert "lubric" in action or "bearing" in action
+
+
+def test_comparators_catch_real_changes(tmp_path: Path) -> None:
+    """Negative control: the tolerances admit a last-digit flip, not a real change."""
+    old = "| piston | 1.095 | Good |\n- enginehealth version: 0.1.0"
+    _compare_markdown("| piston | 1.096 | Good |\n- enginehealth version: 9.9", old, "x.md")
+    for changed in ("| piston | 1.105 | Good |", "| piston | 1.095 | Satisfactory |"):
+        with pytest.raises(AssertionError):
+            _compare_markdown(changed, old, "x.md")
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    b.write_text("c,v\npiston,1.000000\n")
+    a.write_text("c,v\npiston,1.000100\n")
+    _compare_csv(a, b)
+    a.write_text("c,v\npiston,1.010000\n")
+    with pytest.raises(AssertionError):
+        _compare_csv(a, b)
