@@ -104,6 +104,7 @@ def cli() -> None:
       enginehealth simulate medium-rpm --out sim/
       enginehealth scenarios
       enginehealth parameters --group valve_train
+      enginehealth sweep --rpm 1000:2200:7 --piston-damping 0.3,0.6,1
     """
 
 
@@ -278,6 +279,67 @@ def _meta(ctx: _Context, scenarios: list[Any]) -> dict[str, Any]:
         "zone_table": ctx.inference.zone_table,
         "likelihood": dict(ctx.inference.likelihood),
     }
+
+
+@cli.command(context_settings=CONTEXT)
+@click.option("--rpm", "rpm", default="1000:2200:5", show_default=True,
+              help="Speeds [rev/min]: START:STOP:COUNT or a comma list.")
+@click.option("--load", "load", default="0.75", show_default=True, help="Load fractions 0..1.")
+@click.option("--piston-damping", "piston_damping", default="1",
+              show_default=True, help="Piston damping factors (1 = healthy).")
+@click.option("--crankshaft-damping", "crank_damping", default="1", show_default=True,
+              help="Crankshaft damping factors (1 = healthy).")
+@click.option("--piston-clearance", "piston_clearance", default="1", show_default=True,
+              help="Skirt clearance factors (wear).")
+@click.option("--bearing-clearance", "bearing_clearance", default="1", show_default=True,
+              help="Main-bearing clearance factors (wear, loosening).")
+@click.option("--cycles", type=click.IntRange(1, 1000), default=4, show_default=True,
+              help="Steady-state cycles kept per run.")
+@click.option("--warmup", type=click.IntRange(0, 1000), default=2, show_default=True,
+              help="Warm-up cycles discarded per run.")
+@click.option("--jobs", type=click.IntRange(1, 256), default=None,
+              help="Worker processes [default: the machine's cores].")
+@_config_option
+@click.option("--out", "out", type=click.Path(path_type=Path), default=Path("sweep.csv"),
+              show_default=True, help="Output CSV file.")
+@_quiet_option
+@_errors
+def sweep(rpm: str, load: str, piston_damping: str, crank_damping: str, piston_clearance: str,
+          bearing_clearance: str, cycles: int, warmup: int, jobs: int | None,
+          config_path: Path | None, out: Path, quiet: bool) -> None:
+    """Sweep speed, load and fault factors; write one summary row per run.
+
+    Every combination of the given values is one run. Each row holds, per component,
+    the ISO-band velocity RMS [mm/s], zone, impact, risk level and the deviation from
+    the healthy engine at the same speed and load (simulated too), then the worst
+    component and the components that rose 25 % or more.
+
+    \b
+    Examples:
+      enginehealth sweep --rpm 1000:2200:7 --piston-damping 0.3,0.6,1
+      enginehealth sweep --rpm 1600 --bearing-clearance 1:4:7 --out bearing.csv
+    """
+    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.reports.sweep import SweepSpec, parse_values, run_sweep
+
+    spec = SweepSpec(
+        rpm=parse_values(rpm, "--rpm"), load=parse_values(load, "--load"),
+        piston_damping_factor=parse_values(piston_damping, "--piston-damping"),
+        crankshaft_damping_factor=parse_values(crank_damping, "--crankshaft-damping"),
+        piston_clearance_factor=parse_values(piston_clearance, "--piston-clearance"),
+        bearing_clearance_factor=parse_values(bearing_clearance, "--bearing-clearance"))
+    ctx = _Context(config_path)
+    n_runs = len(spec.scenarios()) + len({(r, x) for r in spec.rpm for x in spec.load})
+    settings = SimulationSettings(cycles=cycles, warmup_cycles=warmup)
+    with _progress(n_runs, quiet, "sweeping") as bar:
+        last = [0]
+
+        def step(done: int) -> None:
+            bar.update(done - last[0])
+            last[0] = done
+        n = run_sweep(spec, out, ctx.inference, ctx.params, settings, jobs, step)
+    if not quiet:
+        click.echo(f"{n} runs -> {out}")
 
 
 @cli.command(context_settings=CONTEXT)

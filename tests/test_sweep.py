@@ -1,0 +1,58 @@
+"""`enginehealth sweep`: grid, one row per run, deviation from the healthy run, errors."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from enginehealth import COMPONENTS
+from enginehealth.cli import cli
+from enginehealth.errors import ConfigError
+from enginehealth.reports.sweep import HEADER, SweepSpec, parse_values
+
+
+def test_parse_values():
+    assert parse_values("1000:2200:4", "--rpm") == (1000.0, 1400.0, 1800.0, 2200.0)
+    assert parse_values("0.3, 1", "--x") == (0.3, 1.0)
+    assert parse_values("1600:1600:1", "--rpm") == (1600.0,)
+    for bad in ("a,b", "1:2", "1:2:0"):
+        with pytest.raises(ConfigError, match="START:STOP:COUNT"):
+            parse_values(bad, "--rpm")
+
+
+def test_spec_is_the_product_and_checks_ranges():
+    spec = SweepSpec(rpm=(1000.0, 1600.0), piston_damping_factor=(0.3, 0.6, 1.0))
+    runs = spec.scenarios()
+    assert len(runs) == 6 and runs[0].name == "run-0001"
+    assert [(r.rpm, r.piston_damping_factor) for r in runs[:3]] == [
+        (1000.0, 0.3), (1000.0, 0.6), (1000.0, 1.0)]
+    with pytest.raises(ConfigError, match=r"--rpm: value 100 is outside the allowed range"):
+        SweepSpec(rpm=(100.0,))
+
+
+def test_sweep_command_writes_one_row_per_run(tmp_path):
+    out = tmp_path / "s.csv"
+    res = CliRunner().invoke(cli, ["sweep", "--rpm", "1600", "--piston-clearance", "1,2",
+                                   "--cycles", "2", "--warmup", "1", "--jobs", "1",
+                                   "--out", str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    frame = pd.read_csv(out)
+    assert tuple(frame.columns) == HEADER and len(frame) == 2
+    healthy, worn = frame.iloc[0], frame.iloc[1]
+    # the healthy grid point is the baseline itself: every ratio exactly 1
+    for c in COMPONENTS:
+        assert healthy[f"{c}_deviation_ratio"] == pytest.approx(1.0, abs=1e-4)
+    # a doubled skirt clearance lets the piston slap: it rises and is flagged
+    assert worn["piston_deviation_ratio"] >= 1.25 and "piston" in str(worn["flagged"])
+    assert not any(p.name.startswith(".") for p in tmp_path.iterdir())
+
+
+def test_sweep_bad_input(tmp_path):
+    runner = CliRunner()
+    res = runner.invoke(cli, ["sweep", "--rpm", "fast", "--out", str(tmp_path / "s.csv")])
+    assert res.exit_code == 1 and "--rpm 'fast'" in res.output
+    res = runner.invoke(cli, ["sweep", "--rpm", "1600", "--out", str(tmp_path / "no" / "s.csv")])
+    assert res.exit_code == 1 and "does not exist" in res.output
+    res = runner.invoke(cli, ["sweep", "--rpm", "1600", "--out", str(tmp_path)])
+    assert res.exit_code == 1 and "is a directory" in res.output
