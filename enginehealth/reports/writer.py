@@ -18,6 +18,9 @@ untouched. CSV floats use fixed formats (:data:`SUMMARY_FLOAT_FORMAT`, and
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import multiprocessing
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -80,16 +83,31 @@ def write_report(out_dir: str | Path, assessment: Assessment,
         (stage / "fmea.md").write_text(tables.fmea_markdown(assessment, results, meta),
                                        encoding="utf-8", newline="\n")
         limits = tables.zone_limits(assessment.settings.zone_table)
+        jobs = [(stage / s, by_name[s], baselines[s], assessment.traces[s],
+                 assessment.traces[baselines[s].scenario], limits)
+                for s in assessment.scenarios]
         for s in assessment.scenarios:
-            r = by_name[s]
-            base = baselines[s]
-            d = stage / s
-            d.mkdir()
-            _csv(assessment.sectors[s], d / "sectors.csv", SUMMARY_FLOAT_FORMAT)
-            (d / "timeseries.csv").write_text(timeseries_csv(r), encoding="utf-8",
-                                              newline="\n")
-            names_png = figures.write_figures(d, r, base, assessment.traces[s],
-                                              assessment.traces[base.scenario], limits)
-            (d / "report.md").write_text(
-                tables.scenario_markdown(assessment, r, meta, names_png),
+            (stage / s).mkdir()
+            _csv(assessment.sectors[s], stage / s / "sectors.csv", SUMMARY_FLOAT_FORMAT)
+        for s, names_png in zip(assessment.scenarios, _map_scenarios(jobs), strict=True):
+            (stage / s / "report.md").write_text(
+                tables.scenario_markdown(assessment, by_name[s], meta, names_png),
                 encoding="utf-8", newline="\n")
+
+
+def _scenario_files(job: tuple[Any, ...]) -> list[str]:
+    """The heavy files of one scenario: timeseries.csv and the figures (in a worker)."""
+    d, result, base, traces, base_traces, limits = job
+    (d / "timeseries.csv").write_text(timeseries_csv(result), encoding="utf-8", newline="\n")
+    return figures.write_figures(d, result, base, traces, base_traces, limits)
+
+
+def _map_scenarios(jobs: list[tuple[Any, ...]]) -> list[list[str]]:
+    """Run :func:`_scenario_files` for every scenario, across the cores when there are
+    several (figures are most of a report's time); results in input order."""
+    workers = min(len(jobs), os.cpu_count() or 1)
+    if workers <= 1:
+        return [_scenario_files(j) for j in jobs]
+    ctx = multiprocessing.get_context("fork")
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        return list(pool.map(_scenario_files, jobs))
