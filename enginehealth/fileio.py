@@ -49,9 +49,18 @@ def staged_directory(out: str | Path) -> Iterator[Path]:
     """
     out = check_output_dir(out)
     parent = out.resolve().parent
-    stage = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}.staging."))
     try:
-        yield stage
+        stage = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}.staging."))
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot create files in {parent} "
+                          f"({exc.strerror or exc})") from None
+    try:
+        try:
+            yield stage
+        except OSError as exc:  # disk full, permissions changed under us, ...
+            where = f" ({exc.filename})" if exc.filename else ""
+            raise ConfigError(f"--out {out}: cannot write the output: "
+                              f"{exc.strerror or exc}{where}; nothing was written") from None
         out.mkdir(exist_ok=True)
         for entry in sorted(stage.iterdir()):
             target = out / entry.name

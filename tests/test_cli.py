@@ -131,3 +131,18 @@ def test_simulate_writes_contract_columns(runner, tmp_path):
     dt = frame["t_s"].diff().dropna()
     assert dt.sub(120 / 1800 / 2400).abs().max() < 2e-9  # ns printing, 1e-9 per value
     assert not any(p.name.startswith(".") for p in Path(tmp_path).iterdir())
+
+
+def test_unwritable_location_is_a_clear_error(runner, tmp_path, monkeypatch):
+    """A location where the staging directory cannot be made (a read-only or virtual
+    file system) is a clear error naming --out, not an internal error."""
+    import tempfile
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkdtemp", refuse)
+    res = runner.invoke(cli, ["simulate", "medium-rpm", "--out", str(tmp_path / "o")])
+    assert res.exit_code == 1
+    assert "--out" in res.output and "Permission denied" in res.output
+    _no_traceback(res)
