@@ -274,3 +274,20 @@ def test_crankshaft_fault_raises_the_crankshaft_rms_and_spikiness(results):
     ratio = pf / pb
     assert ratio[1:].max() >= 2.0, ratio.round(2)
     assert abs(ratio[0] - 1.0) < 0.3, ratio.round(2)
+
+
+def test_settings_with_nested_options_share_one_integrator():
+    """Options pass through to CasADi verbatim, nested dicts included (e.g. JIT's
+    ``jit_options``); equal settings give the same cached integrator, different ones not."""
+    from enginehealth.model.simulate import SimulationSettings, _cycle_integrator
+
+    a = SimulationSettings(cycles=1, warmup_cycles=0,
+                           cvodes_options={"jit_options": {"flags": ["-O2"]}})
+    b = SimulationSettings(cycles=1, warmup_cycles=0,
+                           cvodes_options={"jit_options": {"flags": ["-O2"]}})
+    c = SimulationSettings(cycles=1, warmup_cycles=0,
+                           cvodes_options={"jit_options": {"flags": ["-O1"]}})
+    assert a.key() == b.key() != c.key()
+    plain = SimulationSettings(cycles=1, warmup_cycles=0)
+    assert _cycle_integrator(plain) is _cycle_integrator(SimulationSettings(cycles=1,
+                                                                            warmup_cycles=0))

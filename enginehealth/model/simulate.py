@@ -10,12 +10,12 @@ samples are uniform in time for each scenario, at ``fs = samples_per_cycle * rpm
 from __future__ import annotations
 
 import concurrent.futures as cf
+import json
 import multiprocessing
 import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from functools import lru_cache
 from typing import Any
 
 import casadi as ca
@@ -73,11 +73,9 @@ class SimulationSettings:
             if not 0.0 < value < 1.0:
                 raise ConfigError(f"simulation setting {name} = {value!r} must be in (0, 1)")
 
-    def key(self) -> tuple[Any, ...]:
-        """Hashable identity, for caching integrators."""
-        d = asdict(self)
-        d["cvodes_options"] = tuple(sorted(self.cvodes_options.items()))
-        return tuple(sorted(d.items()))
+    def key(self) -> str:
+        """Hashable identity, for caching integrators (nested options included)."""
+        return json.dumps(asdict(self), sort_keys=True, default=repr)
 
 
 def _cvodes_options(settings: SimulationSettings) -> dict[str, Any]:
@@ -85,11 +83,20 @@ def _cvodes_options(settings: SimulationSettings) -> dict[str, Any]:
             "max_num_steps": settings.max_num_steps, **settings.cvodes_options}
 
 
-@lru_cache(maxsize=8)
-def _cycle_integrator(key: tuple[Any, ...]) -> ca.Function:
+_INTEGRATORS: dict[str, ca.Function] = {}
+
+
+def _cycle_integrator(settings: SimulationSettings) -> ca.Function:
     """CVODES over the cycle-time grid; built once per settings and shared by scenarios."""
-    settings = SimulationSettings(**{k: (dict(v) if k == "cvodes_options" else v)
-                                     for k, v in key})
+    key = settings.key()
+    if key not in _INTEGRATORS:
+        if len(_INTEGRATORS) >= 8:  # a few settings per process at most; keep memory flat
+            _INTEGRATORS.pop(next(iter(_INTEGRATORS)))
+        _INTEGRATORS[key] = _build_cycle_integrator(settings)
+    return _INTEGRATORS[key]
+
+
+def _build_cycle_integrator(settings: SimulationSettings) -> ca.Function:
     model = engine_model()
     t, x, p = model.rhs.sx_in()
     s = ca.SX.sym("s")
@@ -143,7 +150,7 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
     model = engine_model()
     p = model.parameter_vector(scenario.parameters(params or ParameterSet.default()),
                                **scenario.operating())
-    integrator = _cycle_integrator(settings.key())
+    integrator = _cycle_integrator(settings)
     x0 = np.zeros(len(model.state_names))
     start = time.perf_counter()
     try:
