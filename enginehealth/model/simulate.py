@@ -84,6 +84,17 @@ def _cvodes_options(settings: SimulationSettings) -> dict[str, Any]:
 
 
 _INTEGRATORS: dict[str, ca.Function] = {}
+_OUTPUT_MAPS: dict[int, ca.Function] = {}
+
+
+def _outputs_map(n: int) -> ca.Function:
+    """``model.outputs`` mapped over ``n`` samples; building a map costs ~0.25 s, so it is
+    built once per length and reused."""
+    if n not in _OUTPUT_MAPS:
+        if len(_OUTPUT_MAPS) >= 8:
+            _OUTPUT_MAPS.pop(next(iter(_OUTPUT_MAPS)))
+        _OUTPUT_MAPS[n] = engine_model().outputs.map(n)
+    return _OUTPUT_MAPS[n]
 
 
 def _cycle_integrator(settings: SimulationSettings) -> ca.Function:
@@ -171,7 +182,7 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
     fs = settings.samples_per_cycle / period
     # absolute time of the kept samples; reported time restarts at 0 at the first kept one
     t_abs = (first + np.arange(n_keep)) / fs
-    y = np.array(model.outputs.map(n_keep)(t_abs, xk, p))
+    y = np.array(_outputs_map(n_keep)(t_abs, xk, p))
     idx = model.output_index
     return SimulationResult(
         scenario=scenario.name, rpm=scenario.rpm, fs_hz=fs,
@@ -216,7 +227,10 @@ def simulate_many(scenarios: Sequence[Scenario], params: ParameterSet | None = N
             if progress:
                 progress(out[-1])
         return out
-    engine_model()  # build before forking so that workers inherit it
+    # build the model, the integrator and the output map before forking: workers inherit
+    engine_model()
+    _cycle_integrator(settings)
+    _outputs_map(settings.cycles * settings.samples_per_cycle)
     ctx = multiprocessing.get_context("fork")
     results: dict[int, SimulationResult] = {}
     with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
