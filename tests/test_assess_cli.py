@@ -2,10 +2,10 @@
 
 The round trip writes a simulated preset as a measured record would be (acceleration with
 seeded sensor noise, time stamps) and expects the judgement ``report`` gives for the same
-simulation: same zones, anomaly flags and failure modes. The valve train is written as
-velocity: the model's sampled valve-train acceleration holds seat-impact spikes shorter
-than one sample (32 kHz), which alias into the ISO band (its integral reads 33 % above
-the velocity), whereas a real logger's anti-alias filter removes them.
+simulation: same zones, anomaly flags and failure modes. All five channels are written as
+acceleration: the simulated acceleration is the band-limited derivative of the sampled
+velocity, as a logger behind its anti-alias filter records it (the model's point-sampled
+acceleration would alias the sub-sample valve-seat impacts into the ISO band).
 """
 
 from __future__ import annotations
@@ -39,10 +39,9 @@ def as_record(result, path: Path, seed: int = 1) -> Path:
     rng = np.random.default_rng(seed)
     cols: dict[str, np.ndarray] = {"time_s": result.t_s}
     for c in COMPONENTS:
-        if c == "valve_train":
-            x, name = result.velocity_mm_s[c], f"{c}_velocity_mm_s"
-        else:
-            x, name = result.acceleration_m_s2[c], f"{c}_accel_m_s2"
+        # every channel as an accelerometer: the simulated acceleration is what an
+        # anti-aliased logger records (simulate._sensor_acceleration)
+        x, name = result.acceleration_m_s2[c], f"{c}_accel_m_s2"
         cols[name] = x + NOISE * np.sqrt(np.mean(x ** 2)) * rng.standard_normal(x.size)
     return write_csv(path, cols)
 

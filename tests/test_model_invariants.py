@@ -291,3 +291,15 @@ def test_settings_with_nested_options_share_one_integrator():
     plain = SimulationSettings(cycles=1, warmup_cycles=0)
     assert _cycle_integrator(plain) is _cycle_integrator(SimulationSettings(cycles=1,
                                                                             warmup_cycles=0))
+
+
+def test_sensor_acceleration_is_the_band_limited_derivative_of_velocity():
+    """d/dt of A sin(w t) is A w cos(w t) (mm/s -> m/s^2), exactly on whole periods; and
+    the recorded acceleration integrates back to the recorded velocity."""
+    from enginehealth.model.simulate import _sensor_acceleration
+
+    fs, f, a = 32_000.0, 437.5, 3.0  # 437.5 Hz: whole periods in 0.08 s
+    t = np.arange(int(0.08 * fs)) / fs
+    acc = _sensor_acceleration(a * np.sin(2 * np.pi * f * t), fs)
+    expected = 1e-3 * a * 2 * np.pi * f * np.cos(2 * np.pi * f * t)
+    assert np.max(np.abs(acc - expected)) < 1e-9 * np.max(np.abs(expected))

@@ -30,7 +30,9 @@ class SimulationResult:
     velocity_mm_s, displacement_m, acceleration_m_s2 : dict[str, ndarray]
         Sensor-equivalent vibration of each component in ``COMPONENTS``: the deviation of
         its motion from the rigid, kinematic motion (see ``enginehealth.model.engine``
-        for where each is "measured").
+        for where each is "measured"). The acceleration is the derivative of the sampled
+        velocity, band-limited to the Nyquist frequency as behind a logger's anti-alias
+        filter (``simulate._sensor_acceleration``).
     pressure_pa : ndarray
         Cylinder gas pressure [Pa, absolute].
     seed : int

@@ -190,7 +190,8 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
         crank_deg=y[idx["crank_deg"]],
         velocity_mm_s={c: y[idx[f"{c}_velocity_mm_s"]] for c in COMPONENTS},
         displacement_m={c: y[idx[f"{c}_displacement_m"]] for c in COMPONENTS},
-        acceleration_m_s2={c: y[idx[f"{c}_accel_m_s2"]] for c in COMPONENTS},
+        acceleration_m_s2={c: _sensor_acceleration(y[idx[f"{c}_velocity_mm_s"]], fs)
+                           for c in COMPONENTS},
         pressure_pa=y[idx["cylinder_pressure_pa"]],
         seed=scenario.seed,
         info={"wall_s": wall, "steps": int(stats.get("nsteps", -1)),
@@ -203,6 +204,25 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
               # whole steady-state cycles: windowed metrics may wrap around the record
               "periodic": True},
     )
+
+
+def _sensor_acceleration(velocity_mm_s: np.ndarray, fs_hz: float) -> np.ndarray:
+    """Acceleration [m/s^2] as an anti-aliased acquisition would record it.
+
+    The model's instantaneous acceleration holds contact impacts (valve seating, slap,
+    knock) far shorter than a sample; sampled point by point they alias into the ISO
+    band. The derivative of the sampled velocity, taken in the frequency domain over the
+    whole steady-state cycles (periodic), is band-limited to the Nyquist frequency like a
+    data logger's signal behind its anti-alias filter, and integrates back to the
+    velocity exactly.
+    """
+    n = velocity_mm_s.size
+    spectrum = np.fft.rfft(velocity_mm_s * 1e-3)
+    omega = 2.0 * np.pi * np.fft.rfftfreq(n, 1.0 / fs_hz)
+    spectrum *= 1j * omega
+    if n % 2 == 0:
+        spectrum[-1] = 0.0  # the Nyquist bin has no defined derivative
+    return np.fft.irfft(spectrum, n)
 
 
 def _worker(args: tuple[Scenario, ParameterSet | None, SimulationSettings]) -> SimulationResult:
