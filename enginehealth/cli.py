@@ -180,8 +180,10 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
     check_output_dir(out)  # fail before the long run
     ctx.inference  # noqa: B018 - validate the [inference] table before the long run
     wanted = {s.name for s in scenarios}
-    extra = [b for b in resolve(sorted({s.baseline_name for s in scenarios} - wanted),
-                                ctx.scenarios)]
+    known = dict(ctx.scenarios)
+    known.update({s.healthy_twin().name: s.healthy_twin() for s in scenarios
+                  if not s.baseline and not s.healthy})
+    extra = resolve(sorted({s.baseline_name for s in scenarios} - wanted), known)
     results = _run(ctx, scenarios + extra, quiet)
     by_name = {r.scenario: r for r in results}
     baselines = {s.name: by_name[s.baseline_name] for s in scenarios}

@@ -146,3 +146,19 @@ def test_unwritable_location_is_a_clear_error(runner, tmp_path, monkeypatch):
     assert res.exit_code == 1
     assert "--out" in res.output and "Permission denied" in res.output
     _no_traceback(res)
+
+
+def test_user_fault_without_baseline_is_compared_with_its_healthy_twin(runner, tmp_path):
+    """A faulty user scenario that names no baseline is compared with the healthy engine
+    at its own speed and load (not with itself, which could never flag anything)."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[scenarios.worn-skirt]\nrpm = 1600\npiston_clearance_factor = 2.0\n")
+    out = tmp_path / "r"
+    res = runner.invoke(cli, ["report", "worn-skirt", "--config", str(cfg), "--out", str(out),
+                              "--quiet"])
+    assert res.exit_code == 0, res.output
+    import pandas as pd
+    rows = pd.read_csv(out / "summary.csv").set_index("component")
+    assert bool(rows.loc["piston", "anomaly"]) and rows.loc["piston", "deviation_ratio"] > 1.25
+    assert "worn-skirt.healthy" in (out / "fmea.md").read_text()
+    assert sorted(p.name for p in out.iterdir()) == ["fmea.md", "summary.csv", "worn-skirt"]

@@ -75,7 +75,8 @@ class Scenario:
     seed : int
         Seed of the noise tones' frequencies and phases; recorded in every report.
     baseline : str
-        Healthy scenario at the same speed used as anomaly baseline ("" = itself).
+        Healthy scenario at the same speed used as anomaly baseline; "" = itself when
+        healthy, otherwise a healthy twin at the same speed and load.
     """
 
     name: str
@@ -107,8 +108,18 @@ class Scenario:
 
     @property
     def baseline_name(self) -> str:
-        """Name of the healthy reference scenario (itself when healthy and not set)."""
-        return self.baseline or self.name
+        """Name of the healthy reference scenario: ``baseline`` when set, else itself when
+        healthy, else its healthy twin (:meth:`healthy_twin`)."""
+        if self.baseline:
+            return self.baseline
+        return self.name if self.healthy else self.healthy_twin().name
+
+    def healthy_twin(self) -> Scenario:
+        """The healthy engine at this scenario's speed and load: the baseline a faulty
+        scenario gets when none is named."""
+        return Scenario(f"{self.name}.healthy",
+                        f"healthy engine at {self.rpm:g} rpm and load {self.load:g} "
+                        f"(baseline of {self.name})", rpm=self.rpm, load=self.load)
 
     def parameters(self, base: ParameterSet) -> ParameterSet:
         """``base`` with this scenario's damping degradation and wear applied."""
