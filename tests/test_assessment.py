@@ -211,3 +211,22 @@ def test_bad_inputs(synthetic_result, synthetic_runs):
         assess_results([results[1], results[1]], baselines, settings)
     with pytest.raises(InputError, match="no results"):
         assess_results([], baselines, settings)
+
+
+def test_impact_trace_resolves_the_firing_spike_at_medium_rpm():
+    """domain.md §6: at medium rpm the impact is about 1 with spikes (to about 1.8) near
+    TDC. With a 45-degree window the healthy engine's impact trace sits at 1 for most
+    of the cycle and rises above 1.5 only near firing TDC (within 60 deg of it)."""
+    from enginehealth.inference.settings import InferenceSettings
+    from enginehealth.model.scenarios import PRESETS
+    from enginehealth.model.simulate import SimulationSettings, simulate
+    from enginehealth.reports.assessment import assess_results
+
+    r = simulate(PRESETS["medium-rpm"], settings=SimulationSettings(cycles=2, warmup_cycles=2))
+    tr = assess_results([r], {r.scenario: r}, InferenceSettings.default()).traces[r.scenario]
+    imp, deg = tr["piston_impact"].to_numpy(), tr["crank_deg"].to_numpy()
+    assert np.median(imp) == pytest.approx(1.0, abs=1e-6)
+    high = imp > 1.5
+    assert high.any()
+    near_tdc = np.minimum(deg, 720.0 - deg) <= 60.0
+    assert np.all(near_tdc[high])

@@ -53,8 +53,12 @@ VRMS_DECIMALS = 6
 DECIMALS = 4
 
 #: Traces for the figures are decimated to at most this many points per scenario (the
-#: figures are 640 px wide; a running RMS over one revolution is smooth at that scale).
+#: figures are 640 px wide; 2000 points keep about 15 per 45-degree window at 8 cycles).
 MAX_TRACE_POINTS = 2000
+#: Window of the running RMS behind the impact and risk traces [crank deg]: one sector,
+#: so the traces resolve where in the cycle vibration rises (the study's impact "spikes
+#: near TDC"), as the sector table does.
+TRACE_WINDOW_DEG = 45.0
 
 
 @dataclass(frozen=True)
@@ -70,8 +74,8 @@ class Assessment:
         ``<component>_vrms_mm_s`` [mm/s] for each component.
     traces : dict[str, DataFrame]
         Per scenario, including every baseline: ``t_s`` [s], ``crank_deg`` [deg] and for
-        each component ``<c>_running_rms_mm_s`` [mm/s] (ISO band-limited, window one
-        revolution),
+        each component ``<c>_running_rms_mm_s`` [mm/s] (ISO band-limited, window
+        :data:`TRACE_WINDOW_DEG` of crank angle),
         ``<c>_impact`` (1..5) = impact(running RMS), ``<c>_risk_score`` (1..25) and
         ``<c>_risk_level`` (1..5) = risk(impact trace, likelihood).
     rules : DataFrame
@@ -153,7 +157,7 @@ def _traces(result: SimulationResult, settings: Any) -> pd.DataFrame:
     n = result.t_s.size
     step = max(1, -(-n // MAX_TRACE_POINTS))
     keep = slice(0, n, step)
-    window_s = 60.0 / result.rpm
+    window_s = TRACE_WINDOW_DEG / (6.0 * result.rpm)  # 6 rpm = crank deg per second
     rms = np.stack([
         np.asarray(running_rms(band_limit(result.velocity_mm_s[c], result.fs_hz, result.rpm),
                                result.fs_hz, window_s,

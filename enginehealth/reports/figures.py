@@ -4,7 +4,7 @@
     vibration velocity of each component against crank angle over the 720-degree cycle
     (all kept cycles drawn over one another, so a "thicker" waveform shows as such);
 ``rms_trace.png``
-    running velocity RMS (window of one revolution) against time, with the ISO zone limits;
+    running velocity RMS (window of one 45-degree sector) against time, with the ISO zone limits;
 ``impact_trace.png``
     fuzzy impact of the running RMS (1..5);
 ``risk_trace.png``
@@ -167,7 +167,7 @@ def write_figures(directory: str | Path, result: SimulationResult, baseline: Sim
     s = result.scenario
     plot_vibration(d / FIGURE_NAMES[0], result, baseline)
     plot_trace(d / FIGURE_NAMES[1], s, trace, base, "_running_rms_mm_s", "RMS [mm/s]",
-               f"{s}: running velocity RMS (window one revolution)", limits=zone_limits,
+               f"{s}: running velocity RMS (window 45° of crank angle)", limits=zone_limits,
                min_top=1.15 * zone_limits[0] if len(zone_limits) else 1.0,
                limit_labels=("Good | Satisfactory", "Satisfactory | Unsatisfactory",
                              "Unsatisfactory | Unacceptable"))
