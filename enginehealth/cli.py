@@ -188,6 +188,8 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
     by_name = {r.scenario: r for r in results}
     baselines = {s.name: by_name[s.baseline_name] for s in scenarios}
     kept = [by_name[s.name] for s in scenarios]
+    if not quiet and sys.stderr.isatty():
+        click.echo("scoring and writing the report ...", err=True)
     assessment = assess_results(kept, baselines, ctx.inference)
     write_report(out, assessment, kept, baselines, _meta(ctx, scenarios))
     if not quiet:
