@@ -16,7 +16,6 @@
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import json
 import os
@@ -40,6 +39,7 @@ from benchmarks.machine import (
     median,
     run_section,
     say,
+    section_main,
     timed,
 )
 
@@ -298,9 +298,7 @@ def run(quick: bool = False) -> Section:
 
 def main(argv: list[str] | None = None) -> None:
     """``python -m benchmarks.end_to_end [--quick]``."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    print(run(ap.parse_args(argv).quick).to_markdown())
+    section_main(__doc__, run, argv)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,6 @@ Agreement: the largest absolute difference on the subset.
 
 from __future__ import annotations
 
-import argparse
 import cProfile
 import importlib
 import pstats
@@ -37,6 +36,7 @@ from benchmarks.machine import (
     median,
     run_section,
     say,
+    section_main,
     timed,
 )
 
@@ -196,9 +196,7 @@ def run(quick: bool = False) -> Section:
 
 def main(argv: list[str] | None = None) -> None:
     """``python -m benchmarks.fuzzy [--quick]``."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    print(run(ap.parse_args(argv).quick).to_markdown())
+    section_main(__doc__, run, argv)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,6 @@ CVODES and the fastest scipy method at tighter tolerances.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import gc
 import os
@@ -49,6 +48,7 @@ from benchmarks.machine import (
     median,
     run_section,
     say,
+    section_main,
     timed,
 )
 
@@ -424,9 +424,7 @@ def run(quick: bool = False) -> Section:
 
 def main(argv: list[str] | None = None) -> None:
     """``python -m benchmarks.integrators [--quick]``."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    print(run(ap.parse_args(argv).quick).to_markdown())
+    section_main(__doc__, run, argv)
 
 
 if __name__ == "__main__":

@@ -244,3 +244,13 @@ class SkipSectionError(Exception):
 def say(message: str) -> None:
     """Progress on stderr (the tables go to stdout)."""
     print(f"[benchmarks] {message}", file=sys.stderr, flush=True)
+
+
+def section_main(doc: str, run: Callable[[bool], Section],
+                 argv: Sequence[str] | None = None) -> None:
+    """Command line of one section module: ``python -m benchmarks.<section> [--quick]``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    print(run(ap.parse_args(argv).quick).to_markdown())
