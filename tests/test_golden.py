@@ -86,8 +86,9 @@ def _compare_markdown(new: str, old: str, relpath: str) -> None:
     for i, (la, lb) in enumerate(zip(a, b, strict=True)):
         assert NUMBER.sub("#", la) == NUMBER.sub("#", lb), f"{relpath}:{i + 1}: {la!r}"
         for na, nb in zip(NUMBER.findall(la), NUMBER.findall(lb), strict=True):
-            decimals = len(nb.split(".")[1].split("e")[0]) if "." in nb else 0
-            ulp = 10.0 ** -decimals
+            # integers (levels, severities, angles, counts) must match exactly
+            decimals = len(nb.split(".")[1].split("e")[0]) if "." in nb else None
+            ulp = 10.0 ** -decimals if decimals is not None else 0.0
             assert abs(float(na) - float(nb)) <= ulp + 1e-4 * abs(float(nb)), (
                 f"{relpath}:{i + 1}: {na} vs golden {nb}")
 
@@ -165,14 +166,24 @@ def test_piston_fault_flags_the_piston_within_the_standard(summary):
     assert piston["zone"] in ("Good", "Satisfactory")       # inside the standard
     assert piston["risk_level"] == 1                          # likelihood is low
     assert "piston" in str(piston["action"]).lower()          # inspect / recalibrate it
-    # the piston fault changes the piston's amplitude most
+    # the piston fault changes the piston's amplitude most and stays local: the lateral
+    # slap goes into the liner, not through the rod (others within 5 %, the steadiness
+    # bound of a healthy run)
     assert rows["deviation_ratio"].idxmax() == "piston"
+    assert ((rows.drop("piston")["deviation_ratio"] - 1.0).abs() < 0.05).all()
 
 
 def test_crankshaft_fault_flags_the_crankshaft_with_a_lubrication_check(summary):
+    """The crankshaft is the source (largest change, above the 1.25 flag threshold) and
+    the fault spreads through the rod and the mesh: every other component rises by more
+    than the 5 % cycle-to-cycle steadiness of a healthy run (test_model_invariants)."""
     rows = _rows(summary, "crankshaft-fault")
     crank = rows.loc["crankshaft"]
-    assert _flag(crank["anomaly"]) and crank["deviation_ratio"] > 1.0
+    assert _flag(crank["anomaly"]) and crank["deviation_ratio"] >= 1.25
+    assert rows["deviation_ratio"].idxmax() == "crankshaft"
+    assert (rows.drop("crankshaft")["deviation_ratio"] > 1.05).all()
+    assert all(str(m).startswith("transmitted from crankshaft")
+               for m in rows.drop("crankshaft")["failure_mode"] if m != "none")
     assert crank["risk_level"] == 1
     action = str(crank["action"]).lower()
     assert "lubric" in action or "bearing" in action
@@ -185,6 +196,8 @@ def test_comparators_catch_real_changes(tmp_path: Path) -> None:
     for changed in ("| piston | 1.105 | Good |", "| piston | 1.095 | Satisfactory |"):
         with pytest.raises(AssertionError):
             _compare_markdown(changed, old, "x.md")
+    with pytest.raises(AssertionError):  # an integer (severity, level) changed by one
+        _compare_markdown("| 7 |", "| 6 |", "x.md")
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     b.write_text("c,v\npiston,1.000000\n")
     a.write_text("c,v\npiston,1.000100\n")

@@ -393,3 +393,27 @@ def test_potentials_are_integrals_of_their_laws():
     # the smooth law's residual force (<= eps^2 / (4 distance to the flank)) is O(eps^2)
     assert abs(_num(smooth.dead_zone(0.0, half, eps))[0]) == 0.0
     assert 0.0 < _num(smooth.dead_zone_potential(0.5 * half, half, eps))[0] < eps ** 2
+
+
+def test_mean_gas_torque_is_the_indicated_work_per_cycle(model):
+    """Energy: the cycle-mean torque times the 4 pi of one cycle is the indicated work
+    W = closed integral of (p - p_in) dV. V is taken here from the crank-slider geometry
+    written independently (law of cosines: pin-to-crank distance r cos phi + sqrt(l^2 -
+    r^2 sin^2 phi)), so the torque arm, the piston area and the force all enter the check.
+    Trapezoid rule on a 0.02 deg grid of a periodic integrand: error far below 1e-6."""
+    rpm = 1600.0
+    p = model.parameter_vector(PS, rpm=rpm, load=1.0, inertia_force_scale=0.0)
+    deg = np.arange(0.0, 720.0, 0.02)
+    t = deg / (6.0 * rpm)
+    y = _outputs(model, t, np.zeros((len(model.state_names), len(t))), p)
+    torque = y[model.output_index["gas_torque_n_m"]]
+    pressure = y[model.output_index["cylinder_pressure_pa"]]
+    r, rod = PS["stroke_m"] / 2.0, PS["conrod_length_m"]
+    phi = np.deg2rad(deg)
+    pin = r * np.cos(phi) + np.sqrt(rod ** 2 - (r * np.sin(phi)) ** 2)
+    volume = math.pi / 4.0 * PS["bore_m"] ** 2 * (r + rod - pin)
+    gauge = pressure - PS["intake_pressure_pa"]
+    # periodic closed loop: append the first point to close the cycle
+    work = np.sum(0.5 * (gauge[1:] + gauge[:-1]) * np.diff(volume))
+    work += 0.5 * (gauge[-1] + gauge[0]) * (volume[0] - volume[-1])
+    assert torque.mean() * 4.0 * math.pi == pytest.approx(work, rel=1e-6)
