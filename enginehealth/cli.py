@@ -62,6 +62,8 @@ class _Context:
                                                    f"{where}: parameters")
         self.scenarios = load_scenarios(self.config, where)
         self._where = where
+        if "inference" in self.config:
+            self.inference  # noqa: B018 - a bad [inference] table is refused by every command
 
     @functools.cached_property
     def inference(self) -> Any:

@@ -82,7 +82,11 @@ def test_round_trip_gives_the_judgement_of_report(sims, records, name):
     assert (summary["scenario"] == name).all()
     for col in ("zone", "anomaly", "failure_mode"):
         assert list(summary[col]) == list(expected[col]), col
-    assert np.allclose(summary["vrms_mm_s"], expected["vrms_mm_s"], rtol=0.03)
+    # 1 % white sensor noise over the whole 0-16 kHz band adds about 1e-3 to the ISO-band
+    # RMS: RMS within 5e-3 (observed 1.3e-3; without noise the
+    # resampling and integration agree to 5e-5)
+    assert np.allclose(summary["vrms_mm_s"], expected["vrms_mm_s"], rtol=5e-3)
+    assert np.allclose(summary["deviation_ratio"], expected["deviation_ratio"], rtol=5e-3)
     assert np.allclose(summary["baseline_vrms_mm_s"], expected["baseline_vrms_mm_s"],
                        rtol=1e-6)
     # the study's outcome (domain notes section 6): the piston fault flags the piston,

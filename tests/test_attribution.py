@@ -43,3 +43,9 @@ def test_a_comparable_change_stays_an_independent_source():
 def test_bad_fraction_is_refused():
     with pytest.raises(InputError, match="fraction"):
         attribute_sources({}, fraction=0.0)
+
+
+def test_exactly_at_the_fraction_stays_a_source():
+    # +80 % against +100 %: 0.8 x 1.0 == 0.8 exactly in floating point; "below" is strict
+    found = {"crankshaft": _anomaly("crankshaft", 2.0), "piston": _anomaly("piston", 1.8)}
+    assert attribute_sources(found) == {"crankshaft": None, "piston": None}

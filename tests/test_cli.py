@@ -162,3 +162,58 @@ def test_user_fault_without_baseline_is_compared_with_its_healthy_twin(runner, t
     assert bool(rows.loc["piston", "anomaly"]) and rows.loc["piston", "deviation_ratio"] > 1.25
     assert "worn-skirt.healthy" in (out / "fmea.md").read_text()
     assert sorted(p.name for p in out.iterdir()) == ["fmea.md", "summary.csv", "worn-skirt"]
+
+
+def test_progress_bar_on_a_terminal_only(monkeypatch):
+    """README: a progress bar on a terminal; --quiet silences it; never in a pipe."""
+    import io
+    import sys
+
+    import enginehealth.cli as cli_mod
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    monkeypatch.setattr(sys, "stderr", Terminal())
+    assert cli_mod._progress(3, quiet=False, label="simulating").hidden is False
+    assert cli_mod._progress(3, quiet=True, label="simulating").hidden is True
+    monkeypatch.setattr(sys, "stderr", io.StringIO())  # a pipe or a file
+    assert cli_mod._progress(3, quiet=False, label="simulating").hidden is True
+
+
+def test_solver_failure_names_the_scenario(monkeypatch):
+    """A CVODES failure becomes a SolverError naming the scenario and a hint."""
+    from enginehealth.errors import SolverError
+    from enginehealth.model.scenarios import PRESETS
+    from enginehealth.model.simulate import SimulationSettings, simulate
+
+    tiny = SimulationSettings(cycles=1, warmup_cycles=0, max_num_steps=10)
+    with pytest.raises(SolverError, match=r"scenario 'medium-rpm'.*max_num_steps"):
+        simulate(PRESETS["medium-rpm"], settings=tiny)
+
+
+def test_main_turns_a_bug_into_a_message_not_a_traceback(monkeypatch, capsys):
+    """The console entry point: an unexpected exception prints one message, exit 1."""
+    import enginehealth.cli as cli_mod
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(cli_mod.cli, "main", broken)
+    monkeypatch.delenv("ENGINEHEALTH_DEBUG", raising=False)
+    with pytest.raises(SystemExit) as info:
+        cli_mod.main(["scenarios"])
+    assert info.value.code == 1
+    err = capsys.readouterr().err
+    assert "internal error: ZeroDivisionError: boom" in err and "Traceback" not in err
+
+
+def test_bad_inference_table_is_refused_by_every_command(runner, tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[inference]\nzone_tabel = 'x'\n")
+    for command in (["scenarios"], ["parameters"], ["simulate", "medium-rpm", "--out",
+                                                      str(tmp_path / "o")]):
+        res = runner.invoke(cli, command + ["--config", str(cfg)])
+        assert res.exit_code == 1 and "zone_tabel" in res.output, (command, res.output)
+    assert not (tmp_path / "o").exists()

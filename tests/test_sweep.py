@@ -56,3 +56,16 @@ def test_sweep_bad_input(tmp_path):
     assert res.exit_code == 1 and "does not exist" in res.output
     res = runner.invoke(cli, ["sweep", "--rpm", "1600", "--out", str(tmp_path)])
     assert res.exit_code == 1 and "is a directory" in res.output
+
+
+def test_parallel_sweep_writes_the_same_bytes_as_serial(tmp_path):
+    """Rows come back in grid order whatever the worker count: byte-identical files."""
+    outs = []
+    for jobs in ("1", "2"):
+        out = tmp_path / f"s{jobs}.csv"
+        res = CliRunner().invoke(cli, ["sweep", "--rpm", "1200,1600", "--cycles", "1",
+                                       "--warmup", "1", "--jobs", jobs, "--out", str(out),
+                                       "--quiet"])
+        assert res.exit_code == 0, res.output
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
