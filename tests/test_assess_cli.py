@@ -19,6 +19,7 @@ from click.testing import CliRunner
 
 from enginehealth import COMPONENTS
 from enginehealth.cli import cli
+from enginehealth.errors import InputError
 from enginehealth.inference.settings import InferenceSettings
 from enginehealth.measurement.assess import assess_records, model_baseline
 from enginehealth.model.scenarios import PRESETS
@@ -207,7 +208,7 @@ def test_baseline_record_at_another_speed_is_refused(tmp_path):
     cols = ["piston_velocity_mm_s"]
     earlier = synthetic(tmp_path / "earlier.csv", cols, rpm=1400.0, pulse=True)
     now = synthetic(tmp_path / "now.csv", cols, rpm=1600.0, pulse=True)
-    with pytest.raises(Exception, match=r"runs at 1400 rpm.*1600 rpm.*more than 5%"):
+    with pytest.raises(InputError, match=r"runs at 1400 rpm.*1600 rpm.*more than 5%"):
         assess_records([now], baseline=earlier)
 
 

@@ -300,6 +300,13 @@ def test_sensor_acceleration_is_the_band_limited_derivative_of_velocity():
 
     fs, f, a = 32_000.0, 437.5, 3.0  # 437.5 Hz: whole periods in 0.08 s
     t = np.arange(int(0.08 * fs)) / fs
-    acc = _sensor_acceleration(a * np.sin(2 * np.pi * f * t), fs)
+    vel = a * np.sin(2 * np.pi * f * t)
+    acc = _sensor_acceleration(vel, fs)
     expected = 1e-3 * a * 2 * np.pi * f * np.cos(2 * np.pi * f * t)
     assert np.max(np.abs(acc - expected)) < 1e-9 * np.max(np.abs(expected))
+    # and it integrates back (spectral integral of a zero-mean periodic record)
+    spec = np.fft.rfft(acc)
+    omega = 2 * np.pi * np.fft.rfftfreq(t.size, 1 / fs)
+    spec[1:] /= 1j * omega[1:]
+    spec[0] = 0.0
+    assert np.allclose(1e3 * np.fft.irfft(spec, t.size), vel, atol=1e-9 * a)

@@ -295,3 +295,24 @@ def test_pulse_amplitude_without_angles_is_rejected(force_key, angles_key):
     nothing (and still mark the scenario as not healthy)."""
     msg = _error({"rpm": 1000, force_key: 500.0})
     assert force_key in msg and angles_key in msg
+
+
+def test_fault_presets_are_the_documented_degradation():
+    """README Scenarios table: piston damping x0.3 and skirt clearance x2 (rough contact
+    135-360 deg); crankshaft damping x0.3 and bearing clearance x2.5; both at 1600 rpm
+    against medium-rpm."""
+    base = ParameterSet.default()
+    pf = PRESETS["piston-fault"].parameters(base)
+    assert pf["piston_damping_n_s_m"] == pytest.approx(0.3 * base["piston_damping_n_s_m"])
+    assert pf["skirt_damping_n_s_m"] == pytest.approx(0.3 * base["skirt_damping_n_s_m"])
+    assert pf["skirt_clearance_m"] == pytest.approx(2.0 * base["skirt_clearance_m"])
+    assert pf["bearing_clearance_m"] == base["bearing_clearance_m"]
+    cf = PRESETS["crankshaft-fault"].parameters(base)
+    assert cf["crank_damping_n_m_s_rad"] == pytest.approx(0.3 * base["crank_damping_n_m_s_rad"])
+    assert cf["bearing_damping_n_s_m"] == pytest.approx(0.3 * base["bearing_damping_n_s_m"])
+    assert cf["bearing_clearance_m"] == pytest.approx(2.5 * base["bearing_clearance_m"])
+    assert cf["skirt_clearance_m"] == base["skirt_clearance_m"]
+    for name in ("piston-fault", "crankshaft-fault"):
+        assert PRESETS[name].rpm == 1600.0 and PRESETS[name].baseline == "medium-rpm"
+    assert (PRESETS["piston-fault"].piston_noise_start_deg,
+            PRESETS["piston-fault"].piston_noise_end_deg) == (135.0, 360.0)
