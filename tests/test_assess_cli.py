@@ -297,3 +297,23 @@ def test_speed_outside_the_model_is_refused_before_simulating(runner, tmp_path):
     assert res.exit_code == 1
     assert "outside the model's range" in res.output and "--baseline" in res.output
     assert not (tmp_path / "o").exists()
+
+
+def test_sample_rate_option_replaces_a_time_column(runner, tmp_path):
+    """A record without time_s is read at --fs: the same record with and without its
+    time column gives the same summary; without either the message names both ways."""
+    with_time = synthetic(tmp_path / "with.csv", ["piston_velocity_mm_s"])
+    frame = pd.read_csv(with_time)
+    no_time = tmp_path / "without.csv"
+    frame.drop(columns=["time_s"]).to_csv(no_time, index=False)
+    outs = {}
+    for name, args in (("with", [str(with_time)]), ("without", [str(no_time), "--fs",
+                                                                   "12800"])):
+        out = tmp_path / f"out-{name}"
+        res = runner.invoke(cli, ["assess", *args, "--rpm", "1600", "--out", str(out), "-q"])
+        assert res.exit_code == 0, res.output
+        outs[name] = pd.read_csv(out / "summary.csv")
+    assert np.allclose(outs["with"]["vrms_mm_s"], outs["without"]["vrms_mm_s"], rtol=1e-9)
+    res = runner.invoke(cli, ["assess", str(no_time), "--rpm", "1600",
+                              "--out", str(tmp_path / "x"), "-q"])
+    assert res.exit_code == 1 and "time_s" in res.output and "--fs" in res.output

@@ -22,8 +22,10 @@ signal's peak. The test therefore requires
 which leaves an order of magnitude for the impact amplification and is far below anything
 the metrics resolve (ISO RMS reported to 0.01 mm/s of about 1 mm/s). A 1e-3 change of one
 stiffness moves the velocities by about 1e-3 of their peak, ten times the tolerance
-(negative control below), so a second set of equations, a wrong parameter order or a
-broken scaling would not pass.
+(negative control below). Both integrators call the same ``model.rhs`` and
+``model.outputs``, so this pins the *integration* (CVODES settings, the cycle-time
+transformation being equivalent to physical time, the output grid), not the equations;
+the equations are pinned by the analytic, eigenvalue and energy tests.
 
 Wall time: about 1 s per preset (CVODES 0.4 s, LSODA 0.5 s).
 """
