@@ -152,3 +152,28 @@ def test_negative_control_a_1e3_stiffness_change_is_detected(model, cvodes_mediu
     worst = max(np.max(np.abs(other[c] - cvodes_medium[c])) / np.max(np.abs(cvodes_medium[c]))
                 for c in COMPONENTS)
     assert worst > 3 * TOLERANCE
+
+
+def test_cycle_time_integration_equals_physical_time():
+    """simulate() integrates in cycle time s = t rpm / 120 (one grid for every speed);
+    the same scenario integrated in physical time on the same instants must agree: the
+    transformation ds = dt rpm / 120 is exact, so only the tolerances separate them
+    (both at reltol 1e-10: agreement to 1e-6 of the peak). Not for piston-fault: its
+    slap in rough-contact noise amplifies round-off differences (1e-4 of the peak within
+    one cycle even at 1e-10); the LSODA comparison above covers it at 1e-4."""
+    from enginehealth.model.scenarios import PRESETS
+    from enginehealth.model.simulate import simulate
+
+    tight = SimulationSettings(cycles=1, warmup_cycles=0, reltol=1e-10, abstol=1e-7)
+    for name in ("high-rpm", "low-rpm", "crankshaft-fault"):
+        scenario = PRESETS[name]
+        res = simulate(scenario, settings=tight)
+        model = engine_model()
+        p = model.parameter_vector(scenario.parameters(ParameterSet.default()),
+                                   **scenario.operating())
+        x = integrate_time(p, res.t_s, tight)
+        y = np.array(model.outputs.map(res.t_s.size)(res.t_s, x, p))
+        for c in res.velocity_mm_s:
+            v = y[model.output_index[f"{c}_velocity_mm_s"]]
+            ref = res.velocity_mm_s[c]
+            assert np.max(np.abs(v - ref)) < 1e-6 * np.max(np.abs(ref)), (name, c)
