@@ -317,3 +317,24 @@ def test_sample_rate_option_replaces_a_time_column(runner, tmp_path):
     res = runner.invoke(cli, ["assess", str(no_time), "--rpm", "1600",
                               "--out", str(tmp_path / "x"), "-q"])
     assert res.exit_code == 1 and "time_s" in res.output and "--fs" in res.output
+
+
+def test_wav_record_with_channel_map_through_the_cli(runner, tmp_path):
+    """A logger WAV (int16 codes, full scale 4 mm/s) of a 200 Hz in-band velocity tone of
+    amplitude 2 mm/s reads RMS 2/sqrt(2) mm/s (quantisation 4/32768 mm/s is far below the
+    1e-3 tolerance); the channel map is given with --channel-map."""
+    from scipy.io import wavfile
+
+    fs, f, a, full = 12_800, 200.0, 2.0, 4.0
+    t = np.arange(fs) / fs                                       # 1 s: 13 cycles at 1600 rpm
+    codes = np.round(a * np.sin(2 * np.pi * f * t) / full * 32768).astype(np.int16)
+    wav = tmp_path / "logger.wav"
+    wavfile.write(wav, fs, codes)
+    cmap = tmp_path / "map.toml"
+    cmap.write_text(f'[channels.1]\ncolumn = "piston_velocity_mm_s"\nfull_scale = {full}\n')
+    out = tmp_path / "out"
+    res = runner.invoke(cli, ["assess", str(wav), "--channel-map", str(cmap), "--rpm", "1600",
+                              "--out", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    row = pd.read_csv(out / "summary.csv").set_index("component").loc["piston"]
+    assert row["vrms_mm_s"] == pytest.approx(a / np.sqrt(2.0), rel=1e-3)
