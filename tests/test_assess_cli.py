@@ -338,3 +338,21 @@ def test_wav_record_with_channel_map_through_the_cli(runner, tmp_path):
     assert res.exit_code == 0, res.output
     row = pd.read_csv(out / "summary.csv").set_index("component").loc["piston"]
     assert row["vrms_mm_s"] == pytest.approx(a / np.sqrt(2.0), rel=1e-3)
+
+
+def test_gap_interpolation_only_when_asked_and_reported(runner, tmp_path):
+    """Missing samples refuse the record, naming the rows; with --interpolate-gaps it is
+    scored and the report says that samples were interpolated."""
+    path = synthetic(tmp_path / "gappy.csv", ["piston_velocity_mm_s"])
+    frame = pd.read_csv(path)
+    frame.loc[500:502, "piston_velocity_mm_s"] = np.nan
+    frame.to_csv(path, index=False)
+    res = runner.invoke(cli, ["assess", str(path), "--rpm", "1600", "--out",
+                              str(tmp_path / "a"), "-q"])
+    # rows count data rows from 1 (the 501st to 503rd here), lines count the header too
+    assert res.exit_code == 1 and "gappy.csv" in res.output and "502" in res.output
+    assert not (tmp_path / "a").exists()
+    res = runner.invoke(cli, ["assess", str(path), "--rpm", "1600", "--interpolate-gaps",
+                              "--out", str(tmp_path / "b"), "-q"])
+    assert res.exit_code == 0, res.output
+    assert "interpolat" in (tmp_path / "b" / "fmea.md").read_text().lower()
