@@ -172,23 +172,15 @@ def cvodes_runner(integrator: Any, prob: Problem) -> Callable[[], tuple[np.ndarr
 
 
 def cycle_integrator(settings: Any, options: dict[str, Any] | None = None) -> Any:
-    """The project's cycle-time integrator (``simulate._cycle_integrator``), rebuilt with
-    extra CVODES/CasADi ``options`` (e.g. jit, whose nested dict the project's cache key
-    cannot hash). Same equations, grid and tolerances; for measuring proposed options."""
-    import casadi as ca
+    """The project's cycle-time integrator (``simulate._build_cycle_integrator``), built
+    afresh (not from the cache) with extra CVODES/CasADi ``options`` (e.g. jit) merged
+    into the settings; for measuring proposed options."""
+    import dataclasses
 
-    from enginehealth.model.engine import engine_model
-    from enginehealth.model.simulate import _cvodes_options
+    from enginehealth.model.simulate import _build_cycle_integrator
 
-    model = engine_model()
-    t, x, p = model.rhs.sx_in()
-    s = ca.SX.sym("s")
-    period = 120.0 / p[model.index("rpm")]
-    ode = period * model.rhs(s * period, x, p)
-    n = (settings.warmup_cycles + settings.cycles) * settings.samples_per_cycle
-    grid = np.arange(1, n + 1) / settings.samples_per_cycle
-    return ca.integrator("bench_cycles", "cvodes", {"t": s, "x": x, "p": p, "ode": ode},
-                         0.0, grid, {**_cvodes_options(settings), **(options or {})})
+    merged = {**settings.cvodes_options, **(options or {})}
+    return _build_cycle_integrator(dataclasses.replace(settings, cvodes_options=merged))
 
 
 def jit_options(directory: str) -> dict[str, Any]:

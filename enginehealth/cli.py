@@ -180,7 +180,6 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
     ctx = _Context(config_path)
     scenarios = ctx.select(scenario_names, all_)
     check_output_dir(out)  # fail before the long run
-    ctx.inference  # noqa: B018 - validate the [inference] table before the long run
     wanted = {s.name for s in scenarios}
     known = dict(ctx.scenarios)
     known.update({s.healthy_twin().name: s.healthy_twin() for s in scenarios
@@ -249,7 +248,6 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
 
     ctx = _Context(config_path)
     check_output_dir(out)  # fail before the long run
-    ctx.inference  # noqa: B018 - validate the [inference] table before the long run
     paths = expand_record_paths(records)
     with _progress(len(paths), quiet, "assessing") as bar:
         assessed = assess_records(

@@ -9,10 +9,7 @@ samples are uniform in time for each scenario, at ``fs = samples_per_cycle * rpm
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import json
-import multiprocessing
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -23,10 +20,11 @@ import numpy as np
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import ConfigError, SolverError
-from enginehealth.model.engine import EngineModel, engine_model
+from enginehealth.model.engine import engine_model
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.result import SimulationResult
 from enginehealth.model.scenarios import Scenario
+from enginehealth.parallel import fork_map
 
 
 @dataclass(frozen=True)
@@ -85,26 +83,27 @@ def _cvodes_options(settings: SimulationSettings) -> dict[str, Any]:
 
 _INTEGRATORS: dict[str, ca.Function] = {}
 _OUTPUT_MAPS: dict[int, ca.Function] = {}
+_CACHE_SIZE = 8  # a few settings per process at most; keeps memory flat
+
+
+def _cached(cache: dict[Any, ca.Function], key: Any,
+            build: Callable[[], ca.Function]) -> ca.Function:
+    if key not in cache:
+        if len(cache) >= _CACHE_SIZE:
+            cache.pop(next(iter(cache)))
+        cache[key] = build()
+    return cache[key]
 
 
 def _outputs_map(n: int) -> ca.Function:
     """``model.outputs`` mapped over ``n`` samples; building a map costs ~0.25 s, so it is
     built once per length and reused."""
-    if n not in _OUTPUT_MAPS:
-        if len(_OUTPUT_MAPS) >= 8:
-            _OUTPUT_MAPS.pop(next(iter(_OUTPUT_MAPS)))
-        _OUTPUT_MAPS[n] = engine_model().outputs.map(n)
-    return _OUTPUT_MAPS[n]
+    return _cached(_OUTPUT_MAPS, n, lambda: engine_model().outputs.map(n))
 
 
 def _cycle_integrator(settings: SimulationSettings) -> ca.Function:
     """CVODES over the cycle-time grid; built once per settings and shared by scenarios."""
-    key = settings.key()
-    if key not in _INTEGRATORS:
-        if len(_INTEGRATORS) >= 8:  # a few settings per process at most; keep memory flat
-            _INTEGRATORS.pop(next(iter(_INTEGRATORS)))
-        _INTEGRATORS[key] = _build_cycle_integrator(settings)
-    return _INTEGRATORS[key]
+    return _cached(_INTEGRATORS, settings.key(), lambda: _build_cycle_integrator(settings))
 
 
 def _build_cycle_integrator(settings: SimulationSettings) -> ca.Function:
@@ -229,6 +228,14 @@ def _worker(args: tuple[Scenario, ParameterSet | None, SimulationSettings]) -> S
     return simulate(*args)
 
 
+def prepare_workers(settings: SimulationSettings) -> None:
+    """Build the model, the cycle integrator and the output map in this process, so that
+    forked workers inherit them instead of each building its own."""
+    engine_model()
+    _cycle_integrator(settings)
+    _outputs_map(settings.cycles * settings.samples_per_cycle)
+
+
 def simulate_many(scenarios: Sequence[Scenario], params: ParameterSet | None = None,
                   settings: SimulationSettings | None = None, jobs: int | None = None,
                   progress: Callable[[SimulationResult], None] | None = None,
@@ -236,33 +243,15 @@ def simulate_many(scenarios: Sequence[Scenario], params: ParameterSet | None = N
     """Simulate several scenarios in parallel across the cores (one process each).
 
     Results come back in the order of ``scenarios``; ``progress`` is called as each
-    finishes. ``jobs=1`` runs serially in this process.
+    one is returned, in that order. ``jobs=1`` runs serially in this process.
     """
     settings = settings or SimulationSettings()
-    jobs = jobs or min(len(scenarios), os.cpu_count() or 1)
-    if jobs <= 1 or len(scenarios) <= 1:
-        out = []
-        for s in scenarios:
-            out.append(simulate(s, params, settings))
-            if progress:
-                progress(out[-1])
-        return out
-    # build the model, the integrator and the output map before forking: workers inherit
-    engine_model()
-    _cycle_integrator(settings)
-    _outputs_map(settings.cycles * settings.samples_per_cycle)
-    ctx = multiprocessing.get_context("fork")
-    results: dict[int, SimulationResult] = {}
-    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = {pool.submit(_worker, (s, params, settings)): i
-                   for i, s in enumerate(scenarios)}
-        for fut in cf.as_completed(futures):
-            results[futures[fut]] = fut.result()
-            if progress:
-                progress(results[futures[fut]])
-    return [results[i] for i in range(len(scenarios))]
+    prepare_workers(settings)
+    out = []
+    for result in fork_map(_worker, [(s, params, settings) for s in scenarios], jobs):
+        out.append(result)
+        if progress:
+            progress(result)
+    return out
 
 
-def model() -> EngineModel:
-    """The shared engine model (re-exported for callers of this module)."""
-    return engine_model()

@@ -9,12 +9,8 @@ carries its components' deviation from it.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import itertools
-import multiprocessing
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -22,9 +18,11 @@ from typing import Any
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import ConfigError
+from enginehealth.fileio import atomic_file
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.scenarios import _RANGES, Scenario
-from enginehealth.model.simulate import SimulationSettings
+from enginehealth.model.simulate import SimulationSettings, prepare_workers
+from enginehealth.parallel import fork_map
 
 #: A component whose level departs this much from the healthy run is listed as flagged
 #: (the overall threshold of :mod:`enginehealth.inference.anomaly`).
@@ -143,19 +141,11 @@ def run_sweep(spec: SweepSpec, out_csv: str | Path, inference: Any,
     base_keys = sorted({(s.rpm, s.load) for s in runs})
     baselines = [Scenario(f"healthy-{rpm:g}rpm-{load:g}", "healthy baseline", rpm=rpm,
                           load=load) for rpm, load in base_keys]
-    jobs = max(1, jobs or (os.cpu_count() or 1))
     done = 0
+    prepare_workers(settings)  # built once, inherited by the workers
 
     def _map(items: Sequence[Scenario]) -> Any:
-        args = [(s, params, settings, inference) for s in items]
-        if jobs == 1:
-            yield from map(_score, args)
-            return
-        from enginehealth.model.engine import engine_model
-        engine_model()  # built once, inherited by the workers
-        ctx = multiprocessing.get_context("fork")
-        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            yield from pool.map(_score, args)  # in order: deterministic output
+        return fork_map(_score, [(s, params, settings, inference) for s in items], jobs)
 
     base_scores: dict[tuple[float, float], dict[str, Any]] = {}
     for s, (_, scores) in zip(baselines, _map(baselines), strict=True):
@@ -163,21 +153,13 @@ def run_sweep(spec: SweepSpec, out_csv: str | Path, inference: Any,
         done += 1
         if progress:
             progress(done)
-    fd, tmp = tempfile.mkstemp(dir=out_csv.resolve().parent, prefix=f".{out_csv.name}.",
-                               suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-            writer = csv.writer(fh, lineterminator="\n")
-            writer.writerow(HEADER)
-            for s, (_, scores) in zip(runs, _map(runs), strict=True):
-                writer.writerow(_row(s, scores, base_scores[(s.rpm, s.load)]))
-                fh.flush()
-                done += 1
-                if progress:
-                    progress(done)
-        os.replace(tmp, out_csv)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_file(out_csv) as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(HEADER)
+        for s, (_, scores) in zip(runs, _map(runs), strict=True):
+            writer.writerow(_row(s, scores, base_scores[(s.rpm, s.load)]))
+            fh.flush()
+            done += 1
+            if progress:
+                progress(done)
     return len(runs)

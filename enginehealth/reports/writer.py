@@ -18,9 +18,6 @@ untouched. CSV floats use fixed formats (:data:`SUMMARY_FLOAT_FORMAT`, and
 
 from __future__ import annotations
 
-import concurrent.futures as cf
-import multiprocessing
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -30,6 +27,7 @@ import pandas as pd
 from enginehealth.errors import InputError
 from enginehealth.fileio import staged_directory
 from enginehealth.model.result import SimulationResult
+from enginehealth.parallel import fork_map
 from enginehealth.reports import figures, tables
 from enginehealth.reports.assessment import Assessment
 from enginehealth.reports.timeseries import timeseries_csv
@@ -105,9 +103,4 @@ def _scenario_files(job: tuple[Any, ...]) -> list[str]:
 def _map_scenarios(jobs: list[tuple[Any, ...]]) -> list[list[str]]:
     """Run :func:`_scenario_files` for every scenario, across the cores when there are
     several (figures are most of a report's time); results in input order."""
-    workers = min(len(jobs), os.cpu_count() or 1)
-    if workers <= 1:
-        return [_scenario_files(j) for j in jobs]
-    ctx = multiprocessing.get_context("fork")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        return list(pool.map(_scenario_files, jobs))
+    return list(fork_map(_scenario_files, jobs))
