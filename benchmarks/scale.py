@@ -22,10 +22,8 @@ inside the child (after imports and the model build), per run = wall / N.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import csv
 import json
-import multiprocessing
 import os
 import resource
 import subprocess
@@ -152,7 +150,8 @@ def _result_bytes(result: Any) -> int:
 def child(n: int, jobs: int, mode: str, settings_kw: dict[str, int]) -> dict[str, Any]:
     """Run one configuration and return its measurements (called in a fresh process)."""
     from enginehealth.model.engine import engine_model
-    from enginehealth.model.simulate import SimulationSettings, simulate, simulate_many
+    from enginehealth.model.simulate import SimulationSettings, simulate_many
+    from enginehealth.parallel import fork_map
 
     engine_model()
     settings = SimulationSettings(**settings_kw)
@@ -172,16 +171,10 @@ def child(n: int, jobs: int, mode: str, settings_kw: dict[str, int]) -> dict[str
             for s, r in zip(scenarios, results, strict=True):
                 writer.writerow(summary_row(s, r))
             retained = sum(_result_bytes(r) for r in results)
-        elif jobs <= 1:
-            for s in scenarios:
-                writer.writerow(summary_row(s, simulate(s, settings=settings)))
+        else:  # streamed: one row per run, nothing kept
+            for row in fork_map(_summary_worker, [(s, settings) for s in scenarios], jobs):
+                writer.writerow(row)
                 fh.flush()
-        else:
-            ctx = multiprocessing.get_context("fork")
-            with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-                for row in pool.map(_summary_worker, [(s, settings) for s in scenarios]):
-                    writer.writerow(row)
-                    fh.flush()
         wall = time.perf_counter() - start
         end = _status_mb("VmRSS")  # results of simulate_many still referenced here
     cpu = _cpu_s() - cpu0  # after the pool is joined, so its workers are counted
