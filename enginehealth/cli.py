@@ -333,7 +333,7 @@ def sweep(rpm: str, load: str, piston_damping: str, crank_damping: str, piston_c
         piston_clearance_factor=parse_values(piston_clearance, "--piston-clearance"),
         bearing_clearance_factor=parse_values(bearing_clearance, "--bearing-clearance"))
     ctx = _Context(config_path)
-    n_runs = len(spec.scenarios()) + len({(r, x) for r in spec.rpm for x in spec.load})
+    n_runs = len(spec.scenarios()) + len(spec.baselines())
     settings = SimulationSettings(cycles=cycles, warmup_cycles=warmup)
     with _progress(n_runs, quiet, "sweeping") as bar:
         last = [0]

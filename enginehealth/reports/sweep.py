@@ -61,6 +61,13 @@ class SweepSpec:
         return out
 
 
+    def baselines(self) -> list[Scenario]:
+        """The healthy engine at each (speed, load) of the grid, simulated first."""
+        keys = sorted({(rpm, load) for rpm in self.rpm for load in self.load})
+        return [Scenario(f"healthy-{rpm:g}rpm-{load:g}", "healthy baseline", rpm=rpm,
+                         load=load) for rpm, load in keys]
+
+
 def parse_values(text: str, option: str) -> tuple[float, ...]:
     """``"1000:2200:7"`` (start:stop:count, evenly spaced) or ``"0.3,0.6,1"``."""
     try:
@@ -138,9 +145,7 @@ def run_sweep(spec: SweepSpec, out_csv: str | Path, inference: Any,
     if not out_csv.resolve().parent.is_dir():
         raise ConfigError(f"--out {out_csv}: directory {out_csv.resolve().parent} does not exist")
     runs = spec.scenarios()
-    base_keys = sorted({(s.rpm, s.load) for s in runs})
-    baselines = [Scenario(f"healthy-{rpm:g}rpm-{load:g}", "healthy baseline", rpm=rpm,
-                          load=load) for rpm, load in base_keys]
+    baselines = spec.baselines()
     done = 0
     prepare_workers(settings)  # built once, inherited by the workers
 
