@@ -44,6 +44,7 @@ values for the default table: 1.0 up to 2.07 mm/s, 2.0 at 2.3-4.05, 3.0 at 4.5-6
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -328,21 +329,29 @@ class _CentroidEngine:
 # the impact system
 # ---------------------------------------------------------------------------------------
 
-def _check_vrms(func: str, vrms_mm_s: Any) -> np.ndarray:
+def _checked_array(func: str, name: str, value: Any,
+                   valid: Callable[[np.ndarray], np.ndarray], requirement: str) -> np.ndarray:
+    """``value`` as a float array; the first value failing ``valid`` is quoted with its
+    index and the count of bad values (shared by the impact and risk inputs)."""
     try:
-        v = np.asarray(vrms_mm_s, dtype=float)
+        v = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InputError(f"{func}: vrms_mm_s must be numeric, got "
-                         f"{type(vrms_mm_s).__name__} {vrms_mm_s!r}") from None
-    bad = ~(np.isfinite(v) & (v >= 0.0))
+        raise InputError(f"{func}: {name} must be numeric, got "
+                         f"{type(value).__name__} {value!r}") from None
+    bad = ~(np.isfinite(v) & valid(v))
     if bad.any():
         flat = np.flatnonzero(bad.ravel())
         raise InputError(
-            f"{func}: vrms_mm_s must be a finite velocity RMS >= 0 mm/s, got "
+            f"{func}: {name} must be {requirement}, got "
             f"{float(v.ravel()[flat[0]])!r} at index {flat[0]} ({flat.size} bad value(s) of "
             f"{v.size})"
         )
     return v
+
+
+def _check_vrms(func: str, vrms_mm_s: Any) -> np.ndarray:
+    return _checked_array(func, "vrms_mm_s", vrms_mm_s, lambda v: v >= 0.0,
+                          "a finite velocity RMS >= 0 mm/s")
 
 
 class FuzzyImpact:

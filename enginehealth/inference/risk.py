@@ -46,7 +46,7 @@ import skfuzzy as fuzz
 from skfuzzy import control as ctrl
 
 from enginehealth.errors import InputError
-from enginehealth.inference.impact import IMPACT_TERMS, _CentroidEngine, _fuzzify
+from enginehealth.inference.impact import IMPACT_TERMS, _CentroidEngine, _checked_array, _fuzzify
 from enginehealth.inference.likelihood import LIKELIHOOD_TERMS
 
 #: The study's risk matrix: rows likelihood 1 (Rare) .. 5 (Almost Certain), columns
@@ -127,19 +127,8 @@ def risk_rule_label(likelihood: int, impact: int) -> str:
 
 def _check_scale(func: str, name: str, value: Any) -> np.ndarray:
     """A finite array on the 1..5 scale (1e-9 of round-off outside is clipped)."""
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{func}: {name} must be numeric, got "
-                         f"{type(value).__name__} {value!r}") from None
-    bad = ~(np.isfinite(v) & (v >= 1.0 - 1e-9) & (v <= 5.0 + 1e-9))
-    if bad.any():
-        flat = np.flatnonzero(bad.ravel())
-        raise InputError(
-            f"{func}: {name} must be finite and within the scale [1, 5], got "
-            f"{float(v.ravel()[flat[0]])!r} at index {flat[0]} ({flat.size} bad value(s) of "
-            f"{v.size})"
-        )
+    v = _checked_array(func, name, value, lambda v: (v >= 1.0 - 1e-9) & (v <= 5.0 + 1e-9),
+                       "finite and within the scale [1, 5]")
     return np.clip(v, 1.0, 5.0)
 
 
