@@ -45,15 +45,17 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 import skfuzzy as fuzz
-from skfuzzy import control as ctrl
 
 from enginehealth.errors import InputError
 from enginehealth.inference.zones import ZoneTable, get_zone_table
+
+if TYPE_CHECKING:  # imported where used: skfuzzy.control pulls in pyplot (0.3 s)
+    from skfuzzy import control as ctrl
 
 #: Output terms of the impact scale, impact 1..5.
 IMPACT_TERMS: tuple[str, ...] = ("Very Low", "Low", "Moderate", "High", "Very High")
@@ -478,6 +480,8 @@ class FuzzyImpact:
     def control_system(self) -> ctrl.ControlSystem:
         """The equivalent ``skfuzzy.control.ControlSystem`` (input ``vrms_mm_s``, output
         ``impact``), built from the same universe and membership arrays."""
+        from skfuzzy import control as ctrl
+
         vrms = ctrl.Antecedent(self.universe_mm_s, "vrms_mm_s")
         for name, mf in self.input_mf.items():
             vrms[name] = mf
@@ -490,6 +494,8 @@ class FuzzyImpact:
     def evaluate_skfuzzy(self, vrms_mm_s: Any) -> np.ndarray:
         """Reference evaluation with ``skfuzzy.control.ControlSystemSimulation``, one
         sample at a time (slow, about 1-2 ms per sample; for cross-checks and benchmarks)."""
+        from skfuzzy import control as ctrl
+
         v = _check_vrms("evaluate_skfuzzy", vrms_mm_s)
         sim = ctrl.ControlSystemSimulation(self.control_system(), cache=False)
         out = np.empty(v.size)

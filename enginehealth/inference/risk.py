@@ -38,16 +38,18 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 import skfuzzy as fuzz
-from skfuzzy import control as ctrl
 
 from enginehealth.errors import InputError
 from enginehealth.inference.impact import IMPACT_TERMS, _CentroidEngine, _checked_array, _fuzzify
 from enginehealth.inference.likelihood import LIKELIHOOD_TERMS
+
+if TYPE_CHECKING:  # imported where used: skfuzzy.control pulls in pyplot (0.3 s)
+    from skfuzzy import control as ctrl
 
 #: The study's risk matrix: rows likelihood 1 (Rare) .. 5 (Almost Certain), columns
 #: impact 1 (Very Low) .. 5 (Very High); entries are ranks 1..25.
@@ -271,6 +273,8 @@ class FuzzyRisk:
     def control_system(self) -> ctrl.ControlSystem:
         """The equivalent ``skfuzzy.control.ControlSystem`` (inputs ``impact`` and
         ``likelihood``, output ``risk_score``), built from the same arrays."""
+        from skfuzzy import control as ctrl
+
         imp = ctrl.Antecedent(self.universe, "impact")
         lik = ctrl.Antecedent(self.universe, "likelihood")
         for name, mf in self.impact_mf.items():
@@ -291,6 +295,8 @@ class FuzzyRisk:
     def evaluate_skfuzzy(self, impact: Any, likelihood: Any) -> np.ndarray:
         """Reference score with ``skfuzzy.control.ControlSystemSimulation``, one pair at a
         time (slow; for cross-checks and benchmarks). Returns the score only."""
+        from skfuzzy import control as ctrl
+
         i, li = self._inputs("evaluate_skfuzzy", impact, likelihood)
         sim = ctrl.ControlSystemSimulation(self.control_system(), cache=False)
         out = np.empty(i.size)
