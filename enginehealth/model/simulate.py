@@ -5,6 +5,10 @@ The engine equations are integrated in *cycle time* ``s = t / T_cycle`` (``T_cyc
 points per 720-degree cycle serves every speed: a scenario changes ``p`` only. The
 samples are uniform in time for each scenario, at ``fs = samples_per_cycle * rpm / 120``
 (32 kHz at 1600 rpm with the default 2400 samples per cycle, i.e. 0.3 deg).
+
+The integrator and the output function are compiled to C and cached on disk when a C
+compiler is available (:mod:`enginehealth.model.compiled`: same bits as CasADi's
+interpreter, about 3x faster), and evaluated straight into numpy arrays.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import numpy as np
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import ConfigError, SolverError
+from enginehealth.model.compiled import compiled, fingerprint
 from enginehealth.model.engine import engine_model
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.result import SimulationResult
@@ -47,7 +52,9 @@ class SimulationSettings:
     max_num_steps : int
         CVODES step budget for the whole grid.
     cvodes_options : dict
-        Further options passed to ``casadi.integrator`` verbatim.
+        Further options passed to ``casadi.integrator`` verbatim. The integrator is
+        compiled and cached by :mod:`enginehealth.model.compiled` unless these hold
+        CasADi's own ``jit*`` or ``compiler`` options (then they decide).
     """
 
     cycles: int = 8
@@ -84,6 +91,11 @@ def _cvodes_options(settings: SimulationSettings) -> dict[str, Any]:
 _INTEGRATORS: dict[str, ca.Function] = {}
 _OUTPUT_MAPS: dict[int, ca.Function] = {}
 _CACHE_SIZE = 8  # a few settings per process at most; keeps memory flat
+# part of every compiled-function cache key: bump when the way a Function is built changes
+_BUILD_VERSION = "simulate-1"
+# CasADi options by which a user takes charge of compilation (enginehealth.model.compiled)
+_JIT_KEYS = {"jit", "jit_options", "compiler", "jit_serialize", "jit_cleanup", "jit_name",
+             "jit_temp_suffix"}
 
 
 def _cached(cache: dict[Any, ca.Function], key: Any,
@@ -96,9 +108,21 @@ def _cached(cache: dict[Any, ca.Function], key: Any,
 
 
 def _outputs_map(n: int) -> ca.Function:
-    """``model.outputs`` mapped over ``n`` samples; building a map costs ~0.25 s, so it is
-    built once per length and reused."""
-    return _cached(_OUTPUT_MAPS, n, lambda: engine_model().outputs.map(n))
+    """``model.outputs`` (compiled when possible) mapped over ``n`` samples, ``p`` shared
+    by all of them (not repeated n times); built once per length and reused."""
+    return _cached(_OUTPUT_MAPS, n, lambda: _outputs_function().map(
+        "engine_outputs_map", "serial", n, [2], []))
+
+
+def _outputs_function() -> ca.Function:
+    outputs = engine_model().outputs
+    symbols = outputs.sx_in()
+
+    def build(options: dict[str, Any]) -> ca.Function:
+        return ca.Function("engine_outputs", symbols, [outputs(*symbols)],
+                           outputs.name_in(), outputs.name_out(), options)
+
+    return compiled("engine_outputs", fingerprint(_BUILD_VERSION, outputs.serialize()), build)
 
 
 def _cycle_integrator(settings: SimulationSettings) -> ca.Function:
@@ -114,8 +138,16 @@ def _build_cycle_integrator(settings: SimulationSettings) -> ca.Function:
     ode = period * model.rhs(s * period, x, p)
     n = (settings.warmup_cycles + settings.cycles) * settings.samples_per_cycle
     grid = np.arange(1, n + 1) / settings.samples_per_cycle
-    return ca.integrator("engine_cycles", "cvodes", {"t": s, "x": x, "p": p, "ode": ode},
-                         0.0, grid, _cvodes_options(settings))
+
+    def build(options: dict[str, Any]) -> ca.Function:
+        return ca.integrator("engine_cycles", "cvodes", {"t": s, "x": x, "p": p, "ode": ode},
+                             0.0, grid, {**options, **_cvodes_options(settings)})
+
+    if _JIT_KEYS & set(settings.cvodes_options):
+        return build({})  # the user compiles (or not) as they asked
+    ode_function = ca.Function("engine_cycle_ode", [s, x, p], [ode])
+    return compiled("engine_cycles",
+                    fingerprint(_BUILD_VERSION, ode_function.serialize(), settings.key()), build)
 
 
 def integrate_time(p: np.ndarray, t_grid: np.ndarray,
@@ -142,6 +174,31 @@ def integrate_time(p: np.ndarray, t_grid: np.ndarray,
     return np.hstack([x0[:, None], xf])
 
 
+def _evaluate(function: ca.Function, args: dict[str, np.ndarray], output: str
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+    """Evaluate ``function`` with numpy arrays in and out, through CasADi's buffer API.
+
+    The usual call converts every entry to and from DM (~0.03 s per million entries,
+    a fifth of a simulation); here CasADi reads and writes the arrays' memory directly.
+    Arguments not given are zero. Returns ``output`` as a (rows, columns) array and the
+    evaluation's statistics (``Function.stats``).
+    """
+    buffer, run = function.buffer()
+    held = []  # the buffer only points at the arrays: keep them alive until run()
+    for name, value in args.items():
+        data = np.asfortranarray(value, dtype=float)  # CasADi stores column by column
+        if data.size != function.nnz_in(name):
+            raise ValueError(f"{function.name()}: input {name!r} has {data.size} entries, "
+                             f"expected {function.nnz_in(name)}")
+        held.append(data)
+        buffer.set_arg(function.index_in(name), memoryview(data.T.reshape(-1)))
+    rows, columns = function.size_out(output)
+    result = np.empty((columns, rows))  # C order of the transpose = column-major matrix
+    buffer.set_res(function.index_out(output), memoryview(result.reshape(-1)))
+    run()
+    return result.T, buffer.stats()
+
+
 def _short(exc: Exception) -> str:
     text = str(exc).strip().splitlines()
     return text[-1] if text else type(exc).__name__
@@ -164,7 +221,7 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
     x0 = np.zeros(len(model.state_names))
     start = time.perf_counter()
     try:
-        xf = np.array(integrator(x0=x0, p=p)["xf"])
+        xf, stats = _evaluate(integrator, {"x0": x0, "p": p}, "xf")
     except RuntimeError as exc:
         raise SolverError(
             f"scenario {scenario.name!r}: CVODES failed ({_short(exc)}); hint: raise "
@@ -172,16 +229,17 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
             "(very stiff contacts or a tiny backlash smoothing make the problem harder)"
         ) from None
     wall = time.perf_counter() - start
-    stats = integrator.stats()
     n_keep = settings.cycles * settings.samples_per_cycle
     first = settings.warmup_cycles * settings.samples_per_cycle
-    # keep [first, first + n_keep): whole cycles starting at firing TDC (crank 0 deg)
-    xk = np.hstack([x0[:, None], xf])[:, first:first + n_keep]
+    # keep samples [first, first + n_keep) of (x0, xf): whole cycles from firing TDC
+    xk = xf[:, first - 1:first - 1 + n_keep] if first else np.hstack(
+        [x0[:, None], xf[:, :n_keep - 1]])
     period = 120.0 / scenario.rpm
     fs = settings.samples_per_cycle / period
     # absolute time of the kept samples; reported time restarts at 0 at the first kept one
     t_abs = (first + np.arange(n_keep)) / fs
-    y = np.array(_outputs_map(n_keep)(t_abs, xk, p))
+    y = np.ascontiguousarray(_evaluate(_outputs_map(n_keep), {"t": t_abs, "x": xk, "p": p},
+                                       "y")[0])
     idx = model.output_index
     return SimulationResult(
         scenario=scenario.name, rpm=scenario.rpm, fs_hz=fs,

@@ -1,0 +1,272 @@
+"""Compiled CasADi functions: same bits as the interpreter, cached, and never required.
+
+Every compiled result is compared with the interpreter's with ``==`` (not a tolerance):
+the compiled C performs the same IEEE operations in the same order (no fast-math, no
+fused multiply-add), so any difference is a bug in how the code is built.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from enginehealth.model import compiled as comp
+from enginehealth.model import simulate as sim
+from enginehealth.model.scenarios import PRESETS
+from enginehealth.model.simulate import SimulationSettings, simulate
+
+SHORT = SimulationSettings(cycles=1, warmup_cycles=1)
+needs_compiler = pytest.mark.skipif(comp.find_compiler() is None, reason="no C compiler")
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """A private, empty cache; compilation on; no in-process Functions kept."""
+    directory = tmp_path / "cache"
+    monkeypatch.setenv(comp.ENV_CACHE_DIR, str(directory))
+    monkeypatch.setenv(comp.ENV_JIT, "1")
+    monkeypatch.setattr(sim, "_INTEGRATORS", {})
+    monkeypatch.setattr(sim, "_OUTPUT_MAPS", {})
+    comp._warned.clear()
+    return directory
+
+
+def _small_function(options: dict) -> ca.Function:
+    x = ca.SX.sym("x", 3)
+    y = ca.vertcat(ca.sin(x[0]) * ca.exp(x[1]), ca.sqrt(x[2] ** 2 + 1.0) / (1 + x[0] ** 2))
+    return ca.Function("small", [x], [y], ["x"], ["y"], options)
+
+
+class _Counter:
+    """``build`` argument that counts compilations (calls with jit options)."""
+
+    def __init__(self) -> None:
+        self.compiled = 0
+        self.interpreted = 0
+
+    def __call__(self, options: dict) -> ca.Function:
+        if options.get("jit"):
+            self.compiled += 1
+        else:
+            self.interpreted += 1
+        return _small_function(options)
+
+
+X = np.array([0.3, -1.2, 2.5])
+
+
+def _value(f: ca.Function) -> np.ndarray:
+    return np.array(f(X)).ravel()
+
+
+@needs_compiler
+def test_simulation_is_bit_identical_compiled_and_interpreted(cache, monkeypatch):
+    """piston-fault is the most sensitive preset (slap in rough contact: a changed last
+    bit changes the step sequence); all outputs and the step count must be equal."""
+    fast = simulate(PRESETS["piston-fault"], settings=SHORT)
+    assert any(cache.glob("engine_cycles-*/function.casadi"))
+    assert any(cache.glob("engine_outputs-*/function.casadi"))
+    monkeypatch.setenv(comp.ENV_JIT, "0")
+    monkeypatch.setattr(sim, "_INTEGRATORS", {})
+    monkeypatch.setattr(sim, "_OUTPUT_MAPS", {})
+    slow = simulate(PRESETS["piston-fault"], settings=SHORT)
+    assert fast.info["steps"] == slow.info["steps"] > 1000
+    for c in fast.velocity_mm_s:
+        assert np.array_equal(fast.velocity_mm_s[c], slow.velocity_mm_s[c]), c
+        assert np.array_equal(fast.displacement_m[c], slow.displacement_m[c]), c
+    assert np.array_equal(fast.pressure_pa, slow.pressure_pa)
+
+
+@needs_compiler
+def test_second_process_loads_instead_of_compiling(cache):
+    counter = _Counter()
+    first = comp.compiled("small", "k1", counter)
+    entry = next(cache.glob("small-*"))
+    assert counter.compiled == 1 and (entry / comp.ENTRY_FILE).is_file()
+    assert len(list(entry.glob("*.so"))) == 1 and not list(entry.glob("*.o"))
+    again = comp.compiled("small", "k1", counter)  # as a new process would: from disk
+    assert counter.compiled == 1 and counter.interpreted == 0
+    reference = _small_function({})
+    assert np.array_equal(_value(first), _value(reference))
+    assert np.array_equal(_value(again), _value(reference))
+
+
+@needs_compiler
+def test_key_decides_the_entry(cache):
+    counter = _Counter()
+    comp.compiled("small", "k1", counter)
+    comp.compiled("small", "k2", counter)
+    assert counter.compiled == 2 and len(list(cache.glob("small-*"))) == 2
+
+
+@needs_compiler
+def test_nothing_written_to_the_working_directory(cache, tmp_path, monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    comp.compiled("small", "k1", _Counter())
+    comp.compiled("small", "k1", _Counter())
+    assert list(work.iterdir()) == []
+
+
+@needs_compiler
+def test_corrupt_entry_is_rebuilt(cache):
+    counter = _Counter()
+    comp.compiled("small", "k1", counter)
+    saved = next(cache.glob("small-*")) / comp.ENTRY_FILE
+    saved.write_text("not a casadi function")
+    again = comp.compiled("small", "k1", counter)
+    assert counter.compiled == 2
+    assert np.array_equal(_value(again), _value(_small_function({})))
+
+
+_CHILD = """
+import sys
+sys.path.insert(0, {tests!r})
+from test_model_compiled import _Counter, _value, _small_function
+from enginehealth.model import compiled as comp
+import numpy as np
+counter = _Counter()
+f = comp.compiled("small", "k1", counter)
+assert np.array_equal(_value(f), _value(_small_function({{}})))
+print(counter.compiled, counter.interpreted)
+"""
+
+
+def _child(cache: Path) -> str:
+    env = {**os.environ, comp.ENV_CACHE_DIR: str(cache), comp.ENV_JIT: "1"}
+    code = _CHILD.format(tests=str(Path(__file__).parent))
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, timeout=120, check=True)
+    return done.stdout.strip()
+
+
+@needs_compiler
+def test_fresh_processes_load_and_rebuild_a_broken_entry(cache):
+    """In a new process (no library already mapped): an entry is loaded without
+    compiling; an entry whose library was removed is compiled again."""
+    comp.compiled("small", "k1", _Counter())
+    assert _child(cache) == "0 0"
+    for library in cache.glob("small-*/*.so"):
+        library.unlink()
+    assert _child(cache) == "1 0"
+    assert _child(cache) == "0 0"
+
+
+def test_switched_off_means_interpreted_and_no_cache(cache, monkeypatch):
+    monkeypatch.setenv(comp.ENV_JIT, "0")
+    counter = _Counter()
+    f = comp.compiled("small", "k1", counter)
+    assert counter.interpreted == 1 and counter.compiled == 0
+    assert not cache.exists()
+    assert np.array_equal(_value(f), _value(_small_function({})))
+
+
+def test_no_compiler_warns_and_interprets(cache, monkeypatch):
+    monkeypatch.setattr(comp, "find_compiler", lambda: None)
+    counter = _Counter()
+    with pytest.warns(RuntimeWarning, match="no C compiler found"):
+        f = comp.compiled("small", "k1", counter)
+    assert counter.interpreted == 1 and counter.compiled == 0
+    assert np.array_equal(_value(f), _value(_small_function({})))
+
+
+def test_failing_compiler_warns_and_interprets(cache, tmp_path, monkeypatch):
+    fake = tmp_path / "fakecc"
+    fake.write_text('#!/bin/sh\n[ "$1" = --version ] && { echo "fakecc 1.0"; exit 0; }\n'
+                    'echo "fakecc: cannot compile" >&2\nexit 1\n')
+    fake.chmod(fake.stat().st_mode | stat.S_IXUSR)
+    monkeypatch.setenv("CC", str(fake))
+    comp._compiler_identity.cache_clear()
+    counter = _Counter()
+    with pytest.warns(RuntimeWarning, match="compiling small with .*fakecc failed"):
+        f = comp.compiled("small", "k1", counter)
+    assert counter.interpreted == 1
+    assert np.array_equal(_value(f), _value(_small_function({})))
+    assert not list(cache.glob("small-*/function.casadi"))
+
+
+@needs_compiler
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only directories")
+def test_unwritable_cache_warns_and_interprets(cache, tmp_path, monkeypatch):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    monkeypatch.setenv(comp.ENV_CACHE_DIR, str(locked / "cache"))
+    with pytest.warns(RuntimeWarning, match="cannot create the compiled-model cache"):
+        f = comp.compiled("small", "k1", _Counter())
+    assert np.array_equal(_value(f), _value(_small_function({})))
+
+
+def test_cache_below_a_file_warns_and_interprets(cache, tmp_path, monkeypatch):
+    """Works as root too: no directory can be made below a regular file."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    monkeypatch.setenv(comp.ENV_CACHE_DIR, str(blocker / "cache"))
+    monkeypatch.setattr(comp, "find_compiler", lambda: "/usr/bin/cc")
+    comp._compiler_identity.cache_clear()
+    counter = _Counter()
+    with pytest.warns(RuntimeWarning, match="cannot create the compiled-model cache"):
+        f = comp.compiled("small", "k1", counter)
+    assert counter.interpreted == 1
+    assert np.array_equal(_value(f), _value(_small_function({})))
+
+
+@needs_compiler
+def test_prune_keeps_the_most_recently_used(cache, monkeypatch):
+    monkeypatch.setattr(comp, "MAX_ENTRIES", 2)
+    counter = _Counter()
+    for i, key in enumerate(("a", "b")):
+        comp.compiled("small", key, counter)
+        entry = max(cache.glob("small-*"), key=lambda d: (d / comp.ENTRY_FILE).stat().st_mtime)
+        os.utime(entry / comp.ENTRY_FILE, (1000.0 + i, 1000.0 + i))  # a older than b
+    comp.compiled("small", "a", counter)  # loaded: a becomes the most recent
+    comp.compiled("small", "c", counter)  # third entry: b, the least recent, goes
+    assert counter.compiled == 3
+    assert len(list(cache.glob("small-*"))) == 2
+    comp.compiled("small", "a", counter)
+    assert counter.compiled == 3  # a survived
+    comp.compiled("small", "b", counter)
+    assert counter.compiled == 4  # b was pruned
+
+
+def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv(comp.ENV_CACHE_DIR, str(tmp_path / "x"))
+    assert comp.cache_dir() == tmp_path / "x"
+    monkeypatch.delenv(comp.ENV_CACHE_DIR)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert comp.cache_dir() == tmp_path / "xdg" / "enginehealth"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    assert comp.cache_dir() == Path.home() / ".cache" / "enginehealth"
+
+
+def test_user_jit_options_bypass_the_cache(cache):
+    settings = SimulationSettings(cycles=1, warmup_cycles=0,
+                                  cvodes_options={"jit_options": {"flags": ["-O1"]}})
+    sim._cycle_integrator(settings)
+    assert not list(cache.glob("engine_cycles-*"))
+
+
+def test_evaluate_checks_input_sizes():
+    f = _small_function({})
+    with pytest.raises(ValueError, match="input 'x' has 2 entries, expected 3"):
+        sim._evaluate(f, {"x": np.zeros(2)}, "y")
+    value, _ = sim._evaluate(f, {"x": X}, "y")
+    assert np.array_equal(value.ravel(), _value(f))
+
+
+def test_warning_given_once(cache, monkeypatch):
+    monkeypatch.setattr(comp, "find_compiler", lambda: None)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        comp.compiled("small", "k1", _Counter())
+        comp.compiled("small", "k2", _Counter())
+    assert len([w for w in caught if "no C compiler" in str(w.message)]) == 1
