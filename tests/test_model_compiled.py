@@ -11,6 +11,8 @@ import os
 import stat
 import subprocess
 import sys
+import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -109,12 +111,17 @@ def test_key_decides_the_entry(cache):
 
 @needs_compiler
 def test_nothing_written_to_the_working_directory(cache, tmp_path, monkeypatch):
+    started = time.time() - 1.0
     work = tmp_path / "work"
     work.mkdir()
     monkeypatch.chdir(work)
     comp.compiled("small", "k1", _Counter())
     comp.compiled("small", "k1", _Counter())
+    # an integrator's JIT writes its C source to the cwd whatever `directory` says
+    sim._build_cycle_integrator(SimulationSettings(cycles=1, warmup_cycles=0))
     assert list(work.iterdir()) == []
+    assert not [p for p in Path(tempfile.gettempdir()).glob("enginehealth-jit-*")
+                if p.stat().st_mtime >= started]
 
 
 @needs_compiler

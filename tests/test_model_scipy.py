@@ -158,13 +158,15 @@ def test_cycle_time_integration_equals_physical_time():
     """simulate() integrates in cycle time s = t rpm / 120 (one grid for every speed);
     the same scenario integrated in physical time on the same instants must agree: the
     transformation ds = dt rpm / 120 is exact, so only the tolerances separate them
-    (both at reltol 1e-10: agreement to 1e-6 of the peak). Not for piston-fault: its
+    (both at reltol 1e-12, abstol 1e-9: measured 1e-8 of the peak with Adams, 1.4e-8
+    with BDF; at reltol 1e-10 it is 1.3e-6, so the limit 1e-7 keeps a 10x margin).
+    Not for piston-fault: its
     slap in rough-contact noise amplifies round-off differences (1e-4 of the peak within
     one cycle even at 1e-10); the LSODA comparison above covers it at 1e-4."""
     from enginehealth.model.scenarios import PRESETS
     from enginehealth.model.simulate import simulate
 
-    tight = SimulationSettings(cycles=1, warmup_cycles=0, reltol=1e-10, abstol=1e-7)
+    tight = SimulationSettings(cycles=1, warmup_cycles=0, reltol=1e-12, abstol=1e-9)
     for name in ("high-rpm", "low-rpm", "crankshaft-fault"):
         scenario = PRESETS[name]
         res = simulate(scenario, settings=tight)
@@ -176,4 +178,4 @@ def test_cycle_time_integration_equals_physical_time():
         for c in res.velocity_mm_s:
             v = y[model.output_index[f"{c}_velocity_mm_s"]]
             ref = res.velocity_mm_s[c]
-            assert np.max(np.abs(v - ref)) < 1e-6 * np.max(np.abs(ref)), (name, c)
+            assert np.max(np.abs(v - ref)) < 1e-7 * np.max(np.abs(ref)), (name, c)

@@ -30,7 +30,8 @@ import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -105,6 +106,22 @@ def _jit_options(compiler: str, directory: Path) -> dict[str, Any]:
                             "flags": list(COMPILER_FLAGS), "directory": f"{directory}{os.sep}"}}
 
 
+@contextmanager
+def _private_cwd() -> Iterator[None]:
+    """Compile in a fresh temporary working directory, removed afterwards: CasADi writes
+    an integrator's generated C to the working directory whatever ``directory`` says.
+    Changes the process-wide cwd, so only from the main thread (enginehealth builds its
+    Functions before it forks workers)."""
+    previous = os.getcwd()
+    workdir = tempfile.mkdtemp(prefix="enginehealth-jit-")
+    os.chdir(workdir)
+    try:
+        yield
+    finally:
+        os.chdir(previous)
+        shutil.rmtree(workdir, ignore_errors=True)
+
+
 def compiled(name: str, key: str, build: Callable[[dict[str, Any]], ca.Function]
              ) -> ca.Function:
     """The Function ``build(options)`` makes, compiled and cached when possible.
@@ -145,7 +162,8 @@ def compiled(name: str, key: str, build: Callable[[dict[str, Any]], ca.Function]
                    "interpreter (same results, about 2x slower)")
         return build({})
     try:
-        function = build(_jit_options(compiler, entry))
+        with _private_cwd():
+            function = build(_jit_options(compiler, entry))
     except RuntimeError as exc:
         _warn_once(f"compiling {name} with {compiler} failed ({_last_line(exc)}); the "
                    "model runs in CasADi's interpreter (same results, about 2x slower)")

@@ -31,6 +31,8 @@ from enginehealth.model.result import SimulationResult
 from enginehealth.model.scenarios import Scenario
 from enginehealth.parallel import fork_map
 
+METHODS = ("adams", "bdf")
+
 
 @dataclass(frozen=True)
 class SimulationSettings:
@@ -51,6 +53,12 @@ class SimulationSettings:
         1 nrad, 1 urad/s), ``reltol`` relative.
     max_num_steps : int
         CVODES step budget for the whole grid.
+    method : str
+        CVODES linear multistep method, ``"adams"`` (default) or ``"bdf"``, both with
+        Newton iteration. Measured at the default tolerances against reltol 1e-10
+        (benchmarks/README.md): Adams takes ~20 % fewer steps and is 2-5x closer in
+        velocity RMS on the healthy and crankshaft-fault presets; piston-fault's RMS
+        (slap in rough contact, pointwise chaotic) differs by a few 1e-3 either way.
     cvodes_options : dict
         Further options passed to ``casadi.integrator`` verbatim. The integrator is
         compiled and cached by :mod:`enginehealth.model.compiled` unless these hold
@@ -63,6 +71,7 @@ class SimulationSettings:
     reltol: float = 1e-6
     abstol: float = 1e-3
     max_num_steps: int = 10_000_000
+    method: str = "adams"
     cvodes_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -77,6 +86,9 @@ class SimulationSettings:
         for name, value in (("reltol", self.reltol), ("abstol", self.abstol)):
             if not 0.0 < value < 1.0:
                 raise ConfigError(f"simulation setting {name} = {value!r} must be in (0, 1)")
+        if self.method not in METHODS:
+            raise ConfigError(f"simulation setting method = {self.method!r} must be one of "
+                              f"{', '.join(METHODS)}")
 
     def key(self) -> str:
         """Hashable identity, for caching integrators (nested options included)."""
@@ -85,7 +97,8 @@ class SimulationSettings:
 
 def _cvodes_options(settings: SimulationSettings) -> dict[str, Any]:
     return {"abstol": settings.abstol, "reltol": settings.reltol,
-            "max_num_steps": settings.max_num_steps, **settings.cvodes_options}
+            "max_num_steps": settings.max_num_steps,
+            "linear_multistep_method": settings.method, **settings.cvodes_options}
 
 
 _INTEGRATORS: dict[str, ca.Function] = {}
@@ -107,22 +120,31 @@ def _cached(cache: dict[Any, ca.Function], key: Any,
     return cache[key]
 
 
+# the outputs a SimulationResult holds (the model has more: forces, lifts, accelerations
+# that need the whole right-hand side); evaluating only these is ~5x cheaper
+RESULT_OUTPUTS: tuple[str, ...] = ("crank_deg", "cylinder_pressure_pa") + tuple(
+    f"{c}_{q}" for c in COMPONENTS for q in ("velocity_mm_s", "displacement_m"))
+
+
 def _outputs_map(n: int) -> ca.Function:
-    """``model.outputs`` (compiled when possible) mapped over ``n`` samples, ``p`` shared
-    by all of them (not repeated n times); built once per length and reused."""
+    """:data:`RESULT_OUTPUTS` (compiled when possible) mapped over ``n`` samples, ``p``
+    shared by all of them (not repeated n times); built once per length and reused."""
     return _cached(_OUTPUT_MAPS, n, lambda: _outputs_function().map(
         "engine_outputs_map", "serial", n, [2], []))
 
 
 def _outputs_function() -> ca.Function:
-    outputs = engine_model().outputs
-    symbols = outputs.sx_in()
+    model = engine_model()
+    symbols = model.outputs.sx_in()
+    rows = [model.output_index[name] for name in RESULT_OUTPUTS]
+    y = model.outputs(*symbols)[rows]
 
     def build(options: dict[str, Any]) -> ca.Function:
-        return ca.Function("engine_outputs", symbols, [outputs(*symbols)],
-                           outputs.name_in(), outputs.name_out(), options)
+        return ca.Function("engine_result_outputs", symbols, [y], model.outputs.name_in(),
+                           ["y"], options)
 
-    return compiled("engine_outputs", fingerprint(_BUILD_VERSION, outputs.serialize()), build)
+    return compiled("engine_outputs", fingerprint(_BUILD_VERSION, build({}).serialize()),
+                    build)
 
 
 def _cycle_integrator(settings: SimulationSettings) -> ca.Function:
@@ -240,16 +262,16 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
     t_abs = (first + np.arange(n_keep)) / fs
     y = np.ascontiguousarray(_evaluate(_outputs_map(n_keep), {"t": t_abs, "x": xk, "p": p},
                                        "y")[0])
-    idx = model.output_index
+    row = {name: y[i] for i, name in enumerate(RESULT_OUTPUTS)}
     return SimulationResult(
         scenario=scenario.name, rpm=scenario.rpm, fs_hz=fs,
         t_s=np.arange(n_keep) / fs,
-        crank_deg=y[idx["crank_deg"]],
-        velocity_mm_s={c: y[idx[f"{c}_velocity_mm_s"]] for c in COMPONENTS},
-        displacement_m={c: y[idx[f"{c}_displacement_m"]] for c in COMPONENTS},
-        acceleration_m_s2={c: _sensor_acceleration(y[idx[f"{c}_velocity_mm_s"]], fs)
+        crank_deg=row["crank_deg"],
+        velocity_mm_s={c: row[f"{c}_velocity_mm_s"] for c in COMPONENTS},
+        displacement_m={c: row[f"{c}_displacement_m"] for c in COMPONENTS},
+        acceleration_m_s2={c: _sensor_acceleration(row[f"{c}_velocity_mm_s"], fs)
                            for c in COMPONENTS},
-        pressure_pa=y[idx["cylinder_pressure_pa"]],
+        pressure_pa=row["cylinder_pressure_pa"],
         seed=scenario.seed,
         info={"wall_s": wall, "steps": int(stats.get("nsteps", -1)),
               "rhs_evals": int(stats.get("nfevals", -1)),
