@@ -277,3 +277,17 @@ def test_warning_given_once(cache, monkeypatch):
         comp.compiled("small", "k1", _Counter())
         comp.compiled("small", "k2", _Counter())
     assert len([w for w in caught if "no C compiler" in str(w.message)]) == 1
+
+
+@needs_compiler
+def test_bad_options_raise_instead_of_blaming_the_compiler(cache):
+    """An option CasADi does not know fails the interpreted build as well: that error is
+    the user's to see, not a warning about compilation."""
+    def build(options: dict) -> ca.Function:
+        return _small_function({**options, "no_such_option": 1})
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(RuntimeError, match="no_such_option"):
+            comp.compiled("small", "k1", build)
+    assert not [w for w in caught if "compiling" in str(w.message)]

@@ -165,9 +165,10 @@ def compiled(name: str, key: str, build: Callable[[dict[str, Any]], ca.Function]
         with _private_cwd():
             function = build(_jit_options(compiler, entry))
     except RuntimeError as exc:
+        function = build({})  # raises by itself when the options, not the compiler, fail
         _warn_once(f"compiling {name} with {compiler} failed ({_last_line(exc)}); the "
                    "model runs in CasADi's interpreter (same results, about 2x slower)")
-        return build({})
+        return function
     for leftover in entry.glob("*.o"):
         leftover.unlink(missing_ok=True)
     _save(function, saved)
