@@ -77,30 +77,56 @@ def write_report(out_dir: str | Path, assessment: Assessment,
                          f"{assessment.scenarios}")
     by_name = {r.scenario: r for r in results}
     with staged_directory(out_dir) as stage:
-        _csv(assessment.summary, stage / "summary.csv", SUMMARY_FLOAT_FORMAT)
-        (stage / "fmea.md").write_text(tables.fmea_markdown(assessment, results, meta),
-                                       encoding="utf-8", newline="\n")
-        limits = tables.zone_limits(assessment.settings.zone_table)
-        jobs = [(stage / s, by_name[s], baselines[s], assessment.traces[s],
-                 assessment.traces[baselines[s].scenario], limits)
-                for s in assessment.scenarios]
         for s in assessment.scenarios:
             (stage / s).mkdir()
-            _csv(assessment.sectors[s], stage / s / "sectors.csv", SUMMARY_FLOAT_FORMAT)
-        for s, names_png in zip(assessment.scenarios, _map_scenarios(jobs), strict=True):
-            (stage / s / "report.md").write_text(
-                tables.scenario_markdown(assessment, by_name[s], meta, names_png),
-                encoding="utf-8", newline="\n")
+        # Every file is one task, the slowest first, so that the cores stay evenly busy; the
+        # tasks are small keys into _REPORT, which forked workers inherit (nothing large is
+        # pickled to them).
+        tasks: list[tuple[str, ...]] = [("figure", s, f) for f in figures.FIGURE_NAMES
+                                        for s in assessment.scenarios]
+        tasks += [("timeseries", s) for s in assessment.scenarios] + [("texts",)]
+        _REPORT.update(stage=stage, assessment=assessment, results=results, by_name=by_name,
+                       baselines=baselines, meta=meta,
+                       limits=tables.zone_limits(assessment.settings.zone_table))
+        try:
+            figures.prepare()  # once here rather than in every worker
+            for _ in fork_map(_write_task, tasks):
+                pass
+        finally:
+            _REPORT.clear()
 
 
-def _scenario_files(job: tuple[Any, ...]) -> list[str]:
-    """The heavy files of one scenario: timeseries.csv and the figures (in a worker)."""
-    d, result, base, traces, base_traces, limits = job
-    (d / "timeseries.csv").write_text(timeseries_csv(result), encoding="utf-8", newline="\n")
-    return figures.write_figures(d, result, base, traces, base_traces, limits)
+#: What the tasks of the running :func:`write_report` read (set and cleared there).
+_REPORT: dict[str, Any] = {}
 
 
-def _map_scenarios(jobs: list[tuple[Any, ...]]) -> list[list[str]]:
-    """Run :func:`_scenario_files` for every scenario, across the cores when there are
-    several (figures are most of a report's time); results in input order."""
-    return list(fork_map(_scenario_files, jobs))
+def _write_task(task: tuple[str, ...]) -> None:
+    """Write the file(s) of one task of :func:`write_report` (in a worker process)."""
+    kind, *keys = task
+    r = _REPORT
+    stage: Path = r["stage"]
+    assessment: Assessment = r["assessment"]
+    if kind == "figure":
+        s, view = keys
+        base = r["baselines"][s]
+        figures.write_figures(stage / s, r["by_name"][s], base, assessment.traces[s],
+                              assessment.traces[base.scenario], r["limits"], views=[view])
+    elif kind == "timeseries":
+        (s,) = keys
+        (stage / s / "timeseries.csv").write_text(timeseries_csv(r["by_name"][s]),
+                                                  encoding="utf-8", newline="\n")
+    else:
+        _write_texts(stage, assessment, r["results"], r["by_name"], r["meta"])
+
+
+def _write_texts(stage: Path, assessment: Assessment, results: Sequence[SimulationResult],
+                 by_name: Mapping[str, SimulationResult], meta: Mapping[str, Any]) -> None:
+    """summary.csv, fmea.md and each scenario's sectors.csv and report.md."""
+    _csv(assessment.summary, stage / "summary.csv", SUMMARY_FLOAT_FORMAT)
+    (stage / "fmea.md").write_text(tables.fmea_markdown(assessment, results, meta),
+                                   encoding="utf-8", newline="\n")
+    for s in assessment.scenarios:
+        _csv(assessment.sectors[s], stage / s / "sectors.csv", SUMMARY_FLOAT_FORMAT)
+        (stage / s / "report.md").write_text(
+            tables.scenario_markdown(assessment, by_name[s], meta, list(figures.FIGURE_NAMES)),
+            encoding="utf-8", newline="\n")
