@@ -128,7 +128,8 @@ RESULT_OUTPUTS: tuple[str, ...] = ("crank_deg", "cylinder_pressure_pa") + tuple(
 
 def _outputs_map(n: int) -> ca.Function:
     """:data:`RESULT_OUTPUTS` (compiled when possible) mapped over ``n`` samples, ``p``
-    shared by all of them (not repeated n times); built once per length and reused."""
+    shared by all of them (not repeated n times); built once per length and reused.
+    Building costs ~7 us per sample, so simulate() maps one cycle and loops over cycles."""
     return _cached(_OUTPUT_MAPS, n, lambda: _outputs_function().map(
         "engine_outputs_map", "serial", n, [2], []))
 
@@ -260,8 +261,11 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
     fs = settings.samples_per_cycle / period
     # absolute time of the kept samples; reported time restarts at 0 at the first kept one
     t_abs = (first + np.arange(n_keep)) / fs
-    y = np.ascontiguousarray(_evaluate(_outputs_map(n_keep), {"t": t_abs, "x": xk, "p": p},
-                                       "y")[0])
+    n = settings.samples_per_cycle
+    outputs = _outputs_map(n)
+    y = np.ascontiguousarray(np.hstack([
+        _evaluate(outputs, {"t": t_abs[k:k + n], "x": xk[:, k:k + n], "p": p}, "y")[0]
+        for k in range(0, n_keep, n)]))
     row = {name: y[i] for i, name in enumerate(RESULT_OUTPUTS)}
     return SimulationResult(
         scenario=scenario.name, rpm=scenario.rpm, fs_hz=fs,
@@ -313,7 +317,7 @@ def prepare_workers(settings: SimulationSettings) -> None:
     forked workers inherit them instead of each building its own."""
     engine_model()
     _cycle_integrator(settings)
-    _outputs_map(settings.cycles * settings.samples_per_cycle)
+    _outputs_map(settings.samples_per_cycle)
 
 
 def simulate_many(scenarios: Sequence[Scenario], params: ParameterSet | None = None,
