@@ -1,22 +1,29 @@
 """The machine a benchmark ran on, and the measuring helpers every section shares.
 
 * :func:`machine_info` / :func:`machine_markdown`: CPU model (``/proc/cpuinfo``), cores,
-  load, Python and the versions of casadi, numpy, scipy, scikit-fuzzy and pandas.
+  load, Python, the versions of casadi, numpy, scipy, scikit-fuzzy and pandas, and the C
+  compiler the model is compiled with (or that it runs interpreted).
 * :func:`alternate`: run several competing callables round-robin, ``reps`` times, so a
   burst of load from other users of the machine hits every side alike; the sections
   report medians and ratios of medians.
 * :class:`Table` and :class:`Section`: a section's result, rendered as markdown.
+* :func:`private_compile_cache`: a temporary compiled-model cache for a block, so that
+  the benchmarks' own compiled functions never enter (or evict from) the user's cache.
 """
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import importlib.metadata as md
 import os
 import platform
+import shutil
 import statistics
 import sys
+import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -63,8 +70,24 @@ def machine_info() -> dict[str, str]:
             info[lib] = md.version(lib)
         except md.PackageNotFoundError:
             info[lib] = "not installed"
+    info["C compiler (model JIT)"] = compiler_info()
     info["enginehealth commit"] = source_revision()
     return info
+
+
+def compiler_info() -> str:
+    """The compiler :mod:`enginehealth.model.compiled` uses and its flags, or why the model
+    runs in CasADi's interpreter."""
+    try:
+        from enginehealth.model import compiled
+    except ImportError:
+        return "enginehealth.model.compiled not available (interpreter)"
+    if not compiled.jit_enabled():
+        return f"off ({compiled.ENV_JIT}=0): interpreter"
+    path = compiled.find_compiler()
+    if path is None:
+        return "none found: interpreter"
+    return f"{compiled._compiler_identity(path)} ({' '.join(compiled.COMPILER_FLAGS)})"
 
 
 def source_revision() -> str:
@@ -235,6 +258,37 @@ def run_section(title: str, body: Callable[[Section], None]) -> Section:
             raise
     section.seconds = time.perf_counter() - start
     return section
+
+
+@contextlib.contextmanager
+def private_compile_cache(prefix: str = "bench_cache_") -> Iterator[str]:
+    """Run the block with ``ENGINEHEALTH_CACHE_DIR`` pointing at a fresh temporary
+    directory (removed afterwards, the previous value restored).
+
+    The benchmarks compile functions of their own (other grids, tolerances, methods);
+    kept in the user's cache they would count against its size limit and could evict the
+    entries other users of the checkout rely on. The working directory is a temporary
+    one too, so that no compiler output can land in the checkout.
+    """
+    from enginehealth.model.compiled import ENV_CACHE_DIR
+
+    old_env = os.environ.get(ENV_CACHE_DIR)
+    old_cwd = os.getcwd()
+    path = tempfile.mkdtemp(prefix=prefix)
+    work = tempfile.mkdtemp(prefix=prefix + "cwd_")
+    os.environ[ENV_CACHE_DIR] = path
+    os.chdir(work)
+    try:
+        yield path
+    finally:
+        os.chdir(old_cwd)
+        gc.collect()  # compiled Functions delete their generated C on destruction
+        if old_env is None:
+            os.environ.pop(ENV_CACHE_DIR, None)
+        else:
+            os.environ[ENV_CACHE_DIR] = old_env
+        shutil.rmtree(path, ignore_errors=True)
+        shutil.rmtree(work, ignore_errors=True)
 
 
 class SkipSectionError(Exception):
