@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import shutil
 import subprocess
@@ -37,6 +38,8 @@ from pathlib import Path
 from typing import Any
 
 import casadi as ca
+
+_log = logging.getLogger(__name__)
 
 ENV_JIT = "ENGINEHEALTH_JIT"
 ENV_CACHE_DIR = "ENGINEHEALTH_CACHE_DIR"
@@ -161,6 +164,7 @@ def compiled(name: str, key: str, build: Callable[[dict[str, Any]], ca.Function]
                    f"{ENV_CACHE_DIR} to a writable directory; the model runs in CasADi's "
                    "interpreter (same results, about 2x slower)")
         return build({})
+    _log.info("compiling %s with %s (once; kept in %s)", name, compiler, entry.parent)
     try:
         with _private_cwd():
             function = build(_jit_options(compiler, entry))
