@@ -1,0 +1,42 @@
+"""README's results table says what the golden report says (it is copied by hand, so a
+regenerated golden file must not leave the README behind)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parent.parent
+COMPONENTS = ("piston", "crankshaft", "camshaft", "timing_gear", "valve_train")
+
+
+def _readme_rows() -> dict[str, list[str]]:
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## What the report finds", 1)[1].split("\n## ", 1)[0]
+    rows = {}
+    for line in section.splitlines():
+        match = re.match(r"\|\s*`([\w-]+)`\s*\|(.*)\|\s*$", line)
+        if match:
+            rows[match.group(1)] = [cell.strip() for cell in match.group(2).split("|")]
+    return rows
+
+
+def test_readme_table_matches_the_golden_summary():
+    golden = pd.read_csv(ROOT / "tests" / "golden" / "summary.csv")
+    rows = _readme_rows()
+    assert set(rows) == set(golden["scenario"])
+    for scenario, group in golden.groupby("scenario"):
+        by_component = group.set_index("component")
+        cells = rows[scenario]
+        for i, component in enumerate(COMPONENTS):
+            cell = cells[i]
+            row = by_component.loc[component]
+            assert cell.split()[0] == f"{row['vrms_mm_s']:.2f}", (scenario, component, cell)
+            ratio = re.search(r"x(\d+\.\d+)", cell)
+            if ratio:  # printed only where the component departs from its baseline
+                assert ratio.group(1) == f"{row['deviation_ratio']:.2f}", (scenario, component)
+            else:
+                assert abs(row["deviation_ratio"] - 1.0) < 0.05, (scenario, component)
+        assert cells[5] == str(int(group["risk_level"].max())), scenario
