@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
@@ -76,3 +77,23 @@ def make_synthetic_result(
 def synthetic_result() -> Callable[..., SimulationResult]:
     """Factory of synthetic results (see :func:`make_synthetic_result`)."""
     return make_synthetic_result
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_model_cache(tmp_path_factory):
+    """One private compiled-model cache for the session (CLI subprocesses inherit it), so
+    tests neither read nor fill the user's cache; the first test that simulates compiles
+    (~1.5 s). Without a C compiler the suite runs interpreted (same bits) instead of
+    failing on the fallback warning."""
+    from enginehealth.model import compiled
+
+    saved = {k: os.environ.get(k) for k in (compiled.ENV_CACHE_DIR, compiled.ENV_JIT)}
+    os.environ[compiled.ENV_CACHE_DIR] = str(tmp_path_factory.mktemp("compiled-model-cache"))
+    if compiled.find_compiler() is None:
+        os.environ[compiled.ENV_JIT] = "0"
+    yield
+    for key, value in saved.items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
