@@ -75,7 +75,7 @@ import numpy as np
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import InputError
-from enginehealth.inference.metrics import band_limit, iso_band_hz, signal_metrics
+from enginehealth.inference.metrics import iso_band_hz, signal_metrics_and_band
 
 #: Sector width of the crank-angle analysis [deg] (16 sectors over the 720-degree cycle).
 SECTOR_DEG = 45.0
@@ -253,7 +253,7 @@ def spectral_centroid(signal_mm_s: np.ndarray, fs_hz: float, band_hz: tuple[floa
 
 
 def signal_features(signal_mm_s: np.ndarray, fs_hz: float, rpm: float,
-                    crank_deg: np.ndarray) -> Features:
+                    crank_deg: np.ndarray, band_limited: np.ndarray | None = None) -> Features:
     """The features :func:`compare_features` compares, from one velocity signal.
 
     Parameters
@@ -266,6 +266,9 @@ def signal_features(signal_mm_s: np.ndarray, fs_hz: float, rpm: float,
         Crank speed [rev/min] (selects the ISO band).
     crank_deg : ndarray
         Crank angle of each sample within the cycle [deg], 0 <= angle < 720.
+    band_limited : ndarray, optional
+        ``band_limit(signal_mm_s, fs_hz, rpm)`` when the caller has it already; computed
+        here otherwise.
 
     Returns
     -------
@@ -276,14 +279,13 @@ def signal_features(signal_mm_s: np.ndarray, fs_hz: float, rpm: float,
     if x.shape != crank.shape or x.ndim != 1 or x.size < 16:
         raise InputError(f"signal and crank angle must be 1-D arrays of the same length "
                          f"(>= 16 samples); got shapes {x.shape} and {crank.shape}")
-    m = signal_metrics(x, crank, fs_hz, rpm)
+    m, bl = signal_metrics_and_band(x, crank, fs_hz, rpm, band_limited)
     band = iso_band_hz(rpm)
     n_sectors = len(m.sector_rms_mm_s)
     idx = np.clip((np.mod(crank, CYCLE_DEG) // (CYCLE_DEG / n_sectors)).astype(int),
                   0, n_sectors - 1)
-    bl = np.abs(band_limit(x, fs_hz, rpm))
     peaks = np.zeros(n_sectors)
-    np.maximum.at(peaks, idx, bl)
+    np.maximum.at(peaks, idx, np.abs(bl))
     return Features(
         vrms_mm_s=float(m.vrms_mm_s),
         sector_rms_mm_s=tuple(float(v) if np.isfinite(v) else 0.0 for v in m.sector_rms_mm_s),

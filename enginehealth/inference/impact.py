@@ -85,6 +85,7 @@ __all__ = [
     "VELOCITY_TERMS",
     "FuzzyImpact",
     "impact",
+    "impact_system",
     "rule_label",
 ]
 
@@ -209,6 +210,8 @@ class _CentroidEngine:
         self._seg_idx, self._seg_lo, self._seg_hi = self._table(seg_active, T[:, :-1], T[:, 1:])
         per_sample = 2 * nodes.size + 24 * K
         self.chunk = int(np.clip(_CHUNK_ELEMENTS // per_sample, 256, 8192))
+        # the centroid of each term fired alone at 1, computed as a one-column call would
+        self._alone = np.array([self._centroid_chunk(np.eye(K)[:, [k]])[0] for k in range(K)])
 
     @staticmethod
     def _flank(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -241,9 +244,15 @@ class _CentroidEngine:
         NaN for a column with no area (no rule fired)."""
         cuts = np.asarray(cuts, dtype=float)
         out = np.empty(cuts.shape[1])
-        for start in range(0, cuts.shape[1], self.chunk):
-            stop = start + self.chunk
-            out[start:stop] = self._centroid_chunk(cuts[:, start:stop])
+        # Where one term fires fully and no other (an input plateau: most samples of a
+        # trace) the centroid is that term's own, known from the constructor.
+        full = cuts == 1.0
+        alone = full.any(axis=0) & (np.count_nonzero(cuts, axis=0) == 1)
+        out[alone] = self._alone[np.argmax(full[:, alone], axis=0)]
+        rest = np.flatnonzero(~alone)
+        for start in range(0, rest.size, self.chunk):
+            cols = rest[start:start + self.chunk]
+            out[cols] = self._centroid_chunk(cuts[:, cols])
         return out
 
     @staticmethod
@@ -509,6 +518,12 @@ class FuzzyImpact:
 @functools.lru_cache(maxsize=16)
 def _system(table: ZoneTable) -> FuzzyImpact:
     return FuzzyImpact(table)
+
+
+def impact_system(zones: ZoneTable | str | None = None) -> FuzzyImpact:
+    """The :class:`FuzzyImpact` that :func:`impact` evaluates for a zone table (built once
+    per table and shared: do not modify it)."""
+    return _system(get_zone_table(zones))
 
 
 def impact(vrms_mm_s: Any, zones: ZoneTable | str | None = None) -> np.ndarray:

@@ -83,6 +83,7 @@ __all__ = [
     "risk",
     "risk_level",
     "risk_rule_label",
+    "risk_system",
 ]
 
 
@@ -311,6 +312,12 @@ class FuzzyRisk:
 @functools.lru_cache(maxsize=1)
 def _system() -> FuzzyRisk:
     return FuzzyRisk()
+
+
+def risk_system() -> FuzzyRisk:
+    """The :class:`FuzzyRisk` that :func:`risk` evaluates (built once and shared: do not
+    modify it)."""
+    return _system()
 
 
 def risk(impact: Any, likelihood: Any) -> tuple[np.ndarray, np.ndarray]:
