@@ -144,14 +144,25 @@ def _check_inputs(results: Sequence[SimulationResult],
                                  f"{', '.join(missing)}")
 
 
-def _features(result: SimulationResult) -> dict[str, Features]:
+def _band_limited(result: SimulationResult) -> dict[str, np.ndarray]:
+    """The ISO-band velocity of each component, which the features and the traces share."""
+    from enginehealth.inference.metrics import band_limit
+
+    return {c: band_limit(result.velocity_mm_s[c], result.fs_hz, result.rpm)
+            for c in COMPONENTS}
+
+
+def _features(result: SimulationResult, band_limited: Mapping[str, np.ndarray]
+              ) -> dict[str, Features]:
     return {c: signal_features(result.velocity_mm_s[c], result.fs_hz, result.rpm,
-                               result.crank_deg) for c in COMPONENTS}
+                               result.crank_deg, band_limited=band_limited[c])
+            for c in COMPONENTS}
 
 
-def _traces(result: SimulationResult, settings: Any) -> pd.DataFrame:
+def _traces(result: SimulationResult, settings: Any,
+            band_limited: Mapping[str, np.ndarray]) -> pd.DataFrame:
     from enginehealth.inference.impact import impact
-    from enginehealth.inference.metrics import band_limit, running_rms
+    from enginehealth.inference.metrics import running_rms
     from enginehealth.inference.risk import risk
 
     n = result.t_s.size
@@ -159,8 +170,7 @@ def _traces(result: SimulationResult, settings: Any) -> pd.DataFrame:
     keep = slice(0, n, step)
     window_s = TRACE_WINDOW_DEG / (6.0 * result.rpm)  # 6 rpm = crank deg per second
     rms = np.stack([
-        np.asarray(running_rms(band_limit(result.velocity_mm_s[c], result.fs_hz, result.rpm),
-                               result.fs_hz, window_s,
+        np.asarray(running_rms(band_limited[c], result.fs_hz, window_s,
                                periodic=bool(result.info.get("periodic", False))),
                    dtype=float)[keep]
         for c in COMPONENTS])
@@ -240,20 +250,22 @@ def assess_results(results: Sequence[SimulationResult],
         No results, duplicate names, a missing baseline, or a baseline at another speed
         or sample rate.
     """
-    from enginehealth.inference.impact import FuzzyImpact, impact
-    from enginehealth.inference.risk import RISK_LEVELS, FuzzyRisk, risk
+    from enginehealth.inference.impact import impact, impact_system
+    from enginehealth.inference.risk import RISK_LEVELS, risk, risk_system
     from enginehealth.inference.zones import zone_of
 
     _check_inputs(results, baselines)
     knowledge = knowledge if knowledge is not None else load_knowledge()
-    fuzzy_impact = FuzzyImpact(settings.zone_table)
-    fuzzy_risk = FuzzyRisk()
+    fuzzy_impact = impact_system(settings.zone_table)  # the systems impact() and risk() use
+    fuzzy_risk = risk_system()
 
     features: dict[str, dict[str, Features]] = {}
+    band_limited: dict[str, dict[str, np.ndarray]] = {}
     every = list(results) + [baselines[r.scenario] for r in results]
     for res in every:
         if res.scenario not in features:
-            features[res.scenario] = _features(res)
+            band_limited[res.scenario] = _band_limited(res)
+            features[res.scenario] = _features(res, band_limited[res.scenario])
 
     rows: list[dict[str, Any]] = []
     rule_rows: list[dict[str, Any]] = []
@@ -312,7 +324,7 @@ def assess_results(results: Sequence[SimulationResult],
             rule_rows += [{"scenario": r.scenario, "component": c, "system": sys_,
                            "rule": name, "strength": s} for sys_, name, s in fired]
 
-    traces = {name: _traces(res, settings)
+    traces = {name: _traces(res, settings, band_limited[name])
               for name, res in {res.scenario: res for res in every}.items()}
     summary = pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
     summary["anomaly"] = summary["anomaly"].astype(bool)
