@@ -1,38 +1,70 @@
 """Section 1: CVODES against scipy ``solve_ivp`` on the same CasADi right-hand side.
 
-The problem is the project's: ``engine_model().rhs`` (one ``casadi.Function``), each
-preset's parameter vector, integrated in *physical* time from rest (``x0 = 0``, the way
-:func:`enginehealth.model.simulate.integrate_time` does it) over a short horizon with the
-project's output grid (2400 samples per 720-degree cycle) and the project's tolerances
-(``SimulationSettings``: reltol 1e-6, abstol 1e-3 on the scaled states).
+The problem is the same on every side: ``engine_model().rhs`` (one SX
+``casadi.Function``), each preset's parameter vector, integrated in *physical* time from
+rest (``x0 = 0``) over ``cycles`` 720-degree cycles, with the project's output grid
+(2400 samples per cycle, i.e. ``t_k = k * T_cycle / 2400``) and the project's tolerances
+(``SimulationSettings``: reltol 1e-6, abstol 1e-3 on the scaled states). Only the
+integrator and the way the equations are evaluated differ.
+
+What is compared, exactly: the CVODES sides integrate ``xdot = rhs(t, x, p)`` with
+``casadi.integrator(..., 0, t_grid[1:], opts)``, ``opts`` = ``simulate._cvodes_options``
+of ``SimulationSettings(reltol, abstol)`` (so the project's method, step budget and any
+future default); the scipy sides integrate the same ``rhs`` with
+``solve_ivp(fun, (0, t_grid[-1]), 0, t_eval=t_grid, rtol=reltol, atol=abstol)``. Both
+use the same scalar relative and absolute tolerance on the same scaled states, and
+both return the states on the same grid; velocities are then evaluated from those
+states by the same ``model.outputs``.
+
+The reference every ratio is taken against is **the project's default configuration**:
+CVODES with the integrator compiled to C by :func:`enginehealth.model.compiled.compiled`
+(the system C compiler, the project's flags ``-O2 -ffp-contract=off``, bit-identical to
+the interpreter) and *loaded from the cache* -- built once (compile, timed), built again
+(load from the on-disk cache, timed) and the loaded Function timed, called through
+:func:`enginehealth.model.simulate._evaluate` (CasADi's buffer API) as ``simulate()``
+calls it. It differs from ``simulate()``'s own integrator only by integrating in physical
+rather than cycle time, so that scipy can integrate the very same ODE; the full run
+also times the project's cycle-time integrator itself (``simulate._build_cycle_integrator``
+with ``cycles=1, warmup_cycles=0``: the same output instants, one Function for every
+speed; its ODE is the physical one with time scaled by the cycle period, so its step
+sequence differs slightly) as a cross-check.
 
 Sides, run alternating, ``reps`` times each:
 
-* CVODES, SX expression (``integrate_time``'s integrator, built once, call timed) -- the
-  reference every ratio is taken against; ``integrate_time`` itself (build + call) too;
-* CVODES variants that may be faster: the RHS behind an MX wrapper, the SX expression
-  JIT-compiled with gcc -O2 (compile time reported separately), the Adams method instead
-  of BDF, Adams + JIT;
-* scipy ``solve_ivp`` with LSODA, BDF and Radau, each with finite-difference Jacobian
-  and with the CasADi Jacobian ``ca.jacobian(model.rhs(t, x, p), x)`` as a
-  ``casadi.Function``.
+* CVODES compiled (reference, the project's default method: ``SimulationSettings.method``,
+  Adams since commit 50fd579); CVODES interpreted (the same integrator in CasADi's SX
+  virtual machine, what ``ENGINEHEALTH_JIT=0`` or no compiler gives, bit-identical); the
+  other method the project offers (BDF), compiled and interpreted (full run); the
+  cycle-time integrator (full run);
+* scipy ``solve_ivp`` with LSODA, BDF and Radau, each (full run) with a
+  finite-difference Jacobian on the interpreted RHS, with the interpreted RHS and the
+  CasADi Jacobian ``densify(jacobian(rhs, x))``, and with the RHS and that Jacobian
+  **compiled** through the same ``compiled()`` (what a user who knows CasADi's JIT would
+  do). Every scipy call goes through ``Function.buffer()`` (arguments copied into
+  arrays the buffer points at, no DM conversion): a table states what one call costs
+  each way, against the ``f(t, x, p).full()`` DM call.
+
+The section's compiled functions live in a private temporary cache
+(:func:`benchmarks.machine.private_compile_cache`), so the first build is a real
+compile and the user's cache is left alone.
 
 Deviation: per component velocity (``model.outputs``), the largest absolute difference
-over the grid divided by the largest absolute CVODES value of that component; the
+over the grid divided by the largest absolute reference value of that component; the
 column is the largest over the five components. A tight CVODES run (reltol 1e-10,
-abstol 1e-7) is the "truth" for the second deviation column, telling which side the
-difference comes from. A tolerance study (full run only) integrates medium-rpm with
-CVODES and the fastest scipy method at tighter tolerances.
+abstol 1e-7) is the "truth" for the last column, telling which side a difference comes
+from. The tolerance study integrates medium-rpm with compiled CVODES and every scipy
+method (compiled RHS + Jacobian) at tighter tolerances, against CVODES at 1e-12 / 1e-9.
+The issue's target -- CVODES at least 50x faster than the fastest scipy method, agreeing
+within 1e-4 relative -- is judged at the default tolerance (every preset) and at
+1e-10 / 1e-7 (medium-rpm, from the tolerance study).
 """
 
 from __future__ import annotations
 
-import contextlib
-import gc
-import os
-import shutil
-import tempfile
-from collections.abc import Callable, Iterator
+import dataclasses
+import json
+import timeit
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,6 +78,7 @@ from benchmarks.machine import (
     fmt_s,
     fmt_x,
     median,
+    private_compile_cache,
     run_section,
     say,
     section_main,
@@ -55,9 +88,18 @@ from benchmarks.machine import (
 TITLE = "1. Integrator: CVODES vs scipy solve_ivp"
 SPEED_TARGET = 50.0
 AGREEMENT_TARGET = 1e-4
-JIT_OPTIONS: dict[str, Any] = {"jit": True, "compiler": "shell",
-                               "jit_options": {"flags": ["-O2"]}}
+DEFAULT_TOL = (1e-6, 1e-3)
 TIGHT = (1e-10, 1e-7)
+STUDY_REF = (1e-12, 1e-9)
+REFERENCE = "CVODES compiled (project default; reference)"
+INTERPRETED = "CVODES interpreted"
+METHOD_NAMES = {"adams": "Adams", "bdf": "BDF"}
+#: scipy sides: label suffix -> (compiled functions?, analytic Jacobian?)
+SCIPY_SIDES: dict[str, tuple[str, bool, bool]] = {
+    "fd": ("FD Jacobian, interpreted RHS", False, False),
+    "interpreted": ("interpreted RHS + Jacobian", False, True),
+    "compiled": ("compiled RHS + Jacobian", True, True),
+}
 
 
 @dataclass(frozen=True)
@@ -67,18 +109,23 @@ class Config:
     presets: tuple[str, ...]
     cycles: float             # horizon in 720-degree cycles from rest
     methods: tuple[str, ...]
-    jacobians: tuple[bool, ...]   # False = finite differences, True = CasADi Jacobian
+    scipy_sides: tuple[str, ...]  # keys of SCIPY_SIDES
     reps: int
-    jit: bool
+    other_methods: bool       # rows with the other CVODES method(s), compiled + interpreted
+    cycle_time: bool          # the project's cycle-time integrator as a row
     tolerance_study: tuple[tuple[float, float], ...]
+    call_number: int          # calls per timing of the per-call cost table
     samples_per_cycle: int = 2400
 
 
 FULL = Config(presets=("high-rpm", "medium-rpm", "low-rpm", "piston-fault", "crankshaft-fault"),
-              cycles=1.0, methods=("LSODA", "BDF", "Radau"), jacobians=(False, True), reps=3,
-              jit=True, tolerance_study=((1e-6, 1e-3), (1e-8, 1e-5), (1e-10, 1e-7)))
-QUICK = Config(presets=("medium-rpm",), cycles=0.1, methods=("LSODA",), jacobians=(True,),
-               reps=2, jit=False, tolerance_study=())
+              cycles=1.0, methods=("LSODA", "BDF", "Radau"),
+              scipy_sides=("fd", "interpreted", "compiled"), reps=3, other_methods=True,
+              cycle_time=True, tolerance_study=(DEFAULT_TOL, (1e-8, 1e-5), TIGHT),
+              call_number=20_000)
+QUICK = Config(presets=("medium-rpm",), cycles=0.1, methods=("LSODA",),
+               scipy_sides=("interpreted", "compiled"), reps=2, other_methods=False,
+               cycle_time=False, tolerance_study=(TIGHT,), call_number=2_000)
 
 
 # --------------------------------------------------------------------------------------
@@ -104,7 +151,8 @@ def make_problem(name: str, cfg: Config) -> Problem:
 
     model = engine_model()
     sc = PRESETS[name]
-    p = model.parameter_vector(sc.parameters(ParameterSet.default()), **sc.operating())
+    p = np.asarray(model.parameter_vector(sc.parameters(ParameterSet.default()),
+                                          **sc.operating()), dtype=float).ravel()
     period = 120.0 / sc.rpm
     n = max(2, int(round(cfg.cycles * cfg.samples_per_cycle)))
     t_grid = np.arange(n + 1) * (period / cfg.samples_per_cycle)
@@ -131,108 +179,241 @@ def rms_deviation(v: np.ndarray, ref: np.ndarray) -> float:
     return float(np.max(np.abs(np.sqrt(np.mean(np.square(v), axis=1)) - r) / r))
 
 
+def compile_status() -> str:
+    """Empty when ``compiled()`` really compiles here, else why it interprets."""
+    from enginehealth.model import compiled
+
+    if not compiled.jit_enabled():
+        return f"{compiled.ENV_JIT}=0"
+    if compiled.find_compiler() is None:
+        return "no C compiler found"
+    return ""
+
+
+def compiled_twice(name: str, key: str, build: Callable[[dict[str, Any]], Any]
+                   ) -> tuple[Any, float, float]:
+    """``compiled(name, key, build)`` twice: the first call compiles (the section's cache
+    is private and starts empty), the second loads from the cache. Returns the loaded
+    Function and both times."""
+    from enginehealth.model.compiled import compiled
+
+    t_first, _ = timed(lambda: compiled(name, key, build))
+    t_load, function = timed(lambda: compiled(name, key, build))
+    return function, t_first, t_load
+
+
+def fmt_tol(value: float) -> str:
+    """A tolerance as ``1e-6``."""
+    mantissa, exponent = f"{value:.0e}".split("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
+def tol_text(rtol: float, atol: float) -> str:
+    """``reltol 1e-6 / abstol 1e-3``."""
+    return f"reltol {fmt_tol(rtol)} / abstol {fmt_tol(atol)}"
+
+
+def fmt_build(first: float, load: float) -> str:
+    """Build column of a compiled side: first build (compile) / load from the cache."""
+    return f"{fmt_s(first)} compile / {fmt_s(load)} load"
+
+
 # --------------------------------------------------------------------------------------
 # CVODES
 # --------------------------------------------------------------------------------------
-def cvodes_integrator(prob: Problem, reltol: float = 1e-6, abstol: float = 1e-3,
-                      wrapper: str = "SX", options: dict[str, Any] | None = None) -> Any:
-    """The CVODES ``casadi.Function`` over ``prob.t_grid`` (as ``integrate_time`` builds
-    it for ``wrapper="SX"``; ``"MX"`` calls ``model.rhs`` from an MX graph instead)."""
+def default_method() -> str:
+    """The project's CVODES linear multistep method (``SimulationSettings.method``)."""
+    from enginehealth.model.simulate import SimulationSettings
+
+    return str(getattr(SimulationSettings(), "method", "bdf"))  # CVODES' own default: BDF
+
+
+def other_methods() -> list[str]:
+    """The CVODES methods the project offers besides its default."""
+    from enginehealth.model import simulate
+
+    return [m for m in getattr(simulate, "METHODS", ("adams", "bdf")) if m != default_method()]
+
+
+def time_integrator(prob: Problem, reltol: float = DEFAULT_TOL[0],
+                    abstol: float = DEFAULT_TOL[1], method: str | None = None,
+                    compile_it: bool = True) -> tuple[Any, str]:
+    """CVODES over ``prob.t_grid`` in physical time, with the project's CVODES options
+    (``simulate._cvodes_options`` of ``SimulationSettings(reltol, abstol, method)``,
+    ``method=None``: the project's default); compiled through
+    ``enginehealth.model.compiled.compiled`` (then loaded from the cache) or interpreted.
+    Returns the Function and the text of the build column."""
     import casadi as ca
 
+    from enginehealth.model.compiled import fingerprint
     from enginehealth.model.engine import engine_model
     from enginehealth.model.simulate import SimulationSettings, _cvodes_options
 
     model = engine_model()
-    if wrapper == "SX":
-        t, x, p = model.rhs.sx_in()
-    else:
-        t, x, p = model.rhs.mx_in()
-    opts = _cvodes_options(SimulationSettings(reltol=reltol, abstol=abstol))
-    opts.update(options or {})
-    return ca.integrator("bench_cvodes", "cvodes",
-                         {"t": t, "x": x, "p": p, "ode": model.rhs(t, x, p)},
-                         float(prob.t_grid[0]), prob.t_grid[1:], opts)
+    t, x, p = model.rhs.sx_in()
+    chosen = {"method": method} if method else {}
+    opts = _cvodes_options(SimulationSettings(reltol=reltol, abstol=abstol, **chosen))
+    t0, grid = float(prob.t_grid[0]), prob.t_grid[1:]
+
+    def build(extra: dict[str, Any]) -> Any:
+        return ca.integrator("bench_time", "cvodes",
+                             {"t": t, "x": x, "p": p, "ode": model.rhs(t, x, p)},
+                             t0, grid, {**extra, **opts})
+
+    if not compile_it:
+        seconds, function = timed(lambda: build({}))
+        return function, fmt_s(seconds)
+    key = fingerprint("benchmarks-time-integrator-1", model.rhs.serialize(),
+                      json.dumps(opts, sort_keys=True, default=repr), repr(t0),
+                      grid.tobytes().hex())
+    function, first, load = compiled_twice("bench_time_cvodes", key, build)
+    return function, fmt_build(first, load)
+
+
+def cycle_integrator(cfg: Config) -> tuple[Any, str]:
+    """The project's own cycle-time integrator for ``cfg``'s horizon (``cycles`` whole
+    cycles, no warm-up, same samples per cycle): ``_build_cycle_integrator``, which
+    compiles through the (private) cache; built twice (compile, then load)."""
+    from enginehealth.model.simulate import SimulationSettings, _build_cycle_integrator
+
+    settings = SimulationSettings(cycles=int(cfg.cycles), warmup_cycles=0,
+                                  samples_per_cycle=cfg.samples_per_cycle)
+    first, _ = timed(lambda: _build_cycle_integrator(settings))
+    load, function = timed(lambda: _build_cycle_integrator(settings))
+    return function, fmt_build(first, load)
+
+
+#: cumulative counters of a CVODES Function's sub-function statistics
+_COUNTERS = ("n_call_daeF", "n_call_jacF", "t_wall_daeF", "t_wall_jacF")
 
 
 def cvodes_runner(integrator: Any, prob: Problem) -> Callable[[], tuple[np.ndarray, dict]]:
-    """A callable integrating ``prob`` once: ``(states incl. x0, stats)``."""
-    x0 = np.zeros(integrator.size1_in("x0"))
+    """A callable integrating ``prob`` once through ``simulate._evaluate`` (the buffer
+    API, as ``simulate()`` calls its integrator): ``(states incl. x0, stats)``.
+
+    Through the buffer API CasADi keeps adding the sub-function counters (``n_call_*``,
+    ``t_wall_*``) of one call to the next (``nsteps`` and ``nfevals`` are per call);
+    the per-call values are the differences to the previous call.
+    """
+    from enginehealth.model.simulate import _evaluate
+
+    x0 = np.zeros(integrator.nnz_in("x0"))
+    previous = dict.fromkeys(_COUNTERS, 0.0)
 
     def run() -> tuple[np.ndarray, dict]:
-        xf = np.asarray(integrator(x0=x0, p=prob.p)["xf"])
-        st = integrator.stats()
+        xf, st = _evaluate(integrator, {"x0": x0, "p": prob.p}, "xf")
+        now = {k: float(st.get(k, float("nan"))) for k in _COUNTERS}
+        accumulated = now["n_call_daeF"] > st["nfevals"]   # else reset by this call
+        call = {k: now[k] - previous[k] if accumulated else now[k] for k in _COUNTERS}
+        previous.update(now)
         return np.hstack([x0[:, None], xf]), {
             "steps": int(st["nsteps"]), "rhs": int(st["nfevals"]),
-            "jac": int(st.get("n_call_jacF", -1)),
-            "t_rhs": float(st.get("t_wall_daeF", float("nan"))),
-            "t_jac": float(st.get("t_wall_jacF", float("nan")))}
+            "jac": int(call["n_call_jacF"]), "t_rhs": call["t_wall_daeF"],
+            "t_jac": call["t_wall_jacF"]}
 
     return run
-
-
-def cycle_integrator(settings: Any, options: dict[str, Any] | None = None) -> Any:
-    """The project's cycle-time integrator (``simulate._build_cycle_integrator``), built
-    afresh (not from the cache) with extra CVODES/CasADi ``options`` (e.g. jit) merged
-    into the settings; for measuring proposed options."""
-    import dataclasses
-
-    from enginehealth.model.simulate import _build_cycle_integrator
-
-    merged = {**settings.cvodes_options, **(options or {})}
-    return _build_cycle_integrator(dataclasses.replace(settings, cvodes_options=merged))
-
-
-def jit_options(directory: str) -> dict[str, Any]:
-    """:data:`JIT_OPTIONS` with the compiled objects kept in ``directory``."""
-    return {**JIT_OPTIONS, "jit_options": {**JIT_OPTIONS["jit_options"],
-                                           "directory": directory}}
-
-
-@contextlib.contextmanager
-def jit_workdir() -> Iterator[str]:
-    """A temporary working directory for JIT builds, removed afterwards: CasADi writes
-    the generated ``jit_tmp*.c`` of an integrator's functions to the *current*
-    directory, which must not be the checkout."""
-    old = os.getcwd()
-    path = tempfile.mkdtemp(prefix="bench_jit_")
-    os.chdir(path)
-    try:
-        yield path
-    finally:
-        os.chdir(old)
-        gc.collect()  # let CasADi delete its own files before the directory goes
-        shutil.rmtree(path, ignore_errors=True)
 
 
 # --------------------------------------------------------------------------------------
 # scipy
 # --------------------------------------------------------------------------------------
-def scipy_runner(prob: Problem, method: str, use_jac: bool, reltol: float = 1e-6,
-                 abstol: float = 1e-3) -> Callable[[], tuple[np.ndarray, dict]]:
-    """``solve_ivp`` on ``model.rhs`` (and its CasADi Jacobian) with step counting."""
-    import casadi as ca
-    from scipy.integrate._ivp.ivp import METHODS, solve_ivp
+class BufferCall:
+    """``f(t, x) -> ndarray`` of a ``(t, x, p) -> (out)`` Function through
+    ``Function.buffer()``: the buffer points at three arrays held here (``p`` set once),
+    a call copies ``t`` and ``x`` into them, runs, and returns a copy of the output
+    (``shape`` = the output's dense shape, column-major as CasADi stores it).
 
+    The buffer must outlive every call of its runner (the runner holds a raw pointer):
+    it is an attribute.
+    """
+
+    def __init__(self, function: Any, p: np.ndarray, shape: tuple[int, ...]) -> None:
+        self.function = function
+        self.buffer, self._run = function.buffer()
+        self._t = np.zeros(1)
+        self._x = np.zeros(function.nnz_in(1))
+        self._p = np.array(p, dtype=float).ravel()
+        self._out = np.zeros(function.nnz_out(0))
+        if self._out.size != int(np.prod(shape)):
+            raise ValueError(f"{function.name()}: output is not dense {shape}")
+        self._shape = shape
+        for i, arr in enumerate((self._t, self._x, self._p)):
+            self.buffer.set_arg(i, memoryview(arr))
+        self.buffer.set_res(0, memoryview(self._out))
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        self._t[0] = t
+        self._x[:] = x
+        self._run()
+        return self._out.reshape(self._shape, order="F").copy()
+
+
+@dataclass
+class ScipyFunctions:
+    """RHS and (dense) Jacobian Functions of one scipy side, and their build text."""
+
+    rhs: Any
+    jac: Any | None
+    build: str
+
+
+def scipy_functions(cfg: Config) -> dict[str, ScipyFunctions]:
+    """The Functions every scipy side of ``cfg`` calls: ``model.rhs`` itself
+    (interpreted), the interpreted dense Jacobian, and both compiled (first build, then
+    loaded from the private cache)."""
+    import casadi as ca
+
+    from enginehealth.model.compiled import fingerprint
     from enginehealth.model.engine import engine_model
 
     model = engine_model()
-    rhs = model.rhs
     t, x, p = model.rhs.sx_in()
-    jac_f = ca.Function("engine_jac", [t, x, p], [ca.jacobian(model.rhs(t, x, p), x)])
-    pv = prob.p
+    rhs_expr = model.rhs(t, x, p)
+    jac_expr = ca.densify(ca.jacobian(rhs_expr, x))
+
+    def build_rhs(options: dict[str, Any]) -> Any:
+        return ca.Function("bench_rhs", [t, x, p], [rhs_expr], ["t", "x", "p"], ["xdot"],
+                           options)
+
+    def build_jac(options: dict[str, Any]) -> Any:
+        return ca.Function("bench_jac", [t, x, p], [jac_expr], ["t", "x", "p"], ["jac"],
+                           options)
+
+    out: dict[str, ScipyFunctions] = {}
+    wanted = set(cfg.scipy_sides)
+    if wanted & {"fd", "interpreted"}:
+        t_jac, jac = timed(lambda: build_jac({}))
+        out["fd"] = ScipyFunctions(model.rhs, None, "-")
+        out["interpreted"] = ScipyFunctions(model.rhs, jac, fmt_s(t_jac))
+    if "compiled" in wanted:
+        key = fingerprint("benchmarks-rhs-1", model.rhs.serialize())
+        rhs_c, f1, l1 = compiled_twice("bench_rhs", key, build_rhs)
+        jac_c, f2, l2 = compiled_twice("bench_jac", key, build_jac)
+        out["compiled"] = ScipyFunctions(rhs_c, jac_c, fmt_build(f1 + f2, l1 + l2))
+    return out
+
+
+def scipy_runner(prob: Problem, method: str, funcs: ScipyFunctions,
+                 reltol: float = DEFAULT_TOL[0], abstol: float = DEFAULT_TOL[1]
+                 ) -> Callable[[], tuple[np.ndarray, dict]]:
+    """``solve_ivp`` on ``funcs`` (buffer calls) with step and call counting."""
+    from scipy.integrate._ivp.ivp import METHODS, solve_ivp
+
+    n = funcs.rhs.nnz_in(1)
+    rhs = BufferCall(funcs.rhs, prob.p, (n,))
+    jac_call = BufferCall(funcs.jac, prob.p, (n, n)) if funcs.jac is not None else None
     calls = [0, 0]
 
     def fun(tt: float, xx: np.ndarray) -> np.ndarray:
         calls[0] += 1
-        return rhs(tt, xx, pv).full().ravel()
+        return rhs(tt, xx)
 
     def jac(tt: float, xx: np.ndarray) -> np.ndarray:
         calls[1] += 1
-        return jac_f(tt, xx, pv).full()
+        return jac_call(tt, xx)  # type: ignore[misc]
 
     steps = [0]
-    x0 = np.zeros(len(model.state_names))
+    x0 = np.zeros(n)
     base = METHODS[method]
 
     class Counting(base):  # type: ignore[misc, valid-type]
@@ -247,165 +428,282 @@ def scipy_runner(prob: Problem, method: str, use_jac: bool, reltol: float = 1e-6
         steps[0] = 0
         sol = solve_ivp(fun, (float(prob.t_grid[0]), float(prob.t_grid[-1])), x0,
                         method=Counting, t_eval=prob.t_grid, rtol=reltol, atol=abstol,
-                        jac=jac if use_jac else None)
+                        jac=jac if jac_call is not None else None)
         if sol.status != 0:
             raise RuntimeError(f"solve_ivp {method} failed: {sol.message}")
-        njev = calls[1] if use_jac else int(sol.njev)
+        njev = calls[1] if jac_call is not None else int(sol.njev)
         return sol.y, {"steps": steps[0], "rhs": calls[0], "jac": njev}
 
     return run
 
 
+def scipy_label(method: str, side: str) -> str:
+    return f"scipy {method}, {SCIPY_SIDES[side][0]}"
+
+
+def call_cost_table(cfg: Config, prob: Problem, x: np.ndarray,
+                    funcs: dict[str, ScipyFunctions], cvodes_stats: dict[str, dict]
+                    ) -> Table:
+    """What one RHS / Jacobian evaluation costs from Python, each route, at state ``x``;
+    next to the cost inside CVODES (its own statistics)."""
+    t = float(prob.t_grid[-1])
+    n = x.size
+    table = Table(
+        f"Cost of one evaluation ({prob.name}, state at the end of the horizon; from "
+        f"Python: best of 5 x {cfg.call_number:,} calls)",
+        ["route", "RHS", "Jacobian (dense 22x22)", "same values as the DM call"])
+    routes: list[tuple[str, Any]] = []
+    if "interpreted" in funcs:
+        routes.append(("interpreted", funcs["interpreted"]))
+    if "compiled" in funcs:
+        routes.append(("compiled", funcs["compiled"]))
+
+    def best(call: Callable[[], Any]) -> float:
+        return min(timeit.repeat(call, number=cfg.call_number, repeat=5)) / cfg.call_number
+
+    for label, sf in routes:
+        dm_rhs = lambda f=sf.rhs: f(t, x, prob.p).full()  # noqa: E731
+        dm_jac = lambda f=sf.jac: f(t, x, prob.p).full()  # noqa: E731
+        buf_rhs = BufferCall(sf.rhs, prob.p, (n,))
+        buf_jac = BufferCall(sf.jac, prob.p, (n, n))
+        same = (np.array_equal(buf_rhs(t, x), dm_rhs().ravel())
+                and np.array_equal(buf_jac(t, x), dm_jac()))
+        table.rows.append([f"{label}, DM call `f(t, x, p).full()`", fmt_s(best(dm_rhs)),
+                           fmt_s(best(dm_jac)), "-"])
+        table.rows.append([f"{label}, `Function.buffer()` (used by every scipy side)",
+                           fmt_s(best(lambda b=buf_rhs: b(t, x))),
+                           fmt_s(best(lambda b=buf_jac: b(t, x))),
+                           "bit-identical" if same else "DIFFERENT"])
+    for label, st in cvodes_stats.items():
+        short = label.removesuffix(" (project default; reference)")
+        table.rows.append([f"inside {short} (`t_wall_*F` / evaluations)",
+                           fmt_s(st["t_rhs"] / st["rhs"]) if st["rhs"] else "-",
+                           fmt_s(st["t_jac"] / st["jac"]) if st["jac"] > 0 else "-", "-"])
+    return table
+
+
 # --------------------------------------------------------------------------------------
 # the section
 # --------------------------------------------------------------------------------------
+@dataclass
+class Findings:
+    """What the verdicts are made of, per preset."""
+
+    speed: dict[str, float]            # preset -> fastest scipy wall / reference wall
+    fastest: dict[str, str]            # preset -> label of the fastest scipy side
+    fastest_dev: dict[str, float]      # preset -> its dev vs the reference
+    worst_dev: dict[str, float]        # preset -> worst dev of any scipy side
+    worst_rms: dict[str, float]        # preset -> worst RMS dev of any scipy side
+    variants: dict[str, list[float]]   # CVODES side -> fastest scipy / that side, per preset
+
+
 def _body(section: Section, cfg: Config) -> None:
     from enginehealth.model.engine import engine_model
 
     engine_model()
+    why = compile_status()
+    if why:
+        section.notes.append(f"compilation unavailable here ({why}): every 'compiled' row "
+                             "ran in CasADi's interpreter")
+    with private_compile_cache("bench_integrators_"):
+        findings = _measure(section, cfg)
+        study: dict[tuple[float, float], tuple] = {}
+        if cfg.tolerance_study:
+            study_table, study = _tolerance_study(cfg)
+            section.tables.append(study_table)
+    _verdicts(section, cfg, findings, study)
+
+
+def _measure(section: Section, cfg: Config) -> Findings:
+    """Every preset, alternating all sides; fills the tables."""
     table = Table(
         f"Integrator wall time per preset ({cfg.cycles:g} cycle from rest, "
-        f"{cfg.samples_per_cycle} samples/cycle, reltol 1e-6, abstol 1e-3, median of "
-        f"{cfg.reps})",
+        f"{cfg.samples_per_cycle} samples/cycle, reltol {fmt_tol(DEFAULT_TOL[0])}, abstol "
+        f"{fmt_tol(DEFAULT_TOL[1])}, CVODES method "
+        f"{METHOD_NAMES.get(default_method(), default_method())} (the project's default) "
+        f"unless named, median of {cfg.reps}; ratios against CVODES compiled, loaded from "
+        "the cache)",
         ["preset", "side", "build", "wall", "vs CVODES", "steps", "RHS evals", "Jac evals",
          "dev vs CVODES", "RMS dev vs CVODES", "dev vs tight ref"])
-    profile = Table("CVODES per-step cost (SX reference, from CVODES stats)",
-                    ["preset", "simulated", "steps", "steps per simulated s", "wall per step",
-                     "RHS (t_wall_daeF)", "Jacobian (t_wall_jacF)", "rest (CVODES, output)",
-                     "real-time factor"])
-    speed_ratios: list[float] = []
-    best_variant_ratios: dict[str, list[float]] = {}
-    deviations: list[float] = []
-    rms_devs: list[float] = []
-    with jit_workdir() as jit_dir:
-        _measure(section, cfg, jit_opts=jit_options(jit_dir), table=table, profile=profile,
-                 speed_ratios=speed_ratios, best_variant_ratios=best_variant_ratios,
-                 deviations=deviations, rms_devs=rms_devs)
-    _verdicts(section, speed_ratios, best_variant_ratios, deviations, rms_devs)
-
-
-def _measure(section: Section, cfg: Config, jit_opts: dict[str, Any], table: Table,
-             profile: Table, speed_ratios: list[float],
-             best_variant_ratios: dict[str, list[float]], deviations: list[float],
-             rms_devs: list[float]) -> None:
-    """Every preset, alternating all sides; fills the tables and the lists."""
-    from enginehealth.model.simulate import SimulationSettings, integrate_time
-
+    profile = Table("CVODES per-step cost (from CVODES stats, last timed call)",
+                    ["preset", "side", "simulated", "steps", "steps per simulated s",
+                     "wall per step", "RHS (t_wall_daeF)", "Jacobian (t_wall_jacF)",
+                     "rest (CVODES, output)", "real-time factor"])
+    say("integrators: building the scipy sides' functions")
+    sfuncs = scipy_functions(cfg)
+    cycle: tuple[Any, str] | None = None
+    if cfg.cycle_time and float(cfg.cycles).is_integer() and cfg.cycles >= 1:
+        say("integrators: the project's cycle-time integrator")
+        cycle = cycle_integrator(cfg)
+    found = Findings({}, {}, {}, {}, {}, {})
+    call_table: Table | None = None
     for name in cfg.presets:
         say(f"integrators: {name}")
         prob = make_problem(name, cfg)
-        ref_x = cvodes_runner(cvodes_integrator(prob, *TIGHT), prob)()[0]
+        ref_x = cvodes_runner(time_integrator(prob, *TIGHT, compile_it=False)[0], prob)()[0]
         ref_v = prob.velocity(ref_x)
-        variants: dict[str, tuple[dict[str, Any], str]] = {
-            "CVODES SX (reference)": ({}, "SX"),
-            "CVODES MX wrapper": ({}, "MX"),
-            "CVODES Adams": ({"linear_multistep_method": "adams"}, "SX"),
-        }
-        if cfg.jit and shutil.which("gcc"):
-            variants["CVODES SX + jit -O2"] = (jit_opts, "SX")
-            variants["CVODES Adams + jit -O2"] = (
-                {**jit_opts, "linear_multistep_method": "adams"}, "SX")
+        sides: dict[str, tuple[str | None, bool]] = {
+            REFERENCE: (None, True), INTERPRETED: (None, False)}
+        if cfg.other_methods:
+            for method in other_methods():
+                sides[f"CVODES {METHOD_NAMES.get(method, method)}, compiled"] = (method, True)
+                sides[f"CVODES {METHOD_NAMES.get(method, method)}, interpreted"] = (
+                    method, False)
         funcs: dict[str, Callable[[], Any]] = {}
-        build: dict[str, float] = {}
-        for label, (opts, wrapper) in variants.items():
-            build[label], integ = timed(
-                lambda o=opts, w=wrapper, pr=prob: cvodes_integrator(pr, wrapper=w,
-                                                                      options=o))
+        build: dict[str, str] = {}
+        for label, (method, comp) in sides.items():
+            integ, build[label] = time_integrator(prob, method=method, compile_it=comp)
             funcs[label] = cvodes_runner(integ, prob)
-        settings = SimulationSettings()
-        funcs["integrate_time (build + call)"] = lambda pr=prob, st=settings: (
-            integrate_time(pr.p, pr.t_grid, st), {})
+        if cycle is not None:
+            label = "CVODES cycle time (simulate's integrator, compiled)"
+            funcs[label], build[label] = cvodes_runner(cycle[0], prob), cycle[1]
         for method in cfg.methods:
-            for use_jac in cfg.jacobians:
-                label = f"scipy {method}, {'CasADi' if use_jac else 'FD'} Jacobian"
-                funcs[label] = scipy_runner(prob, method, use_jac)
+            for side in cfg.scipy_sides:
+                label = scipy_label(method, side)
+                funcs[label] = scipy_runner(prob, method, sfuncs[side])
+                build[label] = sfuncs[side].build
         times, last = alternate(funcs, cfg.reps)
-        ref_label = "CVODES SX (reference)"
-        t_ref = median(times[ref_label])
-        v_cv = prob.velocity(last[ref_label][0])
-        scipy_best = min((median(times[k]) for k in times if k.startswith("scipy")),
-                         default=float("nan"))
-        speed_ratios.append(scipy_best / t_ref)
+        t_ref = median(times[REFERENCE])
+        v_cv = prob.velocity(last[REFERENCE][0])
+        scipy_t = {k: median(v) for k, v in times.items() if k.startswith("scipy")}
+        fastest = min(scipy_t, key=scipy_t.__getitem__)
+        found.speed[name] = scipy_t[fastest] / t_ref
+        found.fastest[name] = fastest
         for label, samples in times.items():
             x, stats = last[label]
             t_med = median(samples)
             v = prob.velocity(x)
-            dev_cv = deviation(v, v_cv)
+            dev_cv, rms_cv = deviation(v, v_cv), rms_deviation(v, v_cv)
             if label.startswith("scipy"):
-                deviations.append(dev_cv)
-                rms_devs.append(rms_deviation(v, v_cv))
-            if label.startswith("CVODES") and label != ref_label:
-                best_variant_ratios.setdefault(label, []).append(scipy_best / t_med)
+                found.worst_dev[name] = max(found.worst_dev.get(name, 0.0), dev_cv)
+                found.worst_rms[name] = max(found.worst_rms.get(name, 0.0), rms_cv)
+                if label == fastest:
+                    found.fastest_dev[name] = dev_cv
+            elif label != REFERENCE:
+                found.variants.setdefault(label, []).append(scipy_t[fastest] / t_med)
             table.rows.append([
-                name, label, fmt_s(build[label]) if label in build else "-",
-                fmt_s(t_med), fmt_x(t_med / t_ref), stats.get("steps", "-"),
-                stats.get("rhs", "-"), stats.get("jac", "-"),
-                "-" if label == ref_label else fmt_e(dev_cv),
-                "-" if label == ref_label else fmt_e(rms_deviation(v, v_cv)),
-                fmt_e(deviation(v, ref_v))])
-        st = last[ref_label][1]
-        t_last = times[ref_label][-1]  # the call the stats belong to
-        rest = t_last - st["t_rhs"] - st["t_jac"]
-        profile.rows.append([
-            name, f"{prob.simulated_s * 1e3:.1f} ms", st["steps"],
-            f"{st['steps'] / prob.simulated_s:,.0f}", fmt_s(t_last / st["steps"]),
-            f"{fmt_s(st['t_rhs'])} ({st['t_rhs'] / t_last:.0%}; "
-            f"{fmt_s(st['t_rhs'] / st['rhs'])}/eval)",
-            f"{fmt_s(st['t_jac'])} ({st['t_jac'] / t_last:.0%})",
-            f"{fmt_s(rest)} ({rest / t_last:.0%})",
-            f"{prob.simulated_s / t_ref:.2f}"])
+                name, label, build[label], fmt_s(t_med), fmt_x(t_med / t_ref),
+                stats.get("steps", "-"), stats.get("rhs", "-"), stats.get("jac", "-"),
+                "-" if label == REFERENCE else fmt_e(dev_cv),
+                "-" if label == REFERENCE else fmt_e(rms_cv), fmt_e(deviation(v, ref_v))])
+        cv_stats = {}
+        for label in (REFERENCE, INTERPRETED):
+            st = last[label][1]
+            cv_stats[label] = st
+            t_last = times[label][-1]  # the call the stats belong to
+            rest = t_last - st["t_rhs"] - st["t_jac"]
+            profile.rows.append([
+                name, label.removesuffix(" (project default; reference)"),
+                f"{prob.simulated_s * 1e3:.1f} ms", st["steps"],
+                f"{st['steps'] / prob.simulated_s:,.0f}", fmt_s(t_last / st["steps"]),
+                f"{fmt_s(st['t_rhs'])} ({st['t_rhs'] / t_last:.0%}; "
+                f"{fmt_s(st['t_rhs'] / st['rhs'])}/eval)",
+                f"{fmt_s(st['t_jac'])} ({st['t_jac'] / t_last:.0%})",
+                f"{fmt_s(rest)} ({rest / t_last:.0%})",
+                f"{prob.simulated_s / median(times[label]):.2f}"])
+        if call_table is None:
+            call_table = call_cost_table(cfg, prob, last[REFERENCE][0][:, -1], sfuncs,
+                                         cv_stats)
     section.tables += [table, profile]
-    if cfg.tolerance_study:
-        section.tables.append(_tolerance_study(cfg))
+    if call_table is not None:
+        section.tables.append(call_table)
+    return found
 
 
-def _verdicts(section: Section, speed_ratios: list[float],
-              best_variant_ratios: dict[str, list[float]], deviations: list[float],
-              rms_devs: list[float]) -> None:
-    worst = min(speed_ratios)
-    section.target(f"CVODES >= {SPEED_TARGET:g}x faster than the fastest scipy method "
-                   "(worst preset)", fmt_x(worst), worst >= SPEED_TARGET)
-    for label, ratios in best_variant_ratios.items():
-        r = min(ratios)
-        section.target(f"same, with {label.removeprefix('CVODES ')}", fmt_x(r),
-                       r >= SPEED_TARGET)
-    dev = max(deviations)
-    section.target(f"scipy agrees with CVODES within {AGREEMENT_TARGET:g} relative "
-                   "(worst method and preset)", fmt_e(dev), dev <= AGREEMENT_TARGET)
-    section.notes.append(f"velocity RMS (what the scoring uses) of every scipy run is "
-                         f"within {fmt_e(max(rms_devs))} relative of CVODES's.")
-    section.notes += [
-        "`wall` is the integration call only; `build` is the integrator's construction "
-        "(for jit: code generation + gcc), paid once per process and grid. "
-        "`integrate_time (build + call)` is the project function as it stands.",
-        "`dev` = max over the five component velocities of max|v - v_ref| / max|v_ref| on "
-        "the output grid; `RMS dev` = max over components of |rms(v) - rms(v_ref)| / "
-        f"rms(v_ref); tight ref = CVODES at reltol {TIGHT[0]:g}, abstol {TIGHT[1]:g}.",
-        "scipy RHS evals count every call of the CasADi RHS (including finite-difference "
-        "Jacobian columns); steps are accepted steps counted in `_step_impl`.",
-    ]
-
-
-def _tolerance_study(cfg: Config) -> Table:
-    """medium-rpm at tighter tolerances: CVODES vs LSODA with the CasADi Jacobian."""
+def _tolerance_study(cfg: Config) -> tuple[Table, dict[tuple[float, float], tuple]]:
+    """medium-rpm at tighter tolerances: compiled CVODES vs every scipy method with the
+    compiled RHS + Jacobian; returns the table and ``{(rtol, atol): (speed ratio of the
+    fastest scipy method, its deviation from CVODES, its name)}``."""
     say("integrators: tolerance study")
     prob = make_problem("medium-rpm", cfg)
-    ref_v = prob.velocity(cvodes_runner(cvodes_integrator(prob, 1e-12, 1e-9), prob)()[0])
-    table = Table("Tolerance study, medium-rpm (CVODES SX vs scipy LSODA + CasADi Jacobian, "
-                  "median of 2; ref = CVODES at reltol 1e-12, abstol 1e-9)",
-                  ["reltol / abstol", "CVODES wall", "CVODES steps", "LSODA wall",
-                   "LSODA / CVODES", "CVODES dev vs ref", "LSODA dev vs ref",
-                   "LSODA vs CVODES dev"])
+    sfuncs = scipy_functions(dataclasses.replace(cfg, scipy_sides=("compiled",)))
+    ref = time_integrator(prob, *STUDY_REF, compile_it=False)[0]
+    ref_v = prob.velocity(cvodes_runner(ref, prob)()[0])
+    table = Table(
+        f"Tolerance study, medium-rpm ({cfg.cycles:g} cycle; CVODES compiled vs scipy with "
+        f"compiled RHS + Jacobian, every method, median of 2; ref = CVODES at reltol "
+        f"{fmt_tol(STUDY_REF[0])}, abstol {fmt_tol(STUDY_REF[1])})",
+        ["reltol / abstol", "CVODES wall", "CVODES steps", "scipy walls", "fastest scipy",
+         "fastest / CVODES", "CVODES dev vs ref", "scipy dev vs ref", "scipy vs CVODES dev",
+         f"verdict (>= {SPEED_TARGET:g}x, <= {fmt_tol(AGREEMENT_TARGET)})"])
+    out: dict[tuple[float, float], tuple] = {}
     for rtol, atol in cfg.tolerance_study:
-        funcs = {"cv": cvodes_runner(cvodes_integrator(prob, rtol, atol), prob),
-                 "ls": scipy_runner(prob, "LSODA", True, rtol, atol)}
+        say(f"integrators: tolerance study {fmt_tol(rtol)} / {fmt_tol(atol)}")
+        integ, _build = time_integrator(prob, rtol, atol)
+        funcs = {"CVODES": cvodes_runner(integ, prob)}
+        for method in cfg.methods:
+            funcs[method] = scipy_runner(prob, method, sfuncs["compiled"], rtol, atol)
         times, last = alternate(funcs, 2)
-        v_cv, v_ls = prob.velocity(last["cv"][0]), prob.velocity(last["ls"][0])
-        t_cv, t_ls = median(times["cv"]), median(times["ls"])
-        table.rows.append([f"{rtol:g} / {atol:g}", fmt_s(t_cv), last["cv"][1]["steps"],
-                           fmt_s(t_ls), fmt_x(t_ls / t_cv), fmt_e(deviation(v_cv, ref_v)),
-                           fmt_e(deviation(v_ls, ref_v)), fmt_e(deviation(v_ls, v_cv))])
-    return table
+        t_cv = median(times["CVODES"])
+        walls = {m: median(times[m]) for m in cfg.methods}
+        best = min(walls, key=walls.__getitem__)
+        v_cv, v_sp = prob.velocity(last["CVODES"][0]), prob.velocity(last[best][0])
+        ratio, dev = walls[best] / t_cv, deviation(v_sp, v_cv)
+        out[(rtol, atol)] = (ratio, dev, best)
+        verdict = (f"{'met' if ratio >= SPEED_TARGET else 'MISSED'} / "
+                   f"{'met' if dev <= AGREEMENT_TARGET else 'MISSED'}")
+        table.rows.append([f"{fmt_tol(rtol)} / {fmt_tol(atol)}", fmt_s(t_cv),
+                           last["CVODES"][1]["steps"],
+                           ", ".join(f"{m} {fmt_s(w)}" for m, w in walls.items()), best,
+                           fmt_x(ratio), fmt_e(deviation(v_cv, ref_v)),
+                           fmt_e(deviation(v_sp, ref_v)), fmt_e(dev), verdict])
+    return table, out
+
+
+def _verdicts(section: Section, cfg: Config, found: Findings,
+              study: dict[tuple[float, float], tuple]) -> None:
+    tol = tol_text(*DEFAULT_TOL)
+    worst_speed = min(found.speed, key=found.speed.__getitem__)
+    speed = found.speed[worst_speed]
+    worst_agree = max(found.fastest_dev, key=found.fastest_dev.__getitem__)
+    dev = found.fastest_dev[worst_agree]
+    fastest = sorted({found.fastest[p].removeprefix("scipy ") for p in found.fastest})
+    section.target(f"{tol}: CVODES >= {SPEED_TARGET:g}x faster than the fastest scipy "
+                   "method (worst preset)",
+                   f"{fmt_x(speed)} ({worst_speed}; fastest: {'; '.join(fastest)})",
+                   speed >= SPEED_TARGET)
+    section.target(f"{tol}: the fastest scipy method agrees with CVODES within "
+                   f"{fmt_tol(AGREEMENT_TARGET)} relative (worst preset)",
+                   f"{fmt_e(dev)} ({worst_agree})", dev <= AGREEMENT_TARGET)
+    section.target(f"{tol}: issue target (both)", "-",
+                   speed >= SPEED_TARGET and dev <= AGREEMENT_TARGET)
+    if TIGHT in study:
+        ratio, tdev, best = study[TIGHT]
+        tight = f"{tol_text(*TIGHT)} (medium-rpm)"
+        section.target(f"{tight}: CVODES >= {SPEED_TARGET:g}x faster than the fastest "
+                       "scipy method", f"{fmt_x(ratio)} (fastest: {best}, compiled)",
+                       ratio >= SPEED_TARGET)
+        section.target(f"{tight}: the fastest scipy method agrees within "
+                       f"{fmt_tol(AGREEMENT_TARGET)} relative", fmt_e(tdev),
+                       tdev <= AGREEMENT_TARGET)
+        section.target(f"{tight}: issue target (both)", "-",
+                       ratio >= SPEED_TARGET and tdev <= AGREEMENT_TARGET)
+    else:
+        section.target(f"{tol_text(*TIGHT)}: issue target (not run)", "-", None)
+    for label, ratios in found.variants.items():
+        r = min(ratios)
+        section.target(f"{tol}: same speed target, CVODES side = "
+                       f"{label.removeprefix('CVODES ')}", fmt_x(r), r >= SPEED_TARGET)
+    section.notes += [
+        f"{tol}: worst agreement of *any* scipy side with CVODES "
+        f"{fmt_e(max(found.worst_dev.values()))}; velocity RMS (what the scoring uses) of "
+        f"every scipy run within {fmt_e(max(found.worst_rms.values()))} relative.",
+        "Every side integrates the same ODE (physical time, from rest) on the same output "
+        "grid with the same tolerances; the cycle-time row is `simulate()`'s own "
+        "integrator, whose ODE is the same one with time scaled by the cycle period.",
+        "`wall` is the integration call only. `build`: `compile / load` = first build "
+        "through `enginehealth.model.compiled.compiled` into the section's empty private "
+        "cache (code generation + gcc) / the same call again, loading the entry (what "
+        "every later process pays); the timed Function is the loaded one. For scipy "
+        "compiled sides it is the RHS and the Jacobian together, once for all presets.",
+        "CVODES rows are called through `simulate._evaluate` (buffer API, as `simulate()` "
+        "does); scipy rows call the CasADi functions through `Function.buffer()` (see the "
+        "per-call cost table). scipy RHS evals count every RHS call (finite-difference "
+        "Jacobian columns included); steps are accepted steps counted in `_step_impl`.",
+        "`dev` = max over the five component velocities of max|v - v_ref| / max|v_ref| on "
+        "the output grid; `RMS dev` = max over components of |rms(v) - rms(v_ref)| / "
+        f"rms(v_ref); tight ref = CVODES at {tol_text(*TIGHT)}.",
+    ]
 
 
 def run(quick: bool = False) -> Section:
