@@ -122,10 +122,10 @@ FULL = Config(presets=("high-rpm", "medium-rpm", "low-rpm", "piston-fault", "cra
               cycles=1.0, methods=("LSODA", "BDF", "Radau"),
               scipy_sides=("fd", "interpreted", "compiled"), reps=3, other_methods=True,
               cycle_time=True, tolerance_study=(DEFAULT_TOL, (1e-8, 1e-5), TIGHT),
-              call_number=20_000)
+              call_number=5_000)
 QUICK = Config(presets=("medium-rpm",), cycles=0.1, methods=("LSODA",),
                scipy_sides=("interpreted", "compiled"), reps=2, other_methods=False,
-               cycle_time=False, tolerance_study=(TIGHT,), call_number=2_000)
+               cycle_time=False, tolerance_study=(TIGHT,), call_number=1_000)
 
 
 # --------------------------------------------------------------------------------------
@@ -443,15 +443,17 @@ def scipy_label(method: str, side: str) -> str:
 
 def call_cost_table(cfg: Config, prob: Problem, x: np.ndarray,
                     funcs: dict[str, ScipyFunctions], cvodes_stats: dict[str, dict]
-                    ) -> Table:
+                    ) -> tuple[Table, dict[str, tuple[float, float]]]:
     """What one RHS / Jacobian evaluation costs from Python, each route, at state ``x``;
-    next to the cost inside CVODES (its own statistics)."""
+    next to the cost inside CVODES (its own statistics). Also returns the buffer route's
+    ``(RHS, Jacobian)`` cost per scipy side."""
     t = float(prob.t_grid[-1])
     n = x.size
     table = Table(
         f"Cost of one evaluation ({prob.name}, state at the end of the horizon; from "
         f"Python: best of 5 x {cfg.call_number:,} calls)",
         ["route", "RHS", "Jacobian (dense 22x22)", "same values as the DM call"])
+    costs: dict[str, tuple[float, float]] = {}
     routes: list[tuple[str, Any]] = []
     if "interpreted" in funcs:
         routes.append(("interpreted", funcs["interpreted"]))
@@ -470,16 +472,35 @@ def call_cost_table(cfg: Config, prob: Problem, x: np.ndarray,
                 and np.array_equal(buf_jac(t, x), dm_jac()))
         table.rows.append([f"{label}, DM call `f(t, x, p).full()`", fmt_s(best(dm_rhs)),
                            fmt_s(best(dm_jac)), "-"])
+        costs[label] = (best(lambda b=buf_rhs: b(t, x)), best(lambda b=buf_jac: b(t, x)))
         table.rows.append([f"{label}, `Function.buffer()` (used by every scipy side)",
-                           fmt_s(best(lambda b=buf_rhs: b(t, x))),
-                           fmt_s(best(lambda b=buf_jac: b(t, x))),
+                           fmt_s(costs[label][0]), fmt_s(costs[label][1]),
                            "bit-identical" if same else "DIFFERENT"])
     for label, st in cvodes_stats.items():
         short = label.removesuffix(" (project default; reference)")
         table.rows.append([f"inside {short} (`t_wall_*F` / evaluations)",
                            fmt_s(st["t_rhs"] / st["rhs"]) if st["rhs"] else "-",
                            fmt_s(st["t_jac"] / st["jac"]) if st["jac"] > 0 else "-", "-"])
-    return table
+    return table, costs
+
+
+def scipy_call_share(cfg: Config, times: dict[str, list[float]], last: dict[str, Any],
+                     costs: dict[str, tuple[float, float]]) -> str:
+    """Note: per scipy method with the analytic Jacobian, the wall per step and the part
+    of it spent in the CasADi calls (counted calls x the buffer cost of one call)."""
+    parts = []
+    for method in cfg.methods:
+        for side in ("compiled", "interpreted"):
+            label = scipy_label(method, side)
+            if label not in times or side not in costs:
+                continue
+            stats = last[label][1]
+            wall = median(times[label])
+            in_calls = stats["rhs"] * costs[side][0] + stats["jac"] * costs[side][1]
+            parts.append(f"{method} {side} {fmt_s(wall / stats['steps'])} per step, "
+                         f"{fmt_s(in_calls / stats['steps'])} ({in_calls / wall:.0%}) of it "
+                         "in the RHS/Jacobian calls")
+    return "; ".join(parts)
 
 
 # --------------------------------------------------------------------------------------
@@ -523,7 +544,8 @@ def _measure(section: Section, cfg: Config) -> Findings:
         f"{METHOD_NAMES.get(default_method(), default_method())} (the project's default) "
         f"unless named, median of {cfg.reps}; ratios against CVODES compiled, loaded from "
         "the cache)",
-        ["preset", "side", "build", "wall", "vs CVODES", "steps", "RHS evals", "Jac evals",
+        ["preset", "side", "build", "wall", "vs CVODES", "steps", "wall per step",
+         "RHS evals", "Jac evals",
          "dev vs CVODES", "RMS dev vs CVODES", "dev vs tight ref"])
     profile = Table("CVODES per-step cost (from CVODES stats, last timed call)",
                     ["preset", "side", "simulated", "steps", "steps per simulated s",
@@ -583,7 +605,7 @@ def _measure(section: Section, cfg: Config) -> Findings:
                 found.variants.setdefault(label, []).append(scipy_t[fastest] / t_med)
             table.rows.append([
                 name, label, build[label], fmt_s(t_med), fmt_x(t_med / t_ref),
-                stats.get("steps", "-"), stats.get("rhs", "-"), stats.get("jac", "-"),
+                stats["steps"], fmt_s(t_med / stats["steps"]), stats["rhs"], stats["jac"],
                 "-" if label == REFERENCE else fmt_e(dev_cv),
                 "-" if label == REFERENCE else fmt_e(rms_cv), fmt_e(deviation(v, ref_v))])
         cv_stats = {}
@@ -602,8 +624,12 @@ def _measure(section: Section, cfg: Config) -> Findings:
                 f"{fmt_s(rest)} ({rest / t_last:.0%})",
                 f"{prob.simulated_s / median(times[label]):.2f}"])
         if call_table is None:
-            call_table = call_cost_table(cfg, prob, last[REFERENCE][0][:, -1], sfuncs,
-                                         cv_stats)
+            call_table, costs = call_cost_table(cfg, prob, last[REFERENCE][0][:, -1],
+                                                sfuncs, cv_stats)
+            section.notes.append(f"scipy's cost per step ({name}, wall / accepted steps): "
+                                 + scipy_call_share(cfg, times, last, costs)
+                                 + "; the rest is `solve_ivp`'s own per-step work "
+                                   "(Python, and LSODA's Fortran).")
     section.tables += [table, profile]
     if call_table is not None:
         section.tables.append(call_table)
