@@ -8,6 +8,8 @@ must not fail.
 from __future__ import annotations
 
 import importlib
+import os
+from pathlib import Path
 
 import pytest
 
@@ -39,10 +41,19 @@ def test_table_markdown_is_aligned():
     assert len({len(line) for line in lines[2:]}) == 1
 
 
+#: sections that compile functions of their own, in a private cache only
+PRIVATE_CACHE = ("integrators", "end_to_end")
+
+
 @pytest.mark.parametrize("name", SECTIONS)
-def test_section_runs_quick(name):
+def test_section_runs_quick(name, tmp_path, monkeypatch):
+    users = tmp_path / "users-cache"
+    if name in PRIVATE_CACHE:
+        monkeypatch.setenv("ENGINEHEALTH_CACHE_DIR", str(users))
     module = importlib.import_module(f"benchmarks.{name}")
     section = module.run(quick=True)
+    if name in PRIVATE_CACHE:
+        assert not users.exists(), "the section wrote to the user's compile cache"
     assert isinstance(section, Section)
     assert not section.skipped.startswith("failed"), section.skipped
     text = section.to_markdown()
@@ -62,3 +73,20 @@ def test_main_writes_markdown(tmp_path, capsys):
     assert text.startswith("# enginehealth benchmarks (quick run")
     assert "### Machine" in text and "## 2. Fuzzy scoring" in text
     assert "## 2. Fuzzy scoring" in capsys.readouterr().out
+
+
+def test_private_compile_cache_leaves_the_users_cache_alone(tmp_path, monkeypatch):
+    from benchmarks.machine import private_compile_cache
+    from enginehealth.model.compiled import ENV_CACHE_DIR
+
+    users = tmp_path / "users-cache"
+    monkeypatch.setenv(ENV_CACHE_DIR, str(users))
+    cwd = os.getcwd()
+    with private_compile_cache() as path:
+        assert os.environ[ENV_CACHE_DIR] == path != str(users)
+        assert os.getcwd() != cwd
+        (Path(path) / "entry").mkdir()
+    assert os.environ[ENV_CACHE_DIR] == str(users)
+    assert os.getcwd() == cwd
+    assert not os.path.exists(path)
+    assert not users.exists()
