@@ -14,7 +14,9 @@ future default); the scipy sides integrate the same ``rhs`` with
 ``solve_ivp(fun, (0, t_grid[-1]), 0, t_eval=t_grid, rtol=reltol, atol=abstol)``. Both
 use the same scalar relative and absolute tolerance on the same scaled states, and
 both return the states on the same grid; velocities are then evaluated from those
-states by the same ``model.outputs``.
+states by the same ``model.outputs``. (The error norms the tolerances enter differ by
+integrator: weighted RMS in CVODES and scipy's BDF/Radau, weighted max norm in LSODA;
+hence the tolerance study.)
 
 The reference every ratio is taken against is **the project's default configuration**:
 CVODES with the integrator compiled to C by :func:`enginehealth.model.compiled.compiled`
@@ -57,6 +59,10 @@ method (compiled RHS + Jacobian) at tighter tolerances, against CVODES at 1e-12 
 The issue's target -- CVODES at least 50x faster than the fastest scipy method, agreeing
 within 1e-4 relative -- is judged at the default tolerance (every preset) and at
 1e-10 / 1e-7 (medium-rpm, from the tolerance study).
+
+``--quick``: medium-rpm, 0.1 cycle, CVODES compiled and interpreted, LSODA with the
+interpreted and the compiled RHS + Jacobian, 2 repetitions, tolerance study at
+1e-10 / 1e-7 only.
 """
 
 from __future__ import annotations
@@ -691,7 +697,7 @@ def _verdicts(section: Section, cfg: Config, found: Findings,
     section.target(f"{tol}: the fastest scipy method agrees with CVODES within "
                    f"{fmt_tol(AGREEMENT_TARGET)} relative (worst preset)",
                    f"{fmt_e(dev)} ({worst_agree})", dev <= AGREEMENT_TARGET)
-    section.target(f"{tol}: issue target (both)", "-",
+    section.target(f"{tol}: issue target (both)", f"{fmt_x(speed)}, {fmt_e(dev)}",
                    speed >= SPEED_TARGET and dev <= AGREEMENT_TARGET)
     if TIGHT in study:
         ratio, tdev, best = study[TIGHT]
@@ -702,7 +708,7 @@ def _verdicts(section: Section, cfg: Config, found: Findings,
         section.target(f"{tight}: the fastest scipy method agrees within "
                        f"{fmt_tol(AGREEMENT_TARGET)} relative", fmt_e(tdev),
                        tdev <= AGREEMENT_TARGET)
-        section.target(f"{tight}: issue target (both)", "-",
+        section.target(f"{tight}: issue target (both)", f"{fmt_x(ratio)}, {fmt_e(tdev)}",
                        ratio >= SPEED_TARGET and tdev <= AGREEMENT_TARGET)
     else:
         section.target(f"{tol_text(*TIGHT)}: issue target (not run)", "-", None)
@@ -715,8 +721,9 @@ def _verdicts(section: Section, cfg: Config, found: Findings,
         f"{fmt_e(max(found.worst_dev.values()))}; velocity RMS (what the scoring uses) of "
         f"every scipy run within {fmt_e(max(found.worst_rms.values()))} relative.",
         "Every side integrates the same ODE (physical time, from rest) on the same output "
-        "grid with the same tolerances; the cycle-time row is `simulate()`'s own "
-        "integrator, whose ODE is the same one with time scaled by the cycle period.",
+        "grid with the same tolerances"
+        + ("; the cycle-time row is `simulate()`'s own integrator, whose ODE is the same "
+           "one with time scaled by the cycle period." if cfg.cycle_time else "."),
         "`wall` is the integration call only. `build`: `compile / load` = first build "
         "through `enginehealth.model.compiled.compiled` into the section's empty private "
         "cache (code generation + gcc) / the same call again, loading the entry (what "
