@@ -291,3 +291,26 @@ def test_bad_options_raise_instead_of_blaming_the_compiler(cache):
         with pytest.raises(RuntimeError, match="no_such_option"):
             comp.compiled("small", "k1", build)
     assert not [w for w in caught if "compiling" in str(w.message)]
+
+
+def test_solver_statistics_are_per_call(cache):
+    """CasADi's own call counters accumulate over buffer evaluations; the statistics a
+    SimulationResult reports must describe its own integration."""
+    first = simulate(PRESETS["medium-rpm"], settings=SHORT)
+    second = simulate(PRESETS["medium-rpm"], settings=SHORT)
+    for key in ("steps", "rhs_evals", "jacobian_evals"):
+        assert first.info[key] == second.info[key] > 0, key
+    assert first.info["jacobian_evals"] < first.info["steps"]
+
+
+@needs_compiler
+def test_stale_sources_are_swept_on_load(cache):
+    comp.compiled("small", "k1", _Counter())
+    entry = next(cache.glob("small-*"))
+    stale, fresh = entry / "jit_tmpSTALE1.c", entry / "jit_tmpFRESH1.c"
+    for path in (stale, fresh):
+        path.write_text("/* left by a killed process */")
+    old = time.time() - 2 * comp.STALE_SOURCE_S
+    os.utime(stale, (old, old))
+    comp.compiled("small", "k1", _Counter())
+    assert not stale.exists() and fresh.exists()

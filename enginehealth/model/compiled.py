@@ -11,7 +11,9 @@ Compiling costs ~0.5-1.5 s, so each compiled Function is kept in a cache directo
 entry per hash of everything that determines it (the caller's fingerprint of the
 expressions and options, the CasADi version, the compiler and its flags), holding the
 shared library and the Function serialised with a link to it (CasADi's
-``jit_serialize='link'``). Later processes load it in ~0.1 s; loading writes nothing.
+``jit_serialize='link'``). Later processes load it in ~0.1 s. A loaded integrator
+regenerates its C source (~90 kB, ``jit_tmp*.c``) in the entry and CasADi deletes it when
+the Function is destroyed; sources left by killed processes are swept after an hour.
 
 Nothing here is required: without a C compiler, with ``ENGINEHEALTH_JIT=0``, or when
 compiling fails, the interpreter is used (same numbers, slower) and the reason is given
@@ -23,6 +25,7 @@ never leaves an entry that points at a missing or half-written library.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -30,6 +33,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -46,6 +50,7 @@ ENV_CACHE_DIR = "ENGINEHEALTH_CACHE_DIR"
 # IEEE semantics kept: no -ffast-math, no fused multiply-add (the VM rounds each operation)
 COMPILER_FLAGS = ("-O2", "-ffp-contract=off")
 ENTRY_FILE = "function.casadi"
+STALE_SOURCE_S = 3600.0  # a loaded integrator's source older than this has no owner
 MAX_ENTRIES = 16  # one per settings and model version in use; an integrator entry is ~11 MB
 
 
@@ -154,6 +159,7 @@ def compiled(name: str, key: str, build: Callable[[dict[str, Any]], ca.Function]
         try:
             function = ca.Function.load(str(saved))
             os.utime(saved)  # recently used: kept by _prune
+            _sweep_sources(entry)
             return function
         except Exception:  # noqa: BLE001 - an unreadable entry (library gone?) is rebuilt
             shutil.rmtree(entry, ignore_errors=True)
@@ -193,6 +199,15 @@ def _save(function: ca.Function, path: Path) -> None:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def _sweep_sources(entry: Path, older_than_s: float = STALE_SOURCE_S) -> None:
+    """Remove generated C sources that processes killed before exit left in ``entry``."""
+    now = time.time()
+    for source in entry.glob("jit_tmp*.c"):
+        with contextlib.suppress(OSError):
+            if now - source.stat().st_mtime > older_than_s:
+                source.unlink()
 
 
 def _prune(directory: Path) -> None:

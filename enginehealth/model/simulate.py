@@ -279,7 +279,9 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
         seed=scenario.seed,
         info={"wall_s": wall, "steps": int(stats.get("nsteps", -1)),
               "rhs_evals": int(stats.get("nfevals", -1)),
-              "jacobian_evals": int(stats.get("n_call_jacF", -1)),
+              # CVODES's own per-call count (CasADi's n_call_jacF accumulates over
+              # buffer evaluations); one Jacobian per linear-solver setup
+              "jacobian_evals": int(stats.get("nlinsetups", -1)),
               "simulated_s": (settings.warmup_cycles + settings.cycles) * period,
               "reltol": settings.reltol, "abstol": settings.abstol,
               "samples_per_cycle": settings.samples_per_cycle,
