@@ -1,5 +1,6 @@
-"""Figures: the column envelope keeps every extreme, and a figure's bytes do not depend on
-what the process drew before (all figures of a process share one matplotlib figure)."""
+"""Figures: the column envelope keeps every extreme; the panels choose the ticks, tick
+labels and autoscaled limits that matplotlib's own axes choose for the same layout; and a
+figure's bytes do not depend on what the process drew before (one canvas per process)."""
 
 from __future__ import annotations
 
@@ -82,7 +83,7 @@ def _draw(tmp_path, inputs, view: str, tag: str) -> bytes:
 @pytest.mark.parametrize("view", figures.FIGURE_NAMES)
 def test_a_figure_does_not_depend_on_the_figures_drawn_before(tmp_path, monkeypatch,
                                                               figure_inputs, view):
-    monkeypatch.setattr(figures, "_FIGURE", [])  # a new figure, as in a new process
+    monkeypatch.setattr(figures, "_CANVAS", [])  # a new canvas, as in a new process
     fresh = _draw(tmp_path, figure_inputs, view, "fresh")
     fault, base, trace, base_trace = figure_inputs
     # every other view, and a healthy scenario (no baseline lines, no legend entry)
@@ -105,3 +106,45 @@ def test_figures_are_opaque_rgb_of_the_fixed_size(tmp_path, figure_inputs):
 def test_unknown_view_is_refused(tmp_path, figure_inputs):
     with pytest.raises(ValueError, match="unknown view"):
         figures.write_figures(tmp_path, *figure_inputs, (2.3, 4.5, 7.1), views=["x.png"])
+
+
+def _matplotlib_axes():
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figures.FIGSIZE_IN, dpi=figures.DPI)
+    FigureCanvasAgg(fig)
+    fig.subplots_adjust(left=figures.LEFT, right=figures.RIGHT, top=figures.TOP,
+                        bottom=figures.BOTTOM, hspace=figures.HSPACE)
+    return fig, fig.subplots(5, 1, sharex=True)
+
+
+@pytest.mark.parametrize("lo, hi", [(0.0, 5.5), (0.0, 6.5), (0.0, 11.4), (0.0, 25.3),
+                                    (-11.7, 16.2), (-3.52, 7.71), (0.0, 0.0021),
+                                    (-0.03, 0.6), (99.1, 99.7), (1e-6, 4e-6)])
+def test_ticks_and_labels_are_matplotlibs(lo, hi):
+    fig, axes = _matplotlib_axes()
+    for ax in axes:
+        ax.set_ylim(lo, hi)
+    axes[-1].set_xlim(lo, hi)
+    fig.canvas.draw()
+    for axis, mpl_axis in (("y", axes[1].yaxis), ("x", axes[-1].xaxis)):
+        locs, labels, offset = figures.ticks(lo, hi, axis)
+        view = mpl_axis.get_view_interval()
+        want = [t for t in mpl_axis.get_major_ticks()[:len(mpl_axis.get_majorticklocs())]]
+        shown = [(t.get_loc(), t.label1.get_text()) for t in want
+                 if view[0] - 1e-9 * (hi - lo) <= t.get_loc() <= view[1] + 1e-9 * (hi - lo)]
+        np.testing.assert_allclose(locs, [loc for loc, _ in shown], rtol=0, atol=1e-12)
+        assert labels == [lab for _, lab in shown]
+        assert offset == mpl_axis.get_major_formatter().get_offset()
+
+
+@pytest.mark.parametrize("data", [[0.1, 3.7], [-2.0, 5.0], [4.0, 4.0], [0.0, 0.0],
+                                  [np.nan, 1.0, 2.5], [-1e-3, 2e-3]])
+def test_autoscaled_limits_are_matplotlibs(data):
+    fig, axes = _matplotlib_axes()
+    axes[0].plot(np.arange(len(data)), data)
+    fig.canvas.draw()
+    np.testing.assert_allclose(figures.data_limits(np.asarray(data)), axes[0].get_ylim(),
+                               rtol=1e-12, atol=1e-15)
+    assert figures.data_limits(np.array([np.nan])) == (0.0, 1.0)

@@ -12,14 +12,19 @@
     risk-level band edges.
 
 Each figure has one panel per component and draws the healthy baseline as a thin dark line over
-the scenario's red. matplotlib is imported inside the plotting functions only (Agg canvas, no
-pyplot state), and figures are deterministic: fixed size and dpi, no software or date
+the scenario's red. Figures are deterministic: fixed size and dpi, no software or date
 metadata, so the same data give the same bytes.
 
-Speed (a report draws 20 figures): a process draws all its figures on one
-:class:`matplotlib.figure.Figure` whose five axes and their ticks are built once (building
-them is most of the cost of a plot) and emptied before each plot; everything a plot sets
-is reset, so the bytes do not depend on what was drawn before. The vibration traces are
+Drawing: the figures have one fixed layout (five stacked panels sharing the x axis), so they
+are drawn straight onto matplotlib's Agg renderer (:class:`_Canvas`) with matplotlib's own
+tick choice (:class:`~matplotlib.ticker.MaxNLocator` as the default ``AutoLocator`` sets it
+up for these panel sizes), tick labels (:class:`~matplotlib.ticker.ScalarFormatter`),
+fonts, line styles and autoscale margins, and the look of a ``Figure`` with
+``subplots(5, 1, sharex=True)`` and ``subplots_adjust(left=0.13, right=0.98, top=0.95,
+bottom=0.06, hspace=0.12)``. A report draws 20 figures; matplotlib's figure, axes and tick
+artists cost about 90 ms a figure, most of it Python bookkeeping, the renderer calls about
+a third of that, and leaving out ``matplotlib.figure`` and ``matplotlib.axes`` halves the
+import. matplotlib is imported inside the plotting functions only. The vibration traces are
 drawn as their per-pixel-column envelope (:func:`column_envelope`: every peak is kept), and
 the PNG is written as RGB (the figure is opaque) with fast zlib settings.
 """
@@ -27,6 +32,7 @@ the PNG is written as RGB (the figure is opaque) with fast zlib settings.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +51,16 @@ DPI = 80
 BASELINE_COLOUR = "0.15"
 SCENARIO_COLOUR = "tab:red"
 LIMIT_COLOUR = "tab:blue"
+GRID_COLOUR = "#b0b0b0"
+#: Panel layout as figure fractions (the ``subplots_adjust`` of the module docstring).
+LEFT, RIGHT, TOP, BOTTOM, HSPACE = 0.13, 0.98, 0.95, 0.06, 0.12
+#: matplotlib's default sizes [pt]: tick labels, axis labels, title, legend, limit labels,
+#: tick length and pad, axis label pad, line widths of grid, ticks, spines, legend frame.
+TICK_FONT, LABEL_FONT, TITLE_FONT, LEGEND_FONT, LIMIT_FONT = 10.0, 10.0, 12.0, 7.0, 6.0
+TICK_LENGTH, TICK_PAD, LABEL_PAD, OFFSET_PAD = 3.5, 3.5, 4.0, 3.0
+GRID_LW, TICK_LW, SPINE_LW, LEGEND_LW = 0.3, 0.8, 0.8, 1.0
+#: Autoscale margin of a data range (matplotlib's ``axes.xmargin`` / ``ymargin``).
+MARGIN = 0.05
 
 #: Risk-score edges between the levels 1|2, 2|3, 3|4, 4|5 (bands 1–5, 6–11, 12–15, 16–19).
 RISK_BAND_EDGES = (5.5, 11.5, 15.5, 19.5)
@@ -58,57 +74,330 @@ CYCLE_DEG = 720.0
 ENVELOPE_COLUMNS = round(FIGSIZE_IN[0] * DPI * (0.98 - 0.13))
 
 
-def _new_figure() -> tuple[Any, Any]:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+class _Canvas:
+    """One figure of five stacked panels, drawn with matplotlib's Agg renderer.
 
-    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI)
-    FigureCanvasAgg(fig)
-    # a fixed layout: deterministic and much cheaper than constrained layout
-    fig.subplots_adjust(left=0.13, right=0.98, top=0.95, bottom=0.06, hspace=0.12)
-    axes = fig.subplots(len(COMPONENTS), 1, sharex=True)
-    for ax in axes:
-        ax.grid(True, lw=0.3)
-    return fig, axes
-
-
-#: This process's figure (built on first use; a forked worker inherits the parent's).
-_FIGURE: list[tuple[Any, Any]] = []
-
-
-def _figure() -> tuple[Any, Any]:
-    """The process's figure and axes, emptied of the previous plot.
-
-    Each plot sets its labels, limits and x ticks itself; what it adds (lines, texts,
-    legend) is removed here and the axes return to autoscaling with default x ticks, the
-    state of a new figure, so a figure's bytes do not depend on the plots before it.
+    Coordinates are pixels from the bottom left; sizes of fonts and lines are in points,
+    as in matplotlib. The renderer is cleared for every figure, so a figure's bytes do not
+    depend on what was drawn before.
     """
-    from matplotlib.ticker import AutoLocator
 
-    if not _FIGURE:
-        _FIGURE.append(_new_figure())
-    fig, axes = _FIGURE[0]
-    for ax in axes:
-        for artist in [*ax.lines, *ax.texts]:
-            artist.remove()
-        if ax.legend_ is not None:
-            ax.legend_.remove()
-        ax.relim()  # no artists left: empty data limits, as on new axes
-        ax.set_autoscale_on(True)
-    axes[0].xaxis.set_major_locator(AutoLocator())  # shared by all five axes
-    axes[0].xaxis.isDefault_majloc = True
-    return fig, axes
+    def __init__(self) -> None:
+        from matplotlib.backends.backend_agg import RendererAgg
+        from matplotlib.font_manager import FontProperties
+
+        self.width, self.height = round(FIGSIZE_IN[0] * DPI), round(FIGSIZE_IN[1] * DPI)
+        self.renderer = RendererAgg(self.width, self.height, DPI)
+        self._fonts: dict[float, Any] = {}
+        self._metrics: dict[tuple[str, float], tuple[float, float, float]] = {}
+        self._font_properties = FontProperties
+        # panel boxes (x0, y0, x1, y1) from the top, as matplotlib's gridspec places them
+        cell = (TOP - BOTTOM) / (len(COMPONENTS) + HSPACE * (len(COMPONENTS) - 1))
+        self.boxes = []
+        for k in range(len(COMPONENTS)):
+            top = TOP - k * cell * (1.0 + HSPACE)
+            self.boxes.append((LEFT * self.width, (top - cell) * self.height,
+                               RIGHT * self.width, top * self.height))
+
+    # -- primitives --------------------------------------------------------------------
+
+    @staticmethod
+    def px(points: float) -> float:
+        return points * DPI / 72.0
+
+    def clear(self) -> None:
+        self.renderer.clear()
+        w, h = self.width, self.height
+        self.fill([(0, 0), (w, 0), (w, h), (0, h)], "white")
+
+    def _gc(self, colour: Any, lw: float, alpha: float | None, clip: Any, dashed: bool,
+            capstyle: str) -> Any:
+        from matplotlib.colors import to_rgba
+        from matplotlib.transforms import Bbox
+
+        gc = self.renderer.new_gc()
+        gc.set_foreground(to_rgba(colour), isRGBA=True)
+        gc.set_alpha(alpha)
+        gc.set_linewidth(lw)
+        gc.set_antialiased(True)
+        gc.set_capstyle("butt" if dashed else capstyle)
+        gc.set_joinstyle("round")
+        if dashed:  # matplotlib's "--", scaled with the line width
+            gc.set_dashes(0.0, [3.7 * lw, 1.6 * lw])
+        if clip is not None:
+            gc.set_clip_rectangle(Bbox.from_extents(*clip))
+        return gc
+
+    def line(self, x: np.ndarray, y: np.ndarray, colour: Any, lw: float,
+             alpha: float | None = None, clip: Any = None, dashed: bool = False,
+             capstyle: str = "projecting") -> None:
+        """A polyline (NaN breaks it) in pixels; ``lw`` in points."""
+        from matplotlib.path import Path as MplPath
+        from matplotlib.transforms import IdentityTransform
+
+        gc = self._gc(colour, lw, alpha, clip, dashed, capstyle)
+        self.renderer.draw_path(gc, MplPath(np.column_stack([x, y])), IdentityTransform())
+        gc.restore()
+
+    def segments(self, starts: np.ndarray, ends: np.ndarray, colour: Any, lw: float,
+                 capstyle: str = "projecting") -> None:
+        """Straight segments from ``starts`` to ``ends`` (arrays of shape (n, 2)), one path."""
+        from matplotlib.path import Path as MplPath
+        from matplotlib.transforms import IdentityTransform
+
+        if len(starts) == 0:
+            return
+        verts = np.empty((2 * len(starts), 2))
+        verts[0::2], verts[1::2] = starts, ends
+        codes = np.tile([MplPath.MOVETO, MplPath.LINETO], len(starts)).astype(np.uint8)
+        gc = self._gc(colour, lw, None, None, False, capstyle)
+        self.renderer.draw_path(gc, MplPath(verts, codes), IdentityTransform())
+        gc.restore()
+
+    def fill(self, corners: Any, face: Any, edge: Any = None, lw: float = 0.0,
+             alpha: float | None = None, path: Any = None) -> None:
+        from matplotlib.colors import to_rgba
+        from matplotlib.path import Path as MplPath
+        from matplotlib.transforms import IdentityTransform
+
+        gc = self._gc(edge if edge is not None else face, lw, alpha, None, False,
+                      "projecting")
+        gc.set_joinstyle("miter")
+        if edge is None:
+            gc.set_linewidth(0.0)
+        outline = path if path is not None else MplPath(np.vstack([corners, corners[:1]]),
+                                                      closed=True)
+        rgb = to_rgba(face)
+        self.renderer.draw_path(gc, outline, IdentityTransform(),
+                                rgb if alpha is None else (*rgb[:3], alpha))
+        gc.restore()
+
+    def font(self, size: float) -> Any:
+        if size not in self._fonts:
+            self._fonts[size] = self._font_properties(size=size)
+        return self._fonts[size]
+
+    def metrics(self, s: str, size: float) -> tuple[float, float, float]:
+        """Width, height and descent [px] of one line, at least those of "lp" (matplotlib
+        lays every line out with the height of "lp")."""
+        key = (s, size)
+        if key not in self._metrics:
+            w, h, d = self.renderer.get_text_width_height_descent(s, self.font(size), False)
+            _, lp_h, lp_d = self.renderer.get_text_width_height_descent("lp", self.font(size),
+                                                                        False)
+            self._metrics[key] = (w, max(h, lp_h), max(d, lp_d))
+        return self._metrics[key]
+
+    def text(self, s: str, x: float, y: float, size: float, ha: str = "left",
+             va: str = "baseline", colour: Any = "black") -> tuple[float, float, float, float]:
+        """One line of text anchored at (x, y) as matplotlib aligns it; returns its box
+        (x0, y0, x1, y1)."""
+        w, h, d = self.metrics(s, size)
+        x0 = x - {"left": 0.0, "center": w / 2.0, "right": w}[ha]
+        base = y - {"top": h - d, "bottom": -d, "center": h / 2.0 - d, "baseline": 0.0,
+                    "center_baseline": (h - d) / 2.0}[va]
+        self._draw_text(s, x0, base, size, 0.0, colour)
+        return x0, base - d, x0 + w, base - d + h
+
+    def vertical_label(self, lines: Sequence[str], x: float, y: float, size: float) -> None:
+        """Lines rotated by 90 degrees, the block's bottom (right after rotation) centred
+        on (x, y): matplotlib's y-axis label (``rotation_mode="anchor"``)."""
+        metrics = [self.metrics(s, size) for s in lines]
+        _, lp_h, lp_d = self.metrics("lp", size)
+        width = max(w for w, _, _ in metrics)
+        ys, cursor = [], 0.0  # baselines below the block top, unrotated
+        for i, (_, h, d) in enumerate(metrics):
+            cursor = -(h - d) if i == 0 else cursor - max((lp_h - lp_d) * 1.2, (h - d) * 1.2)
+            ys.append(cursor)
+            cursor -= d
+        bottom = ys[-1] - metrics[-1][2]
+        for s, (w, _, _), yb in zip(lines, metrics, ys, strict=True):
+            ux, uy = width / 2.0 - w / 2.0 - width / 2.0, yb - bottom  # from the anchor
+            self._draw_text(s, x - uy, y + ux, size, 90.0, "black")
+
+    def _draw_text(self, s: str, x: float, baseline: float, size: float, angle: float,
+                   colour: Any) -> None:
+        from matplotlib.colors import to_rgba
+
+        gc = self.renderer.new_gc()
+        gc.set_foreground(to_rgba(colour), isRGBA=True)
+        gc.set_antialiased(True)
+        # the Agg renderer takes text positions from the top (matplotlib's flipy)
+        self.renderer.draw_text(gc, x, self.height - baseline, s, self.font(size), angle)
+        gc.restore()
+
+    def png(self, path: Path) -> None:
+        from PIL import Image
+
+        rgba = np.asarray(self.renderer.buffer_rgba())
+        # The figure is opaque, so RGB loses nothing; zlib level 1 encodes about twice as
+        # fast as the default 6 for files about 3 % larger.
+        Image.fromarray(np.ascontiguousarray(rgba[..., :3])).save(
+            path, format="png", compress_level=PNG_COMPRESS_LEVEL, dpi=(DPI, DPI))
 
 
-def _save(fig: Any, path: Path) -> None:
-    from PIL import Image
+#: This process's canvas (built on first use; a forked worker inherits the parent's).
+_CANVAS: list[_Canvas] = []
 
-    fig.canvas.draw()
-    rgba = np.asarray(fig.canvas.buffer_rgba())
-    # The figure is opaque, so RGB loses nothing; zlib level 1 encodes about twice as fast
-    # as the default 6 for files about 3 % larger.
-    Image.fromarray(np.ascontiguousarray(rgba[..., :3])).save(
-        path, format="png", compress_level=PNG_COMPRESS_LEVEL, dpi=(DPI, DPI))
+
+def _canvas() -> _Canvas:
+    if not _CANVAS:
+        _CANVAS.append(_Canvas())
+    canvas = _CANVAS[0]
+    canvas.clear()
+    return canvas
+
+
+# -- axes: limits, ticks, labels ---------------------------------------------------------
+
+def data_limits(*arrays: np.ndarray) -> tuple[float, float]:
+    """matplotlib's autoscaled view of data: the finite range widened by :data:`MARGIN` on
+    both sides (a single value first widened by 5 % of itself, or to +-0.05 at zero);
+    (0, 1) without finite data, as an empty axes shows."""
+    finite = [a[np.isfinite(a)] for a in (np.asarray(v, dtype=float) for v in arrays)]
+    finite = [a for a in finite if a.size]
+    if not finite:
+        return 0.0, 1.0
+    lo, hi = min(float(a.min()) for a in finite), max(float(a.max()) for a in finite)
+    lo, hi = _nonsingular(lo, hi)
+    pad = MARGIN * (hi - lo)
+    return lo - pad, hi + pad
+
+
+def _nonsingular(lo: float, hi: float) -> tuple[float, float]:
+    from matplotlib.ticker import MaxNLocator
+
+    a, b = MaxNLocator().nonsingular(lo, hi)  # what autoscaling asks the default locator
+    return float(a), float(b)
+
+
+@cache
+def _tick_bins(axis: str) -> int:
+    """The tick count ``AutoLocator`` aims at on a panel: its length over three (x) or
+    two (y) tick-label font sizes, 1..9 (``Axis.get_tick_space``)."""
+    x0, y0, x1, y1 = (LEFT, BOTTOM, RIGHT, TOP)
+    n = len(COMPONENTS)
+    cell = (y1 - y0) / (n + HSPACE * (n - 1))
+    length_pt = ((x1 - x0) * FIGSIZE_IN[0] if axis == "x" else cell * FIGSIZE_IN[1]) * 72.0
+    return int(np.clip(np.floor(length_pt / (TICK_FONT * (3 if axis == "x" else 2))), 1, 9))
+
+
+def ticks(lo: float, hi: float, axis: str, fixed: np.ndarray | None = None
+          ) -> tuple[np.ndarray, list[str], str]:
+    """Tick positions inside [lo, hi], their labels and the offset text, as matplotlib's
+    default locator and formatter give them for an ``axis`` ("x" or "y") of a panel."""
+    from matplotlib.ticker import MaxNLocator, ScalarFormatter
+
+    if fixed is None:
+        locs = MaxNLocator(nbins=_tick_bins(axis), steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
+    else:
+        locs = np.asarray(fixed, dtype=float)
+    formatter = ScalarFormatter()
+    formatter.create_dummy_axis()
+    formatter.axis.set_view_interval(lo, hi)
+    labels = formatter.format_ticks(locs)
+    # inside the view, with matplotlib's tolerance of a tiny fraction of the range
+    tol = 1e-10 * (hi - lo)
+    inside = (locs >= lo - tol) & (locs <= hi + tol)
+    return locs[inside], [lab for lab, k in zip(labels, inside, strict=True) if k], \
+        formatter.get_offset()
+
+
+class _Panel:
+    """The data-to-pixel map of one panel."""
+
+    def __init__(self, box: tuple[float, float, float, float], xlim: tuple[float, float],
+                 ylim: tuple[float, float]) -> None:
+        self.box, self.xlim, self.ylim = box, xlim, ylim
+
+    def x(self, v: Any) -> np.ndarray:
+        x0, _, x1, _ = self.box
+        return x0 + (np.asarray(v, dtype=float) - self.xlim[0]) * (
+            (x1 - x0) / (self.xlim[1] - self.xlim[0]))
+
+    def y(self, v: Any) -> np.ndarray:
+        _, y0, _, y1 = self.box
+        return y0 + (np.asarray(v, dtype=float) - self.ylim[0]) * (
+            (y1 - y0) / (self.ylim[1] - self.ylim[0]))
+
+
+def _draw_axes(canvas: _Canvas, panels: list[_Panel], x_ticks: tuple[np.ndarray, list[str], str],
+               ylabels: Sequence[str], xlabel: str) -> None:
+    """Grid, ticks, tick labels, axis labels and frames of the panels (x axis shared, its
+    labels under the last panel)."""
+    tick_len = canvas.px(TICK_LENGTH)
+    label_gap = canvas.px(TICK_LENGTH + TICK_PAD)
+    xlocs, xlabs, xoffset = x_ticks
+    for k, (p, ylabel) in enumerate(zip(panels, ylabels, strict=True)):
+        x0, y0, x1, y1 = p.box
+        ylocs, ylabs, yoffset = ticks(*p.ylim, "y")
+        gx, gy = p.x(xlocs), p.y(ylocs)
+        # grid lines under the data, as with axes.axisbelow = "line"
+        canvas.segments(np.column_stack([gx, np.full_like(gx, y0)]),
+                        np.column_stack([gx, np.full_like(gx, y1)]), GRID_COLOUR, GRID_LW)
+        canvas.segments(np.column_stack([np.full_like(gy, x0), gy]),
+                        np.column_stack([np.full_like(gy, x1), gy]), GRID_COLOUR, GRID_LW)
+        canvas.segments(np.column_stack([gx, np.full_like(gx, y0)]),
+                        np.column_stack([gx, np.full_like(gx, y0 - tick_len)]), "black",
+                        TICK_LW, capstyle="butt")
+        canvas.segments(np.column_stack([np.full_like(gy, x0), gy]),
+                        np.column_stack([np.full_like(gy, x0 - tick_len), gy]), "black",
+                        TICK_LW, capstyle="butt")
+        left = x0
+        for v, lab in zip(gy, ylabs, strict=True):
+            left = min(left, canvas.text(lab, x0 - label_gap, float(v), TICK_FONT, ha="right",
+                                         va="center_baseline")[0])
+        if yoffset:
+            canvas.text(yoffset, x0, y1 + canvas.px(OFFSET_PAD), TICK_FONT)
+        canvas.vertical_label(ylabel.split("\n"), left - canvas.px(LABEL_PAD),
+                              (y0 + y1) / 2.0, LABEL_FONT)
+        if k == len(panels) - 1:
+            bottom = y0
+            for v, lab in zip(gx, xlabs, strict=True):
+                bottom = min(bottom, canvas.text(lab, float(v), y0 - label_gap, TICK_FONT,
+                                                 ha="center", va="top")[1])
+            if xoffset:
+                canvas.text(xoffset, x1, bottom, TICK_FONT, ha="right", va="top")
+            canvas.text(xlabel, (x0 + x1) / 2.0, bottom - canvas.px(LABEL_PAD), LABEL_FONT,
+                        ha="center", va="top")
+
+
+def _frame(canvas: _Canvas, p: _Panel) -> None:
+    """The panel's four spines (over the data lines, under texts and the legend)."""
+    x0, y0, x1, y1 = p.box
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    canvas.segments(corners, np.roll(corners, -1, axis=0), "black", SPINE_LW)
+
+
+def _legend(canvas: _Canvas, p: _Panel, entries: Sequence[tuple[str, Any, float, float | None]]
+            ) -> None:
+    """matplotlib's default legend in the upper right of a panel: a white rounded box at
+    80 % opacity with a light grey edge, one line sample and label per entry."""
+    from matplotlib.path import Path as MplPath
+
+    fs = canvas.px(LEGEND_FONT)
+    pad, gap, spacing, handle, text_pad = 0.4 * fs, 0.5 * fs, 0.5 * fs, 2.0 * fs, 0.8 * fs
+    metrics = [canvas.metrics(label, LEGEND_FONT) for label, *_ in entries]
+    row_h = max(h for _, h, _ in metrics)
+    width = 2 * pad + handle + text_pad + max(w for w, _, _ in metrics)
+    height = 2 * pad + len(entries) * row_h + (len(entries) - 1) * spacing
+    x1, y1 = p.box[2] - gap, p.box[3] - gap
+    x0, y0 = x1 - width, y1 - height
+    r = 0.2 * fs  # boxstyle "round", rounding_size 0.2 of the font size
+    verts = [(x0 + r, y0), (x1 - r, y0), (x1, y0), (x1, y0 + r), (x1, y1 - r), (x1, y1),
+             (x1 - r, y1), (x0 + r, y1), (x0, y1), (x0, y1 - r), (x0, y0 + r), (x0, y0),
+             (x0 + r, y0), (x0 + r, y0)]
+    c3, lt = MplPath.CURVE3, MplPath.LINETO
+    codes = [MplPath.MOVETO, lt, c3, c3, lt, c3, c3, lt, c3, c3, lt, c3, c3, MplPath.CLOSEPOLY]
+    canvas.fill(None, "white", edge="0.8", lw=LEGEND_LW, alpha=0.8,
+                path=MplPath(np.array(verts), np.array(codes, dtype=np.uint8)))
+    top = y1 - pad
+    for (label, colour, lw, alpha), (_, h, d) in zip(entries, metrics, strict=True):
+        mid = top - row_h / 2.0
+        canvas.line(np.array([x0 + pad, x0 + pad + handle]), np.array([mid, mid]), colour, lw,
+                    alpha=alpha)
+        canvas.text(label, x0 + pad + handle + text_pad, top - (h - d), LEGEND_FONT)
+        top -= row_h + spacing
 
 
 def column_envelope(x: np.ndarray, y: np.ndarray, x_range: tuple[float, float],
@@ -181,22 +470,28 @@ def plot_vibration(path: str | Path, result: SimulationResult, baseline: Simulat
     result, baseline : SimulationResult
         Scenario and its healthy baseline at the same speed.
     """
-    fig, axes = _figure()
+    canvas = _canvas()
     same = baseline.scenario == result.scenario
-    for ax, c in zip(axes, COMPONENTS, strict=True):
-        ax.plot(*_cycle_lines(result.crank_deg, result.velocity_mm_s[c], ENVELOPE_COLUMNS),
-                color=SCENARIO_COLOUR, lw=0.5, alpha=0.8, label=result.scenario)
-        if not same:  # the baseline on top, thin and dark, so both stay visible
-            ax.plot(*_cycle_lines(baseline.crank_deg, baseline.velocity_mm_s[c],
-                                  ENVELOPE_COLUMNS),
-                    color=BASELINE_COLOUR, lw=0.5, label=f"baseline ({baseline.scenario})")
-        ax.set_ylabel(f"{c}\n[mm/s]")
-    axes[-1].set_xlim(0.0, CYCLE_DEG)
-    axes[-1].set_xticks(np.arange(0.0, CYCLE_DEG + 1.0, 90.0))
-    axes[-1].set_xlabel("crank angle [deg] (0 = firing TDC)")
-    axes[0].legend(loc="upper right", fontsize=7)
-    fig.suptitle(f"{result.scenario}: vibration velocity over the cycle ({result.rpm:g} rpm)")
-    _save(fig, Path(path))
+    series = [(result, SCENARIO_COLOUR, 0.8, result.scenario)]
+    if not same:  # the baseline on top, thin and dark, so both stay visible
+        series.append((baseline, BASELINE_COLOUR, None, f"baseline ({baseline.scenario})"))
+    xlim = (0.0, CYCLE_DEG)
+    lines = [[_cycle_lines(r.crank_deg, r.velocity_mm_s[c], ENVELOPE_COLUMNS)
+              for r, *_ in series] for c in COMPONENTS]
+    panels = [_Panel(box, xlim, data_limits(*(v for _, v in row)))
+              for box, row in zip(canvas.boxes, lines, strict=True)]
+    x_ticks = ticks(*xlim, "x", fixed=np.arange(0.0, CYCLE_DEG + 1.0, 90.0))
+    _draw_axes(canvas, panels, x_ticks, [f"{c}\n[mm/s]" for c in COMPONENTS],
+               "crank angle [deg] (0 = firing TDC)")
+    for p, row in zip(panels, lines, strict=True):
+        for (x, v), (_, colour, alpha, _) in zip(row, series, strict=True):
+            canvas.line(p.x(x), p.y(v), colour, 0.5, alpha=alpha, clip=p.box)
+        _frame(canvas, p)
+    _legend(canvas, panels[0], [(label, colour, 0.5, alpha)
+                                for _, colour, alpha, label in series])
+    canvas.text(f"{result.scenario}: vibration velocity over the cycle ({result.rpm:g} rpm)",
+                canvas.width / 2.0, 0.98 * canvas.height, TITLE_FONT, ha="center", va="top")
+    canvas.png(Path(path))
 
 
 def plot_trace(path: str | Path, scenario: str, trace: pd.DataFrame,
@@ -224,34 +519,46 @@ def plot_trace(path: str | Path, scenario: str, trace: pd.DataFrame,
     floor, min_top : float
         Bottom of the y axis, and the least top of the y axis.
     """
-    fig, axes = _figure()
-    for ax, c in zip(axes, COMPONENTS, strict=True):
+    canvas = _canvas()
+    frames = [trace] if baseline_trace is None else [trace, baseline_trace]
+    series = [(scenario, SCENARIO_COLOUR, 0.9), ("baseline", BASELINE_COLOUR, 0.7)][:len(frames)]
+    t = [f["t_s"].to_numpy(dtype=float) for f in frames]
+    xlim = data_limits(*t)
+    panels, tops = [], []
+    for box, c in zip(canvas.boxes, COMPONENTS, strict=True):
         col = f"{c}{suffix}"
         top = float(trace[col].max())
         if baseline_trace is not None:
             top = max(top, float(baseline_trace[col].max()))
-        ax.plot(trace["t_s"], trace[col], color=SCENARIO_COLOUR, lw=0.9, label=scenario)
-        if baseline_trace is not None:
-            ax.plot(baseline_trace["t_s"], baseline_trace[col], color=BASELINE_COLOUR, lw=0.7,
-                    label="baseline")
         top = max(min_top, 1.15 * top)
-        for value, label in zip(limits, limit_labels, strict=False):
-            if value < top:
-                ax.axhline(value, color=LIMIT_COLOUR, ls="--", lw=0.7)
-                ax.text(0.005, value, f" {label}", transform=ax.get_yaxis_transform(),
-                        va="bottom", fontsize=6)
-        ax.set_ylim(floor, top)
-        ax.set_ylabel(f"{c}\n{ylabel}")
-    axes[-1].set_xlabel("time [s]")
-    axes[0].legend(loc="upper right", fontsize=7)
-    fig.suptitle(title)
-    _save(fig, Path(path))
+        panels.append(_Panel(box, xlim, (floor, top)))
+        tops.append(top)
+    _draw_axes(canvas, panels, ticks(*xlim, "x"), [f"{c}\n{ylabel}" for c in COMPONENTS],
+               "time [s]")
+    for p, c, top in zip(panels, COMPONENTS, tops, strict=True):
+        col = f"{c}{suffix}"
+        for f, tf, (_, colour, lw) in zip(frames, t, series, strict=True):
+            canvas.line(p.x(tf), p.y(f[col].to_numpy(dtype=float)), colour, lw, clip=p.box)
+        drawn = [(v, lab) for v, lab in zip(limits, limit_labels, strict=False) if v < top]
+        x0, _, x1, _ = p.box
+        for value, _ in drawn:
+            y = float(p.y(value))
+            canvas.line(np.array([x0, x1]), np.array([y, y]), LIMIT_COLOUR, 0.7, clip=p.box,
+                        dashed=True)
+        _frame(canvas, p)
+        for value, label in drawn:
+            canvas.text(f" {label}", x0 + 0.005 * (x1 - x0), float(p.y(value)), LIMIT_FONT,
+                        va="bottom")
+    _legend(canvas, panels[0], [(label, colour, lw, None) for label, colour, lw in series])
+    canvas.text(title, canvas.width / 2.0, 0.98 * canvas.height, TITLE_FONT, ha="center",
+                va="top")
+    canvas.png(Path(path))
 
 
 def prepare() -> None:
-    """Import matplotlib and build this process's figure now, so that worker processes
+    """Import matplotlib and build this process's canvas now, so that worker processes
     forked afterwards inherit both instead of each doing it again."""
-    _figure()
+    _canvas()
 
 
 def write_figures(directory: str | Path, result: SimulationResult, baseline: SimulationResult,
