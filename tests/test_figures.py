@@ -95,7 +95,10 @@ def test_a_figure_does_not_depend_on_the_figures_drawn_before(tmp_path, monkeypa
 
 
 def test_figures_are_opaque_rgb_of_the_fixed_size(tmp_path, figure_inputs):
-    figures.write_figures(tmp_path, *figure_inputs, (2.3, 4.5, 7.1))
+    for name in figures.FIGURE_NAMES:
+        figures.write_figures(tmp_path, *figure_inputs, (2.3, 4.5, 7.1), views=[name])
+        # every pixel opaque, so storing RGB only loses nothing
+        assert (np.asarray(figures._CANVAS[0].renderer.buffer_rgba())[..., 3] == 255).all()
     for name in figures.FIGURE_NAMES:
         with Image.open(tmp_path / name) as im:
             assert im.mode == "RGB"
@@ -148,3 +151,16 @@ def test_autoscaled_limits_are_matplotlibs(data):
     np.testing.assert_allclose(figures.data_limits(np.asarray(data)), axes[0].get_ylim(),
                                rtol=1e-12, atol=1e-15)
     assert figures.data_limits(np.array([np.nan])) == (0.0, 1.0)
+
+
+def test_png_bytes_read_back_as_the_same_pixels(tmp_path):
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, size=(7, 5, 3), dtype=np.uint8)
+    rgb[2:5] = 255  # flat rows, as in the plots
+    path = tmp_path / "x.png"
+    path.write_bytes(figures.png_bytes(rgb, 80))
+    with Image.open(path) as im:
+        assert im.mode == "RGB" and im.size == (5, 7)
+        np.testing.assert_array_equal(np.asarray(im), rgb)
+        assert im.info["dpi"] == pytest.approx((80, 80), abs=0.02)
+    assert figures.png_bytes(rgb, 80) == path.read_bytes()

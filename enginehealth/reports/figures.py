@@ -26,7 +26,8 @@ artists cost about 90 ms a figure, most of it Python bookkeeping, the renderer c
 a third of that, and leaving out ``matplotlib.figure`` and ``matplotlib.axes`` halves the
 import. matplotlib is imported inside the plotting functions only. The vibration traces are
 drawn as their per-pixel-column envelope (:func:`column_envelope`: every peak is kept), and
-the PNG is written as RGB (the figure is opaque) with fast zlib settings.
+the PNG is written as RGB (the figure is opaque) with the "up" filter at zlib level 2
+(:func:`png_bytes`).
 """
 
 from __future__ import annotations
@@ -65,8 +66,8 @@ MARGIN = 0.05
 #: Risk-score edges between the levels 1|2, 2|3, 3|4, 4|5 (bands 1–5, 6–11, 12–15, 16–19).
 RISK_BAND_EDGES = (5.5, 11.5, 15.5, 19.5)
 
-#: zlib level of the PNGs (1: fastest; 6, the default, gains 3 % in size at twice the time).
-PNG_COMPRESS_LEVEL = 1
+#: zlib level of the PNGs (6 gains 10 % in size at twice the time).
+PNG_COMPRESS_LEVEL = 2
 #: Crank-angle span of the vibration plot [deg].
 CYCLE_DEG = 720.0
 #: Pixel columns the vibration traces are reduced to: the axes' width in pixels (544;
@@ -227,13 +228,41 @@ class _Canvas:
         gc.restore()
 
     def png(self, path: Path) -> None:
-        from PIL import Image
-
         rgba = np.asarray(self.renderer.buffer_rgba())
-        # The figure is opaque, so RGB loses nothing; zlib level 1 encodes about twice as
-        # fast as the default 6 for files about 3 % larger.
-        Image.fromarray(np.ascontiguousarray(rgba[..., :3])).save(
-            path, format="png", compress_level=PNG_COMPRESS_LEVEL, dpi=(DPI, DPI))
+        path.write_bytes(png_bytes(rgba[..., :3], DPI))  # opaque: RGB loses nothing
+
+
+def png_bytes(rgb: np.ndarray, dpi: float) -> bytes:
+    """An 8-bit RGB PNG of an image, shape (height, width, 3), with its dpi (pHYs) and no
+    other metadata.
+
+    Every row but the first is stored as its difference from the row above (PNG filter 2,
+    "up") and deflated at zlib level :data:`PNG_COMPRESS_LEVEL`: for these plots (mostly
+    flat white, many vertical edges) as small as matplotlib's PNGs (Pillow, level 6,
+    adaptive filters) at a quarter of the time.
+    """
+    import struct
+    import zlib
+
+    rgb = np.asarray(rgb, dtype=np.uint8)
+    height, width, _ = rgb.shape
+    flat = rgb.reshape(height, -1)
+    rows = np.empty((height, 1 + 3 * width), dtype=np.uint8)
+    rows[:, 0] = 2  # filter byte of each row: "up"
+    rows[0, 0] = 0  # the first row has none above it
+    rows[0, 1:] = flat[0]
+    np.subtract(flat[1:], flat[:-1], out=rows[1:, 1:])  # modulo 256, as PNG defines it
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    per_metre = round(dpi / 0.0254)
+    return (b"\x89PNG\r\n\x1a\n"
+            + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+            + chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1))
+            + chunk(b"IDAT", zlib.compress(rows.tobytes(), PNG_COMPRESS_LEVEL))
+            + chunk(b"IEND", b""))
 
 
 #: This process's canvas (built on first use; a forked worker inherits the parent's).
