@@ -18,7 +18,8 @@ untouched. CSV floats use fixed formats (:data:`SUMMARY_FLOAT_FORMAT`, and
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import multiprocessing
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +28,7 @@ import pandas as pd
 from enginehealth.errors import InputError
 from enginehealth.fileio import staged_directory
 from enginehealth.model.result import SimulationResult
-from enginehealth.parallel import fork_map
+from enginehealth.parallel import default_jobs, fork_map
 from enginehealth.reports import figures, tables
 from enginehealth.reports.assessment import Assessment
 from enginehealth.reports.timeseries import timeseries_csv
@@ -79,54 +80,95 @@ def write_report(out_dir: str | Path, assessment: Assessment,
     with staged_directory(out_dir) as stage:
         for s in assessment.scenarios:
             (stage / s).mkdir()
-        # Every file is one task, the slowest first, so that the cores stay evenly busy; the
-        # tasks are small keys into _REPORT, which forked workers inherit (nothing large is
-        # pickled to them).
-        tasks: list[tuple[str, ...]] = [("figure", s, f) for f in figures.FIGURE_NAMES
-                                        for s in assessment.scenarios]
-        tasks += [("timeseries", s) for s in assessment.scenarios] + [("texts",)]
-        _REPORT.update(stage=stage, assessment=assessment, results=results, by_name=by_name,
-                       baselines=baselines, meta=meta,
-                       limits=tables.zone_limits(assessment.settings.zone_table))
+        # The text files start in a process of their own at once, while this one imports
+        # matplotlib for the figures (a core would idle otherwise); the figures, one task
+        # each, then run in forked workers that inherit what the tasks read from _REPORT
+        # (so nothing large is pickled to them).
+        finish = _start(_write_texts, stage, assessment, results, by_name, meta)
         try:
+            _REPORT.update(stage=stage, assessment=assessment, by_name=by_name,
+                           baselines=baselines,
+                           limits=tables.zone_limits(assessment.settings.zone_table))
             figures.prepare()  # once here rather than in every worker
-            for _ in fork_map(_write_task, tasks):
+            tasks = [(s, f) for f in figures.FIGURE_NAMES for s in assessment.scenarios]
+            for _ in fork_map(_write_figure, tasks):
                 pass
+        except BaseException:
+            finish(check=False)
+            raise
         finally:
             _REPORT.clear()
+        finish()
 
 
-#: What the tasks of the running :func:`write_report` read (set and cleared there).
+#: What the figure tasks of the running :func:`write_report` read (set and cleared there).
 _REPORT: dict[str, Any] = {}
 
 
-def _write_task(task: tuple[str, ...]) -> None:
-    """Write the file(s) of one task of :func:`write_report` (in a worker process)."""
-    kind, *keys = task
+def _write_figure(task: tuple[str, str]) -> None:
+    """One figure of :func:`write_report` (in a worker process)."""
+    s, view = task
     r = _REPORT
-    stage: Path = r["stage"]
-    assessment: Assessment = r["assessment"]
-    if kind == "figure":
-        s, view = keys
-        base = r["baselines"][s]
-        figures.write_figures(stage / s, r["by_name"][s], base, assessment.traces[s],
-                              assessment.traces[base.scenario], r["limits"], views=[view])
-    elif kind == "timeseries":
-        (s,) = keys
-        (stage / s / "timeseries.csv").write_text(timeseries_csv(r["by_name"][s]),
-                                                  encoding="utf-8", newline="\n")
-    else:
-        _write_texts(stage, assessment, r["results"], r["by_name"], r["meta"])
+    base = r["baselines"][s]
+    traces = r["assessment"].traces
+    figures.write_figures(r["stage"] / s, r["by_name"][s], base, traces[s],
+                          traces[base.scenario], r["limits"], views=[view])
 
 
 def _write_texts(stage: Path, assessment: Assessment, results: Sequence[SimulationResult],
                  by_name: Mapping[str, SimulationResult], meta: Mapping[str, Any]) -> None:
-    """summary.csv, fmea.md and each scenario's sectors.csv and report.md."""
+    """summary.csv, fmea.md and each scenario's timeseries.csv, sectors.csv and report.md."""
     _csv(assessment.summary, stage / "summary.csv", SUMMARY_FLOAT_FORMAT)
     (stage / "fmea.md").write_text(tables.fmea_markdown(assessment, results, meta),
                                    encoding="utf-8", newline="\n")
     for s in assessment.scenarios:
+        (stage / s / "timeseries.csv").write_text(timeseries_csv(by_name[s]),
+                                                  encoding="utf-8", newline="\n")
         _csv(assessment.sectors[s], stage / s / "sectors.csv", SUMMARY_FLOAT_FORMAT)
         (stage / s / "report.md").write_text(
             tables.scenario_markdown(assessment, by_name[s], meta, list(figures.FIGURE_NAMES)),
             encoding="utf-8", newline="\n")
+
+
+def _start(func: Callable[..., None], *args: Any) -> Callable[..., None]:
+    """Start ``func(*args)`` in a forked process (inline on a single core); return the
+    function that waits for it and raises its exception here (``check=False``: waits
+    only).
+
+    A bare forked process rather than a pool: a pool starts a thread in this process, and
+    the figure workers are forked after this one.
+    """
+    if default_jobs(2) <= 1:
+        func(*args)
+        return lambda check=True: None
+    ctx = multiprocessing.get_context("fork")
+    receive, send = ctx.Pipe(duplex=False)
+
+    def run() -> None:
+        try:
+            func(*args)
+            send.send(None)
+        except BaseException as exc:  # noqa: BLE001 - handed to the parent
+            try:
+                send.send(exc)
+            except Exception:  # noqa: BLE001 - an exception that does not pickle
+                send.send(RuntimeError(f"{type(exc).__name__}: {exc}"))
+
+    proc = ctx.Process(target=run, name="enginehealth-report-texts")
+    proc.start()
+    send.close()
+
+    def finish(check: bool = True) -> None:
+        try:
+            outcome = receive.recv()
+        except EOFError:  # it died without a word (killed, out of memory)
+            outcome = None
+        proc.join()
+        receive.close()
+        if outcome is None and proc.exitcode != 0:
+            outcome = RuntimeError(f"the report's text writer stopped with exit code "
+                                   f"{proc.exitcode}")
+        if check and outcome is not None:
+            raise outcome
+
+    return finish
