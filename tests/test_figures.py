@@ -164,3 +164,26 @@ def test_png_bytes_read_back_as_the_same_pixels(tmp_path):
         np.testing.assert_array_equal(np.asarray(im), rgb)
         assert im.info["dpi"] == pytest.approx((80, 80), abs=0.02)
     assert figures.png_bytes(rgb, 80) == path.read_bytes()
+
+
+@pytest.mark.parametrize("s, size, angle", [("0.25", 10.0, 0.0), ("−2.5", 10.0, 0.0),
+                                            ("piston", 10.0, 90.0), ("[mm/s]", 10.0, 90.0),
+                                            (" level 1 | 2", 6.0, 0.0),
+                                            ("medium-rpm: fuzzy risk score", 12.0, 0.0)])
+def test_a_copied_text_is_the_pixels_draw_text_gives(s, size, angle):
+    from matplotlib.backends.backend_agg import RendererAgg
+
+    canvas = figures._Canvas()
+    canvas.clear()
+    canvas._draw_text(s, 200.0, 300.0, size, angle, "black")
+    canvas._draw_text(s, 200.0, 300.0, size, angle, "black")  # drawn again from the cache
+    copied = np.asarray(canvas.renderer.buffer_rgba()).copy()
+    direct = figures._Canvas()
+    direct.clear()
+    gc = direct.renderer.new_gc()
+    gc.set_foreground((0.0, 0.0, 0.0, 1.0), isRGBA=True)
+    gc.set_antialiased(True)
+    for _ in range(2):
+        direct.renderer.draw_text(gc, 200.0, direct.height - 300.0, s, canvas.font(size), angle)
+    assert isinstance(direct.renderer, RendererAgg)
+    np.testing.assert_array_equal(copied, np.asarray(direct.renderer.buffer_rgba()))

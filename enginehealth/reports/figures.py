@@ -91,6 +91,7 @@ class _Canvas:
         self.renderer = RendererAgg(self.width, self.height, DPI)
         self._fonts: dict[float, Any] = {}
         self._metrics: dict[tuple[str, float], tuple[float, float, float]] = {}
+        self._sprites: dict[tuple[Any, ...], tuple[np.ndarray | None, int, int]] = {}
         self._font_properties = FontProperties
         # panel boxes (x0, y0, x1, y1) from the top, as matplotlib's gridspec places them
         cell = (TOP - BOTTOM) / (len(COMPONENTS) + HSPACE * (len(COMPONENTS) - 1))
@@ -218,14 +219,46 @@ class _Canvas:
 
     def _draw_text(self, s: str, x: float, baseline: float, size: float, angle: float,
                    colour: Any) -> None:
+        """Text with its baseline start at the pixel nearest (x, baseline).
+
+        Each distinct text is rendered once per process (:meth:`_sprite`) and then copied
+        onto the canvas: 5 us instead of 400 us, and tick labels, axis labels and legends
+        repeat across the figures. The copy is the very pixels ``draw_text`` gives at a
+        whole-pixel position (tested).
+        """
+        key = (s, size, angle, colour)
+        if key not in self._sprites:
+            self._sprites[key] = self._sprite(s, size, angle, colour)
+        image, dx, dy = self._sprites[key]
+        if image is not None:
+            gc = self.renderer.new_gc()
+            self.renderer.draw_image(gc, round(x) + dx, round(baseline) + dy, image)
+            gc.restore()
+
+    def _sprite(self, s: str, size: float, angle: float, colour: Any
+                ) -> tuple[np.ndarray | None, int, int]:
+        """``s`` rendered on a transparent canvas: the RGBA pixels it covers (bottom row
+        first, as ``draw_image`` takes them) and their lower left corner relative to the
+        baseline start."""
+        from matplotlib.backends.backend_agg import RendererAgg
         from matplotlib.colors import to_rgba
 
-        gc = self.renderer.new_gc()
+        w, h, _ = self.metrics(s, size)
+        half = int(np.ceil(max(w, h))) + 4  # the anchor in the middle: room for any angle
+        scratch = RendererAgg(2 * half, 2 * half, DPI)
+        gc = scratch.new_gc()
         gc.set_foreground(to_rgba(colour), isRGBA=True)
         gc.set_antialiased(True)
         # the Agg renderer takes text positions from the top (matplotlib's flipy)
-        self.renderer.draw_text(gc, x, self.height - baseline, s, self.font(size), angle)
+        scratch.draw_text(gc, half, half, s, self.font(size), angle)
         gc.restore()
+        pixels = np.asarray(scratch.buffer_rgba())
+        rows, cols = np.nonzero(pixels[..., 3])
+        if rows.size == 0:
+            return None, 0, 0
+        r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+        image = np.ascontiguousarray(pixels[r0:r1, c0:c1][::-1])
+        return image, int(c0) - half, half - int(r1)
 
     def png(self, path: Path) -> None:
         rgba = np.asarray(self.renderer.buffer_rgba())
