@@ -80,18 +80,21 @@ def write_report(out_dir: str | Path, assessment: Assessment,
     with staged_directory(out_dir) as stage:
         for s in assessment.scenarios:
             (stage / s).mkdir()
-        # The text files start in a process of their own at once, while this one imports
-        # matplotlib for the figures (a core would idle otherwise); the figures, one task
-        # each, then run in forked workers that inherit what the tasks read from _REPORT
-        # (so nothing large is pickled to them).
-        finish = _start(_write_texts, stage, assessment, results, by_name, meta)
+        # The small text files and the first time series start in a process of their own
+        # at once, while this one imports matplotlib for the figures (a core would idle
+        # otherwise; the two take about as long); the other time series and the figures,
+        # one task each and the slowest first, then run in forked workers that inherit
+        # what the tasks read from _REPORT (so nothing large is pickled to them).
+        first, others = assessment.scenarios[:2], assessment.scenarios[2:]
+        finish = _start(_write_texts, stage, assessment, results, by_name, meta, first)
         try:
             _REPORT.update(stage=stage, assessment=assessment, by_name=by_name,
                            baselines=baselines,
                            limits=tables.zone_limits(assessment.settings.zone_table))
             figures.prepare()  # once here rather than in every worker
-            tasks = [(s, f) for f in figures.FIGURE_NAMES for s in assessment.scenarios]
-            for _ in fork_map(_write_figure, tasks):
+            tasks = [(s, TIMESERIES) for s in others]
+            tasks += [(s, f) for f in figures.FIGURE_NAMES for s in assessment.scenarios]
+            for _ in fork_map(_write_file, tasks):
                 pass
         except BaseException:
             finish(check=False)
@@ -101,33 +104,43 @@ def write_report(out_dir: str | Path, assessment: Assessment,
         finish()
 
 
-#: What the figure tasks of the running :func:`write_report` read (set and cleared there).
+#: What the tasks of the running :func:`write_report` read (set and cleared there).
 _REPORT: dict[str, Any] = {}
+TIMESERIES = "timeseries.csv"
 
 
-def _write_figure(task: tuple[str, str]) -> None:
-    """One figure of :func:`write_report` (in a worker process)."""
-    s, view = task
+def _write_file(task: tuple[str, str]) -> None:
+    """One figure or time series of :func:`write_report` (in a worker process)."""
+    s, name = task
     r = _REPORT
+    if name == TIMESERIES:
+        _write_timeseries(r["stage"] / s / name, r["by_name"][s])
+        return
     base = r["baselines"][s]
     traces = r["assessment"].traces
     figures.write_figures(r["stage"] / s, r["by_name"][s], base, traces[s],
-                          traces[base.scenario], r["limits"], views=[view])
+                          traces[base.scenario], r["limits"], views=[name])
+
+
+def _write_timeseries(path: Path, result: SimulationResult) -> None:
+    path.write_text(timeseries_csv(result), encoding="utf-8", newline="\n")
 
 
 def _write_texts(stage: Path, assessment: Assessment, results: Sequence[SimulationResult],
-                 by_name: Mapping[str, SimulationResult], meta: Mapping[str, Any]) -> None:
-    """summary.csv, fmea.md and each scenario's timeseries.csv, sectors.csv and report.md."""
+                 by_name: Mapping[str, SimulationResult], meta: Mapping[str, Any],
+                 timeseries: Sequence[str] = ()) -> None:
+    """summary.csv, fmea.md, each scenario's sectors.csv and report.md, and the
+    timeseries.csv of the scenarios in ``timeseries``."""
     _csv(assessment.summary, stage / "summary.csv", SUMMARY_FLOAT_FORMAT)
     (stage / "fmea.md").write_text(tables.fmea_markdown(assessment, results, meta),
                                    encoding="utf-8", newline="\n")
     for s in assessment.scenarios:
-        (stage / s / "timeseries.csv").write_text(timeseries_csv(by_name[s]),
-                                                  encoding="utf-8", newline="\n")
         _csv(assessment.sectors[s], stage / s / "sectors.csv", SUMMARY_FLOAT_FORMAT)
         (stage / s / "report.md").write_text(
             tables.scenario_markdown(assessment, by_name[s], meta, list(figures.FIGURE_NAMES)),
             encoding="utf-8", newline="\n")
+    for s in timeseries:
+        _write_timeseries(stage / s / TIMESERIES, by_name[s])
 
 
 def _start(func: Callable[..., None], *args: Any) -> Callable[..., None]:
