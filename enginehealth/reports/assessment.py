@@ -177,13 +177,10 @@ def _traces(result: SimulationResult, settings: Any,
     imp = np.asarray(impact(rms, zones=settings.zone_table), dtype=float)
     like = np.broadcast_to(np.array([[_likelihood(c, settings)] for c in COMPONENTS]),
                            imp.shape)
-    # the risk of a trace takes few distinct (impact, likelihood) pairs: evaluate each once
-    pairs, inverse = np.unique(np.stack([imp.ravel(), like.ravel()], axis=1), axis=0,
-                               return_inverse=True)
-    score_u, level_u = risk(pairs[:, 0], pairs[:, 1])
-    inverse = np.asarray(inverse).ravel()
-    score = np.asarray(score_u, dtype=float)[inverse].reshape(imp.shape)
-    level = np.asarray(level_u, dtype=int)[inverse].reshape(imp.shape)
+    # most samples sit on an impact plateau (1, 2, ...), where a single risk rule fires
+    # fully and the fuzzy system knows the score without evaluating it
+    score_a, level_a = risk(imp, like)
+    score, level = np.asarray(score_a, dtype=float), np.asarray(level_a, dtype=int)
     cols: dict[str, np.ndarray] = {"t_s": result.t_s[keep], "crank_deg": result.crank_deg[keep]}
     for k, c in enumerate(COMPONENTS):
         cols[f"{c}_running_rms_mm_s"] = np.round(rms[k], VRMS_DECIMALS)
