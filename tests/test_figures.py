@@ -169,7 +169,9 @@ def test_png_bytes_read_back_as_the_same_pixels(tmp_path):
 @pytest.mark.parametrize("s, size, angle", [("0.25", 10.0, 0.0), ("−2.5", 10.0, 0.0),
                                             ("piston", 10.0, 90.0), ("[mm/s]", 10.0, 90.0),
                                             (" level 1 | 2", 6.0, 0.0),
-                                            ("medium-rpm: fuzzy risk score", 12.0, 0.0)])
+                                            ("medium-rpm: fuzzy risk score", 12.0, 0.0),
+                                            ("gjpqy|ÅÉ", 10.0, 0.0), ("gjpqy|ÅÉ", 10.0, 90.0),
+                                            ("tilted", 10.0, 45.0)])
 def test_a_copied_text_is_the_pixels_draw_text_gives(s, size, angle):
     from matplotlib.backends.backend_agg import RendererAgg
 

@@ -243,22 +243,31 @@ class _Canvas:
         from matplotlib.backends.backend_agg import RendererAgg
         from matplotlib.colors import to_rgba
 
-        w, h, _ = self.metrics(s, size)
-        half = int(np.ceil(max(w, h))) + 4  # the anchor in the middle: room for any angle
-        scratch = RendererAgg(2 * half, 2 * half, DPI)
+        w, h, d = self.metrics(s, size)
+        pad = 6  # room for glyphs that reach past their metrics
+        along, across = int(np.ceil(w)) + 2 * pad, int(np.ceil(h)) + 2 * pad
+        if angle == 0.0:  # canvas just large enough; the baseline start (x, y) from below
+            width, height, x, y = along, across, pad, pad + int(np.ceil(d))
+        elif angle == 90.0:  # the ascent to the left, the text upwards
+            width, height, x, y = across, along, pad + int(np.ceil(h - d)), pad
+        else:  # any other angle: the start in the middle of a square
+            x = y = along + across
+            width = height = 2 * x
+        scratch = RendererAgg(width, height, DPI)
         gc = scratch.new_gc()
         gc.set_foreground(to_rgba(colour), isRGBA=True)
         gc.set_antialiased(True)
         # the Agg renderer takes text positions from the top (matplotlib's flipy)
-        scratch.draw_text(gc, half, half, s, self.font(size), angle)
+        scratch.draw_text(gc, x, height - y, s, self.font(size), angle)
         gc.restore()
         pixels = np.asarray(scratch.buffer_rgba())
-        rows, cols = np.nonzero(pixels[..., 3])
+        alpha = pixels[..., 3]
+        rows, cols = np.flatnonzero(alpha.any(axis=1)), np.flatnonzero(alpha.any(axis=0))
         if rows.size == 0:
             return None, 0, 0
-        r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+        r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
         image = np.ascontiguousarray(pixels[r0:r1, c0:c1][::-1])
-        return image, int(c0) - half, half - int(r1)
+        return image, int(c0) - x, (height - int(r1)) - y
 
     def png(self, path: Path) -> None:
         rgba = np.asarray(self.renderer.buffer_rgba())
