@@ -25,9 +25,9 @@ bottom=0.06, hspace=0.12)``. A report draws 20 figures; matplotlib's figure, axe
 artists cost about 90 ms a figure, most of it Python bookkeeping, the renderer calls about
 a third of that, and leaving out ``matplotlib.figure`` and ``matplotlib.axes`` halves the
 import. matplotlib is imported inside the plotting functions only. The vibration traces are
-drawn as their per-pixel-column envelope (:func:`column_envelope`: every peak is kept), and
-the PNG is written as RGB (the figure is opaque) with the "up" filter at zlib level 2
-(:func:`png_bytes`).
+drawn as their per-pixel-column envelope (:func:`column_envelope`: every peak is kept), each
+distinct text is rendered once per process and copied, and the PNG is written as RGB (the
+figure is opaque) with the "up" filter at zlib level 2 (:func:`png_bytes`).
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ PNG_COMPRESS_LEVEL = 2
 CYCLE_DEG = 720.0
 #: Pixel columns the vibration traces are reduced to: the axes' width in pixels (544;
 #: 2400 samples per cycle are 4.4 per column).
-ENVELOPE_COLUMNS = round(FIGSIZE_IN[0] * DPI * (0.98 - 0.13))
+ENVELOPE_COLUMNS = round(FIGSIZE_IN[0] * DPI * (RIGHT - LEFT))
 
 
 class _Canvas:
@@ -105,9 +105,11 @@ class _Canvas:
 
     @staticmethod
     def px(points: float) -> float:
+        """Points to pixels."""
         return points * DPI / 72.0
 
     def clear(self) -> None:
+        """A white, opaque figure."""
         self.renderer.clear()
         w, h = self.width, self.height
         self.fill([(0, 0), (w, 0), (w, h), (0, h)], "white")
@@ -158,6 +160,7 @@ class _Canvas:
 
     def fill(self, corners: Any, face: Any, edge: Any = None, lw: float = 0.0,
              alpha: float | None = None, path: Any = None) -> None:
+        """A filled polygon (``corners``) or ``path``, with an edge of ``lw`` points."""
         from matplotlib.colors import to_rgba
         from matplotlib.path import Path as MplPath
         from matplotlib.transforms import IdentityTransform
@@ -175,6 +178,7 @@ class _Canvas:
         gc.restore()
 
     def font(self, size: float) -> Any:
+        """matplotlib's default font at ``size`` points."""
         if size not in self._fonts:
             self._fonts[size] = self._font_properties(size=size)
         return self._fonts[size]
@@ -206,7 +210,6 @@ class _Canvas:
         on (x, y): matplotlib's y-axis label (``rotation_mode="anchor"``)."""
         metrics = [self.metrics(s, size) for s in lines]
         _, lp_h, lp_d = self.metrics("lp", size)
-        width = max(w for w, _, _ in metrics)
         ys, cursor = [], 0.0  # baselines below the block top, unrotated
         for i, (_, h, d) in enumerate(metrics):
             cursor = -(h - d) if i == 0 else cursor - max((lp_h - lp_d) * 1.2, (h - d) * 1.2)
@@ -214,8 +217,9 @@ class _Canvas:
             cursor -= d
         bottom = ys[-1] - metrics[-1][2]
         for s, (w, _, _), yb in zip(lines, metrics, ys, strict=True):
-            ux, uy = width / 2.0 - w / 2.0 - width / 2.0, yb - bottom  # from the anchor
-            self._draw_text(s, x - uy, y + ux, size, 90.0, "black")
+            # each line centred on the anchor (multialignment "center"), then rotated
+            along, up = -w / 2.0, yb - bottom
+            self._draw_text(s, x - up, y + along, size, 90.0, "black")
 
     def _draw_text(self, s: str, x: float, baseline: float, size: float, angle: float,
                    colour: Any) -> None:
@@ -394,8 +398,8 @@ class _Panel:
 
 def _draw_axes(canvas: _Canvas, panels: list[_Panel], x_ticks: tuple[np.ndarray, list[str], str],
                ylabels: Sequence[str], xlabel: str) -> None:
-    """Grid, ticks, tick labels, axis labels and frames of the panels (x axis shared, its
-    labels under the last panel)."""
+    """Grid, ticks, tick labels and axis labels of the panels (x axis shared, its labels
+    under the last panel); drawn before the data, as matplotlib draws the axes."""
     tick_len = canvas.px(TICK_LENGTH)
     label_gap = canvas.px(TICK_LENGTH + TICK_PAD)
     xlocs, xlabs, xoffset = x_ticks
