@@ -200,3 +200,16 @@ def test_meta_may_be_minimal(tmp_path, monkeypatch, synthetic_report_inputs):
     assert "- enginehealth version: unknown" in text.splitlines()
     assert "Not recorded for this run." in text
     assert "- seeds: medium-rpm 0, piston-fault 7, crankshaft-fault 8" in text.splitlines()
+
+
+def test_a_text_writer_that_dies_fails_the_report(tmp_path, monkeypatch, synthetic_report_inputs):
+    import os
+
+    if writer.default_jobs(2) <= 1:
+        pytest.skip("one core: the text files are written in this process")
+    monkeypatch.setattr(writer, "_write_texts", lambda *a, **k: os._exit(3))
+    out = tmp_path / "died"
+    with pytest.raises(RuntimeError, match="exit code 3"):
+        write_report(out, *synthetic_report_inputs, META)
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
