@@ -55,27 +55,3 @@ def test_the_shared_systems_are_the_ones_a_new_system_equals():
     i, li = np.meshgrid(np.linspace(1, 5, 9), np.linspace(1, 5, 9))
     np.testing.assert_allclose(risk_system().evaluate(i, li)[0], FuzzyRisk().evaluate(i, li)[0],
                                rtol=0.0, atol=1e-12)
-
-
-def test_membership_functions_are_scikit_fuzzys_bit_for_bit():
-    import skfuzzy as fuzz
-
-    from enginehealth.inference.impact import IMPACT_UNIVERSE, trapmf, trimf
-    from enginehealth.inference.risk import SCALE_UNIVERSE, SCORE_UNIVERSE
-
-    rng = np.random.default_rng(11)
-    universes = [IMPACT_UNIVERSE, SCALE_UNIVERSE, SCORE_UNIVERSE, FuzzyImpact().universe_mm_s,
-                 np.sort(rng.uniform(-3.0, 9.0, 500))]
-    for x in universes:
-        lo, hi = float(x[0]), float(x[-1])
-        shapes = [np.sort(rng.uniform(lo, hi, 4)) for _ in range(40)]
-        shapes += [np.array([lo, lo, hi, hi]), np.array([lo, lo, lo, hi]),
-                   np.array([x[3], x[3], x[3], x[3]]), np.array([x[1], x[5], x[5], x[9]])]
-        for p in shapes:
-            assert np.array_equal(trapmf(x, p), fuzz.trapmf(x, p))
-            assert np.array_equal(trimf(x, p[:3]), fuzz.trimf(x, p[:3]))
-            assert np.array_equal(trimf(x, p[1:]), fuzz.trimf(x, p[1:]))
-    # the systems' terms, as scikit-fuzzy builds them
-    fi = FuzzyImpact()
-    for name, bp in fi.breakpoints_mm_s.items():
-        assert np.array_equal(fi.input_mf[name], fuzz.trapmf(fi.universe_mm_s, list(bp)))

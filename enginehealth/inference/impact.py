@@ -7,8 +7,7 @@ are scored in one call; :meth:`FuzzyImpact.control_system` builds the equivalent
 ``skfuzzy.control.ControlSystem`` and the tests check the two agree to 1e-9.
 
 Input terms (zone table limits ``L1 < L2 < L3`` = A/B, B/C, C/D, next severity grade
-``G``, transition width ``w`` = 10 % by default; all built with scikit-fuzzy's ``trapmf``,
-as :func:`trapmf` replicates it)::
+``G``, transition width ``w`` = 10 % by default; all built with ``skfuzzy.trapmf``)::
 
     Good            trap(0,   0,   t1,  L1)     t1 = max(0,  (1 - w) L1)
     Satisfactory    trap(t1,  L1,  t2,  L2)     t2 = max(L1, (1 - w) L2)
@@ -50,6 +49,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
+import skfuzzy as fuzz
 
 from enginehealth.errors import InputError
 from enginehealth.inference.zones import ZoneTable, get_zone_table
@@ -87,55 +87,12 @@ __all__ = [
     "impact",
     "impact_system",
     "rule_label",
-    "trapmf",
-    "trimf",
 ]
 
 
 def rule_label(antecedent: str, consequent: str) -> str:
     """The display name of a rule, e.g. ``"Good -> Very Low"``."""
     return f"{antecedent} -> {consequent}"
-
-
-# ---------------------------------------------------------------------------------------
-# scikit-fuzzy's membership functions, replicated
-# ---------------------------------------------------------------------------------------
-# ``skfuzzy.trimf`` and ``skfuzzy.trapmf`` (scikit-fuzzy 0.5.0, skfuzzy/membership/
-# generatemf.py), the same operations in the same order, so the same bits (tested against
-# scikit-fuzzy): importing scikit-fuzzy loads scipy, 0.2 s, more than all the fuzzy scoring
-# of a report, and these two functions are all the scoring takes from it. skfuzzy.control
-# stays the reference the vectorised systems are checked against.
-
-def trimf(x: np.ndarray, abc: Any) -> np.ndarray:
-    """Triangular membership ``trimf(a, b, c)`` on the universe ``x`` (``skfuzzy.trimf``)."""
-    a, b, c = np.r_[abc]
-    if not (a <= b <= c):
-        raise InputError(f"trimf: needs a <= b <= c, got {a}, {b}, {c}")
-    y = np.zeros(len(x))
-    if a != b:
-        idx = np.nonzero(np.logical_and(a < x, x < b))[0]
-        y[idx] = (x[idx] - a) / float(b - a)
-    if b != c:
-        idx = np.nonzero(np.logical_and(b < x, x < c))[0]
-        y[idx] = (c - x[idx]) / float(c - b)
-    y[np.nonzero(x == b)] = 1
-    return y
-
-
-def trapmf(x: np.ndarray, abcd: Any) -> np.ndarray:
-    """Trapezoidal membership ``trapmf(a, b, c, d)`` on the universe ``x``
-    (``skfuzzy.trapmf``)."""
-    a, b, c, d = np.r_[abcd]
-    if not (a <= b <= c <= d):
-        raise InputError(f"trapmf: needs a <= b <= c <= d, got {a}, {b}, {c}, {d}")
-    y = np.ones(len(x))
-    idx = np.nonzero(x <= b)[0]
-    y[idx] = trimf(x[idx], np.r_[a, b, b])
-    idx = np.nonzero(x >= c)[0]
-    y[idx] = trimf(x[idx], np.r_[c, c, d])
-    y[np.nonzero(x < a)[0]] = 0.0
-    y[np.nonzero(x > d)[0]] = 0.0
-    return y
 
 
 # ---------------------------------------------------------------------------------------
@@ -465,10 +422,10 @@ class FuzzyImpact:
         grid = grid[grid < U]
         near = np.min(np.abs(grid[:, None] - knots[None, :]), axis=1) < 1e-6 * VELOCITY_STEP_MM_S
         self.universe_mm_s = np.union1d(grid[~near], knots)
-        self.input_mf = {name: trapmf(self.universe_mm_s, list(bp))
+        self.input_mf = {name: fuzz.trapmf(self.universe_mm_s, list(bp))
                          for name, bp in self.breakpoints_mm_s.items()}
         self.output_universe = IMPACT_UNIVERSE.copy()
-        self.output_mf = {name: trimf(self.output_universe, [k, k + 1.0, k + 2.0])
+        self.output_mf = {name: fuzz.trimf(self.output_universe, [k, k + 1.0, k + 2.0])
                           for k, name in enumerate(IMPACT_TERMS)}
         self.rules = IMPACT_RULES
         self.rule_names = tuple(rule_label(a, c) for a, c in self.rules)

@@ -2,8 +2,7 @@
 
 The matrix is the source study's (domain notes, section 4; :data:`RISK_MATRIX`). Like
 :mod:`enginehealth.inference.impact`, the system is defined with scikit-fuzzy membership
-functions (``trimf``, ``trapmf``, as :mod:`~enginehealth.inference.impact` replicates them)
-and rules and evaluated by a vectorised replica of :mod:`skfuzzy.control`
+functions and rules and evaluated by a vectorised replica of :mod:`skfuzzy.control`
 (checked against it to 1e-9).
 
 Design
@@ -43,16 +42,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
+import skfuzzy as fuzz
 
 from enginehealth.errors import InputError
-from enginehealth.inference.impact import (
-    IMPACT_TERMS,
-    _CentroidEngine,
-    _checked_array,
-    _fuzzify,
-    trapmf,
-    trimf,
-)
+from enginehealth.inference.impact import IMPACT_TERMS, _CentroidEngine, _checked_array, _fuzzify
 from enginehealth.inference.likelihood import LIKELIHOOD_TERMS
 
 if TYPE_CHECKING:  # imported where used: skfuzzy.control pulls in pyplot (0.3 s)
@@ -198,13 +191,13 @@ class FuzzyRisk:
         self._and = np.multiply if and_method == "product" else np.fmin
         x = SCALE_UNIVERSE.copy()
         self.universe = x
-        tri = [trimf(x, [max(1.0, k - 1.0), float(k), min(5.0, k + 1.0)])
+        tri = [fuzz.trimf(x, [max(1.0, k - 1.0), float(k), min(5.0, k + 1.0)])
                for k in range(1, 6)]
         self.impact_mf = dict(zip(IMPACT_TERMS, tri, strict=True))
         self.likelihood_mf = dict(zip(LIKELIHOOD_TERMS, tri, strict=True))
         self.score_universe = SCORE_UNIVERSE.copy()
         self.score_mf = {
-            f"rank {r}": trapmf(self.score_universe,
+            f"rank {r}": fuzz.trapmf(self.score_universe,
                                      [(100 * r - 45) / 100, (100 * r - 40) / 100,
                                       (100 * r + 40) / 100, (100 * r + 45) / 100])
             for r in range(1, 26)
