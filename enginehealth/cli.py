@@ -6,8 +6,10 @@ Exit codes: 0 success, 1 data / configuration / solver error, 2 usage error.
 from __future__ import annotations
 
 import functools
+import logging
 import os
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -380,8 +382,31 @@ def parameters(config_path: Path | None, group: str | None) -> None:
                         tablefmt="github"))
 
 
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    """Warnings as one plain line on stderr (no source path and line for the crew)."""
+    text = str(message).removeprefix("enginehealth: ")
+    click.echo(f"warning: {text}", err=True)
+
+
+class _EchoHandler(logging.Handler):
+    """Informational notes of the library (e.g. a first-run compile) on stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        click.echo(f"enginehealth: {record.getMessage()}", err=True)
+
+
+def _console_output() -> None:
+    warnings.showwarning = _show_warning
+    log = logging.getLogger("enginehealth.model.compiled")
+    if not any(isinstance(h, _EchoHandler) for h in log.handlers):
+        log.addHandler(_EchoHandler(logging.INFO))
+        log.setLevel(logging.INFO)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Console-script entry point; never shows a traceback for a known error."""
+    _console_output()
     try:
         cli.main(args=list(argv) if argv is not None else None, prog_name="enginehealth")
     except KeyboardInterrupt:

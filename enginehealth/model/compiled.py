@@ -170,7 +170,8 @@ def compiled(name: str, key: str, build: Callable[[dict[str, Any]], ca.Function]
                    f"{ENV_CACHE_DIR} to a writable directory; the model runs in CasADi's "
                    "interpreter (same results, about 2x slower)")
         return build({})
-    _log.info("compiling %s with %s (once; kept in %s)", name, compiler, entry.parent)
+    _log.info("compiling %s with %s (first run with these settings; kept in %s)", name,
+              compiler, entry.parent)
     try:
         with _private_cwd():
             function = build(_jit_options(compiler, entry))

@@ -1,0 +1,57 @@
+"""What the console shows around a run: a first-run compile notice, and a missing
+compiler as one plain warning line (no source path, no traceback), with the same report."""
+
+from __future__ import annotations
+
+import warnings
+
+import pytest
+
+from enginehealth import cli as cli_module
+from enginehealth.model import compiled as comp
+from enginehealth.model import simulate as sim
+
+ARGS = ["simulate", "medium-rpm", "-q"]
+
+
+@pytest.fixture
+def console(tmp_path, monkeypatch):
+    """A fresh compiled-model cache and no in-process Functions; warnings shown (the
+    suite turns them into errors) and the console hooks undone afterwards."""
+    monkeypatch.setenv(comp.ENV_CACHE_DIR, str(tmp_path / "cache"))
+    monkeypatch.setattr(sim, "_INTEGRATORS", {})
+    monkeypatch.setattr(sim, "_OUTPUT_MAPS", {})
+    monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)
+    comp._warned.clear()
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        yield tmp_path
+
+
+def _run(args: list[str]) -> int:
+    with pytest.raises(SystemExit) as done:
+        cli_module.main(args)
+    return done.value.code
+
+
+@pytest.mark.skipif(comp.find_compiler() is None, reason="no C compiler")
+def test_first_run_says_it_compiles_then_stays_quiet(console, capsys):
+    assert _run([*ARGS, "--out", str(console / "a")]) == 0
+    first = capsys.readouterr().err
+    assert "enginehealth: compiling engine_cycles" in first
+    assert "first run with these settings" in first
+    sim._INTEGRATORS.clear()
+    sim._OUTPUT_MAPS.clear()  # as a new process: load from the cache
+    assert _run([*ARGS, "--out", str(console / "b")]) == 0
+    assert "compiling" not in capsys.readouterr().err
+
+
+def test_no_compiler_is_one_plain_warning(console, capsys, monkeypatch):
+    monkeypatch.setattr(comp, "find_compiler", lambda: None)
+    assert _run([*ARGS, "--out", str(console / "c")]) == 0
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "compiler" in line]
+    assert lines == ["warning: no C compiler found (set CC or install gcc); the model runs in "
+                     "CasADi's interpreter (same results, about 2x slower)"]
+    assert "RuntimeWarning" not in err and ".py:" not in err
+    assert (console / "c" / "medium-rpm").is_dir()
