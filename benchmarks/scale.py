@@ -16,7 +16,10 @@ benchmarks.scale --child ...``) so that its memory (``VmRSS``/``VmHWM`` of the c
   written to a CSV as it arrives and the result dropped.
 
 The children run alternating (configurations rotate within each repetition). Timing is
-inside the child (after imports and the model build), per run = wall / N.
+inside the child (after imports and the model build), per run = wall / N. Every child
+loads the compiled model from one private cache, filled by an untimed child first; both
+modes build (load) the integrator and the output map in the parent before forking
+(``prepare_workers``), inside the timed window.
 """
 
 from __future__ import annotations
@@ -36,7 +39,15 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.machine import Section, Table, fmt_s, median, run_section, say
+from benchmarks.machine import (
+    Section,
+    Table,
+    fmt_s,
+    median,
+    private_compile_cache,
+    run_section,
+    say,
+)
 
 TITLE = "4. Scale: sweep over speed x piston damping, serial vs parallel"
 SPEEDUP_TARGET = 1.6
@@ -150,7 +161,7 @@ def _result_bytes(result: Any) -> int:
 def child(n: int, jobs: int, mode: str, settings_kw: dict[str, int]) -> dict[str, Any]:
     """Run one configuration and return its measurements (called in a fresh process)."""
     from enginehealth.model.engine import engine_model
-    from enginehealth.model.simulate import SimulationSettings, simulate_many
+    from enginehealth.model.simulate import SimulationSettings, prepare_workers, simulate_many
     from enginehealth.parallel import fork_map
 
     engine_model()
@@ -172,6 +183,7 @@ def child(n: int, jobs: int, mode: str, settings_kw: dict[str, int]) -> dict[str
                 writer.writerow(summary_row(s, r))
             retained = sum(_result_bytes(r) for r in results)
         else:  # streamed: one row per run, nothing kept
+            prepare_workers(settings)  # as simulate_many and `enginehealth sweep` do
             for row in fork_map(_summary_worker, [(s, settings) for s in scenarios], jobs):
                 writer.writerow(row)
                 fh.flush()
@@ -213,6 +225,15 @@ def _spawn(n: int, jobs: int, mode: str, settings: dict[str, int]) -> dict[str, 
 # the section
 # --------------------------------------------------------------------------------------
 def _body(section: Section, cfg: Config) -> None:
+    # every child loads the compiled model from one private cache, filled by an untimed
+    # run first, as any run after a user's first one does (and the user's cache is left
+    # alone); otherwise each parallel worker would compile it in the timed window
+    with private_compile_cache("bench_scale_cache_"):
+        _spawn(cfg.sizes[0], 1, "simulate_many", cfg.settings)
+        _measure(section, cfg)
+
+
+def _measure(section: Section, cfg: Config) -> None:
     configs = [(mode, jobs) for mode in MODES for jobs in (1, cfg.jobs)]
     meas: dict[tuple[int, str, int], list[dict[str, Any]]] = {}
     for n in cfg.sizes:
@@ -291,7 +312,8 @@ def _body(section: Section, cfg: Config) -> None:
         "this configuration actually got. Below ~1.9 for jobs=2, other work on the shared "
         "machine took a core, and the speed-up shows that rather than the code.",
         "per run = child-measured wall / N (imports and the model build excluded; pool "
-        "start-up and the per-process integrator build included).",
+        "start-up and loading the compiled integrator from the (warm, private) cache "
+        "included).",
         "RSS at start / end: `VmRSS` of the child after imports and the model build / right "
         "after the sweep, while simulate_many's results are still referenced. Peak RSS: "
         "`VmHWM` of the child, reset (`/proc/self/clear_refs`) at the start of the sweep, "
