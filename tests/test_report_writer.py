@@ -205,7 +205,9 @@ def test_meta_may_be_minimal(tmp_path, monkeypatch, synthetic_report_inputs):
 def test_a_text_writer_that_dies_fails_the_report(tmp_path, monkeypatch, synthetic_report_inputs):
     import os
 
-    if writer.default_jobs(2) <= 1:
+    from enginehealth.parallel import default_jobs
+
+    if default_jobs(2) <= 1:
         pytest.skip("one core: the text files are written in this process")
     monkeypatch.setattr(writer, "_write_texts", lambda *a, **k: os._exit(3))
     out = tmp_path / "died"

@@ -18,8 +18,7 @@ untouched. CSV floats use fixed formats (:data:`SUMMARY_FLOAT_FORMAT`, and
 
 from __future__ import annotations
 
-import multiprocessing
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +27,7 @@ import pandas as pd
 from enginehealth.errors import InputError
 from enginehealth.fileio import staged_directory
 from enginehealth.model.result import SimulationResult
-from enginehealth.parallel import default_jobs, fork_map
+from enginehealth.parallel import fork_call, fork_map
 from enginehealth.reports import figures, tables
 from enginehealth.reports.assessment import Assessment
 from enginehealth.reports.timeseries import timeseries_csv
@@ -86,7 +85,7 @@ def write_report(out_dir: str | Path, assessment: Assessment,
         # one task each and the slowest first, then run in forked workers that inherit
         # what the tasks read from _REPORT (so nothing large is pickled to them).
         first, others = assessment.scenarios[:2], assessment.scenarios[2:]
-        finish = _start(_write_texts, stage, assessment, results, by_name, meta, first)
+        finish = fork_call(_write_texts, stage, assessment, results, by_name, meta, first)
         try:
             _REPORT.update(stage=stage, assessment=assessment, by_name=by_name,
                            baselines=baselines,
@@ -141,47 +140,3 @@ def _write_texts(stage: Path, assessment: Assessment, results: Sequence[Simulati
             encoding="utf-8", newline="\n")
     for s in timeseries:
         _write_timeseries(stage / s / TIMESERIES, by_name[s])
-
-
-def _start(func: Callable[..., None], *args: Any) -> Callable[..., None]:
-    """Start ``func(*args)`` in a forked process (inline on a single core); return the
-    function that waits for it and raises its exception here (``check=False``: waits
-    only).
-
-    A bare forked process rather than a pool: a pool starts a thread in this process, and
-    the figure workers are forked after this one.
-    """
-    if default_jobs(2) <= 1:
-        func(*args)
-        return lambda check=True: None
-    ctx = multiprocessing.get_context("fork")
-    receive, send = ctx.Pipe(duplex=False)
-
-    def run() -> None:
-        try:
-            func(*args)
-            send.send(None)
-        except BaseException as exc:  # noqa: BLE001 - handed to the parent
-            try:
-                send.send(exc)
-            except Exception:  # noqa: BLE001 - an exception that does not pickle
-                send.send(RuntimeError(f"{type(exc).__name__}: {exc}"))
-
-    proc = ctx.Process(target=run, name="enginehealth-report-texts")
-    proc.start()
-    send.close()
-
-    def finish(check: bool = True) -> None:
-        try:
-            outcome = receive.recv()
-        except EOFError:  # it died without a word (killed, out of memory)
-            outcome = None
-        proc.join()
-        receive.close()
-        if outcome is None and proc.exitcode != 0:
-            outcome = RuntimeError(f"the report's text writer stopped with exit code "
-                                   f"{proc.exitcode}")
-        if check and outcome is not None:
-            raise outcome
-
-    return finish
