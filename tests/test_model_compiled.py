@@ -71,20 +71,21 @@ def _value(f: ca.Function) -> np.ndarray:
 
 @needs_compiler
 def test_simulation_is_bit_identical_compiled_and_interpreted(cache, monkeypatch):
-    """piston-fault is the most sensitive preset (slap in rough contact: a changed last
-    bit changes the step sequence); all outputs and the step count must be equal."""
-    fast = simulate(PRESETS["piston-fault"], settings=SHORT)
+    """Every preset, all outputs and the step count equal. piston-fault is the most
+    sensitive (slap in rough contact: a changed last bit changes the step sequence)."""
+    fast = {name: simulate(s, settings=SHORT) for name, s in PRESETS.items()}
     assert any(cache.glob("engine_cycles-*/function.casadi"))
     assert any(cache.glob("engine_outputs-*/function.casadi"))
     monkeypatch.setenv(comp.ENV_JIT, "0")
     monkeypatch.setattr(sim, "_INTEGRATORS", {})
     monkeypatch.setattr(sim, "_OUTPUT_MAPS", {})
-    slow = simulate(PRESETS["piston-fault"], settings=SHORT)
-    assert fast.info["steps"] == slow.info["steps"] > 1000
-    for c in fast.velocity_mm_s:
-        assert np.array_equal(fast.velocity_mm_s[c], slow.velocity_mm_s[c]), c
-        assert np.array_equal(fast.displacement_m[c], slow.displacement_m[c]), c
-    assert np.array_equal(fast.pressure_pa, slow.pressure_pa)
+    for name, scenario in PRESETS.items():
+        slow = simulate(scenario, settings=SHORT)
+        assert fast[name].info["steps"] == slow.info["steps"] > 1000, name
+        for c in slow.velocity_mm_s:
+            assert np.array_equal(fast[name].velocity_mm_s[c], slow.velocity_mm_s[c]), (name, c)
+            assert np.array_equal(fast[name].displacement_m[c], slow.displacement_m[c]), (name, c)
+        assert np.array_equal(fast[name].pressure_pa, slow.pressure_pa), name
 
 
 @needs_compiler
