@@ -215,3 +215,20 @@ def test_a_text_writer_that_dies_fails_the_report(tmp_path, monkeypatch, synthet
         write_report(out, *synthetic_report_inputs, META)
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_run_section_records_how_each_result_was_integrated(synthetic_report_inputs):
+    """Reproducibility: the solver settings a result carries are printed with the seeds;
+    results without them (synthetic, measured records) print no simulation line."""
+    from dataclasses import replace
+
+    from enginehealth.reports import tables
+
+    assessment, results = synthetic_report_inputs[0], list(synthetic_report_inputs[1])
+    assert "- simulation:" not in tables.assumptions(assessment, results, META)
+    info = {"method": "bdf", "reltol": 1e-8, "abstol": 1e-5, "warmup_cycles": 2,
+            "cycles": 4, "samples_per_cycle": 1200}
+    results[0] = replace(results[0], info=info)
+    text = tables.assumptions(assessment, results, META)
+    assert ("- simulation: CVODES bdf, reltol 1e-08, abstol 1e-05 on the scaled states, "
+            "2 warm-up + 4 kept cycles of 1200 samples") in text

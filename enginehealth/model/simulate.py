@@ -283,7 +283,8 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
               # buffer evaluations); one Jacobian per linear-solver setup
               "jacobian_evals": int(stats.get("nlinsetups", -1)),
               "simulated_s": (settings.warmup_cycles + settings.cycles) * period,
-              "reltol": settings.reltol, "abstol": settings.abstol,
+              "method": settings.method, "reltol": settings.reltol,
+              "abstol": settings.abstol,
               "samples_per_cycle": settings.samples_per_cycle,
               "warmup_cycles": settings.warmup_cycles, "cycles": settings.cycles,
               # whole steady-state cycles: windowed metrics may wrap around the record

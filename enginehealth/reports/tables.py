@@ -273,11 +273,22 @@ def assumptions(assessment: Assessment, results: Sequence[SimulationResult],
     seeds = meta.get("seeds") or {r.scenario: r.seed for r in results}
     out += ["", "### Run", ""]
     out.append("- seeds: " + ", ".join(f"{k} {v}" for k, v in seeds.items()))
+    runs = sorted({_simulation_text(r.info) for r in results if "reltol" in r.info})
+    if runs:
+        out.append("- simulation: " + "; ".join(runs))
     out += version_lines(meta)
     for key, value in meta.items():
         if key not in _KNOWN_META:
             out.append(f"- {key}: {value}")
     return "\n".join(out) + "\n"
+
+
+def _simulation_text(info: Mapping[str, Any]) -> str:
+    """How a result was integrated, from its ``info`` (enough to reproduce it)."""
+    return (f"CVODES {info.get('method', 'bdf')}, reltol {info['reltol']:g}, abstol "
+            f"{info['abstol']:g} on the scaled states, {info.get('warmup_cycles', '?')} "
+            f"warm-up + {info.get('cycles', '?')} kept cycles of "
+            f"{info.get('samples_per_cycle', '?')} samples")
 
 
 def _knowledge_sources(assessment: Assessment) -> str:
