@@ -8,7 +8,7 @@ samples are uniform in time for each scenario, at ``fs = samples_per_cycle * rpm
 
 The integrator and the output function are compiled to C and cached on disk when a C
 compiler is available (:mod:`enginehealth.model.compiled`: same bits as CasADi's
-interpreter, about 3x faster), and evaluated straight into numpy arrays.
+interpreter, about 2x faster), and evaluated straight into numpy arrays.
 """
 
 from __future__ import annotations
