@@ -309,9 +309,12 @@ def test_stale_sources_are_swept_on_load(cache):
     comp.compiled("small", "k1", _Counter())
     entry = next(cache.glob("small-*"))
     stale, fresh = entry / "jit_tmpSTALE1.c", entry / "jit_tmpFRESH1.c"
-    for path in (stale, fresh):
+    stale_obj, fresh_obj = entry / "stale_build.o", entry / "fresh_build.o"
+    for path in (stale, fresh, stale_obj, fresh_obj):
         path.write_text("/* left by a killed process */")
     old = time.time() - 2 * comp.STALE_SOURCE_S
-    os.utime(stale, (old, old))
+    for path in (stale, stale_obj):
+        os.utime(path, (old, old))
     comp.compiled("small", "k1", _Counter())
     assert not stale.exists() and fresh.exists()
+    assert not stale_obj.exists() and fresh_obj.exists()  # fresh: a build in progress

@@ -180,8 +180,11 @@ def compiled(name: str, key: str, build: Callable[[dict[str, Any]], ca.Function]
         _warn_once(f"compiling {name} with {compiler} failed ({_last_line(exc)}); the "
                    "model runs in CasADi's interpreter (same results, about 2x slower)")
         return function
-    for leftover in entry.glob("*.o"):
-        leftover.unlink(missing_ok=True)
+    # object files are only needed until their library is linked; another process may be
+    # compiling into the same entry, so only those whose library exists go
+    for obj in entry.glob("*.o"):
+        if obj.with_suffix(".so").exists():
+            obj.unlink(missing_ok=True)
     _save(function, saved)
     _prune(entry.parent)
     return function
@@ -203,9 +206,10 @@ def _save(function: ca.Function, path: Path) -> None:
 
 
 def _sweep_sources(entry: Path, older_than_s: float = STALE_SOURCE_S) -> None:
-    """Remove generated C sources that processes killed before exit left in ``entry``."""
+    """Remove generated C sources and objects that processes killed before exit (or
+    before linking) left in ``entry``."""
     now = time.time()
-    for source in entry.glob("jit_tmp*.c"):
+    for source in [*entry.glob("jit_tmp*.c"), *entry.glob("*.o")]:
         with contextlib.suppress(OSError):
             if now - source.stat().st_mtime > older_than_s:
                 source.unlink()
