@@ -19,6 +19,7 @@ def console(tmp_path, monkeypatch):
     """A fresh compiled-model cache and no in-process Functions; warnings shown (the
     suite turns them into errors) and the console hooks undone afterwards."""
     monkeypatch.setenv(comp.ENV_CACHE_DIR, str(tmp_path / "cache"))
+    monkeypatch.setenv(comp.ENV_JIT, "1")  # the suite switches it off without a compiler
     monkeypatch.setattr(sim, "_INTEGRATORS", {})
     monkeypatch.setattr(sim, "_OUTPUT_MAPS", {})
     monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)

@@ -294,7 +294,7 @@ def test_bad_options_raise_instead_of_blaming_the_compiler(cache):
     assert not [w for w in caught if "compiling" in str(w.message)]
 
 
-def test_solver_statistics_are_per_call(cache):
+def test_solver_statistics_are_per_call():
     """CasADi's own call counters accumulate over buffer evaluations; the statistics a
     SimulationResult reports must describe its own integration."""
     first = simulate(PRESETS["medium-rpm"], settings=SHORT)
