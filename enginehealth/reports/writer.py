@@ -85,7 +85,7 @@ def write_report(out_dir: str | Path, assessment: Assessment,
         # one task each and the slowest first, then run in forked workers that inherit
         # what the tasks read from _REPORT (so nothing large is pickled to them).
         first, others = assessment.scenarios[:2], assessment.scenarios[2:]
-        finish = fork_call(_write_texts, stage, assessment, results, by_name, meta, first)
+        finish = fork_call(_write_texts, stage, assessment, results, meta, first)
         try:
             _REPORT.update(stage=stage, assessment=assessment, by_name=by_name,
                            baselines=baselines,
@@ -126,10 +126,10 @@ def _write_timeseries(path: Path, result: SimulationResult) -> None:
 
 
 def _write_texts(stage: Path, assessment: Assessment, results: Sequence[SimulationResult],
-                 by_name: Mapping[str, SimulationResult], meta: Mapping[str, Any],
-                 timeseries: Sequence[str] = ()) -> None:
+                 meta: Mapping[str, Any], timeseries: Sequence[str] = ()) -> None:
     """summary.csv, fmea.md, each scenario's sectors.csv and report.md, and the
     timeseries.csv of the scenarios in ``timeseries``."""
+    by_name = {r.scenario: r for r in results}
     _csv(assessment.summary, stage / "summary.csv", SUMMARY_FLOAT_FORMAT)
     (stage / "fmea.md").write_text(tables.fmea_markdown(assessment, results, meta),
                                    encoding="utf-8", newline="\n")
