@@ -8,7 +8,7 @@ rest (``x0 = 0``) over ``cycles`` 720-degree cycles, with the project's output g
 integrator and the way the equations are evaluated differ.
 
 What is compared, exactly: the CVODES sides integrate ``xdot = rhs(t, x, p)`` with
-``casadi.integrator(..., 0, t_grid[1:], opts)``, ``opts`` = ``simulate._cvodes_options``
+``casadi.integrator(..., 0, t_grid[1:], opts)``, ``opts`` = ``runtime.cvodes_options``
 of ``SimulationSettings(reltol, abstol)`` (so the project's method, step budget and any
 future default); the scipy sides integrate the same ``rhs`` with
 ``solve_ivp(fun, (0, t_grid[-1]), 0, t_eval=t_grid, rtol=reltol, atol=abstol)``. Both
@@ -23,10 +23,10 @@ CVODES with the integrator compiled to C by :func:`enginehealth.model.compiled.c
 (the system C compiler, the project's flags ``-O2 -ffp-contract=off``, bit-identical to
 the interpreter) and *loaded from the cache* -- built once (compile, timed), built again
 (load from the on-disk cache, timed) and the loaded Function timed, called through
-:func:`enginehealth.model.simulate._evaluate` (CasADi's buffer API) as ``simulate()``
+:func:`enginehealth.model.simulate.evaluate` (CasADi's buffer API) as ``simulate()``
 calls it. It differs from ``simulate()``'s own integrator only by integrating in physical
 rather than cycle time, so that scipy can integrate the very same ODE; the full run
-also times the project's cycle-time integrator itself (``simulate._build_cycle_integrator``
+also times the project's cycle-time integrator itself (``runtime.build_cycle_integrator``
 with ``cycles=1, warmup_cycles=0``: the same output instants, one Function for every
 speed; its ODE is the physical one with time scaled by the cycle period, so its step
 sequence differs slightly) as a cross-check.
@@ -245,7 +245,7 @@ def time_integrator(prob: Problem, reltol: float = DEFAULT_TOL[0],
                     abstol: float = DEFAULT_TOL[1], method: str | None = None,
                     compile_it: bool = True) -> tuple[Any, str]:
     """CVODES over ``prob.t_grid`` in physical time, with the project's CVODES options
-    (``simulate._cvodes_options`` of ``SimulationSettings(reltol, abstol, method)``,
+    (``runtime.cvodes_options`` of ``SimulationSettings(reltol, abstol, method)``,
     ``method=None``: the project's default); compiled through
     ``enginehealth.model.compiled.compiled`` (then loaded from the cache) or interpreted.
     Returns the Function and the text of the build column."""
@@ -253,12 +253,13 @@ def time_integrator(prob: Problem, reltol: float = DEFAULT_TOL[0],
 
     from enginehealth.model.compiled import fingerprint
     from enginehealth.model.engine import engine_model
-    from enginehealth.model.simulate import SimulationSettings, _cvodes_options
+    from enginehealth.model.runtime import cvodes_options
+    from enginehealth.model.simulate import SimulationSettings
 
     model = engine_model()
     t, x, p = model.rhs.sx_in()
     chosen = {"method": method} if method else {}
-    opts = _cvodes_options(SimulationSettings(reltol=reltol, abstol=abstol, **chosen))
+    opts = cvodes_options(SimulationSettings(reltol=reltol, abstol=abstol, **chosen))
     t0, grid = float(prob.t_grid[0]), prob.t_grid[1:]
 
     def build(extra: dict[str, Any]) -> Any:
@@ -278,14 +279,16 @@ def time_integrator(prob: Problem, reltol: float = DEFAULT_TOL[0],
 
 def cycle_integrator(cfg: Config) -> tuple[Any, str]:
     """The project's own cycle-time integrator for ``cfg``'s horizon (``cycles`` whole
-    cycles, no warm-up, same samples per cycle): ``_build_cycle_integrator``, which
+    cycles, no warm-up, same samples per cycle): ``build_cycle_integrator``, which
     compiles through the (private) cache; built twice (compile, then load)."""
-    from enginehealth.model.simulate import SimulationSettings, _build_cycle_integrator
+    from enginehealth.model.engine import engine_model
+    from enginehealth.model.runtime import build_cycle_integrator
+    from enginehealth.model.simulate import SimulationSettings
 
     settings = SimulationSettings(cycles=int(cfg.cycles), warmup_cycles=0,
                                   samples_per_cycle=cfg.samples_per_cycle)
-    first, _ = timed(lambda: _build_cycle_integrator(settings))
-    load, function = timed(lambda: _build_cycle_integrator(settings))
+    first, _ = timed(lambda: build_cycle_integrator(engine_model(), settings))
+    load, function = timed(lambda: build_cycle_integrator(engine_model(), settings))
     return function, fmt_build(first, load)
 
 
@@ -294,20 +297,20 @@ _COUNTERS = ("n_call_daeF", "n_call_jacF", "t_wall_daeF", "t_wall_jacF")
 
 
 def cvodes_runner(integrator: Any, prob: Problem) -> Callable[[], tuple[np.ndarray, dict]]:
-    """A callable integrating ``prob`` once through ``simulate._evaluate`` (the buffer
+    """A callable integrating ``prob`` once through ``simulate.evaluate`` (the buffer
     API, as ``simulate()`` calls its integrator): ``(states incl. x0, stats)``.
 
     Through the buffer API CasADi keeps adding the sub-function counters (``n_call_*``,
     ``t_wall_*``) of one call to the next (``nsteps`` and ``nfevals`` are per call);
     the per-call values are the differences to the previous call.
     """
-    from enginehealth.model.simulate import _evaluate
+    from enginehealth.model.simulate import evaluate
 
     x0 = np.zeros(integrator.nnz_in("x0"))
     previous = dict.fromkeys(_COUNTERS, 0.0)
 
     def run() -> tuple[np.ndarray, dict]:
-        xf, st = _evaluate(integrator, {"x0": x0, "p": prob.p}, "xf")
+        xf, st = evaluate(integrator, {"x0": x0, "p": prob.p}, "xf")
         now = {k: float(st.get(k, float("nan"))) for k in _COUNTERS}
         accumulated = now["n_call_daeF"] > st["nfevals"]   # else reset by this call
         call = {k: now[k] - previous[k] if accumulated else now[k] for k in _COUNTERS}
@@ -729,7 +732,7 @@ def _verdicts(section: Section, cfg: Config, found: Findings,
         "cache (code generation + gcc) / the same call again, loading the entry (what "
         "every later process pays); the timed Function is the loaded one. For scipy "
         "compiled sides it is the RHS and the Jacobian together, once for all presets.",
-        "CVODES rows are called through `simulate._evaluate` (buffer API, as `simulate()` "
+        "CVODES rows are called through `simulate.evaluate` (buffer API, as `simulate()` "
         "does); scipy rows call the CasADi functions through `Function.buffer()` (see the "
         "per-call cost table). scipy RHS evals count every RHS call (finite-difference "
         "Jacobian columns included); steps are accepted steps counted in `_step_impl`.",

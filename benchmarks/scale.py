@@ -19,7 +19,7 @@ The children run alternating (configurations rotate within each repetition). Tim
 inside the child (after imports and the model build), per run = wall / N. Every child
 loads the compiled model from one private cache, filled by an untimed child first; both
 modes build (load) the integrator and the output map in the parent before forking
-(``prepare_workers``), inside the timed window.
+(``Runtime.prepare``), inside the timed window.
 """
 
 from __future__ import annotations
@@ -104,11 +104,11 @@ def summary_row(scenario: Any, result: Any) -> dict[str, Any]:
     return row
 
 
-def _summary_worker(args: tuple[Any, Any]) -> dict[str, Any]:
+def _summary_worker(runtime: Any, args: tuple[Any, Any]) -> dict[str, Any]:
     from enginehealth.model.simulate import simulate
 
     scenario, settings = args
-    return summary_row(scenario, simulate(scenario, settings=settings))
+    return summary_row(scenario, simulate(scenario, settings=settings, runtime=runtime))
 
 
 def _status_mb(field: str) -> float:
@@ -160,12 +160,12 @@ def _result_bytes(result: Any) -> int:
 # --------------------------------------------------------------------------------------
 def child(n: int, jobs: int, mode: str, settings_kw: dict[str, int]) -> dict[str, Any]:
     """Run one configuration and return its measurements (called in a fresh process)."""
-    from enginehealth.model.engine import engine_model
-    from enginehealth.model.simulate import SimulationSettings, prepare_workers, simulate_many
-    from enginehealth.parallel import fork_map
+    from enginehealth.model.runtime import Runtime
+    from enginehealth.model.simulate import SimulationSettings, simulate_many
+    from enginehealth.parallel import map_with_runtime
 
-    engine_model()
     settings = SimulationSettings(**settings_kw)
+    runtime = Runtime().prepare(settings)  # the compile cache is warm before timing
     scenarios = sweep(n)
     out_dir = tempfile.mkdtemp(prefix="bench_sweep_")
     path = os.path.join(out_dir, "summary.csv")
@@ -178,13 +178,13 @@ def child(n: int, jobs: int, mode: str, settings_kw: dict[str, int]) -> dict[str
         writer = csv.DictWriter(fh, fieldnames=SUMMARY_FIELDS)
         writer.writeheader()
         if mode == "simulate_many":
-            results = simulate_many(scenarios, settings=settings, jobs=jobs)
+            results = simulate_many(scenarios, settings=settings, jobs=jobs, runtime=runtime)
             for s, r in zip(scenarios, results, strict=True):
                 writer.writerow(summary_row(s, r))
             retained = sum(_result_bytes(r) for r in results)
         else:  # streamed: one row per run, nothing kept
-            prepare_workers(settings)  # as simulate_many and `enginehealth sweep` do
-            for row in fork_map(_summary_worker, [(s, settings) for s in scenarios], jobs):
+            items = [(s, settings) for s in scenarios]  # as `enginehealth sweep` streams
+            for row in map_with_runtime(_summary_worker, items, runtime, jobs):
                 writer.writerow(row)
                 fh.flush()
         wall = time.perf_counter() - start

@@ -1,9 +1,13 @@
-"""Run a function over items in worker processes, results in input order (fork_map), or
-one function in a process of its own while this one goes on (fork_call).
+"""Run a function over items in worker processes, results in input order (fork_map,
+map_with_runtime), or one function in a process of its own while this one goes on
+(fork_call).
 
-Forked workers inherit what the parent has built (the CasADi model, integrators), so
-call the builders before :func:`fork_map`. With one job or one item everything runs in
-this process, which keeps tracebacks and profiles simple.
+Workers get everything they need as arguments (pickled): no task reads state that the
+parent left in a module, so the same task functions can run on another scheduler. The
+costly shared thing, the :class:`~enginehealth.model.runtime.Runtime` (model and compiled
+functions), travels empty and is built or loaded from the on-disk compile cache once per
+batch of tasks in each worker (:func:`map_with_runtime`). With one job or one item
+everything runs in this process, which keeps tracebacks and profiles simple.
 """
 
 from __future__ import annotations
@@ -33,6 +37,44 @@ def fork_map(func: Callable[[Any], Any], items: Sequence[Any],
     ctx = multiprocessing.get_context("fork")
     with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         yield from pool.map(func, items)
+
+
+#: Batches per worker in :func:`map_with_runtime` for long task lists: a few, so that the
+#: load stays balanced while the runtime is built only a few times per worker.
+BATCHES_PER_WORKER = 4
+
+
+def batches(items: Sequence[Any], jobs: int) -> list[list[Any]]:
+    """Consecutive batches of ``items`` for ``jobs`` workers: one per worker for short
+    lists (each worker builds its runtime once), :data:`BATCHES_PER_WORKER` per worker
+    for long ones (progress and load balance)."""
+    n = len(items)
+    count = jobs if n <= BATCHES_PER_WORKER * jobs else BATCHES_PER_WORKER * jobs
+    size = -(-n // max(1, count))
+    return [list(items[k:k + size]) for k in range(0, n, size)]
+
+
+def _run_batch(task: tuple[Callable[[Any, Any], Any], Any, list[Any]]) -> list[Any]:
+    func, runtime, batch = task
+    return [func(runtime, item) for item in batch]
+
+
+def map_with_runtime(func: Callable[[Any, Any], Any], items: Sequence[Any], runtime: Any,
+                     jobs: int | None = None) -> Iterator[Any]:
+    """``func(runtime, item)`` for each item across ``jobs`` processes, in input order.
+
+    ``runtime`` is passed to the workers as an argument (a Runtime pickles empty and
+    builds or loads what it needs there, once per batch); in this process (one job, or
+    one item) the given runtime itself is used.
+    """
+    jobs = default_jobs(len(items)) if jobs is None else max(1, min(jobs, len(items)))
+    if jobs <= 1:
+        for item in items:
+            yield func(runtime, item)
+        return
+    tasks = [(func, runtime, batch) for batch in batches(items, jobs)]
+    for results in fork_map(_run_batch, tasks, jobs):
+        yield from results
 
 
 def fork_call(func: Callable[..., None], *args: Any) -> Callable[..., None]:

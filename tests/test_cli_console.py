@@ -9,7 +9,6 @@ import pytest
 
 from enginehealth import cli as cli_module
 from enginehealth.model import compiled as comp
-from enginehealth.model import simulate as sim
 
 ARGS = ["simulate", "medium-rpm", "-q"]
 
@@ -20,8 +19,6 @@ def console(tmp_path, monkeypatch):
     suite turns them into errors) and the console hooks undone afterwards."""
     monkeypatch.setenv(comp.ENV_CACHE_DIR, str(tmp_path / "cache"))
     monkeypatch.setenv(comp.ENV_JIT, "1")  # the suite switches it off without a compiler
-    monkeypatch.setattr(sim, "_INTEGRATORS", {})
-    monkeypatch.setattr(sim, "_OUTPUT_MAPS", {})
     monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)
     comp._warned.clear()
     with warnings.catch_warnings():
@@ -41,8 +38,7 @@ def test_first_run_says_it_compiles_then_stays_quiet(console, capsys):
     first = capsys.readouterr().err
     assert "enginehealth: compiling engine_cycles" in first
     assert "first run with these settings" in first
-    sim._INTEGRATORS.clear()
-    sim._OUTPUT_MAPS.clear()  # as a new process: load from the cache
+    # every run builds its own runtime, as a new process would: it loads from the cache
     assert _run([*ARGS, "--out", str(console / "b")]) == 0
     assert "compiling" not in capsys.readouterr().err
 

@@ -22,6 +22,8 @@ import pytest
 
 from enginehealth.model import compiled as comp
 from enginehealth.model import simulate as sim
+from enginehealth.model.engine import EngineModel
+from enginehealth.model.runtime import build_cycle_integrator
 from enginehealth.model.scenarios import PRESETS
 from enginehealth.model.simulate import SimulationSettings, simulate
 
@@ -35,8 +37,6 @@ def cache(tmp_path, monkeypatch):
     directory = tmp_path / "cache"
     monkeypatch.setenv(comp.ENV_CACHE_DIR, str(directory))
     monkeypatch.setenv(comp.ENV_JIT, "1")
-    monkeypatch.setattr(sim, "_INTEGRATORS", {})
-    monkeypatch.setattr(sim, "_OUTPUT_MAPS", {})
     comp._warned.clear()
     return directory
 
@@ -77,8 +77,6 @@ def test_simulation_is_bit_identical_compiled_and_interpreted(cache, monkeypatch
     assert any(cache.glob("engine_cycles-*/function.casadi"))
     assert any(cache.glob("engine_outputs-*/function.casadi"))
     monkeypatch.setenv(comp.ENV_JIT, "0")
-    monkeypatch.setattr(sim, "_INTEGRATORS", {})
-    monkeypatch.setattr(sim, "_OUTPUT_MAPS", {})
     for name, scenario in PRESETS.items():
         slow = simulate(scenario, settings=SHORT)
         assert fast[name].info["steps"] == slow.info["steps"] > 1000, name
@@ -119,7 +117,7 @@ def test_nothing_written_to_the_working_directory(cache, tmp_path, monkeypatch):
     comp.compiled("small", "k1", _Counter())
     comp.compiled("small", "k1", _Counter())
     # an integrator's JIT writes its C source to the cwd whatever `directory` says
-    sim._build_cycle_integrator(SimulationSettings(cycles=1, warmup_cycles=0))
+    build_cycle_integrator(EngineModel(), SimulationSettings(cycles=1, warmup_cycles=0))
     assert list(work.iterdir()) == []
     assert not [p for p in Path(tempfile.gettempdir()).glob("enginehealth-jit-*")
                 if p.stat().st_mtime >= started]
@@ -259,15 +257,15 @@ def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
 def test_user_jit_options_bypass_the_cache(cache):
     settings = SimulationSettings(cycles=1, warmup_cycles=0,
                                   cvodes_options={"jit_options": {"flags": ["-O1"]}})
-    sim._cycle_integrator(settings)
+    build_cycle_integrator(EngineModel(), settings)
     assert not list(cache.glob("engine_cycles-*"))
 
 
 def test_evaluate_checks_input_sizes():
     f = _small_function({})
     with pytest.raises(ValueError, match="input 'x' has 2 entries, expected 3"):
-        sim._evaluate(f, {"x": np.zeros(2)}, "y")
-    value, _ = sim._evaluate(f, {"x": X}, "y")
+        sim.evaluate(f, {"x": np.zeros(2)}, "y")
+    value, _ = sim.evaluate(f, {"x": X}, "y")
     assert np.array_equal(value.ravel(), _value(f))
 
 

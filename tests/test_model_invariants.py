@@ -279,7 +279,8 @@ def test_crankshaft_fault_raises_the_crankshaft_rms_and_spikiness(results):
 def test_settings_with_nested_options_share_one_integrator():
     """Options pass through to CasADi verbatim, nested dicts included (e.g. JIT's
     ``jit_options``); equal settings give the same cached integrator, different ones not."""
-    from enginehealth.model.simulate import SimulationSettings, _cycle_integrator
+    from enginehealth.model.runtime import Runtime
+    from enginehealth.model.simulate import SimulationSettings
 
     a = SimulationSettings(cycles=1, warmup_cycles=0,
                            cvodes_options={"jit_options": {"flags": ["-O2"]}})
@@ -289,19 +290,19 @@ def test_settings_with_nested_options_share_one_integrator():
                            cvodes_options={"jit_options": {"flags": ["-O1"]}})
     assert a.key() == b.key() != c.key()
     plain = SimulationSettings(cycles=1, warmup_cycles=0)
-    assert _cycle_integrator(plain) is _cycle_integrator(SimulationSettings(cycles=1,
-                                                                            warmup_cycles=0))
+    rt = Runtime()
+    assert rt.integrator(plain) is rt.integrator(SimulationSettings(cycles=1, warmup_cycles=0))
 
 
 def test_sensor_acceleration_is_the_band_limited_derivative_of_velocity():
     """d/dt of A sin(w t) is A w cos(w t) (mm/s -> m/s^2), exactly on whole periods; and
     the recorded acceleration integrates back to the recorded velocity."""
-    from enginehealth.model.simulate import _sensor_acceleration
+    from enginehealth.model.simulate import sensor_acceleration
 
     fs, f, a = 32_000.0, 437.5, 3.0  # 437.5 Hz: whole periods in 0.08 s
     t = np.arange(int(0.08 * fs)) / fs
     vel = a * np.sin(2 * np.pi * f * t)
-    acc = _sensor_acceleration(vel, fs)
+    acc = sensor_acceleration(vel, fs)
     expected = 1e-3 * a * 2 * np.pi * f * np.cos(2 * np.pi * f * t)
     assert np.max(np.abs(acc - expected)) < 1e-9 * np.max(np.abs(expected))
     # and it integrates back (spectral integral of a zero-mean periodic record)

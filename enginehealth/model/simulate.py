@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -23,13 +23,13 @@ import casadi as ca
 import numpy as np
 
 from enginehealth import COMPONENTS
+from enginehealth.cycle import cycle_period_s
 from enginehealth.errors import ConfigError, SolverError
-from enginehealth.model.compiled import compiled, fingerprint
-from enginehealth.model.engine import engine_model
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.result import SimulationResult
+from enginehealth.model.runtime import RESULT_OUTPUTS, Runtime, cvodes_options
 from enginehealth.model.scenarios import Scenario
-from enginehealth.parallel import fork_map
+from enginehealth.parallel import map_with_runtime
 
 METHODS = ("adams", "bdf")
 
@@ -95,100 +95,26 @@ class SimulationSettings:
         return json.dumps(asdict(self), sort_keys=True, default=repr)
 
 
-def _cvodes_options(settings: SimulationSettings) -> dict[str, Any]:
-    return {"abstol": settings.abstol, "reltol": settings.reltol,
-            "max_num_steps": settings.max_num_steps,
-            "linear_multistep_method": settings.method, **settings.cvodes_options}
-
-
-_INTEGRATORS: dict[str, ca.Function] = {}
-_OUTPUT_MAPS: dict[int, ca.Function] = {}
-_CACHE_SIZE = 8  # a few settings per process at most; keeps memory flat
-# part of every compiled-function cache key: bump when the way a Function is built changes
-_BUILD_VERSION = "simulate-1"
-# CasADi options by which a user takes charge of compilation (enginehealth.model.compiled)
-_JIT_KEYS = {"jit", "jit_options", "compiler", "jit_serialize", "jit_cleanup", "jit_name",
-             "jit_temp_suffix"}
-
-
-def _cached(cache: dict[Any, ca.Function], key: Any,
-            build: Callable[[], ca.Function]) -> ca.Function:
-    if key not in cache:
-        if len(cache) >= _CACHE_SIZE:
-            cache.pop(next(iter(cache)))
-        cache[key] = build()
-    return cache[key]
-
-
-# the outputs a SimulationResult holds (the model has more: forces, lifts, accelerations
-# that need the whole right-hand side); evaluating only these is ~5x cheaper
-RESULT_OUTPUTS: tuple[str, ...] = ("crank_deg", "cylinder_pressure_pa") + tuple(
-    f"{c}_{q}" for c in COMPONENTS for q in ("velocity_mm_s", "displacement_m"))
-
-
-def _outputs_map(n: int) -> ca.Function:
-    """:data:`RESULT_OUTPUTS` (compiled when possible) mapped over ``n`` samples, ``p``
-    shared by all of them (not repeated n times); built once per length and reused.
-    Building costs ~7 us per sample, so simulate() maps one cycle and loops over cycles."""
-    return _cached(_OUTPUT_MAPS, n, lambda: _outputs_function().map(
-        "engine_outputs_map", "serial", n, [2], []))
-
-
-def _outputs_function() -> ca.Function:
-    model = engine_model()
-    symbols = model.outputs.sx_in()
-    rows = [model.output_index[name] for name in RESULT_OUTPUTS]
-    y = model.outputs(*symbols)[rows]
-
-    def build(options: dict[str, Any]) -> ca.Function:
-        return ca.Function("engine_result_outputs", symbols, [y], model.outputs.name_in(),
-                           ["y"], options)
-
-    return compiled("engine_outputs", fingerprint(_BUILD_VERSION, build({}).serialize()),
-                    build)
-
-
-def _cycle_integrator(settings: SimulationSettings) -> ca.Function:
-    """CVODES over the cycle-time grid; built once per settings and shared by scenarios."""
-    return _cached(_INTEGRATORS, settings.key(), lambda: _build_cycle_integrator(settings))
-
-
-def _build_cycle_integrator(settings: SimulationSettings) -> ca.Function:
-    model = engine_model()
-    t, x, p = model.rhs.sx_in()
-    s = ca.SX.sym("s")
-    period = 120.0 / p[model.index("rpm")]
-    ode = period * model.rhs(s * period, x, p)
-    n = (settings.warmup_cycles + settings.cycles) * settings.samples_per_cycle
-    grid = np.arange(1, n + 1) / settings.samples_per_cycle
-
-    def build(options: dict[str, Any]) -> ca.Function:
-        return ca.integrator("engine_cycles", "cvodes", {"t": s, "x": x, "p": p, "ode": ode},
-                             0.0, grid, {**options, **_cvodes_options(settings)})
-
-    if _JIT_KEYS & set(settings.cvodes_options):
-        return build({})  # the user compiles (or not) as they asked
-    ode_function = ca.Function("engine_cycle_ode", [s, x, p], [ode])
-    return compiled("engine_cycles",
-                    fingerprint(_BUILD_VERSION, ode_function.serialize(), settings.key()), build)
-
-
 def integrate_time(p: np.ndarray, t_grid: np.ndarray,
                    settings: SimulationSettings | None = None,
-                   x0: np.ndarray | None = None) -> np.ndarray:
+                   x0: np.ndarray | None = None, model: Any = None) -> np.ndarray:
     """Integrate the model in physical time over ``t_grid`` [s] (first entry = start).
 
     For analytic tests and speed zero (``rpm = 0``), where cycle time is undefined.
-    Returns scaled states, shape (n_states, len(t_grid)).
+    ``model`` is the :class:`~enginehealth.model.engine.EngineModel` that ``p`` belongs
+    to (a new production model by default). Returns scaled states, shape
+    (n_states, len(t_grid)).
     """
+    from enginehealth.model.engine import EngineModel
+
     settings = settings or SimulationSettings()
-    model = engine_model()
+    model = model if model is not None else EngineModel()
     t, x, pp = model.rhs.sx_in()
     t_grid = np.asarray(t_grid, dtype=float)
     x0 = np.zeros(len(model.state_names)) if x0 is None else np.asarray(x0, dtype=float)
     f = ca.integrator("engine_time", "cvodes", {"t": t, "x": x, "p": pp,
                                                 "ode": model.rhs(t, x, pp)},
-                      float(t_grid[0]), t_grid[1:], _cvodes_options(settings))
+                      float(t_grid[0]), t_grid[1:], cvodes_options(settings))
     try:
         xf = np.array(f(x0=x0, p=p)["xf"])
     except RuntimeError as exc:
@@ -197,7 +123,7 @@ def integrate_time(p: np.ndarray, t_grid: np.ndarray,
     return np.hstack([x0[:, None], xf])
 
 
-def _evaluate(function: ca.Function, args: dict[str, np.ndarray], output: str
+def evaluate(function: ca.Function, args: dict[str, np.ndarray], output: str
               ) -> tuple[np.ndarray, dict[str, Any]]:
     """Evaluate ``function`` with numpy arrays in and out, through CasADi's buffer API.
 
@@ -228,8 +154,21 @@ def _short(exc: Exception) -> str:
 
 
 def simulate(scenario: Scenario, params: ParameterSet | None = None,
-             settings: SimulationSettings | None = None) -> SimulationResult:
+             settings: SimulationSettings | None = None,
+             runtime: Runtime | None = None) -> SimulationResult:
     """Simulate one scenario and return its steady-state cycles.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Operating point and faults.
+    params : ParameterSet, optional
+        Engine parameters (the defaults).
+    settings : SimulationSettings, optional
+        Integrator and output settings (the defaults).
+    runtime : Runtime, optional
+        Built model and compiled functions to reuse; a new one (which builds or loads
+        them, ~0.15 s with a warm compile cache) by default.
 
     Raises
     ------
@@ -237,14 +176,15 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
         When CVODES fails; the message names the scenario and suggests a fix.
     """
     settings = settings or SimulationSettings()
-    model = engine_model()
+    runtime = runtime if runtime is not None else Runtime()
+    model = runtime.model()
     p = model.parameter_vector(scenario.parameters(params or ParameterSet.default()),
                                **scenario.operating())
-    integrator = _cycle_integrator(settings)
+    integrator = runtime.integrator(settings)
     x0 = np.zeros(len(model.state_names))
     start = time.perf_counter()
     try:
-        xf, stats = _evaluate(integrator, {"x0": x0, "p": p}, "xf")
+        xf, stats = evaluate(integrator, {"x0": x0, "p": p}, "xf")
     except RuntimeError as exc:
         raise SolverError(
             f"scenario {scenario.name!r}: CVODES failed ({_short(exc)}); hint: raise "
@@ -257,14 +197,14 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
     # keep samples [first, first + n_keep) of (x0, xf): whole cycles from firing TDC
     xk = xf[:, first - 1:first - 1 + n_keep] if first else np.hstack(
         [x0[:, None], xf[:, :n_keep - 1]])
-    period = 120.0 / scenario.rpm
+    period = cycle_period_s(scenario.rpm)
     fs = settings.samples_per_cycle / period
     # absolute time of the kept samples; reported time restarts at 0 at the first kept one
     t_abs = (first + np.arange(n_keep)) / fs
     n = settings.samples_per_cycle
-    outputs = _outputs_map(n)
+    outputs = runtime.outputs_map(n)
     y = np.ascontiguousarray(np.hstack([
-        _evaluate(outputs, {"t": t_abs[k:k + n], "x": xk[:, k:k + n], "p": p}, "y")[0]
+        evaluate(outputs, {"t": t_abs[k:k + n], "x": xk[:, k:k + n], "p": p}, "y")[0]
         for k in range(0, n_keep, n)]))
     row = {name: y[i] for i, name in enumerate(RESULT_OUTPUTS)}
     return SimulationResult(
@@ -273,7 +213,7 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
         crank_deg=row["crank_deg"],
         velocity_mm_s={c: row[f"{c}_velocity_mm_s"] for c in COMPONENTS},
         displacement_m={c: row[f"{c}_displacement_m"] for c in COMPONENTS},
-        acceleration_m_s2={c: _sensor_acceleration(row[f"{c}_velocity_mm_s"], fs)
+        acceleration_m_s2={c: sensor_acceleration(row[f"{c}_velocity_mm_s"], fs)
                            for c in COMPONENTS},
         pressure_pa=row["cylinder_pressure_pa"],
         seed=scenario.seed,
@@ -292,7 +232,7 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
     )
 
 
-def _sensor_acceleration(velocity_mm_s: np.ndarray, fs_hz: float) -> np.ndarray:
+def sensor_acceleration(velocity_mm_s: np.ndarray, fs_hz: float) -> np.ndarray:
     """Acceleration [m/s^2] as an anti-aliased acquisition would record it.
 
     The model's instantaneous acceleration holds contact impacts (valve seating, slap,
@@ -311,34 +251,37 @@ def _sensor_acceleration(velocity_mm_s: np.ndarray, fs_hz: float) -> np.ndarray:
     return np.fft.irfft(spectrum, n)
 
 
-def _worker(args: tuple[Scenario, ParameterSet | None, SimulationSettings]) -> SimulationResult:
-    return simulate(*args)
-
-
-def prepare_workers(settings: SimulationSettings) -> None:
-    """Build the model, the cycle integrator and the output map in this process, so that
-    forked workers inherit them instead of each building its own."""
-    engine_model()
-    _cycle_integrator(settings)
-    _outputs_map(settings.samples_per_cycle)
+def _simulate_task(runtime: Runtime,
+                   item: tuple[Scenario, ParameterSet | None, SimulationSettings]
+                   ) -> SimulationResult:
+    scenario, params, settings = item
+    return simulate(scenario, params, settings, runtime)
 
 
 def simulate_many(scenarios: Sequence[Scenario], params: ParameterSet | None = None,
                   settings: SimulationSettings | None = None, jobs: int | None = None,
                   progress: Callable[[SimulationResult], None] | None = None,
-                  ) -> list[SimulationResult]:
-    """Simulate several scenarios in parallel across the cores (one process each).
+                  runtime: Runtime | None = None) -> list[SimulationResult]:
+    """Simulate several scenarios in parallel across the cores.
 
     Results come back in the order of ``scenarios``; ``progress`` is called as each
-    one is returned, in that order. ``jobs=1`` runs serially in this process.
+    one is returned, in that order. ``jobs=1`` runs serially in this process. The
+    runtime is prepared here first (the compile cache on disk is warm before workers
+    load from it); workers receive it as an argument.
     """
-    settings = settings or SimulationSettings()
-    prepare_workers(settings)
     out = []
-    for result in fork_map(_worker, [(s, params, settings) for s in scenarios], jobs):
+    for result in iter_simulations(scenarios, params, settings, jobs, runtime):
         out.append(result)
         if progress:
             progress(result)
     return out
 
 
+def iter_simulations(scenarios: Sequence[Scenario], params: ParameterSet | None = None,
+                     settings: SimulationSettings | None = None, jobs: int | None = None,
+                     runtime: Runtime | None = None) -> Iterator[SimulationResult]:
+    """:func:`simulate_many` as a stream: each result as soon as it is its turn."""
+    settings = settings or SimulationSettings()
+    runtime = (runtime if runtime is not None else Runtime()).prepare(settings)
+    items = [(s, params, settings) for s in scenarios]
+    yield from map_with_runtime(_simulate_task, items, runtime, jobs)

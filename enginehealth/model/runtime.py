@@ -1,0 +1,168 @@
+"""The explicit runtime: the built engine model and its compiled CasADi functions.
+
+Building the model's expressions costs ~25 ms, loading a compiled integrator from the
+on-disk cache ~0.1 s, compiling it the first time ~1 s (:mod:`enginehealth.model.compiled`).
+A :class:`Runtime` holds what has been built so that the jobs reuse it across
+simulations; it is passed explicitly (to :func:`~enginehealth.model.simulate.simulate`,
+to the jobs, to workers), so no module holds hidden state.
+
+A Runtime pickles as an empty one: a worker process (a local pool today, a distributed
+scheduler tomorrow) receives it as an argument and builds or loads from the compile cache
+what it needs, once per batch of tasks (:func:`enginehealth.parallel.map_with_runtime`).
+The results do not depend on where a Function was built: the compiled code is
+bit-identical to CasADi's interpreter (tested).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import casadi as ca
+import numpy as np
+
+from enginehealth import COMPONENTS
+from enginehealth.cycle import cycle_period_s
+from enginehealth.model.compiled import compiled, fingerprint
+from enginehealth.model.engine import EngineModel
+
+if TYPE_CHECKING:
+    from enginehealth.model.simulate import SimulationSettings
+
+#: Part of every compiled-function cache key: bump when the way a Function is built changes.
+BUILD_VERSION = "simulate-1"
+#: CasADi options by which a user takes charge of compilation (see ``compiled``).
+JIT_KEYS = frozenset({"jit", "jit_options", "compiler", "jit_serialize", "jit_cleanup",
+                      "jit_name", "jit_temp_suffix"})
+#: Integrators and output maps kept per runtime: a few settings at most; keeps memory flat.
+CACHE_SIZE = 8
+
+#: The outputs a SimulationResult holds (the model has more: forces, lifts, accelerations
+#: that need the whole right-hand side); evaluating only these is ~5x cheaper.
+RESULT_OUTPUTS: tuple[str, ...] = ("crank_deg", "cylinder_pressure_pa") + tuple(
+    f"{c}_{q}" for c in COMPONENTS for q in ("velocity_mm_s", "displacement_m"))
+
+
+def cvodes_options(settings: SimulationSettings) -> dict[str, Any]:
+    """CasADi ``integrator`` options of CVODES for ``settings``."""
+    return {"abstol": settings.abstol, "reltol": settings.reltol,
+            "max_num_steps": settings.max_num_steps,
+            "linear_multistep_method": settings.method, **settings.cvodes_options}
+
+
+def build_cycle_integrator(model: EngineModel, settings: SimulationSettings) -> ca.Function:
+    """CVODES over the cycle-time grid of ``settings`` (compiled and cached when possible).
+
+    The ODE is written in cycle time ``s = t / T_cycle``, so one integrator serves every
+    speed: a scenario changes ``p`` only.
+    """
+    t, x, p = model.rhs.sx_in()
+    s = ca.SX.sym("s")
+    period = cycle_period_s(p[model.index("rpm")])
+    ode = period * model.rhs(s * period, x, p)
+    n = (settings.warmup_cycles + settings.cycles) * settings.samples_per_cycle
+    grid = np.arange(1, n + 1) / settings.samples_per_cycle
+
+    def build(jit_options: dict[str, Any]) -> ca.Function:
+        return ca.integrator("engine_cycles", "cvodes", {"t": s, "x": x, "p": p, "ode": ode},
+                             0.0, grid, {**jit_options, **cvodes_options(settings)})
+
+    if JIT_KEYS & set(settings.cvodes_options):
+        return build({})  # the user compiles (or not) as they asked
+    ode_function = ca.Function("engine_cycle_ode", [s, x, p], [ode])
+    return compiled("engine_cycles",
+                    fingerprint(BUILD_VERSION, ode_function.serialize(), settings.key()), build)
+
+
+def build_outputs_function(model: EngineModel) -> ca.Function:
+    """:data:`RESULT_OUTPUTS` as one Function of ``(t, x, p)`` (compiled when possible)."""
+    symbols = model.outputs.sx_in()
+    rows = [model.output_index[name] for name in RESULT_OUTPUTS]
+    y = model.outputs(*symbols)[rows]
+
+    def build(options: dict[str, Any]) -> ca.Function:
+        return ca.Function("engine_result_outputs", symbols, [y], model.outputs.name_in(),
+                           ["y"], options)
+
+    return compiled("engine_outputs", fingerprint(BUILD_VERSION, build({}).serialize()),
+                    build)
+
+
+class Runtime:
+    """The engine model and its integrators and output maps, built on first use.
+
+    Not thread-safe (CasADi Functions are not either); one per process or thread.
+
+    Examples
+    --------
+    >>> from enginehealth.model.runtime import Runtime
+    >>> from enginehealth.model.scenarios import PRESETS
+    >>> from enginehealth.model.simulate import simulate
+    >>> rt = Runtime()
+    >>> results = [simulate(PRESETS[n], runtime=rt) for n in ("low-rpm", "high-rpm")]
+    """
+
+    def __init__(self) -> None:
+        self._model: EngineModel | None = None
+        self._integrators: OrderedDict[str, ca.Function] = OrderedDict()
+        self._output_maps: OrderedDict[int, ca.Function] = OrderedDict()
+        self._outputs: ca.Function | None = None
+
+    # a worker gets an empty runtime and builds (or loads from disk) what it needs
+    def __getstate__(self) -> dict[str, Any]:
+        return {}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__()
+
+    def model(self) -> EngineModel:
+        """The coupled engine model (built once)."""
+        if self._model is None:
+            self._model = EngineModel()
+        return self._model
+
+    def integrator(self, settings: SimulationSettings) -> ca.Function:
+        """The cycle-time CVODES integrator for ``settings`` (built or loaded once)."""
+        return _cached(self._integrators, settings.key(),
+                       lambda: build_cycle_integrator(self.model(), settings))
+
+    def outputs_function(self) -> ca.Function:
+        """:func:`build_outputs_function` of this runtime's model (built once)."""
+        if self._outputs is None:
+            self._outputs = build_outputs_function(self.model())
+        return self._outputs
+
+    def outputs_map(self, n: int) -> ca.Function:
+        """:data:`RESULT_OUTPUTS` mapped over ``n`` samples, ``p`` shared by all of them.
+
+        Building a map costs ~7 us per sample, so simulate() maps one cycle and loops.
+        """
+        return _cached(self._output_maps, n, lambda: self.outputs_function().map(
+            "engine_outputs_map", "serial", n, [2], []))
+
+    def prepare(self, settings: SimulationSettings) -> Runtime:
+        """Build (or load) everything a simulation with ``settings`` needs, now: so that
+        the compile cache on disk is warm before workers start; returns self."""
+        self.integrator(settings)
+        self.outputs_map(settings.samples_per_cycle)
+        return self
+
+
+def _cached(cache: OrderedDict[Any, ca.Function], key: Any,
+            build: Callable[[], ca.Function]) -> ca.Function:
+    if key not in cache:
+        if len(cache) >= CACHE_SIZE:
+            cache.popitem(last=False)
+        cache[key] = build()
+    return cache[key]
+
+
+__all__ = [
+    "BUILD_VERSION",
+    "RESULT_OUTPUTS",
+    "Runtime",
+    "build_cycle_integrator",
+    "build_outputs_function",
+    "cvodes_options",
+]
