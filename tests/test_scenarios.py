@@ -174,7 +174,7 @@ def test_user_scenario_from_toml(tmp_path):
 
 def test_minimal_user_scenario_takes_the_defaults():
     s = scenario_from_table("plain", {"rpm": 1200}, WHERE)
-    assert s.healthy and s.load == Scenario("d", "", rpm=1.0).load
+    assert s.healthy and s.load == Scenario("d", "", rpm=1600.0).load
     assert s.description  # a generated description for reports
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, fields
+from dataclasses import MISSING, Field, asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -42,9 +42,30 @@ RPM_RANGE = (300.0, 2600.0)   # TF85: idle ~775 rpm on analogues, rated 2200 rpm
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
 
 
+#: Crank-angle range of the scripted pulse angles [deg]: the 720-degree cycle.
+ANGLE_RANGE_DEG = (0.0, 720.0)
+#: User scenario names may not end so: the healthy twin of scenario ``x`` is ``x.healthy``.
+TWIN_SUFFIX = ".healthy"
+
+
+def _number(default: Any, lo: float, hi: float, unit: str, *, healthy: float | None = None,
+            sweep: bool = False) -> Any:
+    """A numeric scenario field with its allowed range [lo, hi] and unit (``default``
+    MISSING: required); ``healthy`` is its value on a healthy engine (fault fields only);
+    ``sweep`` makes it a sweep axis."""
+    return field(default=default, metadata={"range": (lo, hi), "unit": unit,
+                                            "healthy": healthy, "sweep": sweep})
+
+
 @dataclass(frozen=True)
 class Scenario:
-    """One operating case.
+    """One operating case; every field is validated on construction.
+
+    The numeric fields carry their allowed range, unit and (for faults) healthy value as
+    field metadata (:func:`numeric_fields`, :func:`fault_fields`, :func:`sweep_fields`):
+    the TOML reader, ``healthy``, the sweep grid and the sweep's command-line options all
+    derive from it, so a new fault factor is one field here plus its use in
+    :meth:`parameters` or :meth:`operating`.
 
     Attributes
     ----------
@@ -77,34 +98,74 @@ class Scenario:
     baseline : str
         Healthy scenario at the same speed used as anomaly baseline; "" = itself when
         healthy, otherwise a healthy twin at the same speed and load.
+
+    Raises
+    ------
+    ConfigError
+        A value outside its range (the message quotes it and the range), an unsafe name,
+        a noise window that ends before it starts, a force without angles, angles the
+        model's slots cannot hold.
     """
 
     name: str
     description: str
-    rpm: float
-    load: float = 0.75
-    piston_damping_factor: float = 1.0
-    crankshaft_damping_factor: float = 1.0
-    piston_clearance_factor: float = 1.0
-    bearing_clearance_factor: float = 1.0
-    piston_noise_rms_n: float = 0.0
-    piston_noise_start_deg: float = 135.0
-    piston_noise_end_deg: float = 360.0
-    piston_slap_force_n: float = 0.0
+    rpm: float = _number(MISSING, *RPM_RANGE, "rev/min", sweep=True)
+    load: float = _number(0.75, 0.0, 1.0, "fraction of full load", sweep=True)
+    piston_damping_factor: float = _number(1.0, 0.01, 2.0, "x healthy", healthy=1.0,
+                                           sweep=True)
+    crankshaft_damping_factor: float = _number(1.0, 0.01, 2.0, "x healthy", healthy=1.0,
+                                               sweep=True)
+    piston_clearance_factor: float = _number(1.0, 0.5, 5.0, "x healthy", healthy=1.0,
+                                             sweep=True)
+    bearing_clearance_factor: float = _number(1.0, 0.5, 5.0, "x healthy", healthy=1.0,
+                                              sweep=True)
+    piston_noise_rms_n: float = _number(0.0, 0.0, 5000.0, "N RMS", healthy=0.0)
+    piston_noise_start_deg: float = _number(135.0, 0.0, 360.0, "deg of each revolution")
+    piston_noise_end_deg: float = _number(360.0, 0.0, 360.0, "deg of each revolution")
+    piston_slap_force_n: float = _number(0.0, 0.0, 20000.0, "N", healthy=0.0)
     piston_slap_deg: tuple[float, ...] = ()
-    crank_spike_torque_n_m: float = 0.0
+    crank_spike_torque_n_m: float = _number(0.0, 0.0, 500.0, "N m", healthy=0.0)
     crank_spike_deg: tuple[float, ...] = ()
     seed: int = 0
     baseline: str = ""
 
+    def __post_init__(self) -> None:
+        where = f"scenario {self.name!r}"
+        if not isinstance(self.name, str) or not SAFE_NAME.fullmatch(self.name):
+            raise ConfigError(f"{where}: name must be a plain folder name: letters, digits, "
+                              "'-', '_' or '.', not starting with '.'")
+        for f in numeric_fields():
+            value = getattr(self, f.name)
+            lo, hi = f.metadata["range"]
+            if (isinstance(value, bool) or not isinstance(value, int | float)
+                    or not lo <= value <= hi):  # NaN fails the comparison too
+                raise ConfigError(f"{where}: {f.name} = {value!r} is outside the allowed "
+                                  f"range [{lo:g}, {hi:g}] ({f.metadata['unit']})")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"{where}: seed = {self.seed!r} must be a non-negative integer")
+        if not self.piston_noise_start_deg < self.piston_noise_end_deg:
+            raise ConfigError(f"{where}: piston_noise_start_deg "
+                              f"({self.piston_noise_start_deg:g}) must be below "
+                              f"piston_noise_end_deg ({self.piston_noise_end_deg:g})")
+        lo, hi = ANGLE_RANGE_DEG
+        for force, angles, slots in (
+                ("piston_slap_force_n", "piston_slap_deg", N_PISTON_SLAPS),
+                ("crank_spike_torque_n_m", "crank_spike_deg", N_CRANK_SPIKES)):
+            values = getattr(self, angles)
+            for i, v in enumerate(values):
+                if not lo <= v <= hi:
+                    raise ConfigError(f"{where}: {angles}[{i}] = {v!r} is outside the allowed "
+                                      f"range [{lo:g}, {hi:g}] (deg)")
+            if getattr(self, force) > 0.0 and not values:
+                raise ConfigError(f"{where}: {force} = {getattr(self, force):g} needs the "
+                                  f"crank angles to apply it at: give {angles} = [deg, ...] "
+                                  "(0..720)")
+            _slots_even(values, slots, f"{where}: {angles}")
+
     @property
     def healthy(self) -> bool:
-        """True when no damping is degraded and no fault excitation is present."""
-        return (self.piston_damping_factor == 1.0 and self.crankshaft_damping_factor == 1.0
-                and self.piston_clearance_factor == 1.0
-                and self.bearing_clearance_factor == 1.0
-                and self.piston_noise_rms_n == 0.0 and self.piston_slap_force_n == 0.0
-                and self.crank_spike_torque_n_m == 0.0)
+        """True when every fault field (:func:`fault_fields`) has its healthy value."""
+        return all(getattr(self, f.name) == f.metadata["healthy"] for f in fault_fields())
 
     @property
     def baseline_name(self) -> str:
@@ -117,7 +178,7 @@ class Scenario:
     def healthy_twin(self) -> Scenario:
         """The healthy engine at this scenario's speed and load: the baseline a faulty
         scenario gets when none is named."""
-        return Scenario(f"{self.name}.healthy",
+        return Scenario(f"{self.name}{TWIN_SUFFIX}",
                         f"healthy engine at {self.rpm:g} rpm and load {self.load:g} "
                         f"(baseline of {self.name})", rpm=self.rpm, load=self.load)
 
@@ -183,20 +244,27 @@ def _slots_even(angles: tuple[float, ...], slots: int, where: str) -> None:
                           f"so give a number of angles that divides {slots}")
 
 
-# Ranges of every numeric field: (lo, hi, lo_open).
-_RANGES: dict[str, tuple[float, float]] = {
-    "rpm": RPM_RANGE,
-    "load": (0.0, 1.0),
-    "piston_damping_factor": (0.01, 2.0),
-    "crankshaft_damping_factor": (0.01, 2.0),
-    "piston_clearance_factor": (0.5, 5.0),
-    "bearing_clearance_factor": (0.5, 5.0),
-    "piston_noise_rms_n": (0.0, 5000.0),
-    "piston_noise_start_deg": (0.0, 360.0),
-    "piston_noise_end_deg": (0.0, 360.0),
-    "piston_slap_force_n": (0.0, 20000.0),
-    "crank_spike_torque_n_m": (0.0, 500.0),
-}
+def numeric_fields() -> tuple[Field[Any], ...]:
+    """The numeric fields of :class:`Scenario` (metadata: ``range``, ``unit``, ...)."""
+    return tuple(f for f in fields(Scenario) if "range" in f.metadata)
+
+
+def fault_fields() -> tuple[Field[Any], ...]:
+    """The fields that describe a fault (metadata ``healthy``: the healthy value)."""
+    return tuple(f for f in numeric_fields() if f.metadata["healthy"] is not None)
+
+
+def sweep_fields() -> tuple[Field[Any], ...]:
+    """The fields a sweep can vary: speed, load and the fault factors."""
+    return tuple(f for f in numeric_fields() if f.metadata["sweep"])
+
+
+def field_range(name: str) -> tuple[float, float]:
+    """Allowed range [lo, hi] of the numeric field ``name``."""
+    for f in numeric_fields():
+        if f.name == name:
+            return f.metadata["range"]
+    raise KeyError(f"Scenario has no numeric field {name!r}")
 
 
 def scenario_from_table(name: str, table: Mapping[str, Any], where: str) -> Scenario:
@@ -207,22 +275,27 @@ def scenario_from_table(name: str, table: Mapping[str, Any], where: str) -> Scen
     if not SAFE_NAME.fullmatch(name):
         raise ConfigError(f"{where}: scenario name {name!r} must be a plain folder name: "
                           "letters, digits, '-', '_' or '.', not starting with '.'")
+    if name.endswith(TWIN_SUFFIX):
+        raise ConfigError(f"{where}: scenario name {name!r} may not end in {TWIN_SUFFIX!r}: "
+                          f"that names the healthy twin the tool makes for a faulty "
+                          f"scenario {name.removesuffix(TWIN_SUFFIX)!r}")
     allowed = [f.name for f in fields(Scenario) if f.name != "name"]
     check_keys(table, allowed, where)
     if "rpm" not in table:
         raise ConfigError(f"{where}: missing required key 'rpm' (allowed range "
                           f"[{RPM_RANGE[0]:g}, {RPM_RANGE[1]:g}] rev/min)")
+    ranges = {f.name: f.metadata["range"] for f in numeric_fields()}
     kw: dict[str, Any] = {"name": name}
     for key, value in table.items():
         k_where = f"{where}.{key}"
-        if key in _RANGES:
-            lo, hi = _RANGES[key]
+        if key in ranges:
+            lo, hi = ranges[key]
             kw[key] = number(value, k_where, lo, hi)
         elif key in ("piston_slap_deg", "crank_spike_deg"):
             if not isinstance(value, list):
                 raise ConfigError(f"{k_where}: expected a list of crank angles in degrees, "
                                   f"got {type(value).__name__} {value!r}")
-            kw[key] = tuple(number(v, f"{k_where}[{i}]", 0.0, 720.0)
+            kw[key] = tuple(number(v, f"{k_where}[{i}]", *ANGLE_RANGE_DEG)
                             for i, v in enumerate(value))
         elif key == "seed":
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
@@ -233,19 +306,10 @@ def scenario_from_table(name: str, table: Mapping[str, Any], where: str) -> Scen
                 raise ConfigError(f"{k_where}: expected a string, got {value!r}")
             kw[key] = value
     kw.setdefault("description", f"user scenario {name}")
-    start = kw.get("piston_noise_start_deg", 135.0)
-    end = kw.get("piston_noise_end_deg", 360.0)
-    if not start < end:
-        raise ConfigError(f"{where}: piston_noise_start_deg ({start:g}) must be below "
-                          f"piston_noise_end_deg ({end:g})")
-    for force, angles in (("piston_slap_force_n", "piston_slap_deg"),
-                          ("crank_spike_torque_n_m", "crank_spike_deg")):
-        if kw.get(force, 0.0) > 0.0 and not kw.get(angles):
-            raise ConfigError(f"{where}: {force} = {kw[force]:g} needs the crank angles to "
-                              f"apply it at: give {angles} = [deg, ...] (0..720)")
-    _slots_even(kw.get("piston_slap_deg", ()), N_PISTON_SLAPS, f"{where}.piston_slap_deg")
-    _slots_even(kw.get("crank_spike_deg", ()), N_CRANK_SPIKES, f"{where}.crank_spike_deg")
-    return Scenario(**kw)
+    try:
+        return Scenario(**kw)
+    except ConfigError as exc:  # "scenario 'x': key ..." -> "<file>: scenarios.x.key ..."
+        raise ConfigError(f"{where}.{str(exc).split(': ', 1)[-1]}") from None
 
 
 # --------------------------------------------------------------------------------------
