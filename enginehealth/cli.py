@@ -1,5 +1,6 @@
-"""Command line: parse, call, print, map errors. No engineering logic lives here.
+"""Command line: parse options, call a job (:mod:`enginehealth.jobs`), print, map errors.
 
+No engineering logic lives here: every command is one call of a documented job function.
 Exit codes: 0 success, 1 data / configuration / solver error, 2 usage error.
 """
 
@@ -50,37 +51,15 @@ def _errors(f: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-class _Context:
-    """What every command loads: config, parameters, scenarios, inference settings."""
+def _project(config_path: Path | None) -> Any:
+    from enginehealth.jobs.project import Project
+    return Project.load(config_path)
 
-    def __init__(self, config_path: Path | None) -> None:
-        from enginehealth.config import load_toml
-        from enginehealth.model.parameters import ParameterSet
-        from enginehealth.model.scenarios import load_scenarios
 
-        where = str(config_path) if config_path else "defaults"
-        self.config: dict[str, Any] = load_toml(config_path) if config_path else {}
-        self.params = ParameterSet.from_toml_table(self.config.get("parameters", {}),
-                                                   f"{where}: parameters")
-        self.scenarios = load_scenarios(self.config, where)
-        self._where = where
-        if "inference" in self.config:
-            self.inference  # noqa: B018 - a bad [inference] table is refused by every command
-
-    @functools.cached_property
-    def inference(self) -> Any:
-        """Zone table and likelihoods (validated on first use, before any simulation)."""
-        from enginehealth.inference.settings import InferenceSettings
-        table = self.config.get("inference")
-        if table is None:
-            return InferenceSettings.default()
-        return InferenceSettings.from_config(table, f"{self._where}: inference")
-
-    def select(self, names: Sequence[str], all_: bool) -> list[Any]:
-        from enginehealth.model.scenarios import resolve
-        if all_ and names:
-            raise click.UsageError("give scenario names or --all, not both")
-        return resolve(list(names) if names else list(self.scenarios), self.scenarios)
+def _names(names: Sequence[str], all_: bool) -> list[str]:
+    if all_ and names:
+        raise click.UsageError("give scenario names or --all, not both")
+    return list(names)
 
 
 def _progress(total: int, quiet: bool, label: str) -> Any:
@@ -88,12 +67,6 @@ def _progress(total: int, quiet: bool, label: str) -> Any:
     show = not quiet and sys.stderr.isatty()
     return click.progressbar(length=total, label=label, file=sys.stderr,
                              hidden=not show, show_pos=True)
-
-
-def _run(ctx: _Context, scenarios: list[Any], quiet: bool) -> list[Any]:
-    from enginehealth.model.simulate import simulate_many
-    with _progress(len(scenarios), quiet, "simulating") as bar:
-        return simulate_many(scenarios, ctx.params, progress=lambda _r: bar.update(1))
 
 
 @click.group(context_settings=CONTEXT)
@@ -135,16 +108,15 @@ def simulate(scenario_names: tuple[str, ...], all_: bool, config_path: Path | No
       enginehealth simulate --all --out sim/
       enginehealth simulate medium-rpm piston-fault
     """
-    from enginehealth.fileio import check_output_dir
-    from enginehealth.reports.timeseries import write_simulations
+    from enginehealth.jobs.simulate import simulate_scenarios
 
-    ctx = _Context(config_path)
-    scenarios = ctx.select(scenario_names, all_)
-    check_output_dir(out)  # fail before the long run
-    results = _run(ctx, scenarios, quiet)
-    paths = write_simulations(out, results)
+    project = _project(config_path)
+    wanted = _names(scenario_names, all_)
+    with _progress(len(wanted) or len(project.scenarios), quiet, "simulating") as bar:
+        done = simulate_scenarios(wanted, project=project, out=out,
+                                  progress=lambda _r: bar.update(1))
     if not quiet:
-        for r, path in zip(results, paths, strict=True):
+        for r, path in zip(done.results, done.paths, strict=True):
             click.echo(f"{r.scenario}: {r.n_cycles:.0f} cycles at {r.fs_hz:.0f} Hz, "
                        f"{r.info['steps']} CVODES steps, {r.info['wall_s']:.2f} s -> {path}")
 
@@ -174,30 +146,22 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
       enginehealth report medium-rpm piston-fault --out report/
       enginehealth report --config my-engine.toml --all
     """
-    from enginehealth.fileio import check_output_dir
-    from enginehealth.model.scenarios import resolve
-    from enginehealth.reports.assessment import assess_results
-    from enginehealth.reports.writer import write_report
+    from enginehealth.jobs.report import baseline_plan
+    from enginehealth.jobs.report import report as run_report
 
-    ctx = _Context(config_path)
-    scenarios = ctx.select(scenario_names, all_)
-    check_output_dir(out)  # fail before the long run
-    wanted = {s.name for s in scenarios}
-    known = dict(ctx.scenarios)
-    known.update({s.healthy_twin().name: s.healthy_twin() for s in scenarios
-                  if not s.baseline and not s.healthy})
-    extra = resolve(sorted({s.baseline_name for s in scenarios} - wanted), known)
-    results = _run(ctx, scenarios + extra, quiet)
-    by_name = {r.scenario: r for r in results}
-    baselines = {s.name: by_name[s.baseline_name] for s in scenarios}
-    kept = [by_name[s.name] for s in scenarios]
-    if not quiet and sys.stderr.isatty():
-        click.echo("scoring and writing the report ...", err=True)
-    assessment = assess_results(kept, baselines, ctx.inference)
-    write_report(out, assessment, kept, baselines, _meta(ctx, scenarios))
+    project = _project(config_path)
+    wanted = _names(scenario_names, all_)
+    total = len(project.select(wanted))
+    total += len(baseline_plan(project.select(wanted), project))
+    announce = not quiet and sys.stderr.isatty()
+    with _progress(total, quiet, "simulating") as bar:
+        done = run_report(
+            wanted, project=project, out=out, progress=lambda _r: bar.update(1),
+            on_scoring=(lambda: click.echo("scoring and writing the report ...", err=True))
+            if announce else None)
     if not quiet:
         from enginehealth.reports.tables import console_summary
-        click.echo(console_summary(assessment))
+        click.echo(console_summary(done.assessment))
         click.echo(f"report written to {out}/ (summary.csv, fmea.md, one folder per scenario)")
 
 
@@ -244,21 +208,18 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
       enginehealth assess logs/ --baseline logs/commissioning.csv --out trend/
       enginehealth assess 'logs/*.wav' --channel-map logger.toml
     """
-    from enginehealth.fileio import check_output_dir
-    from enginehealth.measurement.assess import assess_records, write_assessment
+    from enginehealth.jobs.assess import assess as run_assess
     from enginehealth.measurement.records import expand_record_paths
 
-    ctx = _Context(config_path)
-    check_output_dir(out)  # fail before the long run
+    project = _project(config_path)
     paths = expand_record_paths(records)
     with _progress(len(paths), quiet, "assessing") as bar:
-        assessed = assess_records(
-            paths, rpm=rpm, fs_hz=fs_hz, baseline=baseline, channel_map=channel_map,
-            interpolate_gaps=interpolate_gaps, params=ctx.params, inference=ctx.inference,
+        assessed = run_assess(
+            paths, project=project, out=out, rpm=rpm, fs_hz=fs_hz, baseline=baseline,
+            channel_map=channel_map, interpolate_gaps=interpolate_gaps,
             progress=lambda _p: bar.update(1))
     for text in assessed.warnings:
         click.echo(f"warning: {text}", err=True)
-    write_assessment(out, assessed, _meta(ctx, assessed.scenarios))
     if not quiet:
         from enginehealth.reports.tables import console_summary
         for text in assessed.notes:
@@ -267,38 +228,28 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
         click.echo(f"report written to {out}/ (summary.csv, fmea.md, one folder per record)")
 
 
-def _meta(ctx: _Context, scenarios: list[Any]) -> dict[str, Any]:
-    import importlib.metadata as md
-    versions = {}
-    for pkg in ("casadi", "numpy", "scipy", "pandas", "scikit-fuzzy", "tabulate", "click",
-                "matplotlib"):
-        try:
-            versions[pkg] = md.version(pkg)
-        except md.PackageNotFoundError:  # pragma: no cover - all are dependencies
-            versions[pkg] = "not installed"
-    return {
-        "version": __version__,
-        "package_versions": versions,
-        "seeds": {s.name: s.seed for s in scenarios},
-        "scenarios": [s.to_dict() for s in scenarios],
-        "parameters": ctx.params.table(),
-        "zone_table": ctx.inference.zone_table,
-        "likelihood": dict(ctx.inference.likelihood),
-    }
+#: Defaults and help of the sweep's axes (the axes themselves are the scenario fields
+#: marked as sweep axes: a new fault factor there is a new option here).
+_SWEEP_DEFAULTS = {"rpm": "1000:2200:5", "load": "0.75"}
+_SWEEP_HELP = {"rpm": "Speeds [rev/min]: START:STOP:COUNT or a comma list.",
+               "load": "Load fractions 0..1."}
+
+
+def _sweep_axes(f: Callable[..., Any]) -> Callable[..., Any]:
+    from enginehealth.jobs.sweep import AXES, option_name
+    from enginehealth.model.scenarios import field_range
+    for axis in reversed(AXES):
+        lo, hi = field_range(axis)
+        f = click.option(
+            option_name(axis), axis, default=_SWEEP_DEFAULTS.get(axis, "1"), show_default=True,
+            help=_SWEEP_HELP.get(axis, f"{axis.replace('_', ' ').capitalize()}s "
+                                       f"({lo:g}..{hi:g}, 1 = healthy).")
+        )(f)
+    return f
 
 
 @cli.command(context_settings=CONTEXT)
-@click.option("--rpm", "rpm", default="1000:2200:5", show_default=True,
-              help="Speeds [rev/min]: START:STOP:COUNT or a comma list.")
-@click.option("--load", "load", default="0.75", show_default=True, help="Load fractions 0..1.")
-@click.option("--piston-damping", "piston_damping", default="1",
-              show_default=True, help="Piston damping factors (1 = healthy).")
-@click.option("--crankshaft-damping", "crank_damping", default="1", show_default=True,
-              help="Crankshaft damping factors (1 = healthy).")
-@click.option("--piston-clearance", "piston_clearance", default="1", show_default=True,
-              help="Skirt clearance factors (wear).")
-@click.option("--bearing-clearance", "bearing_clearance", default="1", show_default=True,
-              help="Main-bearing clearance factors (wear, loosening).")
+@_sweep_axes
 @click.option("--cycles", type=click.IntRange(1, 1000), default=4, show_default=True,
               help="Steady-state cycles kept per run.")
 @click.option("--warmup", type=click.IntRange(0, 1000), default=2, show_default=True,
@@ -310,40 +261,36 @@ def _meta(ctx: _Context, scenarios: list[Any]) -> dict[str, Any]:
               show_default=True, help="Output CSV file.")
 @_quiet_option
 @_errors
-def sweep(rpm: str, load: str, piston_damping: str, crank_damping: str, piston_clearance: str,
-          bearing_clearance: str, cycles: int, warmup: int, jobs: int | None,
-          config_path: Path | None, out: Path, quiet: bool) -> None:
+def sweep(cycles: int, warmup: int, jobs: int | None, config_path: Path | None, out: Path,
+          quiet: bool, **axes: str) -> None:
     """Sweep speed, load and fault factors; write one summary row per run.
 
     Every combination of the given values is one run. Each row holds, per component,
     the ISO-band velocity RMS [mm/s], zone, impact, risk level and the deviation from
     the healthy engine at the same speed and load (simulated too), then the worst
-    component and the components that rose 25 % or more.
+    component and the components the diagnosis flags (as `report` would).
 
     \b
     Examples:
       enginehealth sweep --rpm 1000:2200:7 --piston-damping 0.3,0.6,1
       enginehealth sweep --rpm 1600 --bearing-clearance 1:4:7 --out bearing.csv
     """
+    from enginehealth.jobs.sweep import SweepSpec, option_name, parse_values
+    from enginehealth.jobs.sweep import sweep as run_sweep
     from enginehealth.model.simulate import SimulationSettings
-    from enginehealth.reports.sweep import SweepSpec, parse_values, run_sweep
 
-    spec = SweepSpec(
-        rpm=parse_values(rpm, "--rpm"), load=parse_values(load, "--load"),
-        piston_damping_factor=parse_values(piston_damping, "--piston-damping"),
-        crankshaft_damping_factor=parse_values(crank_damping, "--crankshaft-damping"),
-        piston_clearance_factor=parse_values(piston_clearance, "--piston-clearance"),
-        bearing_clearance_factor=parse_values(bearing_clearance, "--bearing-clearance"))
-    ctx = _Context(config_path)
-    n_runs = len(spec.scenarios()) + len(spec.baselines())
+    spec = SweepSpec(**{axis: parse_values(text, option_name(axis))
+                        for axis, text in axes.items()})
+    project = _project(config_path)
     settings = SimulationSettings(cycles=cycles, warmup_cycles=warmup)
-    with _progress(n_runs, quiet, "sweeping") as bar:
+    with _progress(spec.size(), quiet, "sweeping") as bar:
         last = [0]
 
         def step(done: int) -> None:
             bar.update(done - last[0])
             last[0] = done
-        n = run_sweep(spec, out, ctx.inference, ctx.params, settings, jobs, step)
+        n = run_sweep(spec, out, project=project, settings=settings, jobs=jobs,
+                      progress=step)
     if not quiet:
         click.echo(f"{n} runs -> {out}")
 
@@ -354,9 +301,9 @@ def sweep(rpm: str, load: str, piston_damping: str, crank_damping: str, piston_c
 def scenarios(config_path: Path | None) -> None:
     """List the preset scenarios (and those of --config)."""
     from tabulate import tabulate
-    ctx = _Context(config_path)
+    project = _project(config_path)
     rows = [(s.name, f"{s.rpm:g}", f"{s.load:g}", "yes" if s.healthy else "no",
-             s.baseline_name, s.seed, s.description) for s in ctx.scenarios.values()]
+             s.baseline_name, s.seed, s.description) for s in project.scenarios.values()]
     click.echo(tabulate(rows, headers=["name", "rpm", "load", "healthy", "baseline", "seed",
                                        "description"], tablefmt="github"))
 
@@ -370,10 +317,10 @@ def parameters(config_path: Path | None, group: str | None) -> None:
     from tabulate import tabulate
 
     from enginehealth.config import closest
-    ctx = _Context(config_path)
-    rows = [r for r in ctx.params.table() if group is None or r["group"] == group]
+    project = _project(config_path)
+    rows = [r for r in project.params.table() if group is None or r["group"] == group]
     if not rows:
-        groups = list(ctx.params.groups)
+        groups = list(project.params.groups)
         raise click.UsageError(f"unknown group {group!r}{closest(group or '', groups)}; "
                                f"groups: {', '.join(groups)}")
     click.echo(tabulate([(r["group"], r["name"], f"{r['value']:.6g}", r["source"], r["note"])

@@ -21,10 +21,11 @@ from enginehealth import COMPONENTS
 from enginehealth.cli import cli
 from enginehealth.errors import InputError
 from enginehealth.inference.settings import InferenceSettings
-from enginehealth.measurement.assess import assess_records, model_baseline
+from enginehealth.jobs.assess import assess_records, model_baseline
+from enginehealth.jobs.scoring import assess_results
 from enginehealth.model.scenarios import PRESETS
 from enginehealth.model.simulate import SimulationSettings, simulate
-from enginehealth.reports.assessment import SUMMARY_COLUMNS, assess_results
+from enginehealth.reports.assessment import SUMMARY_COLUMNS
 
 SETTINGS = SimulationSettings(cycles=10)      # 10 cycles: the fewest a record may hold
 NOISE = 0.01                                  # sensor noise, fraction of the channel RMS
@@ -41,7 +42,7 @@ def as_record(result, path: Path, seed: int = 1) -> Path:
     cols: dict[str, np.ndarray] = {"time_s": result.t_s}
     for c in COMPONENTS:
         # every channel as an accelerometer: the simulated acceleration is what an
-        # anti-aliased logger records (simulate._sensor_acceleration)
+        # anti-aliased logger records (simulate.sensor_acceleration)
         x, name = result.acceleration_m_s2[c], f"{c}_accel_m_s2"
         cols[name] = x + NOISE * np.sqrt(np.mean(x ** 2)) * rng.standard_normal(x.size)
     return write_csv(path, cols)

@@ -8,10 +8,10 @@ import pytest
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import InputError
+from enginehealth.inference.knowledge import load_knowledge
 from enginehealth.inference.risk import RISK_LEVELS
 from enginehealth.inference.settings import InferenceSettings
-from enginehealth.reports.assessment import assess_results
-from enginehealth.reports.knowledge import load_knowledge
+from enginehealth.jobs.scoring import assess_results
 
 #: The summary contract, copied from the issue (not from the code).
 CONTRACT = ["scenario", "component", "rpm", "vrms_mm_s", "zone", "impact", "likelihood",
@@ -218,9 +218,9 @@ def test_impact_trace_resolves_the_firing_spike_at_medium_rpm():
     TDC. With a 45-degree window the healthy engine's impact trace sits at 1 for most
     of the cycle and rises above 1.5 only near firing TDC (within 60 deg of it)."""
     from enginehealth.inference.settings import InferenceSettings
+    from enginehealth.jobs.scoring import assess_results
     from enginehealth.model.scenarios import PRESETS
     from enginehealth.model.simulate import SimulationSettings, simulate
-    from enginehealth.reports.assessment import assess_results
 
     r = simulate(PRESETS["medium-rpm"], settings=SimulationSettings(cycles=2, warmup_cycles=2))
     tr = assess_results([r], {r.scenario: r}, InferenceSettings.default()).traces[r.scenario]

@@ -8,8 +8,8 @@ import pytest
 from PIL import Image
 
 from enginehealth.inference.settings import InferenceSettings
+from enginehealth.jobs.scoring import assess_results
 from enginehealth.reports import canvas, figures
-from enginehealth.reports.assessment import assess_results
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +32,6 @@ def _draw(tmp_path, inputs, view: str, tag: str) -> bytes:
 @pytest.mark.parametrize("view", figures.FIGURE_NAMES)
 def test_a_figure_does_not_depend_on_the_figures_drawn_before(tmp_path, monkeypatch,
                                                               figure_inputs, view):
-    monkeypatch.setattr(figures, "_CANVAS", [])  # a new canvas, as in a new process
     fresh = _draw(tmp_path, figure_inputs, view, "fresh")
     fault, base, trace, base_trace = figure_inputs
     # every other view, and a healthy scenario (no baseline lines, no legend entry)
@@ -43,11 +42,23 @@ def test_a_figure_does_not_depend_on_the_figures_drawn_before(tmp_path, monkeypa
     assert _draw(tmp_path, figure_inputs, view, "again") == fresh
 
 
+def test_views_drawn_together_on_one_canvas_equal_each_drawn_alone(tmp_path, figure_inputs):
+    """write_figures reuses one canvas for a scenario's views: nothing carries over."""
+    figures.write_figures(tmp_path / "all", *figure_inputs, (2.3, 4.5, 7.1)) if (
+        (tmp_path / "all").mkdir() is None) else None
+    for view in figures.FIGURE_NAMES:
+        alone = _draw(tmp_path, figure_inputs, view, f"alone-{view}")
+        assert (tmp_path / "all" / view).read_bytes() == alone, view
+
+
 def test_figures_are_opaque_rgb_of_the_fixed_size(tmp_path, figure_inputs):
+    fault, base, _, _ = figure_inputs
+    canvas_ = figures.new_canvas()
+    figures.plot_vibration(tmp_path / "v.png", fault, base, canvas_)
+    # every pixel opaque, so storing RGB only loses nothing
+    assert (np.asarray(canvas_.renderer.buffer_rgba())[..., 3] == 255).all()
     for name in figures.FIGURE_NAMES:
         figures.write_figures(tmp_path, *figure_inputs, (2.3, 4.5, 7.1), views=[name])
-        # every pixel opaque, so storing RGB only loses nothing
-        assert (np.asarray(figures._CANVAS[0].renderer.buffer_rgba())[..., 3] == 255).all()
     for name in figures.FIGURE_NAMES:
         with Image.open(tmp_path / name) as im:
             assert im.mode == "RGB"

@@ -12,8 +12,8 @@ import pytest
 from enginehealth import COMPONENTS
 from enginehealth.errors import ConfigError, InputError
 from enginehealth.inference.settings import InferenceSettings
+from enginehealth.jobs.scoring import assess_results
 from enginehealth.reports import figures, writer
-from enginehealth.reports.assessment import assess_results
 from enginehealth.reports.writer import write_report
 
 SCENARIOS = ("medium-rpm", "piston-fault", "crankshaft-fault")

@@ -9,7 +9,7 @@ from click.testing import CliRunner
 from enginehealth import COMPONENTS
 from enginehealth.cli import cli
 from enginehealth.errors import ConfigError
-from enginehealth.reports.sweep import HEADER, SweepSpec, parse_values
+from enginehealth.jobs.sweep import HEADER, SweepSpec, parse_values
 
 
 def test_parse_values():
@@ -23,7 +23,7 @@ def test_parse_values():
 
 def test_spec_is_the_product_and_checks_ranges():
     spec = SweepSpec(rpm=(1000.0, 1600.0), piston_damping_factor=(0.3, 0.6, 1.0))
-    runs = spec.scenarios()
+    runs = list(spec.scenarios())
     assert len(runs) == 6 and runs[0].name == "run-0001"
     assert [(r.rpm, r.piston_damping_factor) for r in runs[:3]] == [
         (1000.0, 0.3), (1000.0, 0.6), (1000.0, 1.0)]

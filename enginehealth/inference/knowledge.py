@@ -1,6 +1,6 @@
 """FMEA knowledge: failure modes of the TF85's monitored parts, loaded from editable TOML.
 
-The knowledge lives in ``fmea_knowledge.toml`` beside this module (its header documents
+The knowledge lives in ``enginehealth/reports/fmea_knowledge.toml`` (its header documents
 the layout); :func:`load_knowledge` reads it, checks every key and value, and can extend
 it with a user's file of the same layout. :meth:`Knowledge.match` picks the failure mode
 whose vibration signature best fits an anomaly found against the healthy baseline
@@ -35,10 +35,12 @@ from typing import Any
 
 from enginehealth import COMPONENTS
 from enginehealth.config import check_keys, closest
+from enginehealth.cycle import CYCLE_DEG, N_SECTORS, sector_width_deg
 from enginehealth.errors import ConfigError
 
-#: The knowledge file shipped with the package.
-DEFAULT_KNOWLEDGE_PATH = Path(__file__).with_name("fmea_knowledge.toml")
+#: The packaged knowledge file. It stays in ``enginehealth/reports/``, the place reports
+#: print and users' configs name, although its matching lives here.
+DEFAULT_KNOWLEDGE_PATH = Path(__file__).parent.parent / "reports" / "fmea_knowledge.toml"
 
 #: Signature kinds: overall RMS rise, spectral spread (kurtosis, crest factor, spikes), both.
 KINDS: tuple[str, ...] = ("amplitude", "spread", "both")
@@ -46,10 +48,8 @@ KINDS: tuple[str, ...] = ("amplitude", "spread", "both")
 #: Risk levels that must each carry an action.
 LEVELS: tuple[int, ...] = (1, 2, 3, 4, 5)
 
-#: Length of the four-stroke cycle [deg] and the sector width used for matching [deg].
-CYCLE_DEG = 720.0
-SECTOR_DEG = 45.0
-N_SECTORS = int(CYCLE_DEG / SECTOR_DEG)
+#: The sector width used for matching [deg].
+SECTOR_DEG = sector_width_deg(N_SECTORS)
 
 _ID_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 _TOP_KEYS = ("version", "components")

@@ -1,22 +1,21 @@
-"""Assess measured records with the same scoring and reports as the model's scenarios.
+"""The ``assess`` job: judge measured records with the same diagnosis and reports as the
+model's scenarios.
 
-Each record becomes a :class:`~enginehealth.model.result.SimulationResult` on its
-crank-angle grid (:mod:`enginehealth.measurement.processing`) and goes through
-:func:`enginehealth.reports.assessment.assess_results` and
-:func:`enginehealth.reports.writer.write_report` unchanged, so ``enginehealth assess``
-writes exactly the files and columns of ``enginehealth report``, one summary row per
-record and measured component.
+Each record becomes a :class:`~enginehealth.signals.record.VibrationRecord` on its
+crank-angle grid (:mod:`enginehealth.measurement.processing`) holding only the components
+it measures, is judged by :func:`enginehealth.inference.diagnosis.diagnose` against its
+baseline and written by :func:`enginehealth.reports.writer.write_report`, so
+``enginehealth assess`` writes exactly the files and columns of ``enginehealth report``,
+one summary row per record and measured component.
 
-How a record becomes a result
------------------------------
-* ``scenario`` is the file's stem (made safe as a folder name, and unique); ``rpm`` the
+How a file becomes a record
+---------------------------
+* ``name`` is the file's stem (made safe as a folder name, and unique); ``rpm`` the
   speed found for it; ``fs_hz = S * rpm / 120`` with ``S`` samples per 720-degree cycle
-  (:func:`~enginehealth.measurement.processing.analysis_samples_per_cycle`); ``t_s``
+  (:func:`~enginehealth.measurement.processing.analysis_samples_per_cycle`); time
   restarts at 0 at the first firing TDC; ``crank_deg`` is the grid's angle.
-* ``velocity_mm_s`` holds the ISO-band velocity of each measured component; displacement,
-  acceleration and pressure are zeros in the scored result (the report's excerpt below
-  carries the band-limited acceleration and displacement derived from the velocity),
-  ``seed`` is 0 and ``info`` holds the record's path, rate and speed source.
+* ``velocity_mm_s`` holds the ISO-band velocity of each measured component;
+  ``provenance`` the record's path, rate, speed source and columns.
 
 Baseline
 --------
@@ -33,13 +32,10 @@ allowed for speeds at most :data:`BASELINE_SPEED_TOLERANCE` (5 %) apart.
 
 Components a record does not measure
 ------------------------------------
-``assess_results`` scores all five components, so an unmeasured one is carried as a
-silent (zero) signal; a silent signal never flags (its ratios to the baseline are 0 and
-its shape statistics undefined, counted as no change). After the assessment such
-components are *left out*: their rows are removed from the summary and the fired rules,
-their anomaly text says "not measured", their sector columns and traces are NaN (empty
-cells in CSV), and in the report's time series and vibration figure their record trace
-is empty, so that only the model's prediction shows. Nothing about them is judged.
+are absent from its record, so nothing about them is judged: they have no rows in the
+summary and the fired rules, the report says "not measured", their sector columns and
+traces are NaN (empty cells in CSV), and in the report's time series and vibration
+figure their record trace is empty, so that only the model's prediction shows.
 
 Long records
 ------------
@@ -52,7 +48,6 @@ gigabyte of text; ``fmea.md`` says how many cycles were scored.
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -60,10 +55,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
-from enginehealth import COMPONENTS
+from enginehealth import COMPONENTS, cycle
 from enginehealth.errors import InputError
+from enginehealth.fileio import check_output_dir
+from enginehealth.jobs.project import Project
+from enginehealth.jobs.scoring import assess_results
 from enginehealth.measurement.processing import (
     Analysed,
     analyse_record,
@@ -73,7 +70,9 @@ from enginehealth.measurement.processing import (
 )
 from enginehealth.measurement.records import read_record
 from enginehealth.model.result import SimulationResult
+from enginehealth.model.runtime import Runtime
 from enginehealth.reports.assessment import Assessment
+from enginehealth.signals.record import VibrationRecord
 
 #: Cycles of each record written to the report's time series and vibration figure.
 REPORT_CYCLES = 100
@@ -86,11 +85,12 @@ __all__ = [
     "BASELINE_SPEED_TOLERANCE",
     "REPORT_CYCLES",
     "AssessedRecords",
+    "assess",
     "assess_records",
-    "mark_absent",
     "model_baseline",
-    "record_result",
+    "record_of",
     "report_excerpt",
+    "write_assessment",
 ]
 
 
@@ -107,43 +107,53 @@ def _unique(name: str, taken: set[str]) -> str:
     return out
 
 
-def record_result(name: str, analysed: Analysed) -> SimulationResult:
-    """A processed record as a :class:`SimulationResult` (module docstring).
+def record_of(name: str, analysed: Analysed) -> VibrationRecord:
+    """A processed file as the record the diagnosis reads (module docstring).
 
     Parameters
     ----------
     name : str
-        Scenario name for the report.
+        Record name for the report.
     analysed : Analysed
         From :func:`~enginehealth.measurement.processing.analyse_record`.
     """
-    n = analysed.crank_deg.size
+    return VibrationRecord(
+        name=name, rpm=float(analysed.rpm), fs_hz=float(analysed.fs_hz),
+        crank_deg=analysed.crank_deg,
+        velocity_mm_s={c: analysed.velocity_mm_s[c] for c in COMPONENTS
+                       if c in analysed.velocity_mm_s},
+        periodic=False,
+        provenance={"source": "measurement", "path": analysed.path,
+                    "source_fs_hz": analysed.source_fs_hz,
+                    "samples_per_cycle": analysed.samples_per_cycle,
+                    "cycles": analysed.n_cycles, "speed_source": analysed.speed.source,
+                    "start_s": analysed.start_s, "columns": dict(analysed.columns)},
+    )
+
+
+def _view_of(record: VibrationRecord) -> SimulationResult:
+    """A record in the shape the report writer draws and tabulates (zeros for what a
+    measurement has no counterpart of: pressure; NaN for unmeasured components)."""
+    n = record.n_samples
     zeros = np.zeros(n)
     zeros.setflags(write=False)
+    nan = np.full(n, np.nan)
     return SimulationResult(
-        scenario=name, rpm=float(analysed.rpm), fs_hz=float(analysed.fs_hz),
-        t_s=np.arange(n) / analysed.fs_hz, crank_deg=analysed.crank_deg,
-        velocity_mm_s={c: analysed.velocity_mm_s.get(c, zeros) for c in COMPONENTS},
+        scenario=record.name, rpm=record.rpm, fs_hz=record.fs_hz, t_s=record.t_s,
+        crank_deg=record.crank_deg,
+        velocity_mm_s={c: record.velocity_mm_s.get(c, nan) for c in COMPONENTS},
         displacement_m={c: zeros for c in COMPONENTS},
         acceleration_m_s2={c: zeros for c in COMPONENTS},
-        pressure_pa=zeros, seed=0,
-        info={"record": analysed.path, "source_fs_hz": analysed.source_fs_hz,
-              "samples_per_cycle": analysed.samples_per_cycle, "cycles": analysed.n_cycles,
-              "speed_source": analysed.speed.source, "start_s": analysed.start_s,
-              "columns": dict(analysed.columns)},
-    )
+        pressure_pa=zeros, seed=0, info={**record.provenance, "record": True})
 
 
 # --------------------------------------------------------------------------------------
 # baselines
 # --------------------------------------------------------------------------------------
 
-_MODEL_CACHE: dict[tuple[Any, ...], SimulationResult] = {}
-_MODEL_CACHE_SIZE = 8
-
-
 def model_baseline(rpm: float, samples_per_cycle: int, params: Any = None,
-                   settings: Any = None, where: str = "record") -> tuple[Any, SimulationResult]:
+                   settings: Any = None, where: str = "record",
+                   runtime: Runtime | None = None) -> tuple[Any, SimulationResult]:
     """The model's healthy engine at ``rpm``, on ``samples_per_cycle`` samples per cycle.
 
     Parameters
@@ -158,6 +168,8 @@ def model_baseline(rpm: float, samples_per_cycle: int, params: Any = None,
         Simulation settings (defaults).
     where : str
         The record, for the error message.
+    runtime : Runtime, optional
+        Built model to reuse.
 
     Returns
     -------
@@ -184,13 +196,9 @@ def model_baseline(rpm: float, samples_per_cycle: int, params: Any = None,
     scenario = Scenario(name=MODEL_BASELINE_NAME.format(rpm=rpm),
                         description=f"the model's healthy engine at the measured speed, "
                                     f"{rpm:g} rpm (baseline of measured records)", rpm=rpm)
-    key = (float(rpm), int(samples_per_cycle), settings.key(),
-           tuple((r["name"], r["value"]) for r in params.table()))
-    if key in _MODEL_CACHE:
-        return scenario, _MODEL_CACHE[key]
-    sim = simulate(scenario, params, settings)
+    sim = simulate(scenario, params, settings, runtime)
     n_out = settings.cycles * int(samples_per_cycle)
-    fs = samples_per_cycle * rpm / 120.0
+    fs = samples_per_cycle * rpm / cycle.CYCLE_SECONDS_RPM
 
     def rs(x: np.ndarray, band: bool = True) -> np.ndarray:
         return resample_periodic(x, n_out, sim.fs_hz, rpm if band else None)
@@ -198,20 +206,17 @@ def model_baseline(rpm: float, samples_per_cycle: int, params: Any = None,
     k = np.arange(n_out)
     result = SimulationResult(
         scenario=scenario.name, rpm=float(rpm), fs_hz=fs, t_s=k / fs,
-        crank_deg=(k % samples_per_cycle) * (720.0 / samples_per_cycle),
+        crank_deg=(k % samples_per_cycle) * (cycle.CYCLE_DEG / samples_per_cycle),
         velocity_mm_s={c: rs(sim.velocity_mm_s[c]) for c in COMPONENTS},
         displacement_m={c: rs(sim.displacement_m[c]) for c in COMPONENTS},
         acceleration_m_s2={c: rs(sim.acceleration_m_s2[c]) for c in COMPONENTS},
         pressure_pa=rs(sim.pressure_pa, band=False), seed=scenario.seed,
         info={**sim.info, "resampled_to_samples_per_cycle": int(samples_per_cycle)},
     )
-    if len(_MODEL_CACHE) >= _MODEL_CACHE_SIZE:
-        _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))
-    _MODEL_CACHE[key] = result
     return scenario, result
 
 
-def _record_baseline(name: str, analysed: Analysed, target: Analysed) -> SimulationResult:
+def _record_baseline(name: str, analysed: Analysed, target: Analysed) -> VibrationRecord:
     """An earlier record, on the target's grid, re-timed to the target's speed."""
     ratio = analysed.rpm / target.rpm
     if abs(ratio - 1.0) > BASELINE_SPEED_TOLERANCE:
@@ -225,7 +230,7 @@ def _record_baseline(name: str, analysed: Analysed, target: Analysed) -> Simulat
                          f"{', '.join(missing)}, which {target.path} measures; a baseline "
                          "record must measure the same components")
     retimed = dataclasses.replace(analysed, rpm=target.rpm, fs_hz=target.fs_hz)
-    return record_result(name, retimed)
+    return record_of(name, retimed)
 
 
 # --------------------------------------------------------------------------------------
@@ -240,7 +245,7 @@ def report_excerpt(result: SimulationResult, present: Sequence[str],
     from the velocity (frequency domain, ISO band); unmeasured ones are NaN throughout,
     which the time series writes as empty cells and the figure leaves blank.
     """
-    S = int(round(result.fs_hz * 120.0 / result.rpm))
+    S = cycle.samples_per_cycle(result.fs_hz, result.rpm)
     n = min(result.t_s.size, max(1, cycles) * S)
     nan = np.full(n, np.nan)
     vel, acc, disp = {}, {}, {}
@@ -255,47 +260,6 @@ def report_excerpt(result: SimulationResult, present: Sequence[str],
     return dataclasses.replace(
         result, t_s=result.t_s[:n], crank_deg=result.crank_deg[:n], velocity_mm_s=vel,
         displacement_m=disp, acceleration_m_s2=acc, pressure_pa=result.pressure_pa[:n])
-
-
-def mark_absent(assessment: Assessment, absent: Mapping[str, Sequence[str]]) -> Assessment:
-    """Leave unmeasured components out of an assessment (module docstring).
-
-    Parameters
-    ----------
-    assessment : Assessment
-        From ``assess_results``.
-    absent : mapping of str to sequence of str
-        Scenario (record) name -> components it does not measure.
-    """
-    if not any(absent.values()):
-        return assessment
-    drop = {(s, c) for s, comps in absent.items() for c in comps}
-
-    def keep(frame: pd.DataFrame) -> pd.DataFrame:
-        mask = [(s, c) not in drop for s, c in zip(frame["scenario"], frame["component"],
-                                                   strict=True)]
-        return frame[np.array(mask, dtype=bool)].reset_index(drop=True)
-
-    anomalies = {s: dict(v) for s, v in assessment.anomalies.items()}
-    sectors = dict(assessment.sectors)
-    traces = dict(assessment.traces)
-    for s, comps in absent.items():
-        if not comps:
-            continue
-        sectors[s] = sectors[s].copy()
-        traces[s] = traces[s].copy()
-        for c in comps:
-            an = anomalies[s][c]
-            anomalies[s][c] = dataclasses.replace(
-                an, sector_ratios=tuple(math.nan for _ in an.sector_ratios),
-                explanation=f"{c}: not measured in this record (no {c} column); left out "
-                            "of the assessment.")
-            sectors[s][f"{c}_vrms_mm_s"] = np.nan
-            for col in [k for k in traces[s].columns if k.startswith(f"{c}_")]:
-                traces[s][col] = np.nan
-    return dataclasses.replace(assessment, summary=keep(assessment.summary),
-                               rules=keep(assessment.rules), anomalies=anomalies,
-                               sectors=sectors, traces=traces)
 
 
 # --------------------------------------------------------------------------------------
@@ -357,7 +321,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                    fs_hz: float | None = None, baseline: str | Path | None = None,
                    channel_map: str | Path | None = None, interpolate_gaps: bool = False,
                    params: Any = None, inference: Any = None, settings: Any = None,
-                   knowledge: Any = None,
+                   knowledge: Any = None, runtime: Runtime | None = None,
                    progress: Callable[[str], None] | None = None) -> AssessedRecords:
     """Read, process and score measured records against their baselines.
 
@@ -383,6 +347,8 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         Simulation settings of the model baseline.
     knowledge : Knowledge, optional
         FMEA knowledge (packaged by default).
+    runtime : Runtime, optional
+        Built model to reuse for the model baselines.
     progress : callable, optional
         Called with each record's path once it is processed.
 
@@ -396,11 +362,11 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         Bad records, channel maps or speeds, naming file, column and row.
     """
     from enginehealth.inference.settings import InferenceSettings
-    from enginehealth.reports.assessment import assess_results
 
     if not paths:
         raise InputError("no record to assess")
     inference = inference or InferenceSettings.default()
+    runtime = runtime if runtime is not None else Runtime()
     read_kw = {"fs_hz": fs_hz, "channel_map": channel_map, "interpolate_gaps": interpolate_gaps}
     taken: set[str] = set()
     names = [_unique(_safe_name(Path(p).stem), taken) for p in paths]
@@ -417,26 +383,33 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         if progress:
             progress(str(path))
 
-    results: dict[str, SimulationResult] = {n: record_result(n, a) for n, a in analysed.items()}
-    baselines: dict[str, SimulationResult] = {}
+    records = {n: record_of(n, a) for n, a in analysed.items()}
+    baselines: dict[str, VibrationRecord] = {}
+    base_views: dict[str, SimulationResult] = {}
     base_label: dict[str, str] = {}
     scenarios: list[Any] = []
     if baseline is None:
+        simulated: dict[tuple[float, int], tuple[Any, SimulationResult]] = {}
         for name, a in analysed.items():
-            scen, res = model_baseline(a.rpm, a.samples_per_cycle, params, settings, a.path)
+            key = (a.rpm, a.samples_per_cycle)
+            if key not in simulated:  # one simulation per speed and grid
+                simulated[key] = model_baseline(a.rpm, a.samples_per_cycle, params, settings,
+                                                a.path, runtime)
+            scen, res = simulated[key]
             if res.scenario in taken and res.scenario not in {s.name for s in scenarios}:
                 res = dataclasses.replace(res, scenario=_unique(res.scenario + "-model", taken))
                 scen = dataclasses.replace(scen, name=res.scenario)
+                simulated[key] = scen, res
             if scen.name not in {s.name for s in scenarios}:
                 scenarios.append(scen)
                 taken.add(scen.name)
-            baselines[name] = res
+            baselines[name], base_views[name] = res.record, res
             base_label[name] = f"{res.scenario} (the model's healthy engine at this speed)"
     else:
         rec = read_record(baseline, **read_kw)
         speed = measure_speed(rec, rpm)
         stem = _safe_name(Path(baseline).stem)
-        by_grid: dict[tuple[float, int], SimulationResult] = {}
+        by_grid: dict[tuple[float, int], VibrationRecord] = {}
         several = len({(a.rpm, a.samples_per_cycle) for a in analysed.values()}) > 1
         for name, a in analysed.items():
             key = (a.rpm, a.samples_per_cycle)
@@ -448,24 +421,46 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                     notes += list(b.notes)
                     warns += list(b.warnings)
             baselines[name] = by_grid[key]
-            base_label[name] = (f"{baselines[name].scenario} (record {rec.path}, re-timed to "
+            base_views[name] = report_excerpt(_view_of(by_grid[key]), records[name].components)
+            base_label[name] = (f"{baselines[name].name} (record {rec.path}, re-timed to "
                                 f"{a.rpm:g} rpm)")
         del rec
 
-    kept = [results[n] for n in names]
-    assessment = assess_results(kept, baselines, inference, knowledge=knowledge)
-    absent = {n: [c for c in COMPONENTS if c not in analysed[n].velocity_mm_s] for n in names}
-    assessment = mark_absent(assessment, absent)
-    views = [report_excerpt(results[n], list(analysed[n].velocity_mm_s)) for n in names]
-    base_views: dict[str, SimulationResult] = {}
-    for n in names:
-        b = baselines[n]
-        if baseline is not None:
-            b = report_excerpt(b, list(analysed[n].velocity_mm_s))
-        base_views[n] = b
-    records = {n: _describe(n, analysed[n], base_label[n]) for n in names}
-    return AssessedRecords(assessment, views, base_views, scenarios, records,
+    assessment = assess_results([records[n] for n in names], baselines, inference,
+                                knowledge=knowledge)
+    views = [report_excerpt(_view_of(records[n]), records[n].components) for n in names]
+    lines = {n: _describe(n, analysed[n], base_label[n]) for n in names}
+    return AssessedRecords(assessment, views, base_views, scenarios, lines,
                            list(dict.fromkeys(notes)), list(dict.fromkeys(warns)))
+
+
+def assess(paths: Sequence[str | Path], *, project: Project | None = None,
+           out: str | Path | None = "enginehealth-assessment", rpm: float | None = None,
+           fs_hz: float | None = None, baseline: str | Path | None = None,
+           channel_map: str | Path | None = None, interpolate_gaps: bool = False,
+           settings: Any = None, runtime: Runtime | None = None,
+           progress: Callable[[str], None] | None = None) -> AssessedRecords:
+    """The ``assess`` job: :func:`assess_records` with the project's parameters and
+    inference settings, then its report written to ``out`` (atomically; ``out=None``
+    writes nothing). ``paths`` are files, directories or quoted globs.
+
+    Raises
+    ------
+    InputError, ConfigError
+        Bad records, channel maps, speeds or ``out``, naming file, column and row.
+    """
+    from enginehealth.measurement.records import expand_record_paths
+
+    project = project or Project.load()
+    if out is not None:
+        check_output_dir(out)  # fail before the long run
+    assessed = assess_records(
+        expand_record_paths(paths), rpm=rpm, fs_hz=fs_hz, baseline=baseline,
+        channel_map=channel_map, interpolate_gaps=interpolate_gaps, params=project.params,
+        inference=project.inference, settings=settings, runtime=runtime, progress=progress)
+    if out is not None:
+        write_assessment(out, assessed, project.meta(assessed.scenarios))
+    return assessed
 
 
 def write_assessment(out: str | Path, assessed: AssessedRecords,

@@ -1,69 +1,109 @@
-"""Parameter sweeps: speed x load x fault factors, one summary row per run, streamed.
+"""The ``sweep`` job: speed x load x fault factors, one summary row per run, streamed.
 
-Each run is simulated, scored and reduced to one row in the worker process, so memory
-does not grow with the number of runs; rows are written as they arrive to a temporary
-file that is renamed into place at the end (nothing half written on failure). The
-healthy engine at each (speed, load) of the grid is simulated first and every row
-carries its components' deviation from it.
+Every combination of the grid's values is one run. The healthy engine at each (speed,
+load) of the grid is simulated first; then each run is simulated, judged against it by
+the same diagnosis as ``report`` and ``assess``
+(:func:`enginehealth.inference.diagnosis.diagnose`) and reduced to one row in the worker,
+so memory does not grow with the number of runs. A healthy run *is* its grid point's
+baseline simulation (same parameters, same bits) and is not simulated again. Rows are
+written as they arrive to a temporary file that is renamed into place at the end (nothing
+half written on failure).
+
+The grid's axes are the scenario fields marked as sweep axes
+(:func:`enginehealth.model.scenarios.sweep_fields`): a new fault factor there is a new
+axis here and a new ``--<name>`` option of ``enginehealth sweep``.
 """
 
 from __future__ import annotations
 
 import csv
 import itertools
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import ConfigError
 from enginehealth.fileio import atomic_file
+from enginehealth.inference.diagnosis import Judgement, diagnose
+from enginehealth.jobs.project import Project
 from enginehealth.model.parameters import ParameterSet
-from enginehealth.model.scenarios import _RANGES, Scenario
-from enginehealth.model.simulate import SimulationSettings, prepare_workers
-from enginehealth.parallel import fork_map
+from enginehealth.model.runtime import Runtime
+from enginehealth.model.scenarios import Scenario, sweep_fields
+from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.parallel import map_with_runtime
+from enginehealth.signals.record import VibrationRecord
 
-#: A component whose level departs this much from the healthy run is listed as flagged
-#: (the overall threshold of :mod:`enginehealth.inference.anomaly`).
-FLAG_RATIO = 1.25
+#: The grid's axes, in the order of the CSV columns and of the grid's nesting.
+AXES: tuple[str, ...] = tuple(f.name for f in sweep_fields())
 
 
-@dataclass(frozen=True)
+def option_name(axis: str) -> str:
+    """The command-line option of a sweep axis: ``piston_damping_factor`` ->
+    ``--piston-damping``."""
+    return "--" + axis.removesuffix("_factor").replace("_", "-")
+
+
 class SweepSpec:
-    """The grid of a sweep: every combination of the values is one run."""
+    """The grid of a sweep: the values of each axis (:data:`AXES`).
 
-    rpm: tuple[float, ...]
-    load: tuple[float, ...] = (0.75,)
-    piston_damping_factor: tuple[float, ...] = (1.0,)
-    crankshaft_damping_factor: tuple[float, ...] = (1.0,)
-    piston_clearance_factor: tuple[float, ...] = (1.0,)
-    bearing_clearance_factor: tuple[float, ...] = (1.0,)
+    Parameters
+    ----------
+    **values : tuple of float
+        Axis name -> its values, e.g. ``SweepSpec(rpm=(1000.0, 1600.0),
+        piston_damping_factor=(0.3, 1.0))``; an axis not given keeps the scenario field's
+        default (the healthy value for a fault factor). ``rpm`` is required.
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            values = getattr(self, f.name)
+    Raises
+    ------
+    ConfigError
+        An unknown axis, an axis without values, or a value outside its field's range.
+    """
+
+    def __init__(self, **values: tuple[float, ...]) -> None:
+        self.values: dict[str, tuple[float, ...]] = {k: tuple(v) for k, v in values.items()}
+        unknown = sorted(set(self.values) - set(AXES))
+        if unknown:
+            raise ConfigError(f"sweep: unknown axis {', '.join(unknown)}; axes: "
+                              f"{', '.join(AXES)}")
+        if "rpm" not in self.values:
+            raise ConfigError("sweep: give the speeds (--rpm)")
+        for f in sweep_fields():
+            values = self.values.get(f.name)
+            if values is None:
+                continue
             if not values:
-                raise ConfigError(f"sweep --{f.name.replace('_', '-')}: give at least one value")
-            lo, hi = _RANGES[f.name]
+                raise ConfigError(f"sweep {option_name(f.name)}: give at least one value")
+            lo, hi = f.metadata["range"]
             for v in values:
                 if not lo <= v <= hi:
-                    raise ConfigError(f"sweep --{f.name.replace('_', '-')}: value {v:g} is "
-                                      f"outside the allowed range [{lo:g}, {hi:g}]")
+                    raise ConfigError(f"sweep {option_name(f.name)}: value {v:g} is outside "
+                                      f"the allowed range [{lo:g}, {hi:g}]")
 
-    def scenarios(self) -> list[Scenario]:
-        """One scenario per grid point, in a fixed order (rpm slowest-varying)."""
-        names = [f.name for f in fields(self)]
-        out = []
-        for i, combo in enumerate(itertools.product(*(getattr(self, n) for n in names))):
-            kw = dict(zip(names, combo, strict=True))
-            out.append(Scenario(name=f"run-{i + 1:04d}", description="sweep run", **kw))
-        return out
+    def axis(self, name: str) -> tuple[float, ...]:
+        """The values of one axis (its field's default when not given)."""
+        if name in self.values:
+            return tuple(self.values[name])
+        return (next(f.default for f in sweep_fields() if f.name == name),)
 
+    def size(self) -> int:
+        """Number of runs."""
+        n = 1
+        for a in AXES:
+            n *= len(self.axis(a))
+        return n
+
+    def scenarios(self) -> Iterator[Scenario]:
+        """One scenario per grid point, in a fixed order (rpm slowest-varying), lazily."""
+        grid = itertools.product(*(self.axis(a) for a in AXES))
+        for i, combo in enumerate(grid):
+            yield Scenario(name=f"run-{i + 1:04d}", description="sweep run",
+                           **dict(zip(AXES, combo, strict=True)))
 
     def baselines(self) -> list[Scenario]:
         """The healthy engine at each (speed, load) of the grid, simulated first."""
-        keys = sorted({(rpm, load) for rpm in self.rpm for load in self.load})
+        keys = sorted({(rpm, load) for rpm in self.axis("rpm") for load in self.axis("load")})
         return [Scenario(f"healthy-{rpm:g}rpm-{load:g}", "healthy baseline", rpm=rpm,
                          load=load) for rpm, load in keys]
 
@@ -85,86 +125,99 @@ def parse_values(text: str, option: str) -> tuple[float, ...]:
 
 
 HEADER: tuple[str, ...] = (
-    ("run",) + tuple(f.name for f in fields(SweepSpec))
+    ("run",) + AXES
     + tuple(f"{c}_{q}" for c in COMPONENTS
             for q in ("vrms_mm_s", "zone", "impact", "risk_level", "deviation_ratio"))
     + ("worst_component", "worst_risk_level", "flagged")
 )
 
 
-def _score(args: tuple[Scenario, ParameterSet | None, SimulationSettings, Any]
-           ) -> tuple[str, dict[str, Any]]:
-    """Simulate one run and reduce it to its per-component scores (in the worker)."""
-    import numpy as np
+@dataclass(frozen=True)
+class _Run:
+    """What a worker needs for one run: the scenario, its baseline, the settings."""
 
-    from enginehealth.inference.impact import impact
-    from enginehealth.inference.metrics import velocity_rms
-    from enginehealth.inference.risk import risk
-    from enginehealth.inference.zones import zone_of
-    from enginehealth.model.simulate import simulate
+    scenario: Scenario
+    baseline: VibrationRecord
+    params: ParameterSet | None
+    settings: SimulationSettings
+    inference: Any
 
-    scenario, params, settings, inference = args
-    result = simulate(scenario, params, settings)
-    row: dict[str, Any] = {}
+
+def _baseline_task(runtime: Runtime, item: tuple[Scenario, ParameterSet | None,
+                                                 SimulationSettings]) -> VibrationRecord:
+    scenario, params, settings = item
+    return simulate(scenario, params, settings, runtime).record
+
+
+def _run_task(runtime: Runtime, run: _Run) -> list[Any]:
+    """Simulate one run, judge it against its baseline, reduce it to its CSV row."""
+    s = run.scenario
+    if s.healthy:  # the same parameters as the baseline: the same simulation
+        record = VibrationRecord(s.name, run.baseline.rpm, run.baseline.fs_hz,
+                                 run.baseline.crank_deg, run.baseline.velocity_mm_s,
+                                 run.baseline.periodic, run.baseline.provenance)
+    else:
+        record = simulate(s, run.params, run.settings, runtime).record
+    diagnosis = diagnose([record], {s.name: run.baseline}, run.inference)
+    return row(s, diagnosis.of(s.name))
+
+
+def row(scenario: Scenario, judged: dict[str, Judgement]) -> list[Any]:
+    """The CSV row of one run (columns :data:`HEADER`)."""
+    out: list[Any] = [scenario.name] + [getattr(scenario, a) for a in AXES]
     for c in COMPONENTS:
-        v = velocity_rms(result.velocity_mm_s[c], result.fs_hz, result.rpm)
-        imp = float(np.asarray(impact(np.array([v]), zones=inference.zone_table))[0])
-        _, level = risk(np.array([imp]), np.array([inference.likelihood[c]]))
-        row[c] = {"vrms_mm_s": v, "zone": zone_of(v, inference.zone_table), "impact": imp,
-                  "risk_level": int(np.asarray(level)[0])}
-    return scenario.name, row
-
-
-def _row(scenario: Scenario, scores: dict[str, Any], base: dict[str, Any]) -> list[Any]:
-    out: list[Any] = [scenario.name] + [getattr(scenario, f.name) for f in fields(SweepSpec)]
-    flagged = []
-    for c in COMPONENTS:
-        s = scores[c]
-        ratio = s["vrms_mm_s"] / base[c]["vrms_mm_s"] if base[c]["vrms_mm_s"] > 0 else 1.0
-        if ratio >= FLAG_RATIO:
-            flagged.append(c)
-        out += [f"{s['vrms_mm_s']:.6f}", s["zone"], f"{s['impact']:.4f}", s["risk_level"],
-                f"{ratio:.4f}"]
-    worst = max(COMPONENTS, key=lambda c: (scores[c]["risk_level"], scores[c]["vrms_mm_s"]))
-    out += [worst, scores[worst]["risk_level"], ";".join(flagged)]
+        j = judged[c]
+        out += [f"{j.vrms_mm_s:.6f}", j.zone, f"{j.impact:.4f}", j.risk_level,
+                f"{j.anomaly.deviation_ratio:.4f}"]
+    worst = max(COMPONENTS, key=lambda c: (judged[c].risk_level, judged[c].vrms_mm_s))
+    flagged = [c for c in COMPONENTS if judged[c].anomaly.flag]
+    out += [worst, judged[worst].risk_level, ";".join(flagged)]
     return out
 
 
-def run_sweep(spec: SweepSpec, out_csv: str | Path, inference: Any,
-              params: ParameterSet | None = None,
-              settings: SimulationSettings | None = None, jobs: int | None = None,
-              progress: Callable[[int], None] | None = None) -> int:
-    """Run the grid, write ``out_csv`` (one row per run, ``HEADER`` columns); return runs.
+def sweep(spec: SweepSpec, out: str | Path = "sweep.csv", *, project: Project | None = None,
+          settings: SimulationSettings | None = None, runtime: Runtime | None = None,
+          jobs: int | None = None, progress: Callable[[int], None] | None = None) -> int:
+    """Run the grid, write ``out`` (one row per run, :data:`HEADER` columns); return the
+    number of runs.
 
-    ``progress`` is called with the number of runs finished so far (baselines included).
+    ``progress`` is called with the number of runs finished so far.
+
+    Raises
+    ------
+    ConfigError
+        ``out`` is a directory or its directory does not exist.
+    SolverError
+        CVODES failed in a run (the message names it).
     """
+    project = project or Project.load()
     settings = settings or SimulationSettings()
-    out_csv = Path(out_csv)
+    out_csv = Path(out)
     if out_csv.is_dir():
         raise ConfigError(f"--out {out_csv}: is a directory; give a CSV file name")
     if not out_csv.resolve().parent.is_dir():
         raise ConfigError(f"--out {out_csv}: directory {out_csv.resolve().parent} does not exist")
-    runs = spec.scenarios()
+    runtime = (runtime if runtime is not None else Runtime()).prepare(settings)
+    params, inference = project.params, project.inference
     baselines = spec.baselines()
+    base_records: dict[tuple[float, float], VibrationRecord] = {}
+    items = [(s, params, settings) for s in baselines]
+    for s, rec in zip(baselines, map_with_runtime(_baseline_task, items, runtime, jobs),
+                      strict=True):
+        base_records[(s.rpm, s.load)] = rec
+    runs = [_Run(s, base_records[(s.rpm, s.load)], params, settings, inference)
+            for s in spec.scenarios()]
     done = 0
-    prepare_workers(settings)  # built once, inherited by the workers
-
-    def _map(items: Sequence[Scenario]) -> Any:
-        return fork_map(_score, [(s, params, settings, inference) for s in items], jobs)
-
-    base_scores: dict[tuple[float, float], dict[str, Any]] = {}
-    for s, (_, scores) in zip(baselines, _map(baselines), strict=True):
-        base_scores[(s.rpm, s.load)] = scores
-        done += 1
-        if progress:
-            progress(done)
     with atomic_file(out_csv) as fh:
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow(HEADER)
-        for s, (_, scores) in zip(runs, _map(runs), strict=True):
-            writer.writerow(_row(s, scores, base_scores[(s.rpm, s.load)]))
+        for values in map_with_runtime(_run_task, runs, runtime, jobs):
+            writer.writerow(values)
             fh.flush()
             done += 1
             if progress:
                 progress(done)
-    return len(runs)
+    return done
+
+
+__all__ = ["AXES", "HEADER", "SweepSpec", "option_name", "parse_values", "row", "sweep"]

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from enginehealth import COMPONENTS
+from enginehealth.cycle import cycles_per_s
+from enginehealth.signals.record import VibrationRecord
 
 
 @dataclass(frozen=True)
@@ -32,7 +35,7 @@ class SimulationResult:
         its motion from the rigid, kinematic motion (see ``enginehealth.model.engine``
         for where each is "measured"). The acceleration is the derivative of the sampled
         velocity, band-limited to the Nyquist frequency as behind a logger's anti-alias
-        filter (``simulate._sensor_acceleration``).
+        filter (``simulate.sensor_acceleration``).
     pressure_pa : ndarray
         Cylinder gas pressure [Pa, absolute].
     seed : int
@@ -56,7 +59,18 @@ class SimulationResult:
     @property
     def n_cycles(self) -> float:
         """Number of 720-degree cycles held in the arrays."""
-        return float(self.t_s.size / self.fs_hz * self.rpm / 120.0)
+        return float(self.t_s.size / self.fs_hz * cycles_per_s(self.rpm))
+
+    @cached_property
+    def record(self) -> VibrationRecord:
+        """The vibration of all five components as the one record type the judgement
+        reads (same arrays, no copy)."""
+        return VibrationRecord(
+            name=self.scenario, rpm=float(self.rpm), fs_hz=float(self.fs_hz),
+            crank_deg=self.crank_deg, velocity_mm_s=dict(self.velocity_mm_s),
+            periodic=bool(self.info.get("periodic", False)),
+            provenance={"source": "simulation", "scenario": self.scenario,
+                        "seed": self.seed})
 
     def to_frame(self) -> pd.DataFrame:
         """One row per sample: ``t_s``, ``crank_deg``, ``<component>_velocity_mm_s`` for the

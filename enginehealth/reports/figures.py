@@ -27,6 +27,8 @@ import numpy as np
 import pandas as pd
 
 from enginehealth import COMPONENTS
+from enginehealth.cycle import CYCLE_DEG
+from enginehealth.inference.risk import LEVEL_CUTS
 from enginehealth.model.result import SimulationResult
 from enginehealth.reports.canvas import (
     DPI,
@@ -53,26 +55,14 @@ BASELINE_COLOUR = "0.15"
 SCENARIO_COLOUR = "tab:red"
 LIMIT_COLOUR = "tab:blue"
 
-#: Risk-score edges between the levels 1|2, 2|3, 3|4, 4|5 (bands 1–5, 6–11, 12–15, 16–19).
-RISK_BAND_EDGES = (5.5, 11.5, 15.5, 19.5)
-
-#: Crank-angle span of the vibration plot [deg].
-CYCLE_DEG = 720.0
 #: Pixel columns the vibration traces are reduced to: the axes' width in pixels (544;
 #: 2400 samples per cycle are 4.4 per column).
 ENVELOPE_COLUMNS = round(FIGSIZE_IN[0] * DPI * (RIGHT - LEFT))
 
 
-#: This process's canvas (built on first use; a forked worker inherits the parent's).
-_CANVAS: list[Canvas] = []
-
-
-def _canvas() -> Canvas:
-    if not _CANVAS:
-        _CANVAS.append(Canvas())
-    canvas = _CANVAS[0]
-    canvas.clear()
-    return canvas
+def new_canvas() -> Canvas:
+    """A canvas for one scenario's figures (each figure clears it before drawing)."""
+    return Canvas()
 
 
 def _cycle_lines(crank_deg: np.ndarray, values: np.ndarray,
@@ -88,8 +78,8 @@ def _cycle_lines(crank_deg: np.ndarray, values: np.ndarray,
     return np.insert(crank, wraps, np.nan), np.insert(v, wraps, np.nan)
 
 
-def plot_vibration(path: str | Path, result: SimulationResult, baseline: SimulationResult
-                   ) -> None:
+def plot_vibration(path: str | Path, result: SimulationResult, baseline: SimulationResult,
+                   canvas: Canvas | None = None) -> None:
     """Velocity of each component against crank angle, 0–720° [mm/s], baseline overlaid.
 
     Parameters
@@ -98,8 +88,11 @@ def plot_vibration(path: str | Path, result: SimulationResult, baseline: Simulat
         PNG file to write.
     result, baseline : SimulationResult
         Scenario and its healthy baseline at the same speed.
+    canvas : Canvas, optional
+        Canvas to draw on (reused across figures; a new one by default).
     """
-    canvas = _canvas()
+    canvas = canvas if canvas is not None else new_canvas()
+    canvas.clear()
     same = baseline.scenario == result.scenario
     series = [(result, SCENARIO_COLOUR, 0.8, result.scenario)]
     if not same:  # the baseline on top, thin and dark, so both stay visible
@@ -126,7 +119,8 @@ def plot_vibration(path: str | Path, result: SimulationResult, baseline: Simulat
 def plot_trace(path: str | Path, scenario: str, trace: pd.DataFrame,
                baseline_trace: pd.DataFrame | None, suffix: str, ylabel: str, title: str,
                limits: Sequence[float] = (), limit_labels: Sequence[str] = (),
-               floor: float = 0.0, min_top: float = 1.0) -> None:
+               floor: float = 0.0, min_top: float = 1.0, canvas: Canvas | None = None
+               ) -> None:
     """One trace column per component against time, baseline overlaid, with limit lines.
 
     Parameters
@@ -147,8 +141,11 @@ def plot_trace(path: str | Path, scenario: str, trace: pd.DataFrame,
         below the top of the axis are drawn.
     floor, min_top : float
         Bottom of the y axis, and the least top of the y axis.
+    canvas : Canvas, optional
+        Canvas to draw on (reused across figures; a new one by default).
     """
-    canvas = _canvas()
+    canvas = canvas if canvas is not None else new_canvas()
+    canvas.clear()
     frames = [trace] if baseline_trace is None else [trace, baseline_trace]
     series = [(scenario, SCENARIO_COLOUR, 0.9), ("baseline", BASELINE_COLOUR, 0.7)][:len(frames)]
     t = [f["t_s"].to_numpy(dtype=float) for f in frames]
@@ -185,9 +182,9 @@ def plot_trace(path: str | Path, scenario: str, trace: pd.DataFrame,
 
 
 def prepare() -> None:
-    """Import matplotlib and build this process's canvas now, so that worker processes
-    forked afterwards inherit both instead of each doing it again."""
-    _canvas()
+    """Import matplotlib's renderer now, so that worker processes forked afterwards have
+    it loaded instead of each importing it again (~0.25 s)."""
+    new_canvas()
 
 
 def write_figures(directory: str | Path, result: SimulationResult, baseline: SimulationResult,
@@ -217,21 +214,23 @@ def write_figures(directory: str | Path, result: SimulationResult, baseline: Sim
     unknown = sorted(set(wanted) - set(FIGURE_NAMES))
     if unknown:
         raise ValueError(f"write_figures: unknown view(s) {unknown}; known: {FIGURE_NAMES}")
+    canvas = new_canvas()
     if FIGURE_NAMES[0] in wanted:
-        plot_vibration(d / FIGURE_NAMES[0], result, baseline)
+        plot_vibration(d / FIGURE_NAMES[0], result, baseline, canvas)
     if FIGURE_NAMES[1] in wanted:
         plot_trace(d / FIGURE_NAMES[1], s, trace, base, "_running_rms_mm_s", "RMS [mm/s]",
                    f"{s}: running velocity RMS (window 45° of crank angle)",
                    limits=zone_limits,
                    min_top=1.15 * zone_limits[0] if len(zone_limits) else 1.0,
                    limit_labels=("Good | Satisfactory", "Satisfactory | Unsatisfactory",
-                                 "Unsatisfactory | Unacceptable"))
+                                 "Unsatisfactory | Unacceptable"), canvas=canvas)
     if FIGURE_NAMES[2] in wanted:
         plot_trace(d / FIGURE_NAMES[2], s, trace, base, "_impact", "impact [1..5]",
-                   f"{s}: fuzzy impact of the running RMS", floor=0.0, min_top=5.5)
+                   f"{s}: fuzzy impact of the running RMS", floor=0.0, min_top=5.5,
+                   canvas=canvas)
     if FIGURE_NAMES[3] in wanted:
         plot_trace(d / FIGURE_NAMES[3], s, trace, base, "_risk_score", "risk [1..25]",
-                   f"{s}: fuzzy risk score", limits=RISK_BAND_EDGES,
+                   f"{s}: fuzzy risk score", limits=LEVEL_CUTS,
                    limit_labels=("level 1 | 2", "level 2 | 3", "level 3 | 4", "level 4 | 5"),
-                   floor=0.0, min_top=6.5)
+                   floor=0.0, min_top=6.5, canvas=canvas)
     return [f for f in FIGURE_NAMES if f in wanted]

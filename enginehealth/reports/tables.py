@@ -7,6 +7,7 @@ Numbers are formatted here, with fixed decimals, so that two runs give the same 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -16,9 +17,9 @@ from tabulate import tabulate
 
 from enginehealth import COMPONENTS
 from enginehealth.inference.anomaly import TRANSMITTED_FRACTION, format_ranges, sector_ranges
+from enginehealth.inference.knowledge import DEFAULT_KNOWLEDGE_PATH
 from enginehealth.model.result import SimulationResult
 from enginehealth.reports.assessment import Assessment
-from enginehealth.reports.knowledge import DEFAULT_KNOWLEDGE_PATH
 
 #: The ISO scope caveat every report carries (domain.md section 3).
 ISO_CAVEAT = (
@@ -90,6 +91,10 @@ def anomaly_lines(assessment: Assessment, scenario: str) -> list[str]:
     """One bullet per component: the anomaly explanation and the matched failure mode."""
     lines = []
     for c in COMPONENTS:
+        if c not in assessment.anomalies[scenario]:
+            lines.append(f"- {c}: not measured in this record (no {c} column); left out of "
+                         "the assessment.")
+            continue
         an = assessment.anomalies[scenario][c]
         m = assessment.matches[scenario][c]
         text = f"- {an.explanation}"
@@ -118,7 +123,8 @@ def sector_table(assessment: Assessment, scenario: str) -> str:
     for i, r in df.reset_index(drop=True).iterrows():
         row: list[Any] = [int(r["sector"]), f"{r['start_deg']:g}–{r['end_deg']:g}"]
         for c in COMPONENTS:
-            ratio = assessment.anomalies[scenario][c].sector_ratios[int(i)]
+            an = assessment.anomalies[scenario].get(c)
+            ratio = an.sector_ratios[int(i)] if an is not None else math.nan
             row += [fmt(r[f"{c}_vrms_mm_s"], 4), fmt(ratio, 2)]
         rows.append(row)
     return md_table(rows, headers)
@@ -149,7 +155,7 @@ def worksheet(assessment: Assessment) -> str:
         if comp_rows.empty:  # a component no assessed record measures (enginehealth assess)
             continue
         indicated = [s for s in assessment.scenarios
-                     if (mt := assessment.matches[s][m.component]) is not None
+                     if (mt := assessment.matches[s].get(m.component)) is not None
                      and mt.mode.id == m.id]
         pool = comp_rows[comp_rows["scenario"].isin(indicated)] if indicated else comp_rows
         level = int(pool["risk_level"].max())
@@ -354,7 +360,7 @@ def scenario_markdown(assessment: Assessment, result: SimulationResult,
                       meta: Mapping[str, Any], figures: Sequence[str]) -> str:
     """The ``<scenario>/report.md``: table, anomalies, sectors, rules, figures, caveat."""
     s = result.scenario
-    flagged = [c for c in COMPONENTS if assessment.anomalies[s][c].flag]
+    flagged = [c for c, an in assessment.anomalies[s].items() if an.flag]
     headline = ("No component departs from the healthy baseline." if not flagged else
                 "Anomaly against the healthy baseline: " + ", ".join(
                     f"{c} ({assessment.anomalies[s][c].kind}, "

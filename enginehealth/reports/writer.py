@@ -19,6 +19,7 @@ untouched. CSV floats use fixed formats (:data:`SUMMARY_FLOAT_FORMAT`, and
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -76,49 +77,57 @@ def write_report(out_dir: str | Path, assessment: Assessment,
         raise InputError(f"write_report: results {names} do not match the assessed scenarios "
                          f"{assessment.scenarios}")
     by_name = {r.scenario: r for r in results}
+    limits = tables.zone_limits(assessment.settings.zone_table)
     with staged_directory(out_dir) as stage:
         for s in assessment.scenarios:
             (stage / s).mkdir()
         # The small text files and the first time series start in a process of their own
         # at once, while this one imports matplotlib for the figures (a core would idle
-        # otherwise; the two take about as long); the other time series and the figures,
-        # one task each and the slowest first, then run in forked workers that inherit
-        # what the tasks read from _REPORT (so nothing large is pickled to them).
+        # otherwise; the two take about as long); the other scenarios' time series and
+        # figures, one task per scenario with everything it draws passed to it, then run
+        # in worker processes.
         first, others = assessment.scenarios[:2], assessment.scenarios[2:]
         finish = fork_call(_write_texts, stage, assessment, results, meta, first)
         try:
-            _REPORT.update(stage=stage, assessment=assessment, by_name=by_name,
-                           baselines=baselines,
-                           limits=tables.zone_limits(assessment.settings.zone_table))
-            figures.prepare()  # once here rather than in every worker
-            tasks = [(s, TIMESERIES) for s in others]
-            tasks += [(s, f) for f in figures.FIGURE_NAMES for s in assessment.scenarios]
-            for _ in fork_map(_write_file, tasks):
+            figures.prepare()  # imported once here rather than in every worker
+            traces = assessment.traces
+            tasks = []
+            for s in assessment.scenarios:
+                base = baselines[s]
+                tasks.append(_ScenarioFiles(
+                    directory=stage / s, result=by_name[s], baseline=base,
+                    trace=traces[s], baseline_trace=traces[base.scenario], limits=limits,
+                    timeseries=s in others))
+            for _ in fork_map(_write_scenario_files, tasks):
                 pass
         except BaseException:
             finish(check=False)
             raise
-        finally:
-            _REPORT.clear()
         finish()
 
 
-#: What the tasks of the running :func:`write_report` read (set and cleared there).
-_REPORT: dict[str, Any] = {}
 TIMESERIES = "timeseries.csv"
 
 
-def _write_file(task: tuple[str, str]) -> None:
-    """One figure or time series of :func:`write_report` (in a worker process)."""
-    s, name = task
-    r = _REPORT
-    if name == TIMESERIES:
-        _write_timeseries(r["stage"] / s / name, r["by_name"][s])
-        return
-    base = r["baselines"][s]
-    traces = r["assessment"].traces
-    figures.write_figures(r["stage"] / s, r["by_name"][s], base, traces[s],
-                          traces[base.scenario], r["limits"], views=[name])
+@dataclass(frozen=True)
+class _ScenarioFiles:
+    """One scenario's figures (and time series) to write, with all they show."""
+
+    directory: Path
+    result: SimulationResult
+    baseline: SimulationResult
+    trace: pd.DataFrame
+    baseline_trace: pd.DataFrame
+    limits: tuple[float, ...]
+    timeseries: bool
+
+
+def _write_scenario_files(task: _ScenarioFiles) -> None:
+    """The figures and, if asked, the time series of one scenario (in a worker)."""
+    if task.timeseries:
+        _write_timeseries(task.directory / TIMESERIES, task.result)
+    figures.write_figures(task.directory, task.result, task.baseline, task.trace,
+                          task.baseline_trace, task.limits)
 
 
 def _write_timeseries(path: Path, result: SimulationResult) -> None:

@@ -1,0 +1,364 @@
+"""Diagnosis: from vibration records to one frozen judgement per (record, component).
+
+For each component a record has: the ISO-band velocity RMS, its zone, the fuzzy impact,
+the component's failure likelihood, the fuzzy risk score and level, the comparison with
+the healthy baseline at the same speed (:mod:`enginehealth.inference.anomaly`), the source
+attribution (a rise that follows another component's through the couplings), the
+failure mode whose signature fits (:mod:`enginehealth.inference.knowledge`) and the
+action. :func:`diagnose` is the one place this judgement is made; ``report``, ``assess``
+and ``sweep`` all call it, and the reports only format what it returns.
+
+Action
+------
+Without an anomaly the action is the risk level's generic action
+(:data:`~enginehealth.inference.risk.RISK_LEVELS`); with one it is the failure mode's
+action at that risk level, which is how a Level 1 piston anomaly inside the ISO zones
+still asks for the piston installation to be inspected. A rise transmitted from another
+component gets no separate action; an anomaly no mode of a fitting kind explains asks
+for an inspection of the component ("unclassified").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from enginehealth import COMPONENTS
+from enginehealth.cycle import DEG_PER_S_PER_RPM
+from enginehealth.errors import InputError
+from enginehealth.inference.anomaly import (
+    DEFAULT_THRESHOLDS,
+    Anomaly,
+    AnomalyThresholds,
+    Features,
+    attribute_sources,
+    compare_features,
+    signal_features,
+)
+from enginehealth.inference.knowledge import Knowledge, Match, load_knowledge
+from enginehealth.signals.record import VibrationRecord
+
+#: Window of the running RMS behind the impact and risk traces [crank deg]: one sector,
+#: so the traces resolve where in the cycle vibration rises (the study's impact "spikes
+#: near TDC"), as the sector table does.
+TRACE_WINDOW_DEG = 45.0
+#: Traces are decimated to at most this many points per record (the figures are 640 px
+#: wide; 2000 points keep about 15 per 45-degree window at 8 cycles).
+MAX_TRACE_POINTS = 2000
+
+
+@dataclass(frozen=True)
+class Judgement:
+    """What the tool concludes about one component of one record.
+
+    Attributes
+    ----------
+    record, component : str
+        Which record and component.
+    rpm : float
+        Crank speed of the record [rev/min].
+    vrms_mm_s, baseline_vrms_mm_s : float
+        ISO-band velocity RMS of the record and of its baseline [mm/s].
+    zone : str
+        ISO 10816-3 zone of ``vrms_mm_s``.
+    impact : float
+        Fuzzy impact, 1..5.
+    likelihood : float
+        Failure likelihood used, 1..5.
+    risk_score : float
+        Fuzzy risk score, 1..25.
+    risk_level : int
+        Risk level, 1..5; ``risk_label`` its name.
+    anomaly : Anomaly
+        The comparison with the baseline.
+    transmitted_from : str or None
+        The component this anomaly follows through the couplings (None: a source, or no
+        anomaly).
+    match : Match or None
+        The failure mode matched to a source anomaly.
+    failure_mode : str
+        ``match``'s name; ``"none"`` without an anomaly, ``"unclassified"`` for an anomaly
+        no mode explains, ``"transmitted from <component>"``.
+    action : str
+        What the crew should do.
+    sector_vrms_mm_s : tuple of float
+        ISO-band RMS of each 45-degree sector [mm/s].
+    fired_rules : tuple of (system, rule, strength)
+        Fuzzy rules with strength > 0 behind impact (``"impact"``) and risk (``"risk"``).
+    """
+
+    record: str
+    component: str
+    rpm: float
+    vrms_mm_s: float
+    zone: str
+    impact: float
+    likelihood: float
+    risk_score: float
+    risk_level: int
+    risk_label: str
+    baseline_vrms_mm_s: float
+    anomaly: Anomaly
+    transmitted_from: str | None
+    match: Match | None
+    failure_mode: str
+    action: str
+    sector_vrms_mm_s: tuple[float, ...]
+    fired_rules: tuple[tuple[str, str, float], ...] = field(default=(), repr=False)
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """The judgements of a set of records, with what they were judged against.
+
+    Attributes
+    ----------
+    judgements : tuple of Judgement
+        One per record and present component, records in the order given, components
+        in :data:`~enginehealth.COMPONENTS` order.
+    baseline_of : dict[str, str]
+        Record -> the name of its baseline record.
+    components_of : dict[str, tuple[str, ...]]
+        Record -> the components it has (the judged ones).
+    traces : dict[str, DataFrame]
+        Per record and per baseline: ``t_s`` [s], ``crank_deg`` [deg] and for every
+        component ``<c>_running_rms_mm_s`` [mm/s] (ISO band, window
+        :data:`TRACE_WINDOW_DEG`), ``<c>_impact`` (1..5), ``<c>_risk_score`` (1..25),
+        ``<c>_risk_level`` (1..5); NaN for a component the record does not have.
+    knowledge : Knowledge
+        FMEA knowledge used.
+    thresholds : AnomalyThresholds
+        Anomaly thresholds used.
+    settings : InferenceSettings
+        Zone table and likelihoods used.
+    """
+
+    judgements: tuple[Judgement, ...]
+    baseline_of: dict[str, str]
+    components_of: dict[str, tuple[str, ...]]
+    traces: dict[str, pd.DataFrame]
+    knowledge: Knowledge
+    thresholds: AnomalyThresholds
+    settings: Any = field(repr=False)
+
+    @property
+    def records(self) -> list[str]:
+        """Judged records, in the order given."""
+        return list(self.components_of)
+
+    def of(self, record: str) -> dict[str, Judgement]:
+        """Component -> judgement for one record."""
+        return {j.component: j for j in self.judgements if j.record == record}
+
+
+def _check_inputs(records: Sequence[VibrationRecord],
+                  baselines: Mapping[str, VibrationRecord]) -> None:
+    if not records:
+        raise InputError("diagnose: no results to judge")
+    names = [r.name for r in records]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise InputError(f"diagnose: record(s) given more than once: {', '.join(dupes)}")
+    for r in records:
+        if r.name not in baselines:
+            raise InputError(f"diagnose: no healthy baseline for {r.name!r}; pass "
+                             f"baselines[{r.name!r}] (a healthy scenario is its own)")
+        b = baselines[r.name]
+        if not np.isclose(b.rpm, r.rpm, rtol=1e-9, atol=0.0):
+            raise InputError(f"scenario {r.name!r} at {r.rpm:g} rpm: its baseline "
+                             f"{b.name!r} runs at {b.rpm:g} rpm; a baseline must run at "
+                             f"the same speed")
+        if not np.isclose(b.fs_hz, r.fs_hz, rtol=1e-9, atol=0.0):
+            raise InputError(f"scenario {r.name!r}: sample rate {r.fs_hz:g} Hz differs from "
+                             f"its baseline's {b.fs_hz:g} Hz")
+        if not r.components:
+            raise InputError(f"{r.name!r}: no component to judge")
+        missing = [c for c in r.components if c not in b.velocity_mm_s]
+        if missing:
+            raise InputError(f"scenario {b.name!r}: no velocity for {', '.join(missing)}, "
+                             f"which {r.name!r} has")
+
+
+def band_limited(record: VibrationRecord) -> dict[str, np.ndarray]:
+    """The ISO-band velocity [mm/s] of each component the record has."""
+    from enginehealth.inference.metrics import band_limit
+
+    return {c: band_limit(v, record.fs_hz, record.rpm) for c, v in record.velocity_mm_s.items()}
+
+
+def _features(record: VibrationRecord, band: Mapping[str, np.ndarray]) -> dict[str, Features]:
+    return {c: signal_features(record.velocity_mm_s[c], record.fs_hz, record.rpm,
+                               record.crank_deg, band_limited=band[c])
+            for c in record.components}
+
+
+def level_traces(record: VibrationRecord, settings: Any,
+                 band: Mapping[str, np.ndarray] | None = None) -> pd.DataFrame:
+    """Running RMS, impact and risk of every component over the record (see
+    :attr:`Diagnosis.traces`); ``band`` is :func:`band_limited` of the record if known."""
+    from enginehealth.inference.impact import impact
+    from enginehealth.inference.metrics import running_rms
+    from enginehealth.inference.risk import risk
+
+    band = band if band is not None else band_limited(record)
+    n = record.n_samples
+    step = max(1, -(-n // MAX_TRACE_POINTS))
+    keep = slice(0, n, step)
+    window_s = TRACE_WINDOW_DEG / (DEG_PER_S_PER_RPM * record.rpm)
+    present = record.components
+    rms = np.stack([
+        np.asarray(running_rms(band[c], record.fs_hz, window_s, periodic=record.periodic),
+                   dtype=float)[keep]
+        for c in present])
+    imp = np.asarray(impact(rms, zones=settings.zone_table), dtype=float)
+    like = np.broadcast_to(np.array([[likelihood_of(c, settings)] for c in present]),
+                           imp.shape)
+    score_a, level_a = risk(imp, like)
+    score, level = np.asarray(score_a, dtype=float), np.asarray(level_a, dtype=int)
+    cols: dict[str, Any] = {"t_s": record.t_s[keep], "crank_deg": record.crank_deg[keep]}
+    n_keep = len(cols["t_s"])
+    for c in COMPONENTS:
+        if c in present:
+            k = present.index(c)
+            cols[f"{c}_running_rms_mm_s"] = rms[k]
+            cols[f"{c}_impact"] = imp[k]
+            cols[f"{c}_risk_score"] = score[k]
+            cols[f"{c}_risk_level"] = level[k]
+        else:
+            for q in ("running_rms_mm_s", "impact", "risk_score", "risk_level"):
+                cols[f"{c}_{q}"] = np.full(n_keep, np.nan)
+    return pd.DataFrame(cols)
+
+
+def likelihood_of(component: str, settings: Any) -> float:
+    """The failure likelihood (1..5) the settings give ``component``."""
+    from enginehealth.inference.likelihood import likelihood_for
+
+    return float(likelihood_for(component, dict(settings.likelihood)))
+
+
+def _fired(frame: pd.DataFrame) -> list[tuple[str, float]]:
+    """Rules with strength > 0 from a one-row rule-strength table, in column order."""
+    row = frame.iloc[0]
+    return [(str(name), float(v)) for name, v in row.items() if float(v) > 0.0]
+
+
+def action_for(component: str, anomaly: Anomaly, source: str | None, match: Match | None,
+               level: int) -> tuple[str, str]:
+    """The failure-mode name and the action for a judged component (module docstring)."""
+    from enginehealth.inference.risk import RISK_LEVELS
+
+    generic = RISK_LEVELS[level].action
+    if not anomaly.flag:
+        return "none", generic
+    if source is not None:
+        src = source.replace("_", " ")
+        return (f"transmitted from {source}",
+                f"No separate action: this rise follows the {src} finding through the "
+                f"engine's couplings; recheck after the {src} is corrected.")
+    if match is None:
+        return ("unclassified",
+                f"{generic} Inspect the {component.replace('_', ' ')}: its vibration departs "
+                f"from the healthy baseline ({anomaly.kind}).")
+    return match.mode.name, match.mode.action(level)
+
+
+def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, VibrationRecord],
+             settings: Any, knowledge: Knowledge | None = None,
+             thresholds: AnomalyThresholds = DEFAULT_THRESHOLDS) -> Diagnosis:
+    """Judge every component of every record against its healthy baseline.
+
+    Parameters
+    ----------
+    records : sequence of VibrationRecord
+        The records to judge, in report order; names must be unique.
+    baselines : mapping of str to VibrationRecord
+        For each record's name, the healthy record at the same speed and sample rate (a
+        healthy scenario maps to itself); it must have every component the record has.
+    settings : InferenceSettings
+        Zone table (``.zone_table``) and component likelihoods (``.likelihood``).
+    knowledge : Knowledge, optional
+        FMEA knowledge; the packaged file by default.
+    thresholds : AnomalyThresholds
+        Anomaly thresholds (see :mod:`enginehealth.inference.anomaly`).
+
+    Returns
+    -------
+    Diagnosis
+
+    Raises
+    ------
+    InputError
+        No records, duplicate names, a missing baseline, a baseline at another speed or
+        sample rate, or one without a component the record has.
+    """
+    from enginehealth.inference.impact import impact, impact_system
+    from enginehealth.inference.risk import RISK_LEVELS, risk, risk_system
+    from enginehealth.inference.zones import zone_of
+
+    _check_inputs(records, baselines)
+    knowledge = knowledge if knowledge is not None else load_knowledge()
+    fuzzy_impact = impact_system(settings.zone_table)  # the systems impact() and risk() use
+    fuzzy_risk = risk_system()
+
+    features: dict[str, dict[str, Features]] = {}
+    bands: dict[str, dict[str, np.ndarray]] = {}
+    every = list(records) + [baselines[r.name] for r in records]
+    for rec in every:
+        if rec.name not in features:
+            bands[rec.name] = band_limited(rec)
+            features[rec.name] = _features(rec, bands[rec.name])
+
+    judgements: list[Judgement] = []
+    for r in records:
+        base = baselines[r.name]
+        found = {c: compare_features(c, features[r.name][c], features[base.name][c],
+                                     thresholds) for c in r.components}
+        sources = attribute_sources(found)
+        for c in r.components:
+            f, fb = features[r.name][c], features[base.name][c]
+            vrms = f.vrms_mm_s
+            like = likelihood_of(c, settings)
+            imp = float(np.asarray(impact(np.array([vrms]), zones=settings.zone_table))[0])
+            score_a, level_a = risk(np.array([imp]), np.array([like]))
+            score, level = float(np.asarray(score_a)[0]), int(np.asarray(level_a)[0])
+            an, source = found[c], sources[c]
+            match = knowledge.match(c, an.kind, an.sectors) if an.flag and not source else None
+            mode, action = action_for(c, an, source, match, level)
+            fired = [("impact", name, s)
+                     for name, s in _fired(fuzzy_impact.rule_strengths(np.array([vrms])))]
+            fired += [("risk", name, s) for name, s in
+                      _fired(fuzzy_risk.rule_strengths(np.array([imp]), np.array([like])))]
+            judgements.append(Judgement(
+                record=r.name, component=c, rpm=float(r.rpm), vrms_mm_s=vrms,
+                zone=zone_of(vrms, settings.zone_table), impact=imp, likelihood=like,
+                risk_score=score, risk_level=level, risk_label=RISK_LEVELS[level].label,
+                baseline_vrms_mm_s=fb.vrms_mm_s, anomaly=an, transmitted_from=source,
+                match=match, failure_mode=mode, action=action,
+                sector_vrms_mm_s=tuple(float(v) for v in f.sector_rms_mm_s),
+                fired_rules=tuple(fired)))
+
+    traces = {rec.name: level_traces(rec, settings, bands[rec.name])
+              for rec in {rec.name: rec for rec in every}.values()}
+    return Diagnosis(
+        judgements=tuple(judgements),
+        baseline_of={r.name: baselines[r.name].name for r in records},
+        components_of={r.name: r.components for r in records},
+        traces=traces, knowledge=knowledge, thresholds=thresholds, settings=settings)
+
+
+__all__ = [
+    "MAX_TRACE_POINTS",
+    "TRACE_WINDOW_DEG",
+    "Diagnosis",
+    "Judgement",
+    "action_for",
+    "band_limited",
+    "diagnose",
+    "level_traces",
+    "likelihood_of",
+]

@@ -1,0 +1,103 @@
+"""The project a job runs in: configuration, engine parameters, scenarios, inference settings.
+
+Every job takes a :class:`Project` (the defaults when none is given), so that a script, a
+notebook and the command line read a configuration file the same way and with the same
+error messages (file, table, key, value, allowed range).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata as md
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from enginehealth import __version__
+from enginehealth.config import load_toml
+from enginehealth.errors import ConfigError
+from enginehealth.inference.settings import InferenceSettings
+from enginehealth.model.parameters import ParameterSet
+from enginehealth.model.scenarios import Scenario, load_scenarios, resolve
+
+#: Packages whose versions every report records.
+RECORDED_PACKAGES: tuple[str, ...] = ("casadi", "numpy", "scipy", "pandas", "scikit-fuzzy",
+                                      "tabulate", "click", "matplotlib")
+
+
+@dataclass(frozen=True)
+class Project:
+    """A loaded, validated configuration.
+
+    Attributes
+    ----------
+    params : ParameterSet
+        Engine parameters (defaults with the ``[parameters.*]`` overrides).
+    scenarios : dict[str, Scenario]
+        The presets plus the ``[scenarios.*]`` of the config, by name.
+    inference : InferenceSettings
+        Zone table and likelihoods (``[inference]``).
+    source : str
+        The config file, or ``"defaults"``.
+    config : dict
+        The raw TOML tables (for the report's record of the run).
+    """
+
+    params: ParameterSet
+    scenarios: dict[str, Scenario]
+    inference: InferenceSettings
+    source: str = "defaults"
+    config: Mapping[str, Any] = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def load(cls, config_path: str | Path | None = None) -> Project:
+        """The defaults, or the defaults with a TOML config file's tables applied.
+
+        Raises
+        ------
+        ConfigError
+            The file cannot be read, or a table, key or value is not allowed.
+        """
+        where = str(config_path) if config_path else "defaults"
+        config: dict[str, Any] = load_toml(config_path) if config_path else {}
+        params = ParameterSet.from_toml_table(config.get("parameters", {}),
+                                              f"{where}: parameters")
+        scenarios = load_scenarios(config, where)
+        table = config.get("inference")
+        inference = (InferenceSettings.default() if table is None
+                     else InferenceSettings.from_config(table, f"{where}: inference"))
+        return cls(params, scenarios, inference, where, config)
+
+    def select(self, names: Sequence[str] = ()) -> list[Scenario]:
+        """Scenarios by name in the given order; every scenario when ``names`` is empty."""
+        return resolve(list(names) if names else list(self.scenarios), self.scenarios)
+
+    def meta(self, scenarios: Sequence[Scenario]) -> dict[str, Any]:
+        """The provenance a report records: versions, seeds, scenarios, parameters."""
+        versions = {}
+        for pkg in RECORDED_PACKAGES:
+            try:
+                versions[pkg] = md.version(pkg)
+            except md.PackageNotFoundError:  # pragma: no cover - all are dependencies
+                versions[pkg] = "not installed"
+        return {
+            "version": __version__,
+            "package_versions": versions,
+            "seeds": {s.name: s.seed for s in scenarios},
+            "scenarios": [s.to_dict() for s in scenarios],
+            "parameters": self.params.table(),
+            "zone_table": self.inference.zone_table,
+            "likelihood": dict(self.inference.likelihood),
+        }
+
+
+def no_duplicates(names: Sequence[str], what: str) -> None:
+    """Refuse a name given twice (``report medium-rpm medium-rpm``)."""
+    seen: set[str] = set()
+    for n in names:
+        if n in seen:
+            raise ConfigError(f"{what} {n!r} is given more than once")
+        seen.add(n)
+
+
+__all__ = ["RECORDED_PACKAGES", "Project", "no_duplicates"]

@@ -1,0 +1,41 @@
+"""Score records against their baselines: diagnosis, then the report's tables.
+
+The one composition every job uses (``report``, ``assess``, ``sweep``): the judgement of
+:func:`enginehealth.inference.diagnosis.diagnose`, laid out by
+:func:`enginehealth.reports.assessment.tabulate`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from enginehealth.inference.anomaly import DEFAULT_THRESHOLDS, AnomalyThresholds
+from enginehealth.inference.diagnosis import diagnose
+from enginehealth.inference.knowledge import Knowledge
+from enginehealth.model.result import SimulationResult
+from enginehealth.reports.assessment import Assessment, tabulate
+from enginehealth.signals.record import VibrationRecord
+
+
+def as_record(signal: SimulationResult | VibrationRecord) -> VibrationRecord:
+    """The vibration record of a simulation result, or the record itself."""
+    return signal.record if isinstance(signal, SimulationResult) else signal
+
+
+def assess_results(results: Sequence[SimulationResult | VibrationRecord],
+                   baselines: Mapping[str, SimulationResult | VibrationRecord],
+                   settings: Any, knowledge: Knowledge | None = None,
+                   thresholds: AnomalyThresholds = DEFAULT_THRESHOLDS) -> Assessment:
+    """Judge every component of every result against its baseline and lay it out.
+
+    ``results`` and ``baselines`` as for
+    :func:`~enginehealth.inference.diagnosis.diagnose` (simulation results or records);
+    ``settings`` an :class:`~enginehealth.inference.settings.InferenceSettings`.
+    """
+    records = [as_record(r) for r in results]
+    base = {name: as_record(b) for name, b in baselines.items()}
+    return tabulate(diagnose(records, base, settings, knowledge, thresholds))
+
+
+__all__ = ["as_record", "assess_results"]
