@@ -45,8 +45,9 @@ import pandas as pd
 import skfuzzy as fuzz
 
 from enginehealth.errors import InputError
-from enginehealth.inference.impact import IMPACT_TERMS, _CentroidEngine, _checked_array, _fuzzify
+from enginehealth.inference.impact import IMPACT_TERMS
 from enginehealth.inference.likelihood import LIKELIHOOD_TERMS
+from enginehealth.inference.mamdani import MamdaniSystem, Rule, Variable, checked_array
 
 if TYPE_CHECKING:  # imported where used: skfuzzy.control pulls in pyplot (0.3 s)
     from skfuzzy import control as ctrl
@@ -130,7 +131,7 @@ def risk_rule_label(likelihood: int, impact: int) -> str:
 
 def _check_scale(func: str, name: str, value: Any) -> np.ndarray:
     """A finite array on the 1..5 scale (1e-9 of round-off outside is clipped)."""
-    v = _checked_array(func, name, value, lambda v: (v >= 1.0 - 1e-9) & (v <= 5.0 + 1e-9),
+    v = checked_array(func, name, value, lambda v: (v >= 1.0 - 1e-9) & (v <= 5.0 + 1e-9),
                        "finite and within the scale [1, 5]")
     return np.clip(v, 1.0, 5.0)
 
@@ -188,7 +189,6 @@ class FuzzyRisk:
             raise InputError(f"FuzzyRisk: and_method must be 'product' or 'min', "
                              f"got {and_method!r}")
         self.and_method = and_method
-        self._and = np.multiply if and_method == "product" else np.fmin
         x = SCALE_UNIVERSE.copy()
         self.universe = x
         tri = [fuzz.trimf(x, [max(1.0, k - 1.0), float(k), min(5.0, k + 1.0)])
@@ -204,10 +204,13 @@ class FuzzyRisk:
         }
         self.cells = tuple((li, ii) for li in range(1, 6) for ii in range(1, 6))
         self.rule_names = tuple(risk_rule_label(li, ii) for li, ii in self.cells)
-        self._rank = np.array([RISK_MATRIX[li - 1, ii - 1] for li, ii in self.cells])
-        self._tri = np.vstack(tri)
-        self._engine = _CentroidEngine(
-            self.score_universe, np.vstack([self.score_mf[f"rank {r}"] for r in range(1, 26)]))
+        rules = [Rule((("likelihood", LIKELIHOOD_TERMS[li - 1]), ("impact", IMPACT_TERMS[ii - 1])),
+                      f"rank {RISK_MATRIX[li - 1, ii - 1]}", label)
+                 for (li, ii), label in zip(self.cells, self.rule_names, strict=True)]
+        self.system = MamdaniSystem(
+            [Variable("impact", x, self.impact_mf), Variable("likelihood", x, self.likelihood_mf)],
+            Variable("risk_score", self.score_universe, self.score_mf),
+            rules, and_func=and_method)
 
     def __repr__(self) -> str:
         return f"FuzzyRisk(and_method={self.and_method!r})"
@@ -217,12 +220,6 @@ class FuzzyRisk:
         li = _check_scale(func, "likelihood", likelihood)
         i, li = np.broadcast_arrays(i, li)
         return i, li
-
-    def _strengths(self, i: np.ndarray, li: np.ndarray) -> np.ndarray:
-        """Rule strengths, shape (25, n), for flat inputs, in the order of ``self.cells``."""
-        mi = _fuzzify(self.universe, self._tri, i)
-        ml = _fuzzify(self.universe, self._tri, li)
-        return self._and(ml[:, None, :], mi[None, :, :]).reshape(25, i.size)
 
     def evaluate(self, impact: Any, likelihood: Any) -> tuple[np.ndarray, np.ndarray]:
         """Risk score and level.
@@ -239,18 +236,8 @@ class FuzzyRisk:
         level : ndarray of int
             Risk level 1..5 (:data:`RISK_LEVELS`), same shape.
         """
-        i, li = self._inputs("risk", impact, likelihood)
-        fi, fl = i.ravel(), li.ravel()
-        score = np.empty(fi.size)
-        step = self._engine.chunk
-        for start in range(0, fi.size, step):
-            sl = slice(start, start + step)
-            strength = self._strengths(fi[sl], fl[sl])
-            cuts = np.zeros_like(strength)
-            cuts[self._rank - 1] = strength  # one rule per rank
-            score[sl] = self._engine.centroid(cuts)
+        score = self.system.evaluate(*self._inputs("risk", impact, likelihood))
         np.clip(score, 1.0, 25.0, out=score)  # analytically inside; clip round-off
-        score = score.reshape(i.shape)
         return score, risk_level(score)
 
     __call__ = evaluate
@@ -265,48 +252,18 @@ class FuzzyRisk:
             MultiIndex; one column per rule, named like
             ``"Likelihood 2 (Unlikely) & Impact 1 (Very Low) -> 2"``.
         """
-        i, li = self._inputs("rule_strengths", impact, likelihood)
-        fi, fl = i.ravel(), li.ravel()
-        index = pd.MultiIndex.from_arrays([fi, fl], names=["impact", "likelihood"])
-        return pd.DataFrame(self._strengths(fi, fl).T, columns=list(self.rule_names),
-                            index=index)
+        return self.system.rule_strengths(*self._inputs("rule_strengths", impact, likelihood))
 
     def control_system(self) -> ctrl.ControlSystem:
         """The equivalent ``skfuzzy.control.ControlSystem`` (inputs ``impact`` and
         ``likelihood``, output ``risk_score``), built from the same arrays."""
-        from skfuzzy import control as ctrl
-
-        imp = ctrl.Antecedent(self.universe, "impact")
-        lik = ctrl.Antecedent(self.universe, "likelihood")
-        for name, mf in self.impact_mf.items():
-            imp[name] = mf
-        for name, mf in self.likelihood_mf.items():
-            lik[name] = mf
-        out = ctrl.Consequent(self.score_universe, "risk_score", defuzzify_method="centroid")
-        for name, mf in self.score_mf.items():
-            out[name] = mf
-        rules = [
-            ctrl.Rule(lik[LIKELIHOOD_TERMS[li - 1]] & imp[IMPACT_TERMS[ii - 1]],
-                      out[f"rank {RISK_MATRIX[li - 1, ii - 1]}"],
-                      label=label, and_func=self._and)
-            for (li, ii), label in zip(self.cells, self.rule_names, strict=True)
-        ]
-        return ctrl.ControlSystem(rules)
+        return self.system.control_system()
 
     def evaluate_skfuzzy(self, impact: Any, likelihood: Any) -> np.ndarray:
         """Reference score with ``skfuzzy.control.ControlSystemSimulation``, one pair at a
         time (slow; for cross-checks and benchmarks). Returns the score only."""
-        from skfuzzy import control as ctrl
-
-        i, li = self._inputs("evaluate_skfuzzy", impact, likelihood)
-        sim = ctrl.ControlSystemSimulation(self.control_system(), cache=False)
-        out = np.empty(i.size)
-        for n, (a, b) in enumerate(zip(i.ravel(), li.ravel(), strict=True)):
-            sim.input["impact"] = float(a)
-            sim.input["likelihood"] = float(b)
-            sim.compute()
-            out[n] = sim.output["risk_score"]
-        return out.reshape(i.shape)
+        return self.system.evaluate_skfuzzy(*self._inputs("evaluate_skfuzzy", impact,
+                                                          likelihood))
 
 
 @functools.lru_cache(maxsize=1)
