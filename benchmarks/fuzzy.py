@@ -1,6 +1,8 @@
 """Section 2: vectorised fuzzy scoring against ``skfuzzy.control``, one sample at a time.
 
-Systems (``enginehealth.inference``):
+Systems (``enginehealth.inference``; both evaluated by the public engine
+``enginehealth.inference.mamdani.MamdaniSystem``, whose ``control_system()`` builds the
+skfuzzy side from the same arrays):
 
 * impact: ``impact(vrms_mm_s)`` vs ``FuzzyImpact().control_system()``;
 * risk: ``risk(impact, likelihood)`` (score) vs ``FuzzyRisk().control_system()``.

@@ -7,6 +7,7 @@ from skfuzzy import control as ctrl
 
 from enginehealth.errors import ConfigError, InputError
 from enginehealth.inference.impact import FuzzyImpact, impact
+from enginehealth.inference.mamdani import MamdaniSystem
 from enginehealth.inference.zones import ZONE_TABLES, ZoneTable
 
 DEFAULT = "iso10816-3-group2-flexible"
@@ -115,7 +116,10 @@ def test_equals_skfuzzy_control_sample_by_sample(name):
         sim.input["vrms_mm_s"] = float(x)
         sim.compute()
         ref[i] = sim.output["impact"]
-    np.testing.assert_allclose(fi.evaluate(v), ref, rtol=0, atol=1e-9)
+    # through the public engine, which is the same arithmetic as skfuzzy (round-off only)
+    assert isinstance(fi.system, MamdaniSystem)
+    np.testing.assert_allclose(fi.evaluate(v), ref, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.clip(fi.system.evaluate(v), 1.0, 5.0), fi.evaluate(v))
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -0.1, [1.0, -np.inf], "fast"])

@@ -6,6 +6,7 @@ import pytest
 from skfuzzy import control as ctrl
 
 from enginehealth.errors import InputError
+from enginehealth.inference.mamdani import MamdaniSystem
 from enginehealth.inference.risk import RISK_LEVELS, RISK_MATRIX, FuzzyRisk, risk, risk_level
 
 # The source study's matrix exactly as printed: rows likelihood 5 (Almost Certain) down to
@@ -163,10 +164,12 @@ def test_equals_skfuzzy_control_sample_by_sample(fr, monkeypatch):
     monkeypatch.setattr(ctrl.ControlSystem, "rules", property(lambda self: iter(order)))
     ref = _reference(cs, pairs)
     np.testing.assert_array_equal(ref[:25], plain[25:])
+    # through the public engine, which is the same arithmetic as skfuzzy (round-off only)
+    assert isinstance(fr.system, MamdaniSystem) and fr.system.and_func == "product"
     score, _ = fr.evaluate(pairs[:, 0], pairs[:, 1])
-    np.testing.assert_allclose(score, ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(score, ref, rtol=0, atol=1e-12)
     score_cells, _ = fr.evaluate(cells[:, 0], cells[:, 1])
-    np.testing.assert_allclose(score_cells, plain[:25], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(score_cells, plain[:25], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize(

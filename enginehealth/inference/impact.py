@@ -1,10 +1,11 @@
 """Fuzzy ISO 10816-3 impact: velocity RMS [mm/s] -> impact 1 (Very Low) .. 5 (Very High).
 
 A one-input Mamdani system defined with scikit-fuzzy membership functions and evaluated
-by a vectorised numpy replica of :mod:`skfuzzy.control` (min implication, max
-aggregation, centroid defuzzification on the same upsampled universe), so whole arrays
-are scored in one call; :meth:`FuzzyImpact.control_system` builds the equivalent
-``skfuzzy.control.ControlSystem`` and the tests check the two agree to 1e-9.
+by :class:`enginehealth.inference.mamdani.MamdaniSystem`, the vectorised replica of
+:mod:`skfuzzy.control` (min implication, max aggregation, centroid defuzzification on the
+same upsampled universe), so whole arrays are scored in one call; this module defines
+only the system (terms, rules, limits). :meth:`FuzzyImpact.control_system` builds the
+equivalent ``skfuzzy.control.ControlSystem`` and the tests check the two agree to 1e-12.
 
 Input terms (zone table limits ``L1 < L2 < L3`` = A/B, B/C, C/D, next severity grade
 ``G``, transition width ``w`` = 10 % by default; all built with ``skfuzzy.trapmf``)::
@@ -128,6 +129,8 @@ class FuzzyImpact:
         Output membership arrays on ``output_universe``.
     rule_names : tuple[str, ...]
         ``"<input term> -> <output term>"``, in rule order.
+    system : MamdaniSystem
+        The engine that evaluates it (input ``vrms_mm_s``, output ``impact``).
     """
 
     def __init__(self, zones: ZoneTable | str | None = None,

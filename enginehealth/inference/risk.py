@@ -2,8 +2,9 @@
 
 The matrix is the source study's (domain notes, section 4; :data:`RISK_MATRIX`). Like
 :mod:`enginehealth.inference.impact`, the system is defined with scikit-fuzzy membership
-functions and rules and evaluated by a vectorised replica of :mod:`skfuzzy.control`
-(checked against it to 1e-9).
+functions and rules and evaluated by :class:`enginehealth.inference.mamdani.MamdaniSystem`,
+the vectorised replica of :mod:`skfuzzy.control` (checked against it to 1e-12); this
+module defines only the system (terms, rules, level cuts).
 
 Design
 ------
@@ -72,7 +73,7 @@ SCALE_UNIVERSE = (100 + np.arange(401)) / 100.0
 SCORE_UNIVERSE = (50 + 5 * np.arange(501)) / 100.0
 #: Half-widths of the plateau and of the foot of each rank's output term.
 TERM_PLATEAU, TERM_FOOT = 0.40, 0.45
-#: Score cuts between the levels.
+#: Score cuts between the levels (the one definition: figures and reports read it here).
 LEVEL_CUTS: tuple[float, ...] = (5.5, 11.5, 15.5, 19.5)
 
 __all__ = [
@@ -182,6 +183,9 @@ class FuzzyRisk:
         Output membership arrays, keys ``"rank 1"`` .. ``"rank 25"``.
     rule_names : tuple[str, ...]
         One per cell, likelihood-major (L1 I1, L1 I2, ..., L5 I5).
+    system : MamdaniSystem
+        The engine that evaluates it (inputs ``impact``, ``likelihood``; output
+        ``risk_score``; AND = ``and_method``).
     """
 
     def __init__(self, and_method: str = "product") -> None:
