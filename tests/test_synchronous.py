@@ -137,3 +137,24 @@ def test_a_trailing_incomplete_cycle_is_ignored():
 def test_bad_input_is_refused_with_a_clear_message(x, s, match):
     with pytest.raises(InputError, match=match):
         as_cycles(x, s, "piston")
+
+
+def test_sector_standard_errors_match_the_scatter_between_records_even_where_quiet():
+    # sector 0..7 carry a synchronous burst train, 8..15 only noise (sync level ~ 0): the
+    # jackknife error must cover the scatter in both (a template-gain error would be 0 where
+    # the template is empty).
+    rng = np.random.default_rng(9)
+    s, n = 64, 25
+    u = np.arange(s) / s
+    cycle = np.where(u < 0.5, np.sin(2 * np.pi * 12 * u), 0.0)
+    lv = []
+    for _ in range(300):
+        amp = 1.0 + 0.04 * rng.standard_normal(n)
+        x = amp[:, None] * cycle + 0.5 * rng.standard_normal((n, s))
+        lv.append(sync_levels(synchronous_average(x.ravel(), s)))
+    sec = np.array([v.sectors for v in lv])
+    se = np.array([v.sectors_se for v in lv])
+    ratio = np.std(sec, axis=0, ddof=1) / np.mean(se, axis=0)
+    assert np.all(np.mean(se[:, 8:], axis=0) > 0)
+    np.testing.assert_allclose(ratio[:8], 1.0, atol=0.25)
+    assert np.all((ratio[8:] > 0.5) & (ratio[8:] < 1.6)), ratio[8:]

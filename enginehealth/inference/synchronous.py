@@ -52,9 +52,9 @@ Per-cycle quantities for statistics
 signal); ``cycle_rms`` ``(N,)`` and its relative linear trend per cycle; and
 ``sync_gain`` ``(N, 16)`` / ``cycle_gain`` ``(N,)``: the least-squares amplitude of each
 cycle's sector (or cycle) along the synchronous template, ``<X_k, a> / <a, a>``, whose mean
-over cycles is exactly 1. Its cycle-to-cycle scatter is the scatter of the *synchronous*
-level (amplitude modulation plus the noise that projects onto the template), which is what
-:mod:`enginehealth.inference.statistics` uses for standard errors.
+over cycles is exactly 1; its scatter is the cycle-to-cycle amplitude modulation of the
+*synchronous* part. :func:`sync_levels` gives the levels with jackknife standard errors
+over cycles, which :mod:`enginehealth.inference.statistics` uses.
 """
 
 from __future__ import annotations
@@ -262,8 +262,8 @@ class SyncLevels:
     overall : float
         Bias-corrected synchronous RMS over the cycle [mm/s].
     overall_se : float
-        Its standard error from the cycle-to-cycle scatter [mm/s] (0 for one cycle or a
-        scatter-free record, e.g. a simulated baseline).
+        Its standard error from the cycle-to-cycle scatter [mm/s] (0 for fewer than 3
+        cycles or a scatter-free record, e.g. a simulated baseline).
     sectors : ndarray, shape (16,)
         Bias-corrected synchronous RMS per 45-degree sector [mm/s].
     sectors_se : ndarray, shape (16,)
@@ -279,14 +279,42 @@ class SyncLevels:
     n_cycles: int
 
 
+def _jackknife_levels(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Leave-one-cycle-out corrected sync levels: (overall (N,), sectors (N, 16))."""
+    n, s = X.shape
+    m = s // N_SECTORS
+    total = X.sum(axis=0)
+    A = (total[None, :] - X) / (n - 1.0)  # average without cycle k, (N, S)
+    sq = X * X
+    tot_sec = (sq.reshape(n, N_SECTORS, m).sum(axis=(0, 2))[None, :]
+               - sq.reshape(n, N_SECTORS, m).sum(axis=2)) / ((n - 1.0) * m)  # (N, 16)
+    sync_sec = np.mean((A * A).reshape(n, N_SECTORS, m), axis=2)
+    sec, _ = _corrected(sync_sec, np.maximum(tot_sec - sync_sec, 0.0), n - 1)
+    tot_all = tot_sec.mean(axis=1)
+    sync_all = sync_sec.mean(axis=1)
+    overall, _ = _corrected(sync_all, np.maximum(tot_all - sync_all, 0.0), n - 1)
+    return overall, sec
+
+
+def _jackknife_se(values: np.ndarray) -> np.ndarray:
+    """Jackknife standard error from leave-one-out values along axis 0."""
+    n = values.shape[0]
+    dev = values - values.mean(axis=0)
+    return np.sqrt((n - 1.0) / n * np.sum(dev * dev, axis=0))
+
+
 def sync_levels(avg: SynchronousAverage) -> SyncLevels:
     """Synchronous levels and their standard errors from a :class:`SynchronousAverage`.
 
-    The level of a sector is its bias-corrected synchronous RMS ``L``. Each cycle ``k``
-    gives an amplitude ``g_k L`` along the template (``g_k`` = ``sync_gain``, mean 1), so
-    the standard error of ``L`` is ``L sd_k(g_k) / sqrt(N)`` (sample standard deviation,
-    ``N - 1`` degrees of freedom): it holds amplitude modulation from cycle to cycle and
-    the noise that projects onto the template. With ``N = 1`` it is 0.
+    The levels are the bias-corrected synchronous RMS of the whole cycle and of each
+    sector. Their standard errors are jackknife estimates over cycles (Efron and Stein
+    1981): the levels are recomputed ``N`` times, each time leaving one cycle out (with the
+    correction for ``N - 1`` cycles), and ``se^2 = (N - 1) / N sum_k (L_(k) - mean L)^2``.
+    This holds amplitude modulation from cycle to cycle and the noise left in the average,
+    and stays meaningful where a sector's synchronous part is near zero (where a delta
+    method through the template gain ``sync_gain`` would give zero). Computed in
+    ``O(N S)`` from running sums. With ``N < 3`` the errors are 0 (no scatter can be
+    judged from fewer cycles; a simulated baseline has none).
 
     Parameters
     ----------
@@ -299,11 +327,10 @@ def sync_levels(avg: SynchronousAverage) -> SyncLevels:
         Levels [mm/s] and standard errors [mm/s].
     """
     n = avg.n_cycles
-    if n < 2:
+    if n < 3:
         return SyncLevels(avg.sync_rms, 0.0, avg.sector_sync_rms.copy(),
                           np.zeros(N_SECTORS), n)
-    sd_sec = np.std(avg.sync_gain, axis=0, ddof=1)
-    sd_all = float(np.std(avg.cycle_gain, ddof=1))
-    root = np.sqrt(n)
-    return SyncLevels(avg.sync_rms, avg.sync_rms * sd_all / root, avg.sector_sync_rms.copy(),
-                      avg.sector_sync_rms * sd_sec / root, n)
+    X = avg.residual + avg.average[None, :]
+    overall, sec = _jackknife_levels(X)
+    return SyncLevels(avg.sync_rms, float(_jackknife_se(overall)), avg.sector_sync_rms.copy(),
+                      _jackknife_se(sec), n)
