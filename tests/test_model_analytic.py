@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from enginehealth.model import cylinder, smooth, valvetrain
-from enginehealth.model.engine import STATE_SCALES, engine_model
+from enginehealth.model.engine import EngineModel, engine_model
 from enginehealth.model.parameters import (
     ParameterSet,
     crank_radius_m,
@@ -53,6 +53,12 @@ def model():
     return engine_model()
 
 
+@pytest.fixture(scope="module")
+def knob_model():
+    """The model with the test-only switches (cut loose, force scales, sine force)."""
+    return EngineModel(test_knobs=True)
+
+
 def _outputs(model, t, x, p):
     """Outputs over a time grid; ``x`` scaled states (n_states, n)."""
     return np.array(model.outputs.map(len(t))(t, x, p))
@@ -66,15 +72,15 @@ def _num(value) -> np.ndarray:
 # ----------------------------------------------------------------------------------------
 # Piston: damped single-DOF oscillator
 # ----------------------------------------------------------------------------------------
-def test_piston_free_decay_matches_closed_form(model):
+def test_piston_free_decay_matches_closed_form(knob_model):
     """x(t) = x0 e^{-zeta wn t} (cos wd t + zeta wn / wd sin wd t), v = -x0 wn^2/wd e^.. sin."""
+    model = knob_model
     u0 = 10e-6  # 10 um initial deflection, zero initial velocity
-    x0 = np.zeros(len(model.state_names))
-    x0[0] = u0 / STATE_SCALES[0]
+    x0 = model.state_vector(piston_u_m=u0)
     t = np.linspace(0.0, 3e-3, 3001)  # about 7 periods, 6.7 decay time constants
-    X = integrate_time(model.parameter_vector(PS, **ISOLATED), t, TIGHT, x0)
-    u = X[0] * STATE_SCALES[0]
-    v = X[1] * STATE_SCALES[1]
+    X = integrate_time(model.parameter_vector(PS, **ISOLATED), t, TIGHT, x0, model=model)
+    states = model.state_values(X)
+    u, v = states["piston_u_m"], states["piston_v_m_s"]
     decay = np.exp(-ZETA * W_N * t)
     u_exact = u0 * decay * (np.cos(W_D * t) + ZETA * W_N / W_D * np.sin(W_D * t))
     v_exact = -u0 * W_N ** 2 / W_D * decay * np.sin(W_D * t)
@@ -88,17 +94,18 @@ def test_piston_free_decay_matches_closed_form(model):
 
 @pytest.mark.parametrize("freq_hz", [300.0, W_N / (2 * math.pi) * math.sqrt(1 - 2 * ZETA ** 2)],
                          ids=["300Hz", "resonance"])
-def test_piston_sine_response_matches_closed_form(model, freq_hz):
+def test_piston_sine_response_matches_closed_form(knob_model, freq_hz):
     """Response from rest to F0 sin(w t): steady state Im(F0 H e^{jwt}) with
     H = 1 / (k - m w^2 + j c w), plus the homogeneous solution that meets x(0) = x'(0) = 0;
     after the transient has decayed the amplitude is F0 |H(jw)|."""
     f0 = 1000.0  # N; static deflection F0 / k = 5 um
     w = 2.0 * math.pi * freq_hz
+    model = knob_model
     p = model.parameter_vector(PS, **ISOLATED, test_force_amplitude_n=f0,
                                test_force_frequency_hz=freq_hz)
     t_end = 12e-3  # 26.7 decay time constants: the transient is below 3e-12 at the end
     t = np.linspace(0.0, t_end, 24001)
-    u = integrate_time(p, t, TIGHT)[0] * STATE_SCALES[0]
+    u = model.state_values(integrate_time(p, t, TIGHT, model=model))["piston_u_m"]
 
     H = 1.0 / (K_P - M_P * w ** 2 + 1j * C_P * w)
     amplitude = f0 * abs(H)
@@ -215,11 +222,12 @@ def test_one_firing_per_two_revolutions(model):
     assert lowest == pytest.approx(rpm / 120.0, rel=1e-9)
 
 
-def test_indicated_torque_at_full_load_exceeds_the_datasheet_brake_torque(model):
+def test_indicated_torque_at_full_load_exceeds_the_datasheet_brake_torque(knob_model):
     """The cycle-mean gas torque is the indicated torque; the engine delivers 33.8 N m
     brake torque at 1600 rpm (domain.md §2), so indicated >= brake, and a mechanical
     efficiency above 0.75 bounds it by 33.8 / 0.75 = 45 N m."""
     rpm = 1600.0
+    model = knob_model
     p = model.parameter_vector(PS, rpm=rpm, load=1.0, inertia_force_scale=0.0)
     deg = np.arange(0.0, 720.0, 0.02)
     t = deg / (6.0 * rpm)
@@ -395,13 +403,14 @@ def test_potentials_are_integrals_of_their_laws():
     assert 0.0 < _num(smooth.dead_zone_potential(0.5 * half, half, eps))[0] < eps ** 2
 
 
-def test_mean_gas_torque_is_the_indicated_work_per_cycle(model):
+def test_mean_gas_torque_is_the_indicated_work_per_cycle(knob_model):
     """Energy: the cycle-mean torque times the 4 pi of one cycle is the indicated work
     W = closed integral of (p - p_in) dV. V is taken here from the crank-slider geometry
     written independently (law of cosines: pin-to-crank distance r cos phi + sqrt(l^2 -
     r^2 sin^2 phi)), so the torque arm, the piston area and the force all enter the check.
     Trapezoid rule on a 0.02 deg grid of a periodic integrand: error far below 1e-6."""
     rpm = 1600.0
+    model = knob_model
     p = model.parameter_vector(PS, rpm=rpm, load=1.0, inertia_force_scale=0.0)
     deg = np.arange(0.0, 720.0, 0.02)
     t = deg / (6.0 * rpm)

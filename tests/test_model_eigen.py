@@ -20,7 +20,7 @@ import pytest
 import scipy.linalg as sl
 
 from enginehealth.model import cylinder
-from enginehealth.model.engine import STATE_NAMES, STATE_SCALES, engine_model
+from enginehealth.model.engine import STATE_NAMES, STATE_SCALES, EngineModel
 from enginehealth.model.parameters import ParameterSet, max_cam_lift_m, mesh_stiffness_n_m
 
 PS = ParameterSet.default()
@@ -57,7 +57,8 @@ JOURNAL = _dof("journal_m")
 
 @pytest.fixture(scope="module")
 def model():
-    return engine_model()
+    """The model with the test switches, to cut each subsystem loose (``OFF``)."""
+    return EngineModel(test_knobs=True)
 
 
 @pytest.fixture(scope="module")

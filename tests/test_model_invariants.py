@@ -23,14 +23,13 @@ import numpy as np
 import pytest
 
 from enginehealth import COMPONENTS
-from enginehealth.model.engine import STATE_NAMES, STATE_SCALES, engine_model
+from enginehealth.model.engine import EngineModel
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.scenarios import PRESETS
 from enginehealth.model.simulate import SimulationSettings, integrate_time, simulate
 
 SHORT = SimulationSettings(cycles=3, warmup_cycles=2)
 HEALTHY = ("low-rpm", "medium-rpm", "high-rpm")  # increasing speed
-IX = {name: i for i, name in enumerate(STATE_NAMES)}
 PS = ParameterSet.default()
 #: every dissipative term of the model
 DAMPING_OFF = {
@@ -47,7 +46,8 @@ NO_DRAG = {"camshaft": {"cam_drag_torque_n_m": 0.0}}  # a constant torque does w
 
 @pytest.fixture(scope="module")
 def model():
-    return engine_model()
+    """The model with the test switches: the energy runs turn the gas and inertia forces off."""
+    return EngineModel(test_knobs=True)
 
 
 @pytest.fixture(scope="module")
@@ -79,29 +79,24 @@ def test_iso_band_helper_on_a_known_signal():
 # ----------------------------------------------------------------------------------------
 # Energy
 # ----------------------------------------------------------------------------------------
-def _rattling_start() -> tuple[np.ndarray, float]:
+def _rattling_start(model: EngineModel) -> tuple[np.ndarray, float]:
     """A start that makes every one-sided law switch: the gear pressed 25 um past a flank
     (delta = 75 um > 50 um half backlash) and set swinging, the skirt and journal thrown
     across their clearances, the intake valve open (crank at its maximum lift, where
     g(phi) and tan(beta) are not zero), its tappet kicked so that cam and tappet part,
     the exhaust valve on its seat."""
-    x = np.zeros(len(STATE_NAMES))
-    x[IX["piston_u_m"]] = 5e-6
-    x[IX["crank_twist_rad"]] = 3e-3
-    x[IX["crank_rate_rad_s"]] = 2.0
-    x[IX["intake_tappet_m_s"]] = 0.1
-    x[IX["piston_lateral_m_s"]] = 0.05
-    x[IX["journal_m_s"]] = 0.02
+    x = model.state_vector(piston_u_m=5e-6, crank_twist_rad=3e-3, crank_rate_rad_s=2.0,
+                           intake_tappet_m_s=0.1, piston_lateral_m_s=0.05, journal_m_s=0.02)
     crank_deg = 0.5 * (PS["ivo_deg"] + PS["ivc_deg"])
-    return x / STATE_SCALES, crank_deg
+    return x, crank_deg
 
 
 def _energy_run(model, params: ParameterSet, t_end: float, settings: SimulationSettings):
-    x0, crank_deg = _rattling_start()
+    x0, crank_deg = _rattling_start(model)
     p = model.parameter_vector(params, rpm=0.0, gas_force_scale=0.0, inertia_force_scale=0.0,
                                crank_angle0_deg=crank_deg)
     t = np.linspace(0.0, t_end, 20_001)
-    X = integrate_time(p, t, settings, x0)
+    X = integrate_time(p, t, settings, x0, model=model)
     E = np.array(model.energy.map(len(t))(t, X, p)).ravel()
     return t, X, E, p
 
@@ -111,14 +106,14 @@ def test_energy_is_conserved_without_damping(model):
     settings = SimulationSettings(reltol=1e-10, abstol=1e-8)
     t, X, E, p = _energy_run(model, params, 0.02, settings)
     # the run really crosses every switch of the one-sided laws
-    xp = X * STATE_SCALES[:, None]
+    xp = model.state_values(X)
     r1 = PS["crank_gear_base_radius_m"]
-    delta = r1 * xp[IX["crank_twist_rad"]] - 2 * r1 * xp[IX["cam_twist_rad"]]
+    delta = r1 * xp["crank_twist_rad"] - 2 * r1 * xp["cam_twist_rad"]
     apart = np.abs(delta) < 0.5 * PS["backlash_m"]
     assert 0.1 < apart.mean() < 0.9
     for state, gap in (("piston_lateral_m", "skirt_clearance_m"),
                        ("journal_m", "bearing_clearance_m")):
-        inside = np.abs(xp[IX[state]]) < 0.5 * PS[gap]
+        inside = np.abs(xp[state]) < 0.5 * PS[gap]
         assert 0.1 < inside.mean() < 0.9, state
     y = np.array(model.outputs.map(len(t))(t, X, p))
     cam_force = y[model.output_index["intake_cam_force_n"]]

@@ -12,7 +12,7 @@ import pytest
 
 from enginehealth.config import load_toml
 from enginehealth.errors import ConfigError
-from enginehealth.model.engine import STATE_NAMES, STATE_SCALES, engine_model
+from enginehealth.model.engine import STATE_NAMES, EngineModel, engine_model
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.scenarios import (
     NOISE_BAND_HZ,
@@ -24,7 +24,6 @@ from enginehealth.model.scenarios import (
 )
 
 PS = ParameterSet.default()
-IX = {name: i for i, name in enumerate(STATE_NAMES)}
 WHERE = "cfg.toml"
 
 
@@ -91,11 +90,17 @@ def test_operating_point_and_seeded_noise_tones():
 # ----------------------------------------------------------------------------------------
 # The fault excitation lands where the scenario declares it
 # ----------------------------------------------------------------------------------------
-def _excitation(scenario: Scenario, crank_deg: np.ndarray) -> dict[str, np.ndarray]:
+@pytest.fixture(scope="module")
+def knob_model():
+    """The model with the test switches (gas and inertia forces off, parts cut loose)."""
+    return EngineModel(test_knobs=True)
+
+
+def _excitation(model: EngineModel, scenario: Scenario, crank_deg: np.ndarray
+                ) -> dict[str, np.ndarray]:
     """Lateral piston force and crank torque of the fault excitation alone [N, N m]:
     everything at rest, gas and inertia forces off, piston and gear cut loose, so the
     lateral acceleration is F_fault / m_p and the crank's T_fault / J_c."""
-    model = engine_model()
     p = model.parameter_vector(scenario.parameters(PS), **{
         **scenario.operating(), "gas_force_scale": 0.0, "inertia_force_scale": 0.0,
         "couple_piston_crank": 0.0, "couple_crank_cam": 0.0})
@@ -106,18 +111,18 @@ def _excitation(scenario: Scenario, crank_deg: np.ndarray) -> dict[str, np.ndarr
     padded = np.concatenate([t, np.full(-len(t) % chunk, t[-1])])
     xdot = np.hstack([np.array(f(padded[i:i + chunk], zeros, p))
                       for i in range(0, len(padded), chunk)])[:, :len(t)]
-    xdot *= STATE_SCALES[:, None]
-    return {"force": xdot[IX["piston_lateral_m_s"]] * PS["piston_mass_kg"],
-            "torque": xdot[IX["crank_rate_rad_s"]] * PS["crank_inertia_kg_m2"]}
+    rates = model.state_values(xdot)  # d(scaled x)/dt times the scales: physical rates
+    return {"force": rates["piston_lateral_m_s"] * PS["piston_mass_kg"],
+            "torque": rates["crank_rate_rad_s"] * PS["crank_inertia_kg_m2"]}
 
 
 @pytest.mark.parametrize("angles", [(30.0,), (30.0, 400.0)])
-def test_slap_pulses_peak_at_the_declared_angles_with_the_declared_force(angles):
+def test_slap_pulses_peak_at_the_declared_angles_with_the_declared_force(knob_model, angles):
     s = scenario_from_table("slap", {"rpm": 1200, "piston_slap_force_n": 1000.0,
                                      "piston_slap_deg": list(angles)}, WHERE)
     step = 0.1
     deg = np.arange(0.0, 1440.0, step)  # two cycles
-    f = _excitation(s, deg)["force"]
+    f = _excitation(knob_model, s, deg)["force"]
     for a in angles:
         for cycle in (0.0, 720.0):
             i = int(round((a + cycle) / step))
@@ -129,17 +134,17 @@ def test_slap_pulses_peak_at_the_declared_angles_with_the_declared_force(angles)
     assert np.max(np.abs(f[far])) < 1e-6 * 1000.0  # nothing elsewhere (720-deg period)
 
 
-def test_knock_spikes_peak_at_the_declared_angles():
+def test_knock_spikes_peak_at_the_declared_angles(knob_model):
     s = scenario_from_table("knock", {"rpm": 1600, "crank_spike_torque_n_m": 40.0,
                                       "crank_spike_deg": [15.0, 200.0]}, WHERE)
     deg = np.arange(0.0, 720.0, 0.1)
-    torque = _excitation(s, deg)["torque"]
+    torque = _excitation(knob_model, s, deg)["torque"]
     for a in (15.0, 200.0):
         assert torque[int(round(a / 0.1))] == pytest.approx(40.0, rel=1e-6)
     assert np.max(np.abs(torque)) == pytest.approx(40.0, rel=1e-6)
 
 
-def test_rough_contact_noise_has_its_rms_inside_its_window_only():
+def test_rough_contact_noise_has_its_rms_inside_its_window_only(knob_model):
     """Noise of piston_noise_rms_n RMS from piston_noise_start_deg to _end_deg of every
     revolution (domain.md §1: about 135-360 deg), nothing elsewhere. 24 incommensurate
     tones over 40 revolutions: the sample RMS is within a few % of the nominal one
@@ -147,7 +152,7 @@ def test_rough_contact_noise_has_its_rms_inside_its_window_only():
     leave < 1e-2 of it 15 deg outside."""
     s = PRESETS["piston-fault"]
     deg = np.arange(0.0, 40 * 360.0, 0.5)
-    f = _excitation(s, deg)["force"]
+    f = _excitation(knob_model, s, deg)["force"]
     within = deg % 360.0
     inside = (within > s.piston_noise_start_deg + 15) & (within < s.piston_noise_end_deg - 15)
     outside = (within > 15.0) & (within < s.piston_noise_start_deg - 15)

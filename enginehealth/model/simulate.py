@@ -25,7 +25,7 @@ import numpy as np
 from enginehealth import COMPONENTS
 from enginehealth.errors import ConfigError, SolverError
 from enginehealth.model.compiled import compiled, fingerprint
-from enginehealth.model.engine import engine_model
+from enginehealth.model.engine import EngineModel, engine_model
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.result import SimulationResult
 from enginehealth.model.scenarios import Scenario
@@ -175,14 +175,17 @@ def _build_cycle_integrator(settings: SimulationSettings) -> ca.Function:
 
 def integrate_time(p: np.ndarray, t_grid: np.ndarray,
                    settings: SimulationSettings | None = None,
-                   x0: np.ndarray | None = None) -> np.ndarray:
+                   x0: np.ndarray | None = None, *,
+                   model: EngineModel | None = None) -> np.ndarray:
     """Integrate the model in physical time over ``t_grid`` [s] (first entry = start).
 
     For analytic tests and speed zero (``rpm = 0``), where cycle time is undefined.
-    Returns scaled states, shape (n_states, len(t_grid)).
+    ``model`` defaults to :func:`engine_model`; tests pass ``EngineModel(test_knobs=True)``
+    (``p`` must then come from that model). Returns scaled states, shape (n_states,
+    len(t_grid)).
     """
     settings = settings or SimulationSettings()
-    model = engine_model()
+    model = engine_model() if model is None else model
     t, x, pp = model.rhs.sx_in()
     t_grid = np.asarray(t_grid, dtype=float)
     x0 = np.zeros(len(model.state_names)) if x0 is None else np.asarray(x0, dtype=float)

@@ -8,7 +8,7 @@ undamped system can be checked. Every function accepts CasADi symbols or floats.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 
@@ -43,6 +43,56 @@ def dead_zone_potential(z: Any, half_gap: Any, eps: Any) -> Any:
     """Integral of :func:`dead_zone` from 0 to z."""
     return (ramp_potential(z - half_gap, eps) - ramp_potential(-half_gap, eps)
             + ramp_potential(-z - half_gap, eps) - ramp_potential(-half_gap, eps))
+
+
+class ContactLaw(NamedTuple):
+    """Force and potential of a part crossing a clearance (:func:`clearance_contact`)."""
+
+    force: Any
+    """Contact force [N] (or a torque, in the units of ``stiffness * z``), odd in ``z``."""
+    potential: Any
+    """Potential energy of the contact spring [J]: ``d potential / dz`` = its elastic force."""
+
+
+def clearance_contact(z: Any, z_dot: Any, gap: Any, stiffness: Any, contact_damping: Any,
+                      oil_damping: Any, smoothing: Any) -> ContactLaw:
+    """A part that moves freely across a clearance, then meets an oil-filmed wall on each side.
+
+    The law of the piston skirt in its liner, the crank journal in its main bearings and
+    the timing-gear teeth in their backlash::
+
+        F = k D(z) + (c D'(z) + c_oil) z'        V = k integral_0^z D
+
+    with ``D`` the smooth dead zone of half-width ``gap / 2`` and width ``eps =
+    smoothing * gap`` (:func:`dead_zone`), ``D'`` in [0, 1] the contact indicator
+    (:func:`dead_zone_slope`): the contact damping ``c`` acts only in contact, the oil
+    film ``c_oil`` everywhere.
+
+    Parameters
+    ----------
+    z, z_dot : float or casadi.SX
+        Displacement from the centre of the clearance [m] and its rate [m/s].
+    gap : float or casadi.SX
+        Total clearance (both sides together) [m].
+    stiffness : float or casadi.SX
+        Contact (oil-film or tooth) stiffness ``k`` once the clearance is taken up [N/m].
+    contact_damping : float or casadi.SX
+        Damping ``c`` in contact [N s/m].
+    oil_damping : float or casadi.SX
+        Damping ``c_oil`` of the oil in the gap, everywhere [N s/m].
+    smoothing : float or casadi.SX
+        Width of the smooth transition as a fraction of ``gap`` [-] (a few %).
+
+    Returns
+    -------
+    ContactLaw
+        ``force`` [N] and ``potential`` [J].
+    """
+    half_gap = 0.5 * gap
+    eps = smoothing * gap
+    force = (stiffness * dead_zone(z, half_gap, eps)
+             + (contact_damping * dead_zone_slope(z, half_gap, eps) + oil_damping) * z_dot)
+    return ContactLaw(force, stiffness * dead_zone_potential(z, half_gap, eps))
 
 
 def logistic(z: Any) -> Any:
