@@ -280,6 +280,7 @@ class _ValveTrains:
     outputs: dict[str, Any]            # lifts, cam forces, valve vibration per train
 
 
+#: The valve trains: name (state prefix) and the parameters of their opening and closing.
 VALVE_TRAINS: tuple[tuple[str, str, str], ...] = (
     ("intake", "ivo_deg", "ivc_deg"), ("exhaust", "evo_deg", "evc_deg"))
 
@@ -582,7 +583,7 @@ class EngineModel:
         names and scales.
     """
 
-    def __init__(self, test_knobs: bool = False) -> None:
+    def __init__(self, *, test_knobs: bool = False) -> None:
         self.test_knobs = bool(test_knobs)
         self.operating_defaults: Mapping[str, float] = MappingProxyType(
             {**OPERATING_DEFAULTS, **(TEST_KNOB_DEFAULTS if self.test_knobs else {})})
