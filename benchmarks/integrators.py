@@ -1,6 +1,6 @@
 """Section 1: CVODES against scipy ``solve_ivp`` on the same CasADi right-hand side.
 
-The problem is the same on every side: ``engine_model().rhs`` (one SX
+The problem is the same on every side: ``EngineModel().rhs`` (one SX
 ``casadi.Function``), each preset's parameter vector, integrated in *physical* time from
 rest (``x0 = 0``) over ``cycles`` 720-degree cycles, with the project's output grid
 (2400 samples per cycle, i.e. ``t_k = k * T_cycle / 2400``) and the project's tolerances
@@ -151,11 +151,11 @@ class Problem:
 def make_problem(name: str, cfg: Config) -> Problem:
     """Preset ``name``: parameter vector, output grid of ``cfg.cycles`` cycles."""
     from enginehealth import COMPONENTS
-    from enginehealth.model.engine import engine_model
+    from enginehealth.model.engine import EngineModel
     from enginehealth.model.parameters import ParameterSet
     from enginehealth.model.scenarios import PRESETS
 
-    model = engine_model()
+    model = EngineModel()
     sc = PRESETS[name]
     p = np.asarray(model.parameter_vector(sc.parameters(ParameterSet.default()),
                                           **sc.operating()), dtype=float).ravel()
@@ -252,11 +252,11 @@ def time_integrator(prob: Problem, reltol: float = DEFAULT_TOL[0],
     import casadi as ca
 
     from enginehealth.model.compiled import fingerprint
-    from enginehealth.model.engine import engine_model
+    from enginehealth.model.engine import EngineModel
     from enginehealth.model.runtime import cvodes_options
     from enginehealth.model.simulate import SimulationSettings
 
-    model = engine_model()
+    model = EngineModel()
     t, x, p = model.rhs.sx_in()
     chosen = {"method": method} if method else {}
     opts = cvodes_options(SimulationSettings(reltol=reltol, abstol=abstol, **chosen))
@@ -281,14 +281,15 @@ def cycle_integrator(cfg: Config) -> tuple[Any, str]:
     """The project's own cycle-time integrator for ``cfg``'s horizon (``cycles`` whole
     cycles, no warm-up, same samples per cycle): ``build_cycle_integrator``, which
     compiles through the (private) cache; built twice (compile, then load)."""
-    from enginehealth.model.engine import engine_model
+    from enginehealth.model.engine import EngineModel
     from enginehealth.model.runtime import build_cycle_integrator
     from enginehealth.model.simulate import SimulationSettings
 
     settings = SimulationSettings(cycles=int(cfg.cycles), warmup_cycles=0,
                                   samples_per_cycle=cfg.samples_per_cycle)
-    first, _ = timed(lambda: build_cycle_integrator(engine_model(), settings))
-    load, function = timed(lambda: build_cycle_integrator(engine_model(), settings))
+    model = EngineModel()
+    first, _ = timed(lambda: build_cycle_integrator(model, settings))
+    load, function = timed(lambda: build_cycle_integrator(model, settings))
     return function, fmt_build(first, load)
 
 
@@ -373,9 +374,9 @@ def scipy_functions(cfg: Config) -> dict[str, ScipyFunctions]:
     import casadi as ca
 
     from enginehealth.model.compiled import fingerprint
-    from enginehealth.model.engine import engine_model
+    from enginehealth.model.engine import EngineModel
 
-    model = engine_model()
+    model = EngineModel()
     t, x, p = model.rhs.sx_in()
     rhs_expr = model.rhs(t, x, p)
     jac_expr = ca.densify(ca.jacobian(rhs_expr, x))
@@ -406,7 +407,11 @@ def scipy_runner(prob: Problem, method: str, funcs: ScipyFunctions,
                  reltol: float = DEFAULT_TOL[0], abstol: float = DEFAULT_TOL[1]
                  ) -> Callable[[], tuple[np.ndarray, dict]]:
     """``solve_ivp`` on ``funcs`` (buffer calls) with step and call counting."""
-    from scipy.integrate._ivp.ivp import METHODS, solve_ivp
+    import scipy.integrate as si
+    from scipy.integrate import solve_ivp
+
+    METHODS = {name: getattr(si, name) for name in ("RK23", "RK45", "DOP853", "Radau", "BDF",
+                                                     "LSODA")}  # scipy's public solvers
 
     n = funcs.rhs.nnz_in(1)
     rhs = BufferCall(funcs.rhs, prob.p, (n,))
@@ -528,9 +533,9 @@ class Findings:
 
 
 def _body(section: Section, cfg: Config) -> None:
-    from enginehealth.model.engine import engine_model
+    from enginehealth.model.engine import EngineModel
 
-    engine_model()
+    EngineModel()
     why = compile_status()
     if why:
         section.notes.append(f"compilation unavailable here ({why}): every 'compiled' row "

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from enginehealth.model.engine import STATE_NAMES, STATE_SCALES, engine_model
+from enginehealth.model.engine import STATE_NAMES, STATE_SCALES, EngineModel
 from enginehealth.model.parameters import ParameterSet
 
 #: README, Calibration: the transmission-path gains.
@@ -28,7 +28,7 @@ def test_path_gains_are_the_documented_calibration():
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_velocity_outputs_are_the_documented_state_combinations(seed):
-    model = engine_model()
+    model = EngineModel()
     ps = ParameterSet.default()
     rng = np.random.default_rng(seed)
     x = rng.normal(size=len(STATE_NAMES))          # scaled states

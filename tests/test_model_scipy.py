@@ -38,7 +38,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from enginehealth import COMPONENTS
-from enginehealth.model.engine import engine_model
+from enginehealth.model.engine import EngineModel
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.scenarios import PRESETS
 from enginehealth.model.simulate import SimulationSettings, integrate_time
@@ -82,7 +82,7 @@ class _Evaluator:
 
 @pytest.fixture(scope="module")
 def model():
-    return engine_model()
+    return EngineModel()
 
 
 @pytest.fixture(scope="module")
@@ -170,7 +170,7 @@ def test_cycle_time_integration_equals_physical_time():
     for name in ("high-rpm", "low-rpm", "crankshaft-fault"):
         scenario = PRESETS[name]
         res = simulate(scenario, settings=tight)
-        model = engine_model()
+        model = EngineModel()
         p = model.parameter_vector(scenario.parameters(ParameterSet.default()),
                                    **scenario.operating())
         x = integrate_time(p, res.t_s, tight)

@@ -6,8 +6,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 import enginehealth
 
 PACKAGE = Path(enginehealth.__file__).resolve().parent
@@ -54,8 +52,11 @@ def test_the_scan_finds_what_it_should(tmp_path):
     assert found[0].startswith("pkg/a.py:2")
 
 
-@pytest.mark.xfail(strict=True, reason="other modules still import private names; remove "
-                                       "when the architecture refactor lands")
 def test_no_module_imports_a_private_name():
     offenders = private_imports(PACKAGE)
+    assert not offenders, "imports of private names:\n" + "\n".join(offenders)
+
+
+def test_benchmarks_import_no_private_name():
+    offenders = private_imports(PACKAGE.parent / "benchmarks")
     assert not offenders, "imports of private names:\n" + "\n".join(offenders)

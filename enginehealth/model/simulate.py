@@ -25,6 +25,7 @@ import numpy as np
 from enginehealth import COMPONENTS
 from enginehealth.cycle import cycle_period_s
 from enginehealth.errors import ConfigError, SolverError
+from enginehealth.model.engine import EngineModel
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.result import SimulationResult
 from enginehealth.model.runtime import RESULT_OUTPUTS, Runtime, cvodes_options
@@ -97,16 +98,15 @@ class SimulationSettings:
 
 def integrate_time(p: np.ndarray, t_grid: np.ndarray,
                    settings: SimulationSettings | None = None,
-                   x0: np.ndarray | None = None, model: Any = None) -> np.ndarray:
+                   x0: np.ndarray | None = None, *,
+                   model: EngineModel | None = None) -> np.ndarray:
     """Integrate the model in physical time over ``t_grid`` [s] (first entry = start).
 
     For analytic tests and speed zero (``rpm = 0``), where cycle time is undefined.
-    ``model`` is the :class:`~enginehealth.model.engine.EngineModel` that ``p`` belongs
-    to (a new production model by default). Returns scaled states, shape
-    (n_states, len(t_grid)).
+    ``model`` defaults to a new production :class:`EngineModel`; tests pass
+    ``EngineModel(test_knobs=True)`` (``p`` must then come from that model). Returns
+    scaled states, shape (n_states, len(t_grid)).
     """
-    from enginehealth.model.engine import EngineModel
-
     settings = settings or SimulationSettings()
     model = model if model is not None else EngineModel()
     t, x, pp = model.rhs.sx_in()
