@@ -23,7 +23,6 @@ def console(tmp_path, monkeypatch):
     monkeypatch.setattr(sim, "_INTEGRATORS", {})
     monkeypatch.setattr(sim, "_OUTPUT_MAPS", {})
     monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)
-    comp._warned.clear()
     with warnings.catch_warnings():
         warnings.simplefilter("default")
         yield tmp_path

@@ -7,8 +7,10 @@ fused multiply-add), so any difference is a bug in how the code is built.
 
 from __future__ import annotations
 
+import mmap
 import os
 import stat
+import struct
 import subprocess
 import sys
 import tempfile
@@ -37,7 +39,6 @@ def cache(tmp_path, monkeypatch):
     monkeypatch.setenv(comp.ENV_JIT, "1")
     monkeypatch.setattr(sim, "_INTEGRATORS", {})
     monkeypatch.setattr(sim, "_OUTPUT_MAPS", {})
-    comp._warned.clear()
     return directory
 
 
@@ -48,17 +49,27 @@ def _small_function(options: dict) -> ca.Function:
 
 
 class _Counter:
-    """``build`` argument that counts compilations (calls with jit options)."""
+    """``build`` argument that counts compilations (calls with jit options) and
+    interpreted builds. Compiling runs ``build`` in a forked child process, so the counts
+    live in shared anonymous memory (``MAP_SHARED``: the child's increments are seen)."""
 
     def __init__(self) -> None:
-        self.compiled = 0
-        self.interpreted = 0
+        self._counts = mmap.mmap(-1, 16)
+
+    def _get(self, slot: int) -> int:
+        return struct.unpack_from("q", self._counts, 8 * slot)[0]
+
+    @property
+    def compiled(self) -> int:
+        return self._get(0)
+
+    @property
+    def interpreted(self) -> int:
+        return self._get(1)
 
     def __call__(self, options: dict) -> ca.Function:
-        if options.get("jit"):
-            self.compiled += 1
-        else:
-            self.interpreted += 1
+        slot = 0 if options.get("jit") else 1
+        struct.pack_into("q", self._counts, 8 * slot, self._get(slot) + 1)
         return _small_function(options)
 
 
@@ -131,7 +142,9 @@ def test_corrupt_entry_is_rebuilt(cache):
     comp.compiled("small", "k1", counter)
     saved = next(cache.glob("small-*")) / comp.ENTRY_FILE
     saved.write_text("not a casadi function")
-    again = comp.compiled("small", "k1", counter)
+    with pytest.warns(RuntimeWarning, match=r"small-\w+ failed its check \(function.casadi "
+                      "does not match its SHA-256 digest"):
+        again = comp.compiled("small", "k1", counter)
     assert counter.compiled == 2
     assert np.array_equal(_value(again), _value(_small_function({})))
 
@@ -272,9 +285,11 @@ def test_evaluate_checks_input_sizes():
 
 
 def test_warning_given_once(cache, monkeypatch):
+    """Python's default action for a RuntimeWarning (what a user's process has) shows
+    each message once."""
     monkeypatch.setattr(comp, "find_compiler", lambda: None)
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+        warnings.simplefilter("default")
         comp.compiled("small", "k1", _Counter())
         comp.compiled("small", "k2", _Counter())
     assert len([w for w in caught if "no C compiler" in str(w.message)]) == 1

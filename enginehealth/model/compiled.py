@@ -7,30 +7,74 @@ compiled code performs the same IEEE operations in the same order as the VM, so 
 are bit-identical (tested): ``-O2`` without ``-ffast-math``, and ``-ffp-contract=off``
 so that no multiply-add is fused where the target has FMA.
 
-Compiling costs ~0.5-1.5 s, so each compiled Function is kept in a cache directory: one
+Compiling costs ~0.2-1 s, so each compiled Function is kept in a cache directory: one
 entry per hash of everything that determines it (the caller's fingerprint of the
-expressions and options, the CasADi version, the compiler and its flags), holding the
-shared library and the Function serialised with a link to it (CasADi's
-``jit_serialize='link'``). Later processes load it in ~0.1 s. A loaded integrator
-regenerates its C source (~90 kB, ``jit_tmp*.c``) in the entry and CasADi deletes it when
-the Function is destroyed; sources left by killed processes are swept after an hour.
+expressions and options, the CasADi version, the compiler and its flags, the entry
+format), holding the shared library, the Function serialised with a link to it (CasADi's
+``jit_serialize='link'``) and a manifest. Later processes load it in ~0.1 s.
 
-Nothing here is required: without a C compiler, with ``ENGINEHEALTH_JIT=0``, or when
-compiling fails, the interpreter is used (same numbers, slower) and the reason is given
-once as a warning. The cache directory is ``$ENGINEHEALTH_CACHE_DIR``, else
-``$XDG_CACHE_HOME/enginehealth``, else ``~/.cache/enginehealth``. The serialised
-Function is written to a temporary name and renamed, so a crash or a concurrent process
-never leaves an entry that points at a missing or half-written library.
+Compiling runs in a forked child process: it alone changes its working directory (CasADi
+writes an integrator's generated C to the working directory; the child's is a fresh
+temporary directory, removed afterwards), it runs under a time limit
+(:data:`COMPILE_TIMEOUT_S`, ``$ENGINEHEALTH_COMPILE_TIMEOUT_S``; on expiry the child and
+the compiler it started are killed as one process group) and a crash in the compiler or
+CasADi cannot take the tool down. The parent then loads the entry like any later process.
+
+What the cache trusts (checked before anything is loaded, i.e. before CasADi's
+deserialiser ``dlopen``\\ s a library):
+
+* the cache directory and each entry: a real directory owned by the current user and not
+  writable by group or others; otherwise the cache is refused (one warning, interpreter);
+  an entry that fails is removed and compiled again when the cache directory itself passes;
+* the manifest ``manifest.json`` of the entry, written last (temporary name, ``fsync``,
+  rename, ``fsync`` of the directory) by the process that compiled it: every file it lists
+  must be a regular file of the current user, not writable by group or others, with the
+  listed SHA-256 digest; no manifest (a crash or a full disk before the end) means no
+  entry;
+* the library the serialised Function refers to: CasADi records its absolute path; every
+  library path recorded in ``function.casadi`` must be the entry's own library listed in
+  the manifest (a moved or copied entry names its old place and is compiled again).
+
+Manifest format (JSON, one object)::
+
+    {"format": "enginehealth-compiled-1",
+     "function": "function.casadi",
+     "libraries": ["tmp_casadi_compiler_shellXXXXXX.so"],
+     "files": {"function.casadi": "<sha256 hex>",
+               "tmp_casadi_compiler_shellXXXXXX.so": "<sha256 hex>"}}
+
+File names are plain names inside the entry. Besides these, an entry holds ``.lock``
+(``flock``: shared while loading, exclusive while compiling, so concurrent processes
+never see a half-built entry) and C sources a loaded integrator regenerates
+(``jit_tmp*.c``, deleted by CasADi when the Function is destroyed; sources left by killed
+processes are swept after an hour).
+
+Nothing here is required: without a C compiler, with ``ENGINEHEALTH_JIT=0``, when the
+cache is not trusted, or when compiling fails or times out, the interpreter is used (same
+numbers, slower) and the reason is given as a warning, once per reason and process
+(Python's own ``warnings`` registry: every warning is issued from one place, and the
+default action shows a message once per place). The cache directory is
+``$ENGINEHEALTH_CACHE_DIR`` (a relative path is taken relative to the working directory
+at lookup), else ``$XDG_CACHE_HOME/enginehealth`` (if absolute), else
+``~/.cache/enginehealth``; empty variables count as unset; with no usable home directory
+(not absolute, missing, or ``/``) there is no cache and the interpreter is used.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
+import gc
 import hashlib
 import json
 import logging
 import os
+import pwd
+import re
+import select
 import shutil
+import signal
+import stat
 import subprocess
 import tempfile
 import time
@@ -42,16 +86,30 @@ from pathlib import Path
 from typing import Any
 
 import casadi as ca
+import numpy as np
+
+from enginehealth.errors import ConfigError
 
 _log = logging.getLogger(__name__)
 
 ENV_JIT = "ENGINEHEALTH_JIT"
 ENV_CACHE_DIR = "ENGINEHEALTH_CACHE_DIR"
+ENV_COMPILE_TIMEOUT = "ENGINEHEALTH_COMPILE_TIMEOUT_S"
 # IEEE semantics kept: no -ffast-math, no fused multiply-add (the VM rounds each operation)
 COMPILER_FLAGS = ("-O2", "-ffp-contract=off")
 ENTRY_FILE = "function.casadi"
+MANIFEST_FILE = "manifest.json"
+LOCK_FILE = ".lock"
+MANIFEST_FORMAT = "enginehealth-compiled-1"  # part of every entry's hash
+LIBRARY_SUFFIXES = (".so", ".dylib", ".dll")
+#: Time limit of one compilation [s]: generating the C, compiling, linking and saving.
+#: The engine integrator takes ~1 s on a 2-core Xeon; a limit 100x that only stops a
+#: compiler that hangs.
+COMPILE_TIMEOUT_S = 120.0
 STALE_SOURCE_S = 3600.0  # a loaded integrator's source older than this has no owner
 MAX_ENTRIES = 16  # one per settings and model version in use; an integrator entry is ~11 MB
+_MAX_MANIFEST_BYTES = 65536
+_INTERPRETED = "the model runs in CasADi's interpreter (same results, about 2x slower)"
 
 
 def jit_enabled() -> bool:
@@ -59,13 +117,54 @@ def jit_enabled() -> bool:
     return os.environ.get(ENV_JIT, "1").strip().lower() not in ("0", "false", "no", "off")
 
 
-def cache_dir() -> Path:
-    """Directory of the compiled-function cache (it may not exist yet)."""
-    explicit = os.environ.get(ENV_CACHE_DIR)
+def compile_timeout_s() -> float:
+    """Time limit of one compilation [s]: ``$ENGINEHEALTH_COMPILE_TIMEOUT_S`` or
+    :data:`COMPILE_TIMEOUT_S`.
+
+    Raises
+    ------
+    ConfigError
+        When the variable is set but is not a positive, finite number of seconds.
+    """
+    text = os.environ.get(ENV_COMPILE_TIMEOUT, "").strip()
+    if not text:
+        return COMPILE_TIMEOUT_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and value > 0.0):
+        raise ConfigError(f"{ENV_COMPILE_TIMEOUT}={text!r} is not a positive number of "
+                          f"seconds (default {COMPILE_TIMEOUT_S:g})")
+    return value
+
+
+def _home() -> Path | None:
+    """The user's home directory if usable: ``$HOME`` (empty = unset), else the password
+    database; None when it is not absolute, not a directory, or ``/``."""
+    home = os.environ.get("HOME", "").strip()
+    if not home:
+        try:
+            home = pwd.getpwuid(os.getuid()).pw_dir
+        except KeyError:
+            return None
+    path = Path(home)
+    if not path.is_absolute() or not path.is_dir() or path == Path(path.anchor):
+        return None
+    return path
+
+
+def cache_dir() -> Path | None:
+    """Directory of the compiled-function cache (it may not exist yet), always absolute;
+    None when no cache can be placed (no usable home directory and no explicit choice)."""
+    explicit = os.environ.get(ENV_CACHE_DIR, "").strip()
     if explicit:
-        return Path(explicit)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "enginehealth"
+        return Path(os.path.abspath(explicit))
+    xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
+    if xdg and os.path.isabs(xdg):  # the XDG spec: relative paths are to be ignored
+        return Path(xdg) / "enginehealth"
+    home = _home()
+    return None if home is None else home / ".cache" / "enginehealth"
 
 
 @cache
@@ -98,13 +197,9 @@ def fingerprint(*parts: str) -> str:
     return digest.hexdigest()[:20]
 
 
-_warned: set[str] = set()
-
-
-def _warn_once(message: str) -> None:
-    if message not in _warned:
-        _warned.add(message)
-        warnings.warn(f"enginehealth: {message}", RuntimeWarning, stacklevel=3)
+def _warn(message: str) -> None:
+    # one place for every warning: Python's default action shows each message once
+    warnings.warn(f"enginehealth: {message}", RuntimeWarning, stacklevel=1)
 
 
 def _jit_options(compiler: str, directory: Path) -> dict[str, Any]:
@@ -114,20 +209,299 @@ def _jit_options(compiler: str, directory: Path) -> dict[str, Any]:
                             "flags": list(COMPILER_FLAGS), "directory": f"{directory}{os.sep}"}}
 
 
-@contextmanager
-def _private_cwd() -> Iterator[None]:
-    """Compile in a fresh temporary working directory, removed afterwards: CasADi writes
-    an integrator's generated C to the working directory whatever ``directory`` says.
-    Changes the process-wide cwd, so only from the main thread (enginehealth builds its
-    Functions before it forks workers)."""
-    previous = os.getcwd()
-    workdir = tempfile.mkdtemp(prefix="enginehealth-jit-")
-    os.chdir(workdir)
+def _trust_problem(path: Path, directory: bool) -> str | None:
+    """Why ``path`` is not to be trusted (None: it is): it must be a real directory
+    (``directory``) or regular file, owned by the current user, not writable by group or
+    others."""
     try:
+        info = os.lstat(path)
+    except OSError as exc:
+        return f"{path.name}: {exc.strerror or exc}"
+    kind_ok = stat.S_ISDIR(info.st_mode) if directory else stat.S_ISREG(info.st_mode)
+    if not kind_ok:
+        return f"{path.name} is not a {'directory' if directory else 'regular file'}"
+    if info.st_uid != os.getuid():
+        return f"{path.name} is owned by uid {info.st_uid}, not by this user ({os.getuid()})"
+    if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return (f"{path.name} is writable by group or others "
+                f"(mode {stat.S_IMODE(info.st_mode):04o})")
+    return None
+
+
+def _cache_root() -> Path | None:
+    """The cache directory, created (mode 0700) and checked; None (warned) when there is
+    none or it is not trusted."""
+    directory = cache_dir()
+    if directory is None:
+        _warn(f"no usable home directory (HOME={os.environ.get('HOME', '')!r}) for the "
+              f"compiled-model cache; set {ENV_CACHE_DIR}; {_INTERPRETED}")
+        return None
+    try:
+        directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+        root = Path(os.path.realpath(directory))
+    except OSError as exc:
+        _warn(f"cannot create the compiled-model cache {directory} ({exc}); set "
+              f"{ENV_CACHE_DIR} to a writable directory; {_INTERPRETED}")
+        return None
+    problem = _trust_problem(root, directory=True)
+    if problem:
+        _warn(f"the compiled-model cache {root} is not trusted ({problem}); use a directory "
+              f"of your own (chmod go-w, or set {ENV_CACHE_DIR}); {_INTERPRETED}")
+        return None
+    return root
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _decode_serialised(text: bytes) -> bytes | None:
+    """Bytes of a file CasADi's ``Function.save`` wrote (each byte as two letters
+    ``a``-``p``, low nibble first); None when ``text`` is not in that form."""
+    letters = np.frombuffer(text.rstrip(), dtype=np.uint8)
+    if letters.size == 0 or letters.size % 2 or letters.min() < 97 or letters.max() > 112:
+        return None
+    nibbles = letters - np.uint8(97)
+    return ((nibbles[1::2] << np.uint8(4)) | nibbles[0::2]).astype(np.uint8).tobytes()
+
+
+def recorded_libraries(serialised: bytes) -> list[str] | None:
+    """Library paths recorded in the contents of a saved CasADi Function.
+
+    CasADi serialises a string as its length (4 bytes, little-endian) and its bytes; every
+    such string that ends in a shared-library suffix is returned. None when ``serialised``
+    is not a CasADi serialisation.
+    """
+    data = _decode_serialised(serialised)
+    if data is None:
+        return None
+    found: list[str] = []
+    for match in re.finditer(rb"\.(?:so|dylib|dll)", data):
+        end = match.end()
+        start = match.start()
+        while start > 0 and end - start < 4096 and 0x20 <= data[start - 1] < 0x7f:
+            start -= 1
+        for s in range(start, match.start()):
+            if s >= 4 and int.from_bytes(data[s - 4:s], "little") == end - s:
+                found.append(data[s:end].decode("ascii"))
+                break
+    return found
+
+
+def _plain_name(name: Any) -> bool:
+    return (isinstance(name, str) and bool(name) and name == os.path.basename(name)
+            and not name.startswith(".") and "\0" not in name)
+
+
+def _entry_problem(entry: Path) -> str | None:
+    """Why the entry cannot be loaded (None: it can); ``"absent"`` for an entry with no
+    manifest and nothing but what a loaded or fresh entry holds besides it."""
+    problem = _trust_problem(entry, directory=True)
+    if problem:
+        return problem
+    manifest_path = entry / MANIFEST_FILE
+    if not os.path.lexists(manifest_path):
+        left = [p.name for p in entry.iterdir()
+                if p.name != LOCK_FILE and not p.name.startswith("jit_tmp")]
+        return f"incomplete, no manifest ({', '.join(sorted(left))})" if left else "absent"
+    problem = _trust_problem(manifest_path, directory=False)
+    if problem:
+        return problem
+    try:
+        with open(manifest_path, "rb") as handle:
+            manifest = json.loads(handle.read(_MAX_MANIFEST_BYTES + 1))
+        files = manifest["files"]
+        libraries = manifest["libraries"]
+        ok = (manifest["format"] == MANIFEST_FORMAT and manifest["function"] == ENTRY_FILE
+              and isinstance(files, dict) and ENTRY_FILE in files and isinstance(libraries, list)
+              and libraries and all(_plain_name(n) for n in files)
+              and all(n in files and n.endswith(LIBRARY_SUFFIXES) for n in libraries))
+    except (OSError, ValueError, KeyError, TypeError):
+        ok = False
+    if not ok:
+        return f"{MANIFEST_FILE} is not a manifest of format {MANIFEST_FORMAT}"
+    recorded: list[str] | None = None
+    for name, digest in files.items():
+        path = entry / name
+        problem = _trust_problem(path, directory=False)
+        if problem:
+            return problem
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            return f"{name}: {exc.strerror or exc}"
+        if _sha256(data) != digest:
+            return f"{name} does not match its SHA-256 digest in {MANIFEST_FILE}"
+        if name == ENTRY_FILE:
+            recorded = recorded_libraries(data)
+    allowed = {str(entry / name) for name in libraries}
+    if not recorded:
+        return f"{ENTRY_FILE} names no library"
+    outside = [p for p in recorded if p not in allowed]
+    if outside:
+        return f"{ENTRY_FILE} refers to a library outside the entry ({outside[0]})"
+    return None
+
+
+def _write_manifest(entry: Path) -> None:
+    """Digest the saved Function and the libraries it refers to, then write the manifest
+    (all files synced first; temporary name, sync, rename, sync of the directory)."""
+    data = (entry / ENTRY_FILE).read_bytes()
+    recorded = recorded_libraries(data) or []
+    inside = [p for p in recorded if os.path.dirname(p) == str(entry) and os.path.isfile(p)]
+    if not recorded or len(inside) != len(recorded):
+        raise RuntimeError(f"the serialised Function refers to libraries {recorded} that are "
+                           f"not in the entry {entry}")
+    libraries = sorted({os.path.basename(p) for p in inside})
+    files = {ENTRY_FILE: _sha256(data)}
+    for name in libraries:
+        files[name] = _sha256((entry / name).read_bytes())
+    for name in files:
+        with open(entry / name, "rb") as handle:
+            os.fsync(handle.fileno())
+    text = json.dumps({"format": MANIFEST_FORMAT, "function": ENTRY_FILE,
+                       "libraries": libraries, "files": files}, indent=1, sort_keys=True)
+    fd, tmp = tempfile.mkstemp(prefix=MANIFEST_FILE + ".", suffix=".tmp", dir=entry)
+    try:
+        with os.fdopen(fd, "w") as handle:
+            handle.write(text + "\n")
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, entry / MANIFEST_FILE)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    directory_fd = os.open(entry, os.O_RDONLY)
+    try:
+        os.fsync(directory_fd)
+    finally:
+        os.close(directory_fd)
+
+
+@contextmanager
+def _locked(entry: Path, exclusive: bool) -> Iterator[None]:
+    """``flock`` of the entry's lock file: shared to load, exclusive to compile."""
+    fd = os.open(entry / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
         yield
     finally:
-        os.chdir(previous)
+        os.close(fd)  # releases the lock
+
+
+def _clear(entry: Path) -> None:
+    """Remove what a failed or old build left (manifest first), keeping the lock and the
+    fresh sources of integrators other processes have loaded."""
+    with contextlib.suppress(OSError):
+        (entry / MANIFEST_FILE).unlink()
+    now = time.time()
+    for path in entry.iterdir():
+        if path.name == MANIFEST_FILE or path.name == LOCK_FILE:
+            continue
+        with contextlib.suppress(OSError):
+            if path.name.startswith("jit_tmp") and now - path.lstat().st_mtime < STALE_SOURCE_S:
+                continue
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path, ignore_errors=True)
+            else:
+                path.unlink()
+
+
+def _load(entry: Path) -> tuple[ca.Function | None, str | None]:
+    """The entry's Function after its checks (None and why not)."""
+    problem = _entry_problem(entry)
+    if problem:
+        return None, problem
+    try:
+        function = ca.Function.load(str(entry / ENTRY_FILE))
+    except RuntimeError as exc:
+        return None, f"CasADi cannot load it ({_last_line(exc)})"
+    with contextlib.suppress(OSError):
+        os.utime(entry / MANIFEST_FILE)  # recently used: kept by _prune
+    _sweep_sources(entry)
+    return function, None
+
+
+def _build_in_child(entry: Path, compiler: str,
+                    build: Callable[[dict[str, Any]], ca.Function],
+                    timeout_s: float) -> str | None:
+    """Compile ``build``'s Function into ``entry`` in a forked child process, in a fresh
+    temporary working directory, within ``timeout_s``; write its manifest. None on
+    success, else why it failed (child and compiler killed on timeout, directory
+    removed)."""
+    workdir = tempfile.mkdtemp(prefix="enginehealth-jit-")
+    read_fd, write_fd = os.pipe()  # neither is inherited by the compiler (close-on-exec)
+    try:
+        pid = os.fork()
+    except OSError as exc:
+        os.close(read_fd)
+        os.close(write_fd)
         shutil.rmtree(workdir, ignore_errors=True)
+        return f"cannot start a compile process ({exc})"
+    if pid == 0:  # the child: never returns
+        status = 1
+        try:
+            os.close(read_fd)
+            os.setpgid(0, 0)
+            os.umask(0o077)
+            os.chdir(workdir)
+            log = os.open("compile.log", os.O_WRONLY | os.O_CREAT, 0o600)
+            os.dup2(log, 1)
+            os.dup2(log, 2)
+            before = set(entry.glob("jit_tmp*.c"))
+            function = build(_jit_options(compiler, entry))
+            for obj in entry.glob("*.o"):  # only needed until the library is linked
+                obj.unlink()
+            function.save(str(entry / ENTRY_FILE))
+            del function  # CasADi removes the C it generated
+            gc.collect()
+            for source in set(entry.glob("jit_tmp*.c")) - before:
+                source.unlink(missing_ok=True)
+            _write_manifest(entry)
+            status = 0
+        except BaseException as exc:  # noqa: BLE001 - reported to the parent
+            with contextlib.suppress(BaseException):
+                text = _last_line(exc)
+                if not isinstance(exc, RuntimeError):
+                    text = f"{type(exc).__name__}: {text}"
+                os.write(write_fd, text[:4000].encode())
+        finally:
+            os._exit(status)
+    os.close(write_fd)
+    with contextlib.suppress(OSError):
+        os.setpgid(pid, pid)  # also from here: no window before the child sets it
+    deadline = time.monotonic() + timeout_s
+    message = b""
+    finished = False
+    try:
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([read_fd], [], [], left)[0]:
+                break
+            chunk = os.read(read_fd, 4096)
+            if not chunk:  # the child exited
+                finished = True
+                break
+            message += chunk
+    finally:
+        if not finished:
+            with contextlib.suppress(OSError):
+                os.killpg(pid, signal.SIGKILL)
+        _, status = os.waitpid(pid, 0)
+        if finished:  # a compiler the child left behind goes with it
+            with contextlib.suppress(OSError):
+                os.killpg(pid, signal.SIGKILL)
+        os.close(read_fd)
+        shutil.rmtree(workdir, ignore_errors=True)
+    if not finished:
+        _clear(entry)
+        return (f"timeout: took longer than {timeout_s:g} s (set {ENV_COMPILE_TIMEOUT} to "
+                "allow more)")
+    if os.waitstatus_to_exitcode(status) != 0:
+        _clear(entry)
+        text = message.decode(errors="replace").strip()
+        return text or f"the compile process ended with status {os.waitstatus_to_exitcode(status)}"
+    return None
 
 
 def compiled(name: str, key: str, build: Callable[[dict[str, Any]], ca.Function]
@@ -142,67 +516,72 @@ def compiled(name: str, key: str, build: Callable[[dict[str, Any]], ca.Function]
         Fingerprint of everything ``build`` depends on (see :func:`fingerprint`).
     build : callable
         ``build(extra_options)``: builds the Function with ``extra_options`` merged into
-        its CasADi options (``{}`` = interpreted).
+        its CasADi options (``{}`` = interpreted). Called in a forked child process to
+        compile; it must not depend on state the parent changes meanwhile.
+
+    Returns
+    -------
+    casadi.Function
+        Loaded from a checked cache entry (compiled first if needed), else interpreted.
+
+    Raises
+    ------
+    ConfigError
+        When ``$ENGINEHEALTH_COMPILE_TIMEOUT_S`` is not a positive number.
     """
     if not jit_enabled():
         return build({})
+    timeout_s = compile_timeout_s()
     compiler = find_compiler()
     if compiler is None:
-        _warn_once("no C compiler found (set CC or install gcc); the model runs in CasADi's "
-                   "interpreter (same results, about 2x slower)")
+        _warn(f"no C compiler found (set CC or install gcc); {_INTERPRETED}")
+        return build({})
+    if not hasattr(os, "fork"):
+        _warn(f"compiling needs os.fork, which this platform lacks; {_INTERPRETED}")
+        return build({})
+    root = _cache_root()
+    if root is None:
         return build({})
     options_text = json.dumps(_jit_options(compiler, Path("<entry>")), sort_keys=True)
-    digest = fingerprint(key, ca.__version__, str(_compiler_identity(compiler)), options_text)
-    entry = cache_dir() / f"{name}-{digest}"
-    saved = entry / ENTRY_FILE
-    if saved.is_file():
-        try:
-            function = ca.Function.load(str(saved))
-            os.utime(saved)  # recently used: kept by _prune
-            _sweep_sources(entry)
+    digest = fingerprint(key, ca.__version__, str(_compiler_identity(compiler)), options_text,
+                         MANIFEST_FORMAT)
+    entry = root / f"{name}-{digest}"
+    try:
+        entry.mkdir(mode=0o700, exist_ok=True)
+        problem = _trust_problem(entry, directory=True)
+        if problem:  # the cache directory is ours, so the entry can go
+            _warn(f"compiled-model cache entry {entry} failed its check ({problem}); "
+                  "compiling it again")
+            shutil.rmtree(entry)
+            entry.mkdir(mode=0o700)
+        with _locked(entry, exclusive=False):
+            function, problem = _load(entry)
+        if function is not None:
             return function
-        except Exception:  # noqa: BLE001 - an unreadable entry (library gone?) is rebuilt
-            shutil.rmtree(entry, ignore_errors=True)
-    try:
-        entry.mkdir(parents=True, exist_ok=True)
+        with _locked(entry, exclusive=True):
+            function, problem = _load(entry)  # another process may have compiled it
+            if function is not None:
+                return function
+            if problem != "absent":
+                _warn(f"compiled-model cache entry {entry} failed its check ({problem}); "
+                      "compiling it again")
+            _clear(entry)
+            _log.info("compiling %s with %s (first run with these settings; kept in %s)",
+                      name, compiler, root)
+            failure = _build_in_child(entry, compiler, build, timeout_s)
+            if failure is None:
+                function, problem = _load(entry)
+                if function is None:
+                    failure = f"the new entry {entry} failed its check ({problem})"
     except OSError as exc:
-        _warn_once(f"cannot create the compiled-model cache {entry.parent} ({exc}); set "
-                   f"{ENV_CACHE_DIR} to a writable directory; the model runs in CasADi's "
-                   "interpreter (same results, about 2x slower)")
+        _warn(f"cannot use the compiled-model cache entry {entry} ({exc}); {_INTERPRETED}")
         return build({})
-    _log.info("compiling %s with %s (first run with these settings; kept in %s)", name,
-              compiler, entry.parent)
-    try:
-        with _private_cwd():
-            function = build(_jit_options(compiler, entry))
-    except RuntimeError as exc:
+    if function is None:
         function = build({})  # raises by itself when the options, not the compiler, fail
-        _warn_once(f"compiling {name} with {compiler} failed ({_last_line(exc)}); the "
-                   "model runs in CasADi's interpreter (same results, about 2x slower)")
+        _warn(f"compiling {name} with {compiler} failed ({failure}); {_INTERPRETED}")
         return function
-    # object files are only needed until their library is linked; another process may be
-    # compiling into the same entry, so only those whose library exists go
-    for obj in entry.glob("*.o"):
-        if obj.with_suffix(".so").exists():
-            obj.unlink(missing_ok=True)
-    _save(function, saved)
-    _prune(entry.parent)
+    _prune(root)
     return function
-
-
-def _save(function: ca.Function, path: Path) -> None:
-    """Write the serialised ``function`` to ``path`` atomically (temporary name, rename)."""
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        function.save(tmp)
-        os.replace(tmp, path)
-    except (OSError, RuntimeError) as exc:
-        _warn_once(f"cannot write the compiled-model cache entry {path.parent} ({exc}); "
-                   "the next run compiles again")
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _sweep_sources(entry: Path, older_than_s: float = STALE_SOURCE_S) -> None:
@@ -218,20 +597,22 @@ def _sweep_sources(entry: Path, older_than_s: float = STALE_SOURCE_S) -> None:
 def _prune(directory: Path) -> None:
     """Keep the MAX_ENTRIES most recently used entries (others are rebuilt if needed).
 
-    A process that already loaded a removed entry keeps its mapped library."""
-    entries = sorted((d for d in directory.iterdir() if (d / ENTRY_FILE).is_file()),
-                     key=_mtime, reverse=True)
+    Entries are ranked by their manifest's time (touched at every load), entries without
+    one by the directory's. A process that already loaded a removed entry keeps its
+    mapped library."""
+    entries = sorted((d for d in directory.iterdir() if d.is_dir() and not d.is_symlink()
+                      and "-" in d.name), key=_mtime, reverse=True)
     for stale in entries[MAX_ENTRIES:]:
         shutil.rmtree(stale, ignore_errors=True)
 
 
 def _mtime(entry: Path) -> float:
-    try:
-        return (entry / ENTRY_FILE).stat().st_mtime
-    except OSError:
-        return 0.0
+    for path in (entry / MANIFEST_FILE, entry):
+        with contextlib.suppress(OSError):
+            return path.stat().st_mtime
+    return 0.0
 
 
-def _last_line(exc: Exception) -> str:
+def _last_line(exc: BaseException) -> str:
     lines = str(exc).strip().splitlines()
     return lines[-1] if lines else type(exc).__name__
