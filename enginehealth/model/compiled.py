@@ -31,15 +31,18 @@ deserialiser ``dlopen``\\ s a library):
   must be a regular file of the current user, not writable by group or others, with the
   listed SHA-256 digest; no manifest (a crash or a full disk before the end) means no
   entry;
-* the library the serialised Function refers to: CasADi records its absolute path; every
-  library path recorded in ``function.casadi`` must be the entry's own library listed in
-  the manifest (a moved or copied entry names its old place and is compiled again).
+* the library the serialised Function refers to: CasADi records its absolute path. The
+  process that compiled the entry lists every library path recorded in ``function.casadi``
+  (:func:`recorded_libraries`) in the manifest; the digest holds the file to that list,
+  and each path must be the entry's own library (a moved or copied entry names its old
+  place and is compiled again).
 
 Manifest format (JSON, one object)::
 
     {"format": "enginehealth-compiled-1",
      "function": "function.casadi",
      "libraries": ["tmp_casadi_compiler_shellXXXXXX.so"],
+     "recorded": ["/abs/path/of/the/entry/tmp_casadi_compiler_shellXXXXXX.so"],
      "files": {"function.casadi": "<sha256 hex>",
                "tmp_casadi_compiler_shellXXXXXX.so": "<sha256 hex>"}}
 
@@ -70,7 +73,6 @@ import json
 import logging
 import os
 import pwd
-import re
 import select
 import shutil
 import signal
@@ -256,36 +258,52 @@ def _sha256(data: bytes) -> str:
 
 
 def _decode_serialised(text: bytes) -> bytes | None:
-    """Bytes of a file CasADi's ``Function.save`` wrote (each byte as two letters
-    ``a``-``p``, low nibble first); None when ``text`` is not in that form."""
-    letters = np.frombuffer(text.rstrip(), dtype=np.uint8)
-    if letters.size == 0 or letters.size % 2 or letters.min() < 97 or letters.max() > 112:
+    """Bytes of (part of) a file CasADi's ``Function.save`` wrote: each byte as two letters
+    ``a``-``p``, low nibble first; None when ``text`` is not in that form."""
+    letters = np.frombuffer(text, dtype=np.uint8)
+    if letters.size % 2 or (letters.size and (letters.min() < 97 or letters.max() > 112)):
         return None
     nibbles = letters - np.uint8(97)
     return ((nibbles[1::2] << np.uint8(4)) | nibbles[0::2]).astype(np.uint8).tobytes()
 
 
-def recorded_libraries(serialised: bytes) -> list[str] | None:
-    """Library paths recorded in the contents of a saved CasADi Function.
+def _encode_serialised(data: bytes) -> bytes:
+    return bytes(c for byte in data for c in (97 + (byte & 15), 97 + (byte >> 4)))
+
+
+def recorded_libraries(serialised: bytes) -> list[str]:
+    """Library paths recorded in the contents of a file CasADi's ``Function.save`` wrote.
 
     CasADi serialises a string as its length (4 bytes, little-endian) and its bytes; every
-    such string that ends in a shared-library suffix is returned. None when ``serialised``
-    is not a CasADi serialisation.
+    such string that ends in a shared-library suffix (:data:`LIBRARY_SUFFIXES`, at most
+    4096 bytes long) is returned, in order. Only the neighbourhood of each suffix is
+    decoded (a serialised integrator is ~11 MB).
     """
-    data = _decode_serialised(serialised)
-    if data is None:
-        return None
-    found: list[str] = []
-    for match in re.finditer(rb"\.(?:so|dylib|dll)", data):
-        end = match.end()
-        start = match.start()
-        while start > 0 and end - start < 4096 and 0x20 <= data[start - 1] < 0x7f:
-            start -= 1
-        for s in range(start, match.start()):
-            if s >= 4 and int.from_bytes(data[s - 4:s], "little") == end - s:
-                found.append(data[s:end].decode("ascii"))
-                break
-    return found
+    found: list[tuple[int, str]] = []
+    for suffix in LIBRARY_SUFFIXES:
+        pattern = _encode_serialised(suffix.encode())
+        at = serialised.find(pattern)
+        while at >= 0:
+            if at % 2 == 0:
+                end = (at + len(pattern)) // 2  # byte offset just after the suffix
+                low = max(0, end - 4096 - 4)
+                data = _decode_serialised(serialised[2 * low:2 * end])
+                path = None if data is None else _length_prefixed_tail(data)
+                if path is not None:
+                    found.append((end, path))
+            at = serialised.find(pattern, at + 1)
+    return [path for _, path in sorted(found)]
+
+
+def _length_prefixed_tail(data: bytes) -> str | None:
+    """The printable string that ends ``data`` and is preceded by its 4-byte length."""
+    start = len(data)
+    while start > 0 and 0x20 <= data[start - 1] < 0x7f:
+        start -= 1
+    for s in range(max(start, 4), len(data)):
+        if int.from_bytes(data[s - 4:s], "little") == len(data) - s:
+            return data[s:].decode("ascii")
+    return None
 
 
 def _plain_name(name: Any) -> bool:
@@ -312,15 +330,16 @@ def _entry_problem(entry: Path) -> str | None:
             manifest = json.loads(handle.read(_MAX_MANIFEST_BYTES + 1))
         files = manifest["files"]
         libraries = manifest["libraries"]
+        recorded = manifest["recorded"]
         ok = (manifest["format"] == MANIFEST_FORMAT and manifest["function"] == ENTRY_FILE
               and isinstance(files, dict) and ENTRY_FILE in files and isinstance(libraries, list)
               and libraries and all(_plain_name(n) for n in files)
-              and all(n in files and n.endswith(LIBRARY_SUFFIXES) for n in libraries))
+              and all(n in files and n.endswith(LIBRARY_SUFFIXES) for n in libraries)
+              and isinstance(recorded, list) and all(isinstance(p, str) for p in recorded))
     except (OSError, ValueError, KeyError, TypeError):
         ok = False
     if not ok:
         return f"{MANIFEST_FILE} is not a manifest of format {MANIFEST_FORMAT}"
-    recorded: list[str] | None = None
     for name, digest in files.items():
         path = entry / name
         problem = _trust_problem(path, directory=False)
@@ -332,8 +351,8 @@ def _entry_problem(entry: Path) -> str | None:
             return f"{name}: {exc.strerror or exc}"
         if _sha256(data) != digest:
             return f"{name} does not match its SHA-256 digest in {MANIFEST_FILE}"
-        if name == ENTRY_FILE:
-            recorded = recorded_libraries(data)
+    # the digest holds function.casadi to what it was when the manifest was written, and
+    # its writer listed the library paths CasADi recorded in it (recorded_libraries)
     allowed = {str(entry / name) for name in libraries}
     if not recorded:
         return f"{ENTRY_FILE} names no library"
@@ -347,7 +366,7 @@ def _write_manifest(entry: Path) -> None:
     """Digest the saved Function and the libraries it refers to, then write the manifest
     (all files synced first; temporary name, sync, rename, sync of the directory)."""
     data = (entry / ENTRY_FILE).read_bytes()
-    recorded = recorded_libraries(data) or []
+    recorded = recorded_libraries(data)
     inside = [p for p in recorded if os.path.dirname(p) == str(entry) and os.path.isfile(p)]
     if not recorded or len(inside) != len(recorded):
         raise RuntimeError(f"the serialised Function refers to libraries {recorded} that are "
@@ -360,7 +379,8 @@ def _write_manifest(entry: Path) -> None:
         with open(entry / name, "rb") as handle:
             os.fsync(handle.fileno())
     text = json.dumps({"format": MANIFEST_FORMAT, "function": ENTRY_FILE,
-                       "libraries": libraries, "files": files}, indent=1, sort_keys=True)
+                       "libraries": libraries, "recorded": recorded, "files": files},
+                      indent=1, sort_keys=True)
     fd, tmp = tempfile.mkstemp(prefix=MANIFEST_FILE + ".", suffix=".tmp", dir=entry)
     try:
         with os.fdopen(fd, "w") as handle:
