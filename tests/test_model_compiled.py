@@ -123,7 +123,9 @@ def test_key_decides_the_entry(cache):
 
 @needs_compiler
 def test_nothing_written_to_the_working_directory(cache, tmp_path, monkeypatch):
-    started = time.time() - 1.0
+    private_tmp = tmp_path / "tmp"  # /tmp is shared with other processes
+    private_tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(private_tmp))
     work = tmp_path / "work"
     work.mkdir()
     monkeypatch.chdir(work)
@@ -132,8 +134,7 @@ def test_nothing_written_to_the_working_directory(cache, tmp_path, monkeypatch):
     # an integrator's JIT writes its C source to the cwd whatever `directory` says
     sim._build_cycle_integrator(SimulationSettings(cycles=1, warmup_cycles=0))
     assert list(work.iterdir()) == []
-    assert not [p for p in Path(tempfile.gettempdir()).glob("enginehealth-jit-*")
-                if p.stat().st_mtime >= started]
+    assert list(private_tmp.iterdir()) == []  # the compile directories are removed
 
 
 @needs_compiler

@@ -450,6 +450,7 @@ def _build_in_child(entry: Path, compiler: str,
     success, else why it failed (child and compiler killed on timeout, directory
     removed)."""
     workdir = tempfile.mkdtemp(prefix="enginehealth-jit-")
+    sources_before = set(entry.glob("jit_tmp*.c"))  # of integrators others have loaded
     read_fd, write_fd = os.pipe()  # neither is inherited by the compiler (close-on-exec)
     try:
         pid = os.fork()
@@ -468,14 +469,13 @@ def _build_in_child(entry: Path, compiler: str,
             log = os.open("compile.log", os.O_WRONLY | os.O_CREAT, 0o600)
             os.dup2(log, 1)
             os.dup2(log, 2)
-            before = set(entry.glob("jit_tmp*.c"))
             function = build(_jit_options(compiler, entry))
             for obj in entry.glob("*.o"):  # only needed until the library is linked
                 obj.unlink()
             function.save(str(entry / ENTRY_FILE))
             del function  # CasADi removes the C it generated
             gc.collect()
-            for source in set(entry.glob("jit_tmp*.c")) - before:
+            for source in set(entry.glob("jit_tmp*.c")) - sources_before:
                 source.unlink(missing_ok=True)
             _write_manifest(entry)
             status = 0
@@ -513,6 +513,9 @@ def _build_in_child(entry: Path, compiler: str,
                 os.killpg(pid, signal.SIGKILL)
         os.close(read_fd)
         shutil.rmtree(workdir, ignore_errors=True)
+    if not finished or os.waitstatus_to_exitcode(status) != 0:
+        for source in set(entry.glob("jit_tmp*.c")) - sources_before:
+            source.unlink(missing_ok=True)
     if not finished:
         _clear(entry)
         return (f"timeout: took longer than {timeout_s:g} s (set {ENV_COMPILE_TIMEOUT} to "
