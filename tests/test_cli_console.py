@@ -20,7 +20,6 @@ def console(tmp_path, monkeypatch):
     monkeypatch.setenv(comp.ENV_CACHE_DIR, str(tmp_path / "cache"))
     monkeypatch.setenv(comp.ENV_JIT, "1")  # the suite switches it off without a compiler
     monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)
-    comp._warned.clear()
     with warnings.catch_warnings():
         warnings.simplefilter("default")
         yield tmp_path
