@@ -161,7 +161,8 @@ def test_user_fault_without_baseline_is_compared_with_its_healthy_twin(runner, t
     rows = pd.read_csv(out / "summary.csv").set_index("component")
     assert bool(rows.loc["piston", "anomaly"]) and rows.loc["piston", "deviation_ratio"] > 1.25
     assert "worn-skirt.healthy" in (out / "fmea.md").read_text()
-    assert sorted(p.name for p in out.iterdir()) == ["fmea.md", "summary.csv", "worn-skirt"]
+    assert sorted(p.name for p in out.iterdir()) == [".enginehealth-manifest.json", "fmea.md",
+                                                     "summary.csv", "worn-skirt"]
 
 
 def test_progress_bar_on_a_terminal_only(monkeypatch):

@@ -57,7 +57,8 @@ def _digest(root: Path) -> dict[str, str]:
 
 
 def test_every_file_is_written(synthetic_report_dir):
-    expected = {"summary.csv", "fmea.md"} | {f"{s}/{f}" for s in SCENARIOS for f in PER_SCENARIO}
+    expected = {"summary.csv", "fmea.md", ".enginehealth-manifest.json"} \
+        | {f"{s}/{f}" for s in SCENARIOS for f in PER_SCENARIO}
     assert set(_digest(synthetic_report_dir)) == expected
     for s in SCENARIOS:
         for f in PER_SCENARIO:
