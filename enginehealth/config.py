@@ -21,22 +21,55 @@ from enginehealth.errors import ConfigError
 TOP_LEVEL_TABLES = ("parameters", "scenarios", "inference")
 
 
-def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; unreadable files and syntax errors become :class:`ConfigError`.
+#: Largest TOML file read (configuration, channel maps) [bytes].
+MAX_TOML_BYTES = 1 << 20
 
-    The syntax error message of :mod:`tomllib` already carries line and column.
+
+def parse_toml_file(path: str | Path, what: str = "config file") -> dict[str, Any]:
+    """Parse a TOML file of at most :data:`MAX_TOML_BYTES` bytes.
+
+    Parameters
+    ----------
+    path : path
+        A regular file: a directory, FIFO or device (``/dev/zero``) is refused before
+        reading, so that nothing blocks or reads without end.
+    what : str
+        What the file is, for messages.
+
+    Raises
+    ------
+    ConfigError
+        Unreadable or not a regular file, too large, not UTF-8, invalid TOML (the
+        message of :mod:`tomllib` carries line and column) or nested too deeply.
     """
+    from enginehealth.fileio import read_limited
+
     path = Path(path)
+    raw = read_limited(path, MAX_TOML_BYTES, what, ConfigError)
     try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read config file ({exc.strerror or exc})") from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ConfigError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}, "
+                          f"line {line})") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: invalid TOML: arrays or tables nested too deeply") \
+            from None
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a ``--config`` file (:func:`parse_toml_file`) and check its top-level keys.
+
+    Raises
+    ------
+    ConfigError
+        As :func:`parse_toml_file`, or an unknown top-level table.
+    """
+    data = parse_toml_file(path, "config file")
     check_keys(data, TOP_LEVEL_TABLES, where=str(path))
     return data
 

@@ -43,16 +43,31 @@ Memory
 CSV files are parsed in blocks of :data:`CHUNK_ROWS` rows; only the data columns are kept
 (the time stamps are checked block by block and dropped), as one float64 array per
 column, so a record costs 8 bytes per sample and channel once.
+
+Hostile files
+-------------
+A record must be a regular file: a directory, FIFO, device (``/dev/zero``) or socket is
+refused before anything is read from it. A CSV line may be at most :data:`MAX_LINE_BYTES`
+bytes long and hold no NUL byte (a logger's preallocated, zero-filled file cut short by
+a power loss), and the rows of one block may average at most
+:data:`MAX_MEAN_LINE_BYTES`, so that reading needs memory in proportion to the block,
+never to a line; both are refused with the file and the line number. A WAV file's
+header is checked (channels, sample size, rate, data size against the file size)
+before its samples are read. Channel maps are TOML files of at most 1 MiB
+(:func:`enginehealth.config.parse_toml_file`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import glob
+import io
 import math
-import tomllib
+import os
+import struct
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -61,14 +76,17 @@ import numpy as np
 import pandas as pd
 
 from enginehealth import COMPONENTS
-from enginehealth.config import closest
+from enginehealth.config import closest, parse_toml_file
 from enginehealth.errors import ConfigError, InputError
+from enginehealth.fileio import open_regular
 from enginehealth.measurement.validate import (
     MAX_FILL_FRACTION,
     TimeBase,
     clipping_warning,
     fill_nonfinite,
+    require_bounded,
     require_finite,
+    require_sample_rate,
     rows_text,
 )
 
@@ -86,9 +104,16 @@ STANDARD_GRAVITY_M_S2 = 9.80665
 CHUNK_ROWS = 1 << 20
 #: File endings :func:`expand_record_paths` collects from a directory.
 RECORD_SUFFIXES = (".csv", ".wav")
+#: Longest CSV line, header included [bytes].
+MAX_LINE_BYTES = 1 << 16
+#: Largest mean line length over one block of rows [bytes]: bounds the parser's memory
+#: to about ``CHUNK_ROWS * MAX_MEAN_LINE_BYTES`` (512 MiB).
+MAX_MEAN_LINE_BYTES = 512
 
 __all__ = [
     "CHUNK_ROWS",
+    "MAX_LINE_BYTES",
+    "MAX_MEAN_LINE_BYTES",
     "PULSE_COLUMNS",
     "QUANTITY_UNITS",
     "RECORD_SUFFIXES",
@@ -353,29 +378,115 @@ def _estimate_rows(path: Path) -> int:
     return int(size * count / max(length, 1) * 1.01) + 1024
 
 
+class _LineGuard(io.RawIOBase):
+    """A raw binary stream over a record that refuses, while the parser reads it, a NUL
+    byte, a line longer than :data:`MAX_LINE_BYTES` and a block of rows longer than its
+    budget (:meth:`start_block`), naming the file and the line."""
+
+    def __init__(self, fh: io.BufferedReader, where: str, budget: int) -> None:
+        super().__init__()
+        self._fh = fh
+        self._where = where
+        self._budget = budget
+        self._line = 1          # line number of the next byte
+        self._since = 0         # bytes since the last newline
+        self._block = 0         # bytes since start_block
+        self._block_line = 1
+
+    def readable(self) -> bool:
+        return True
+
+    def start_block(self) -> None:
+        """The parser has handed over a block of rows: reset the block's budget."""
+        self._block = 0
+        self._block_line = self._line
+
+    def readinto(self, buffer: Any) -> int:  # noqa: ANN401 - a writable buffer
+        try:
+            n = self._fh.readinto(buffer)
+        except OSError as exc:
+            raise InputError(f"{self._where}: cannot read record "
+                             f"({exc.strerror or exc})") from None
+        if not n:
+            return 0
+        data = np.frombuffer(memoryview(buffer)[:n], dtype=np.uint8)
+        nul = np.flatnonzero(data == 0)
+        newlines = np.flatnonzero(data == 10)
+        if nul.size:
+            line = self._line + int(np.count_nonzero(newlines < nul[0]))
+            raise InputError(f"{self._where}: not a UTF-8 text CSV file: a NUL byte in line "
+                             f"{line} (a zero-filled tail, as a logger leaves after a power "
+                             "loss?); cut the file after its last whole line")
+        if newlines.size:
+            lengths = np.diff(newlines, prepend=-1 - self._since)  # with the newline
+            longest = int(np.argmax(lengths))
+            if lengths[longest] > MAX_LINE_BYTES + 1:
+                self._too_long(self._line + longest)
+            self._since = n - 1 - int(newlines[-1])
+        else:
+            self._since += n
+        if self._since > MAX_LINE_BYTES:
+            self._too_long(self._line + newlines.size)
+        self._line += newlines.size
+        self._block += n
+        if self._block > self._budget:
+            raise InputError(
+                f"{self._where}: lines {self._block_line} to {self._line} hold "
+                f"{self._block} bytes, more than {MAX_MEAN_LINE_BYTES} bytes per line on "
+                "average; a record's rows are a few numbers each")
+        return n
+
+    def _too_long(self, line: int) -> None:
+        raise InputError(f"{self._where}: line {line} is longer than {MAX_LINE_BYTES} "
+                         "bytes (the most a CSV line of a record may hold); is this a "
+                         "CSV record?")
+
+
+@contextlib.contextmanager
+def _guarded(path: Path, chunk_rows: int) -> Iterator[tuple[io.BufferedReader, _LineGuard]]:
+    """The record opened for the parser through a :class:`_LineGuard`."""
+    budget = max(chunk_rows, 1) * MAX_MEAN_LINE_BYTES + 2 * MAX_LINE_BYTES + (1 << 21)
+    with open_regular(path, "record", InputError) as fh:
+        guard = _LineGuard(fh, str(path), budget)  # type: ignore[arg-type]
+        with io.BufferedReader(guard, 1 << 20) as buffered:
+            yield buffered, guard
+
+
 def _read_header(path: Path) -> list[str]:
-    try:
-        with path.open("rb") as fh:
-            first = fh.readline(1 << 20)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read record ({exc.strerror or exc})") from None
+    with open_regular(path, "record", InputError) as fh:
+        try:
+            first = fh.readline(MAX_LINE_BYTES + 1)
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read record ({exc.strerror or exc})") from None
+    if len(first) > MAX_LINE_BYTES:
+        raise InputError(f"{path}: line 1 (the header) is longer than {MAX_LINE_BYTES} "
+                         "bytes; is this a CSV record?")
     try:
         text = first.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not a UTF-8 text CSV file ({exc.reason} at byte "
                          f"{exc.start} of line 1)") from None
+    nul = first.find(b"\0")
+    if nul >= 0:
+        raise InputError(f"{path}: not a UTF-8 text CSV file: a NUL byte at byte {nul} of "
+                         "line 1 (a zero-filled logger file?)")
     if not text.strip():
         raise InputError(f"{path}: empty file, or no header row in line 1")
-    return [c.strip() for c in next(csv.reader([text]))]
+    try:
+        return [c.strip() for c in next(csv.reader([text]))]
+    except (csv.Error, StopIteration) as exc:
+        raise InputError(f"{path}: line 1: cannot read the header row ({exc})") from None
 
 
 def _locate_bad_cell(path: Path, names: list[str], chunk_rows: int) -> InputError:
     """Find the first cell that is not a number (the slow path, only after a failure)."""
     row0 = 1
     try:
-        with pd.read_csv(path, chunksize=chunk_rows, dtype=str, engine="c",
-                         encoding="utf-8-sig", header=0, names=names) as reader:
+        with _guarded(path, chunk_rows) as (fh, guard), \
+                pd.read_csv(fh, chunksize=chunk_rows, dtype=str, engine="c",
+                            encoding="utf-8-sig", header=0, names=names) as reader:
             for frame in reader:
+                guard.start_block()
                 for name in names:
                     s = frame[name]
                     num = pd.to_numeric(s.str.strip(), errors="coerce")
@@ -385,7 +496,7 @@ def _locate_bad_cell(path: Path, names: list[str], chunk_rows: int) -> InputErro
                         return InputError(f"{path}: column {name}: not a number {value!r} "
                                           f"at {rows_text([row0 + int(bad[0])])}")
                 row0 += len(frame)
-    except (ValueError, pd.errors.ParserError) as exc:
+    except (ValueError, pd.errors.ParserError, OverflowError) as exc:
         return InputError(f"{path}: cannot parse CSV: {_first_line(exc)}")
     return InputError(f"{path}: cannot parse CSV (a cell that is not a number)")
 
@@ -425,6 +536,8 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
     """
     path = Path(path)
     where = str(path)
+    if fs_hz is not None:
+        require_sample_rate(float(fs_hz), where, "--fs")
     names = _read_header(path)
     specs = [parse_column(n, where) for n in names]
     _check_specs(specs, where, fs_hz is not None)
@@ -436,10 +549,12 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
         timebase = TimeBase(where, TIME_COLUMN, interpolate_gaps) if has_time else None
         cols = _Columns(data_names, capacity)
         rows = 0
-        with pd.read_csv(path, chunksize=chunk_rows, dtype=np.float64, engine="c",
-                         encoding="utf-8-sig", header=0, names=names,
-                         na_filter=na_filter) as reader:
+        with _guarded(path, chunk_rows) as (fh, guard), \
+                pd.read_csv(fh, chunksize=chunk_rows, dtype=np.float64, engine="c",
+                            encoding="utf-8-sig", header=0, names=names,
+                            na_filter=na_filter) as reader:
             for frame in reader:
+                guard.start_block()
                 values = {n: frame[n].to_numpy(dtype=np.float64) for n in data_names}
                 index = timebase.feed(frame[TIME_COLUMN].to_numpy(dtype=np.float64)) \
                     if timebase is not None else None
@@ -465,7 +580,7 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
         raise InputError(f"{where}: not a UTF-8 text CSV file ({exc.reason})") from None
     except OSError as exc:
         raise InputError(f"{where}: cannot read record ({exc.strerror or exc})") from None
-    except ValueError:
+    except (ValueError, OverflowError):
         raise _locate_bad_cell(path, names, chunk_rows) from None
     if rows == 0:
         raise InputError(f"{where}: no data rows after the header")
@@ -473,6 +588,7 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
     missing = 0
     if timebase is not None:
         fs = timebase.finish()
+        require_sample_rate(fs, where, f"from column {TIME_COLUMN}")
         t0 = timebase.t0_s
         missing = timebase.missing
         if fs_hz is not None and abs(fs / fs_hz - 1.0) > 0.01:
@@ -508,6 +624,7 @@ def _channels(cols: _Columns, specs: Sequence[ColumnSpec], where: str, fs: float
                                                 word=word))
         else:
             require_finite(v, where, spec.column, lines=lines)
+        require_bounded(v, where, spec.column, lines=lines, word=word)
         if spec.kind == "vibration":
             w = clipping_warning(v, where, spec.column, lines=lines)
             if w:
@@ -532,14 +649,7 @@ def load_channel_map(path: str | Path) -> dict[int, tuple[ColumnSpec, float]]:
         or full-scale values; the message names the file and the key.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_bytes().decode("utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read channel map ({exc.strerror or exc})") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not UTF-8 text ({exc.reason})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    data = parse_toml_file(path, "channel map")
     extra = [k for k in data if k != "channels"]
     if extra:
         raise ConfigError(f"{path}: unknown key {extra[0]!r}{closest(extra[0], ['channels'])};"
@@ -589,6 +699,58 @@ def _wav_scale(dtype: np.dtype) -> tuple[float, float]:
     return 0.0, 1.0
 
 
+def _wav_layout(path: Path, where: str) -> int:
+    """Check a WAV header before the samples are read; return bytes per sample.
+
+    Refuses what :mod:`scipy.io.wavfile` would trip over with a raw error or read
+    without bound: no RIFF/WAVE header, a truncated chunk header, no ``fmt `` or
+    ``data`` chunk, zero channels, a sample container of zero bytes, a zero sample
+    rate, or a data chunk that claims more bytes than the file holds.
+    """
+    def bad(why: str) -> InputError:
+        return InputError(f"{where}: not a readable WAV file ({why})")
+
+    with open_regular(path, "record", InputError) as fh:
+        size = os.fstat(fh.fileno()).st_size
+        head = fh.read(12)
+        if len(head) < 12 or head[:4] not in (b"RIFF", b"RIFX", b"RF64") \
+                or head[8:12] != b"WAVE":
+            raise bad("no RIFF/WAVE header")
+        endian = ">" if head[:4] == b"RIFX" else "<"
+        pos, fmt = 12, None
+        while True:
+            chunk = fh.read(8)
+            if len(chunk) < 8:
+                raise bad("no data chunk" if fmt else "no fmt chunk")
+            cid, csize = chunk[:4], struct.unpack(endian + "I", chunk[4:])[0]
+            pos += 8
+            if cid == b"fmt ":
+                body = fh.read(16)
+                if csize < 16 or len(body) < 16:
+                    raise bad("fmt chunk too short")
+                _, channels, rate, _, block_align, bits = struct.unpack(endian + "HHIIHH",
+                                                                         body)
+                if channels < 1:
+                    raise bad("the header gives 0 channels")
+                if block_align // channels < 1 or bits < 1:
+                    raise bad(f"the header gives a sample of {block_align} bytes per "
+                              f"frame of {channels} channel(s) and {bits} bits")
+                if rate < 1:
+                    raise bad("the header gives a sample rate of 0 Hz")
+                fmt = block_align // channels
+            elif cid == b"data":
+                if fmt is None:
+                    raise bad("data chunk before the fmt chunk")
+                if head[:4] != b"RF64" and csize > size - pos:
+                    raise bad(f"the data chunk claims {csize} bytes, the file holds "
+                              f"{size - pos} after its header: a file cut short?")
+                return fmt
+            pos += csize + (csize & 1)
+            if pos > size:
+                raise bad(f"chunk {cid!r} runs past the end of the file")
+            fh.seek(pos)
+
+
 def read_wav_record(path: str | Path, channel_map: str | Path | None = None,
                     interpolate_gaps: bool = False) -> Record:
     """Read a WAV record with its channel map.
@@ -620,14 +782,22 @@ def read_wav_record(path: str | Path, channel_map: str | Path | None = None,
             f"{map_path} (or pass --channel-map FILE) with a table per channel, e.g. "
             "[channels.1] column = \"piston_accel_g\", full_scale = 50.0")
     mapping = load_channel_map(map_path)
+    sample_bytes = _wav_layout(path, where)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # unknown chunks of logger files
-            rate, data = wavfile.read(path, mmap=True)
+            # memory-mapped where numpy has the container size; 24-bit (3-byte) and other
+            # packed samples are read and widened by scipy (the data size is checked)
+            rate, data = wavfile.read(path, mmap=sample_bytes in (1, 2, 4, 8))
     except OSError as exc:
         raise InputError(f"{where}: cannot read record ({exc.strerror or exc})") from None
-    except (ValueError, EOFError) as exc:
-        raise InputError(f"{where}: not a readable WAV file ({_first_line(exc)})") from None
+    except Exception as exc:  # noqa: BLE001 - any failure of the parser on these bytes
+        raise InputError(f"{where}: not a readable WAV file ({type(exc).__name__}: "
+                         f"{_first_line(exc)})") from None
+    require_sample_rate(float(rate), where, "WAV header")
+    if data.size == 0:
+        raise InputError(f"{where}: a record needs more than one sample; the WAV file "
+                         "holds none")
     data2 = data.reshape(data.shape[0], -1)
     n_ch = data2.shape[1]
     specs = []
@@ -646,14 +816,22 @@ def read_wav_record(path: str | Path, channel_map: str | Path | None = None,
             if spec.kind == "vibration" else None
         if w:
             warns.append(w)
-        if offset:
-            v -= offset
-        v *= full_scale / divisor
+        finite = np.isfinite(v)
+        with np.errstate(over="ignore", invalid="ignore"):
+            if offset:
+                v -= offset
+            v *= full_scale / divisor
+        overflow = finite & ~np.isfinite(v)
+        if overflow.any():  # finite samples that full_scale took past float64
+            require_bounded(np.where(overflow, np.inf, 0.0), where,
+                            f"{spec.column} (channel {ch})", lines=False, word="sample")
         if interpolate_gaps:
             filled = max(filled, fill_nonfinite(v, where, spec.column, float(rate),
                                                 lines=False, word="sample"))
         else:
             require_finite(v, where, spec.column, lines=False)
+        require_bounded(v, where, f"{spec.column} (channel {ch})", lines=False,
+                        word="sample")
         if spec.unit == "g":
             v *= STANDARD_GRAVITY_M_S2
         channels.append(Channel(spec, v))

@@ -15,12 +15,19 @@ Time (``time_s``)
     agree with ``dt`` within :data:`DRIFT_TOLERANCE` (1 %).
 Values
     every sample finite; empty cells, ``nan`` and ``inf`` are refused with their rows.
+    Every value also lies within +-:data:`MAX_ABS_VALUE` (in the column's unit) and every
+    time stamp within +-:data:`MAX_ABS_TIME_S`: far beyond any sensor, far below where
+    the squares and sums of the processing would overflow float64.
+Sample rate
+    at most :data:`MAX_SAMPLE_RATE_HZ` (a sample interval of at least 0.1 us).
 Gaps
     only with ``interpolate_gaps``: missing samples (a time step that is a whole multiple
     ``k >= 2`` of ``dt``) and non-finite values are filled by linear interpolation, each
-    gap at most :data:`MAX_GAP_S` long and all of them together at most
-    :data:`MAX_FILL_FRACTION` of the record. Linear interpolation removes the vibration in
-    the gap, so it is never done silently: the report notes how much was filled.
+    gap at most :data:`MAX_GAP_S` long (a longer run of missing samples is refused as
+    soon as it is read, so a time jump never allocates the samples it skips) and all of
+    them together at most :data:`MAX_FILL_FRACTION` of the record. Linear interpolation
+    removes the vibration in the gap, so it is never done silently: the report notes how
+    much was filled.
 Length
     at least :data:`MIN_CYCLES` complete 720-degree engine cycles
     (:func:`require_cycles`, called once the speed is known).
@@ -53,19 +60,30 @@ MIN_CYCLES = 10
 CLIP_RUN = 3
 #: At most this many rows are listed in a message.
 MAX_LISTED = 5
+#: Largest magnitude of a value, in its column's unit (m/s^2, g, mm/s, rev/min, ...).
+MAX_ABS_VALUE = 1e12
+#: Largest magnitude of a time stamp [s] (about 31 700 years).
+MAX_ABS_TIME_S = 1e12
+#: Highest sample rate accepted [Hz].
+MAX_SAMPLE_RATE_HZ = 1e7
 
 __all__ = [
     "CLIP_RUN",
     "DRIFT_TOLERANCE",
     "MAX_FILL_FRACTION",
+    "MAX_ABS_TIME_S",
+    "MAX_ABS_VALUE",
     "MAX_GAP_S",
+    "MAX_SAMPLE_RATE_HZ",
     "MIN_CYCLES",
     "TIME_TOLERANCE",
     "TimeBase",
     "clipping_warning",
     "fill_nonfinite",
     "require_cycles",
+    "require_bounded",
     "require_finite",
+    "require_sample_rate",
     "rows_text",
 ]
 
@@ -108,6 +126,39 @@ def require_finite(values: np.ndarray, path: str, column: str, first_row: int = 
             f"{path}: column {column}: {bad.size} missing or non-finite value(s) at "
             f"{rows_text(bad + first_row, lines)}; fix the record, or pass "
             f"--interpolate-gaps to fill short gaps by linear interpolation")
+
+
+def require_bounded(values: np.ndarray, path: str, column: str, first_row: int = 1,
+                    lines: bool = True, word: str = "row") -> None:
+    """Refuse finite values beyond +-:data:`MAX_ABS_VALUE`, naming file, column and rows.
+
+    Parameters
+    ----------
+    values : ndarray
+        Samples of one column, in the column's unit.
+    path, column : str
+        For the message.
+    first_row : int
+        Row number of ``values[0]`` (1 = first data row).
+    lines, word : bool, str
+        How positions are printed (see :func:`rows_text`).
+    """
+    with np.errstate(invalid="ignore"):
+        bad = np.flatnonzero(np.abs(values) > MAX_ABS_VALUE)
+    if bad.size:
+        raise InputError(
+            f"{path}: column {column}: {bad.size} value(s) beyond +-{MAX_ABS_VALUE:g} "
+            f"(the first {float(values[bad[0]]):.6g}) at "
+            f"{rows_text(bad + first_row, lines, word)}; no sensor reads that: check the "
+            "column's unit and the logger's scaling")
+
+
+def require_sample_rate(fs_hz: float, path: str, source: str) -> None:
+    """Refuse a sample rate [Hz] that is not finite, not positive or above
+    :data:`MAX_SAMPLE_RATE_HZ`; ``source`` says where it came from (for the message)."""
+    if not (math.isfinite(fs_hz) and 0.0 < fs_hz <= MAX_SAMPLE_RATE_HZ):
+        raise InputError(f"{path}: sample rate {fs_hz:.6g} Hz ({source}) is outside "
+                         f"(0, {MAX_SAMPLE_RATE_HZ:g}] Hz")
 
 
 def _runs(index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -269,6 +320,11 @@ class TimeBase:
                              "fills)")
         if t.size == 0:
             return None
+        far = np.flatnonzero(np.abs(t) > MAX_ABS_TIME_S)
+        if far.size:
+            raise InputError(f"{self.path}: column {self.column}: time stamp "
+                             f"{float(t[far[0]]):.6g} s at {rows_text(far[:1] + first_row)} "
+                             f"is beyond +-{MAX_ABS_TIME_S:g} s; time is in seconds")
         has_prev = self.rows > 0
         tt = np.concatenate(([self.t_last_s], t)) if has_prev else t
         steps = np.diff(tt)
@@ -284,6 +340,11 @@ class TimeBase:
                 raise InputError(f"{self.path}: a record needs more than one row")
             self.t0_s = float(t[0])
             self.dt_s = float(np.median(steps))
+            if self.dt_s < 1.0 / MAX_SAMPLE_RATE_HZ:
+                raise InputError(
+                    f"{self.path}: column {self.column}: a sample interval of "
+                    f"{self.dt_s:.6g} s ({1.0 / self.dt_s:.6g} Hz) is shorter than "
+                    f"{1.0 / MAX_SAMPLE_RATE_HZ:g} s; time is in seconds")
         lo, hi = (1.0 - TIME_TOLERANCE) * self.dt_s, (1.0 + TIME_TOLERANCE) * self.dt_s
         if steps.size == 0 or (steps.min() > lo and steps.max() < hi):
             # the common case, checked with two reductions: every step within tolerance
@@ -301,6 +362,15 @@ class TimeBase:
         stop = [int(bad_step[0])] if bad_step.size else []
         if gaps.size and not self.allow_gaps:
             stop.append(int(gaps[0]))
+        max_gap = max(1, int(math.floor(MAX_GAP_S / self.dt_s)))
+        long_gaps = np.flatnonzero(k - 1 > max_gap) if gaps.size and self.allow_gaps \
+            else empty
+        if long_gaps.size and (not stop or int(long_gaps[0]) < min(stop)):
+            i = int(long_gaps[0])
+            raise InputError(
+                f"{self.path}: column {self.column}: {int(k[i]) - 1} missing samples "
+                f"({steps[i]:.6g} s) before {rows_text([base + i + 1])}; --interpolate-gaps "
+                f"fills gaps of at most {max_gap} samples ({MAX_GAP_S:g} s)")
         if stop:
             i = min(stop)
             gap_like = abs(ratio[i] - k[i]) <= TIME_TOLERANCE and k[i] >= 2
