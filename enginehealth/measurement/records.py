@@ -358,7 +358,8 @@ class _Columns:
 
 
 def _estimate_rows(path: Path) -> int:
-    """Rows of a CSV file, estimated from the line length at its start, middle and end."""
+    """Rows of a CSV file, estimated from the line length at its start, middle and end
+    (65536 when the probes hold too few lines: the arrays grow as needed)."""
     probe = 1 << 18
     try:
         size = path.stat().st_size
@@ -374,6 +375,8 @@ def _estimate_rows(path: Path) -> int:
                 count += part.count(b"\n", first, last)
                 length += last - first
     except OSError:
+        return 1 << 16
+    if count < 64:  # too few lines to extrapolate from (a file that is not rows of numbers)
         return 1 << 16
     return int(size * count / max(length, 1) * 1.01) + 1024
 

@@ -362,7 +362,7 @@ class TimeBase:
         stop = [int(bad_step[0])] if bad_step.size else []
         if gaps.size and not self.allow_gaps:
             stop.append(int(gaps[0]))
-        max_gap = max(1, int(math.floor(MAX_GAP_S / self.dt_s)))
+        max_gap = max(1, int(math.floor(MAX_GAP_S / self.dt_s * (1.0 + 1e-9))))
         long_gaps = np.flatnonzero(k - 1 > max_gap) if gaps.size and self.allow_gaps \
             else empty
         if long_gaps.size and (not stop or int(long_gaps[0]) < min(stop)):
