@@ -384,65 +384,83 @@ def _estimate_rows(path: Path) -> int:
 class _LineGuard(io.RawIOBase):
     """A raw binary stream over a record that refuses, while the parser reads it, a NUL
     byte, a line longer than :data:`MAX_LINE_BYTES` and a block of rows longer than its
-    budget (:meth:`start_block`), naming the file and the line."""
+    budget (:meth:`start_block`), naming the file and the line.
+
+    Lines are not counted on the way (that would cost a fifth of the parse time): the
+    line number of an error is counted from the file when it is raised.
+    """
 
     def __init__(self, fh: io.BufferedReader, where: str, budget: int) -> None:
         super().__init__()
         self._fh = fh
         self._where = where
         self._budget = budget
-        self._line = 1          # line number of the next byte
+        self._offset = 0        # bytes read so far
         self._since = 0         # bytes since the last newline
-        self._block = 0         # bytes since start_block
-        self._block_line = 1
+        self._block_start = 0   # offset at start_block
 
     def readable(self) -> bool:
         return True
 
     def start_block(self) -> None:
         """The parser has handed over a block of rows: reset the block's budget."""
-        self._block = 0
-        self._block_line = self._line
+        self._block_start = self._offset
+
+    def _line_at(self, offset: int) -> int:
+        """1-based line number of the byte at ``offset``."""
+        count, at = 1, 0
+        with contextlib.suppress(OSError), open(self._where, "rb") as fh:
+            while at < offset:
+                part = fh.read(min(1 << 20, offset - at))
+                if not part:
+                    break
+                count += part.count(b"\n")
+                at += len(part)
+        return count
 
     def readinto(self, buffer: Any) -> int:  # noqa: ANN401 - a writable buffer
         try:
-            n = self._fh.readinto(buffer)
+            data = self._fh.read(len(buffer))
         except OSError as exc:
             raise InputError(f"{self._where}: cannot read record "
                              f"({exc.strerror or exc})") from None
+        n = len(data)
         if not n:
             return 0
-        data = np.frombuffer(memoryview(buffer)[:n], dtype=np.uint8)
-        nul = np.flatnonzero(data == 0)
-        newlines = np.flatnonzero(data == 10)
-        if nul.size:
-            line = self._line + int(np.count_nonzero(newlines < nul[0]))
+        nul = data.find(b"\0")
+        if nul >= 0:
             raise InputError(f"{self._where}: not a UTF-8 text CSV file: a NUL byte in line "
-                             f"{line} (a zero-filled tail, as a logger leaves after a power "
-                             "loss?); cut the file after its last whole line")
-        if newlines.size:
-            lengths = np.diff(newlines, prepend=-1 - self._since)  # with the newline
-            longest = int(np.argmax(lengths))
-            if lengths[longest] > MAX_LINE_BYTES + 1:
-                self._too_long(self._line + longest)
-            self._since = n - 1 - int(newlines[-1])
-        else:
-            self._since += n
-        if self._since > MAX_LINE_BYTES:
-            self._too_long(self._line + newlines.size)
-        self._line += newlines.size
-        self._block += n
-        if self._block > self._budget:
+                             f"{self._line_at(self._offset + nul)} (a zero-filled tail, as "
+                             "a logger leaves after a power loss?); cut the file after its "
+                             "last whole line")
+        # hop from line start to the last newline within reach: a line longer than the
+        # limit is a stretch of MAX_LINE_BYTES + 1 bytes without a newline
+        pos, carry = 0, self._since
+        while True:
+            reach = pos + MAX_LINE_BYTES + 1 - carry
+            last = data.rfind(b"\n", pos, reach)
+            if last < 0:
+                if reach <= n:
+                    line = self._line_at(self._offset + pos)
+                    raise InputError(
+                        f"{self._where}: line {line} is longer than {MAX_LINE_BYTES} bytes "
+                        "(the most a CSV line of a record may hold); is this a CSV record?")
+                carry += n - pos
+                break
+            pos, carry = last + 1, 0
+            if pos >= n:
+                break
+        self._since = carry
+        self._offset += n
+        if self._offset - self._block_start > self._budget:
+            first = self._line_at(self._block_start)
             raise InputError(
-                f"{self._where}: lines {self._block_line} to {self._line} hold "
-                f"{self._block} bytes, more than {MAX_MEAN_LINE_BYTES} bytes per line on "
-                "average; a record's rows are a few numbers each")
+                f"{self._where}: lines {first} to {self._line_at(self._offset)} hold "
+                f"{self._offset - self._block_start} bytes, more than "
+                f"{MAX_MEAN_LINE_BYTES} bytes per line on average; a record's rows are a "
+                "few numbers each")
+        buffer[:n] = data
         return n
-
-    def _too_long(self, line: int) -> None:
-        raise InputError(f"{self._where}: line {line} is longer than {MAX_LINE_BYTES} "
-                         "bytes (the most a CSV line of a record may hold); is this a "
-                         "CSV record?")
 
 
 @contextlib.contextmanager

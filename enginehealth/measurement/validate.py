@@ -143,6 +143,9 @@ def require_bounded(values: np.ndarray, path: str, column: str, first_row: int =
     lines, word : bool, str
         How positions are printed (see :func:`rows_text`).
     """
+    if values.size == 0 or (np.nanmax(values) <= MAX_ABS_VALUE
+                            and np.nanmin(values) >= -MAX_ABS_VALUE):
+        return  # the common case, two reductions without temporaries
     with np.errstate(invalid="ignore"):
         bad = np.flatnonzero(np.abs(values) > MAX_ABS_VALUE)
     if bad.size:
