@@ -486,7 +486,7 @@ def _swap_into(stage: Path, out: Path, entries: dict[str, str]) -> None:
             _write_manifest(out, entries)  # else the manifest still lists old + new
         for _, dst in done:
             if dst.name.startswith(ASIDE_PREFIX):
-                _remove(dst)
+                _remove(dst)  # best effort: the new output is complete already
 
 
 def _restore_bytes(path: Path, data: bytes) -> None:
@@ -551,6 +551,10 @@ def staged_directory(out: str | Path) -> Iterator[Path]:
                               "nothing was written") from None
         if not out.is_dir():
             raise ConfigError(f"--out {out}: is no longer a directory; nothing was written")
-        _swap_into(stage, out, entries)
+        try:
+            _swap_into(stage, out, entries)
+        except OSError as exc:  # before the first rename (those are undone in place)
+            raise ConfigError(f"--out {out}: cannot replace the output: {_error_text(exc)}; "
+                              "the previous output is unchanged") from None
     finally:
         shutil.rmtree(stage, ignore_errors=True)
