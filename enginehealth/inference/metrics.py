@@ -31,19 +31,15 @@ from typing import Any
 
 import numpy as np
 
+from enginehealth.cycle import CYCLE_DEG, N_SECTORS
 from enginehealth.errors import InputError
-
-#: ISO 10816-3 upper band edge [Hz].
-ISO_BAND_HIGH_HZ = 1000.0
-#: Lower band edge [Hz] for machines at or above 600 rpm, and below 600 rpm.
-ISO_BAND_LOW_HZ = 10.0
-ISO_BAND_LOW_SLOW_HZ = 2.0
-#: Speed [rpm] below which the 2 Hz lower edge applies.
-ISO_SLOW_RPM = 600.0
-
-#: Default crank-angle sectors: 16 sectors of 45 degrees over the 720-degree cycle.
-N_SECTORS = 16
-CYCLE_DEG = 720.0
+from enginehealth.signals.band import (
+    ISO_BAND_HIGH_HZ,
+    ISO_BAND_LOW_HZ,
+    ISO_BAND_LOW_SLOW_HZ,
+    ISO_SLOW_RPM,
+    iso_band_hz,
+)
 
 __all__ = [
     "CYCLE_DEG",
@@ -115,24 +111,6 @@ def _signal(func: str, name: str, value: Any, min_size: int = 1) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 # ISO band and broadband RMS
 # ---------------------------------------------------------------------------------------
-
-def iso_band_hz(rpm: float) -> tuple[float, float]:
-    """ISO 10816-3 measurement band for a machine turning at ``rpm``.
-
-    Parameters
-    ----------
-    rpm : float
-        Shaft speed [rev/min], > 0.
-
-    Returns
-    -------
-    (lo, hi) : tuple of float
-        Band edges [Hz]: (10, 1000), or (2, 1000) when ``rpm < 600``.
-    """
-    rpm = _positive("iso_band_hz", "rpm", rpm)
-    lo = ISO_BAND_LOW_SLOW_HZ if rpm < ISO_SLOW_RPM else ISO_BAND_LOW_HZ
-    return lo, ISO_BAND_HIGH_HZ
-
 
 def band_limit(signal: Any, fs_hz: float, rpm: float) -> np.ndarray:
     """Zero-phase band-pass of a record to the ISO 10816-3 band (FFT brick-wall).

@@ -56,9 +56,9 @@ import numpy as np
 import scipy.fft as sfft
 
 from enginehealth.errors import InputError
-from enginehealth.inference.metrics import ISO_BAND_HIGH_HZ, iso_band_hz
 from enginehealth.measurement.records import Record
 from enginehealth.measurement.validate import MIN_CYCLES, require_cycles, rows_text
+from enginehealth.signals.band import ISO_BAND_HIGH_HZ, iso_band_hz
 
 #: Lowest sample rate of the analysis grid [Hz] (above twice the ISO band's top).
 ANALYSIS_MIN_FS_HZ = 3072.0
