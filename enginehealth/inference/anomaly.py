@@ -74,12 +74,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from enginehealth import COMPONENTS
+from enginehealth.cycle import CYCLE_DEG, N_SECTORS, sector_width_deg
 from enginehealth.errors import InputError
 from enginehealth.inference.metrics import iso_band_hz, signal_metrics_and_band
 
 #: Sector width of the crank-angle analysis [deg] (16 sectors over the 720-degree cycle).
-SECTOR_DEG = 45.0
-CYCLE_DEG = 720.0
+SECTOR_DEG = sector_width_deg(N_SECTORS)
 
 #: Below this RMS [mm/s] a signal counts as silent; a silent baseline makes ratios undefined.
 SILENT_MM_S = 1e-6

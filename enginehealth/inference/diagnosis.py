@@ -40,6 +40,7 @@ from enginehealth.inference.anomaly import (
     signal_features,
 )
 from enginehealth.inference.knowledge import Knowledge, Match, load_knowledge
+from enginehealth.inference.settings import InferenceSettings
 from enginehealth.signals.record import VibrationRecord
 
 #: Window of the running RMS behind the impact and risk traces [crank deg]: one sector,
@@ -143,7 +144,7 @@ class Diagnosis:
     traces: dict[str, pd.DataFrame]
     knowledge: Knowledge
     thresholds: AnomalyThresholds
-    settings: Any = field(repr=False)
+    settings: InferenceSettings = field(repr=False)
 
     @property
     def records(self) -> list[str]:
@@ -196,7 +197,7 @@ def _features(record: VibrationRecord, band: Mapping[str, np.ndarray]) -> dict[s
             for c in record.components}
 
 
-def level_traces(record: VibrationRecord, settings: Any,
+def level_traces(record: VibrationRecord, settings: InferenceSettings,
                  band: Mapping[str, np.ndarray] | None = None) -> pd.DataFrame:
     """Running RMS, impact and risk of every component over the record (see
     :attr:`Diagnosis.traces`); ``band`` is :func:`band_limited` of the record if known."""
@@ -234,7 +235,7 @@ def level_traces(record: VibrationRecord, settings: Any,
     return pd.DataFrame(cols)
 
 
-def likelihood_of(component: str, settings: Any) -> float:
+def likelihood_of(component: str, settings: InferenceSettings) -> float:
     """The failure likelihood (1..5) the settings give ``component``."""
     from enginehealth.inference.likelihood import likelihood_for
 
@@ -268,7 +269,7 @@ def action_for(component: str, anomaly: Anomaly, source: str | None, match: Matc
 
 
 def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, VibrationRecord],
-             settings: Any, knowledge: Knowledge | None = None,
+             settings: InferenceSettings, knowledge: Knowledge | None = None,
              thresholds: AnomalyThresholds = DEFAULT_THRESHOLDS) -> Diagnosis:
     """Judge every component of every record against its healthy baseline.
 

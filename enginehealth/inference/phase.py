@@ -67,9 +67,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from enginehealth.cycle import CYCLE_DEG
 from enginehealth.errors import InputError
-
-CYCLE_DEG = 720.0
 
 #: Below this confidence the phase is not known well enough to judge sectors (module docstring).
 PHASE_MIN_CONFIDENCE = 0.2

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
+from enginehealth.cycle import CYCLE_SECONDS_RPM
 from enginehealth.errors import InputError
 from enginehealth.inference.synchronous import synchronous_average
 
@@ -288,7 +289,7 @@ def check_mains(raw: np.ndarray, fs_hz: float, rpm: float, what: str = "channel"
     """
     x = _values(raw, what)
     fs = _positive(fs_hz, "fs_hz", what)
-    f_order = _positive(rpm, "rpm", what) / 120.0
+    f_order = _positive(rpm, "rpm", what) / CYCLE_SECONDS_RPM
     f, p = signal.periodogram(x, fs=fs, window="hann", detrend="constant")
     keep = f >= MAINS_MIN_HZ
     total = float(np.sum(p[keep]))

@@ -63,11 +63,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from enginehealth.cycle import CYCLE_DEG
 from enginehealth.errors import InputError
 
 #: Crank-angle sectors of the analysis: 16 of 45 degrees over the 720-degree cycle.
 N_SECTORS = 16
-CYCLE_DEG = 720.0
 
 __all__ = [
     "CYCLE_DEG",

@@ -75,8 +75,8 @@ def report(names: Sequence[str] = (), *, project: Project | None = None,
     project = project or Project.load()
     no_duplicates(list(names), "scenario")
     scenarios = project.select(names)
-    if out is not None:
-        check_output_dir(out)  # fail before the long run
+    if out is not None:  # fail before the long run
+        check_output_dir(out, ["summary.csv", "fmea.md", *(s.name for s in scenarios)])
     extra = baseline_plan(scenarios, project)
     results = simulate_many(scenarios + extra, project.params, settings, jobs, progress,
                             runtime)

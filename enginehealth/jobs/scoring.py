@@ -8,11 +8,11 @@ The one composition every job uses (``report``, ``assess``, ``sweep``): the judg
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 from enginehealth.inference.anomaly import DEFAULT_THRESHOLDS, AnomalyThresholds
 from enginehealth.inference.diagnosis import diagnose
 from enginehealth.inference.knowledge import Knowledge
+from enginehealth.inference.settings import InferenceSettings
 from enginehealth.model.result import SimulationResult
 from enginehealth.reports.assessment import Assessment, tabulate
 from enginehealth.signals.record import VibrationRecord
@@ -25,7 +25,7 @@ def as_record(signal: SimulationResult | VibrationRecord) -> VibrationRecord:
 
 def assess_results(results: Sequence[SimulationResult | VibrationRecord],
                    baselines: Mapping[str, SimulationResult | VibrationRecord],
-                   settings: Any, knowledge: Knowledge | None = None,
+                   settings: InferenceSettings, knowledge: Knowledge | None = None,
                    thresholds: AnomalyThresholds = DEFAULT_THRESHOLDS) -> Assessment:
     """Judge every component of every result against its baseline and lay it out.
 

@@ -42,7 +42,7 @@ def simulate_scenarios(names: Sequence[str] = (), *, project: Project | None = N
     project = project or Project.load()
     no_duplicates(list(names), "scenario")
     scenarios = project.select(names)
-    check_output_dir(out)  # fail before the long run
+    check_output_dir(out, [s.name for s in scenarios])  # fail before the long run
     results = simulate_many(scenarios, project.params, settings, jobs, progress, runtime)
     return SimulateOutcome(results, write_simulations(out, results))
 

@@ -25,7 +25,7 @@ from typing import Any
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import ConfigError
-from enginehealth.fileio import atomic_file
+from enginehealth.fileio import atomic_file, check_output_file
 from enginehealth.inference.diagnosis import Judgement, diagnose
 from enginehealth.jobs.project import Project
 from enginehealth.model.parameters import ParameterSet
@@ -192,11 +192,7 @@ def sweep(spec: SweepSpec, out: str | Path = "sweep.csv", *, project: Project | 
     """
     project = project or Project.load()
     settings = settings or SimulationSettings()
-    out_csv = Path(out)
-    if out_csv.is_dir():
-        raise ConfigError(f"--out {out_csv}: is a directory; give a CSV file name")
-    if not out_csv.resolve().parent.is_dir():
-        raise ConfigError(f"--out {out_csv}: directory {out_csv.resolve().parent} does not exist")
+    out_csv = check_output_file(out)  # before any simulation
     runtime = (runtime if runtime is not None else Runtime()).prepare(settings)
     params, inference = project.params, project.inference
     baselines = spec.baselines()

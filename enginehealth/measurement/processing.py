@@ -55,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.fft as sfft
 
+from enginehealth.cycle import CYCLE_DEG, CYCLE_SECONDS_RPM
 from enginehealth.errors import InputError
 from enginehealth.measurement.records import Record
 from enginehealth.measurement.validate import MIN_CYCLES, require_cycles, rows_text
@@ -111,7 +112,7 @@ def analysis_samples_per_cycle(rpm: float) -> int:
     """
     if not rpm > 0:
         raise InputError(f"engine speed must be > 0 rpm, got {rpm!r}")
-    return 16 * math.ceil(ANALYSIS_MIN_FS_HZ * 120.0 / rpm / 16.0)
+    return 16 * math.ceil(ANALYSIS_MIN_FS_HZ * CYCLE_SECONDS_RPM / rpm / 16.0)
 
 
 # --------------------------------------------------------------------------------------
@@ -211,8 +212,8 @@ def measure_speed(record: Record, rpm: float | None = None) -> Speed:
         _check_pulses(edges, record, column, per_cycle)
         n_cycles = (edges.size - 1) // per_cycle
         span = edges[n_cycles * per_cycle] - edges[0]
-        measured = 120.0 * n_cycles / span
-        per_interval = 120.0 / (per_cycle * np.diff(edges[:n_cycles * per_cycle + 1]))
+        measured = CYCLE_SECONDS_RPM * n_cycles / span
+        per_interval = CYCLE_SECONDS_RPM / (per_cycle * np.diff(edges[:n_cycles * per_cycle + 1]))
         variation = (per_interval.max() - per_interval.min()) / measured
         used = round(measured / RPM_STEP) * RPM_STEP
         notes.append(f"{where}: speed {used:g} rpm from {column} (mean over {n_cycles} "
@@ -283,7 +284,7 @@ class Grid:
     def crank_deg(self) -> np.ndarray:
         """Crank angle of each analysis sample [deg], 0 <= angle < 720."""
         k = np.arange(self.positions.size) % self.samples_per_cycle
-        return k * (720.0 / self.samples_per_cycle)
+        return k * (CYCLE_DEG / self.samples_per_cycle)
 
 
 def crank_grid(record: Record, speed: Speed, samples_per_cycle: int) -> Grid:
@@ -311,10 +312,10 @@ def crank_grid(record: Record, speed: Speed, samples_per_cycle: int) -> Grid:
                  f"{start:.4f} s; {start:.3f} s before it and {max(tail, 0.0):.3f} s after "
                  "the last complete cycle are not used",)
         return Grid(positions, S, n_cycles, start, notes)
-    cycles = record.duration_s * speed.rpm / 120.0
+    cycles = record.duration_s * speed.rpm / CYCLE_SECONDS_RPM
     n_cycles = int(math.floor(cycles + 1e-9))
     require_cycles(n_cycles, record.path, speed.rpm)
-    fs_a = S * speed.rpm / 120.0
+    fs_a = S * speed.rpm / CYCLE_SECONDS_RPM
     positions = np.arange(n_cycles * S) * (fs / fs_a)
     notes = (f"{record.path}: no tdc_pulse / rev_pulse column, so the crank angle is "
              "assumed: firing TDC at the first sample and constant speed; the sector "
@@ -631,7 +632,8 @@ def analyse_record(record: Record, rpm: float | None = None,
     velocity = {ch.spec.component or "": v for ch, v in zip(vib, result, strict=True)}
     columns = {ch.spec.component or "": ch.spec.column for ch in vib}
     return Analysed(
-        path=record.path, rpm=speed.rpm, fs_hz=S * speed.rpm / 120.0, samples_per_cycle=S,
+        path=record.path, rpm=speed.rpm, fs_hz=S * speed.rpm / CYCLE_SECONDS_RPM,
+        samples_per_cycle=S,
         n_cycles=grid.n_cycles, velocity_mm_s=velocity, crank_deg=grid.crank_deg,
         speed=speed, source_fs_hz=record.fs_hz, start_s=grid.start_s, columns=columns,
         notes=record.notes + speed.notes + grid.notes,

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from enginehealth.cycle import CYCLE_SECONDS_RPM
 from enginehealth.errors import InputError
 
 #: Allowed deviation of one time step from the sample interval [fraction of dt].
@@ -260,7 +261,7 @@ def clipping_warning(values: np.ndarray, path: str, column: str, first_row: int 
 def require_cycles(n_cycles: float, path: str, rpm: float) -> None:
     """Refuse a record with fewer than :data:`MIN_CYCLES` complete engine cycles."""
     if n_cycles < MIN_CYCLES:
-        need_s = MIN_CYCLES * 120.0 / rpm
+        need_s = MIN_CYCLES * CYCLE_SECONDS_RPM / rpm
         raise InputError(
             f"{path}: the record holds {n_cycles:.2f} complete engine cycles at {rpm:g} rpm; "
             f"at least {MIN_CYCLES} are needed ({need_s:.3g} s at this speed)")

@@ -12,6 +12,7 @@ from typing import Any
 
 import casadi as ca
 
+from enginehealth.cycle import CYCLE_DEG
 from enginehealth.model.smooth import logistic, ramp
 
 DEG = math.pi / 180.0
@@ -104,7 +105,7 @@ def cylinder_pressure(phi: Any, load: Any, pv: dict[str, Any], rpm: Any = REFERE
     def volume(angle: Any) -> Any:
         return v_c + area * piston_position(angle, r, pv["conrod_length_m"])
 
-    ivc = (pv["ivc_deg"] - 720.0) * DEG  # valve timing is given on the 0..720 scale
+    ivc = (pv["ivc_deg"] - CYCLE_DEG) * DEG  # valve timing is given on the 0..720 scale
     evo = pv["evo_deg"] * DEG
     p_in = pv["intake_pressure_pa"]
     p_motored = p_in * (volume(ivc) / volume(theta)) ** pv["polytropic_exponent"]

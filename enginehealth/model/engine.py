@@ -102,6 +102,7 @@ import numpy as np
 
 from enginehealth import COMPONENTS
 from enginehealth.config import closest
+from enginehealth.cycle import CYCLE_DEG
 from enginehealth.errors import InputError
 from enginehealth.model import cylinder, smooth, valvetrain
 from enginehealth.model.parameters import ParameterSet
@@ -515,7 +516,7 @@ def _outputs(x: Mapping[str, Any], pv: Mapping[str, Any], kin: _Kinematics,
         names += [f"{comp}_velocity_mm_s", f"{comp}_displacement_m", f"{comp}_accel_m_s2"]
         ys += [1e3 * gain * vel, gain * d, gain * a]
     names += ["cylinder_pressure_pa", "crank_deg", "gas_torque_n_m", "mesh_force_n"]
-    ys += [exc.p_cyl, ca.fmod(kin.phi / DEG + 720.0 * 8, 720.0), kin.g * exc.f_piston,
+    ys += [exc.p_cyl, ca.fmod(kin.phi / DEG + CYCLE_DEG * 8, CYCLE_DEG), kin.g * exc.f_piston,
            mesh.f_mesh]
     extra = {
         **trains.outputs,

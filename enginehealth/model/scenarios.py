@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from enginehealth.config import check_keys, closest, number
+from enginehealth.cycle import CYCLE_DEG
 from enginehealth.errors import ConfigError
 from enginehealth.model.engine import (
     N_CRANK_SPIKES,
@@ -43,7 +44,7 @@ SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
 
 
 #: Crank-angle range of the scripted pulse angles [deg]: the 720-degree cycle.
-ANGLE_RANGE_DEG = (0.0, 720.0)
+ANGLE_RANGE_DEG = (0.0, CYCLE_DEG)
 #: User scenario names may not end so: the healthy twin of scenario ``x`` is ``x.healthy``.
 TWIN_SUFFIX = ".healthy"
 

@@ -25,6 +25,7 @@ from enginehealth.cycle import sector_width_deg
 from enginehealth.inference.anomaly import Anomaly, AnomalyThresholds
 from enginehealth.inference.diagnosis import Diagnosis
 from enginehealth.inference.knowledge import Knowledge, Match
+from enginehealth.inference.settings import InferenceSettings
 
 #: The summary's columns, a contract with downstream scripts and the golden regression.
 SUMMARY_COLUMNS: tuple[str, ...] = (
@@ -81,7 +82,7 @@ class Assessment:
     baseline_of: dict[str, str]
     knowledge: Knowledge
     thresholds: AnomalyThresholds
-    settings: Any = field(repr=False)
+    settings: InferenceSettings = field(repr=False)
     transmitted: dict[str, dict[str, str | None]] = field(default_factory=dict)
 
     @property

@@ -18,6 +18,7 @@ from tabulate import tabulate
 from enginehealth import COMPONENTS
 from enginehealth.inference.anomaly import TRANSMITTED_FRACTION, format_ranges, sector_ranges
 from enginehealth.inference.knowledge import DEFAULT_KNOWLEDGE_PATH
+from enginehealth.inference.zones import ZoneTable
 from enginehealth.model.result import SimulationResult
 from enginehealth.reports.assessment import Assessment
 
@@ -170,24 +171,14 @@ def worksheet(assessment: Assessment) -> str:
                            "likelihood", "risk level", "indicated by", "action"])
 
 
-def _zone_text(table: Any) -> str:
-    name = getattr(table, "name", None) or getattr(table, "label", None) or "zone table"
-    limits = zone_limits(table)
-    if limits:
-        return f"{name}: Good / Satisfactory / Unsatisfactory / Unacceptable split at " + \
-            " / ".join(f"{v:g}" for v in limits) + " mm/s"
-    return str(name)
+def _zone_text(table: ZoneTable) -> str:
+    return (f"{table.name}: Good / Satisfactory / Unsatisfactory / Unacceptable split at "
+            + " / ".join(f"{v:g}" for v in zone_limits(table)) + " mm/s")
 
 
-def zone_limits(table: Any) -> tuple[float, ...]:
+def zone_limits(table: ZoneTable) -> tuple[float, ...]:
     """The three zone boundaries A/B, B/C, C/D of a zone table [mm/s]."""
-    for attr in ("limits_mm_s", "limits", "boundaries_mm_s", "boundaries", "edges_mm_s"):
-        if hasattr(table, attr):
-            return tuple(float(v) for v in getattr(table, attr))
-    keys = ("good_mm_s", "satisfactory_mm_s", "unsatisfactory_mm_s")
-    if all(hasattr(table, k) for k in keys):
-        return tuple(float(getattr(table, k)) for k in keys)
-    return ()
+    return tuple(float(v) for v in table.limits_mm_s)
 
 
 def _likelihood_rows(assessment: Assessment) -> list[list[str]]:
