@@ -130,7 +130,7 @@ def test_summary_contract(summary: pd.DataFrame) -> None:
     assert list(summary.columns) == [
         "scenario", "component", "rpm", "vrms_mm_s", "zone", "impact", "likelihood",
         "risk_score", "risk_level", "risk_label", "baseline_vrms_mm_s", "deviation_ratio",
-        "anomaly", "failure_mode", "action"]
+        "anomaly", "failure_mode", "action", "sensor_check"]
     assert len(summary) == len(PRESETS) * len(COMPONENTS)
 
 

@@ -20,8 +20,9 @@ for an inspection of the component ("unclassified").
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -39,8 +40,22 @@ from enginehealth.inference.anomaly import (
     compare_features,
     signal_features,
 )
+from enginehealth.inference.evidence import (
+    KNOWN_PHASE,
+    PhaseInfo,
+    ShapeTest,
+    align_phase,
+    is_measured,
+    level_verdicts,
+    sensor_verdict,
+    shape_tests,
+    synchronous_part,
+    trimmed,
+)
 from enginehealth.inference.knowledge import Knowledge, Match, load_knowledge
 from enginehealth.inference.settings import InferenceSettings
+from enginehealth.inference.statistics import LevelVerdict
+from enginehealth.inference.synchronous import SynchronousAverage
 from enginehealth.signals.record import VibrationRecord
 
 #: Window of the running RMS behind the impact and risk traces [crank deg]: one sector,
@@ -90,6 +105,14 @@ class Judgement:
         ISO-band RMS of each 45-degree sector [mm/s].
     fired_rules : tuple of (system, rule, strength)
         Fuzzy rules with strength > 0 behind impact (``"impact"``) and risk (``"risk"``).
+    sensor_check : str
+        ``"ok"``, or why the channel cannot be judged (then ``failure_mode`` is ``"sensor
+        fault"``, zone ``"not judged"``, risk level 0 and impact and risk NaN).
+    sync_vrms_mm_s, background_vrms_mm_s : float
+        Synchronous (engine) and non-synchronous (background) ISO-band level of a measured
+        record [mm/s]; NaN for a simulation.
+    statistic : str
+        The test behind the level verdict of a measured record (empty for a simulation).
     """
 
     record: str
@@ -110,6 +133,10 @@ class Judgement:
     action: str
     sector_vrms_mm_s: tuple[float, ...]
     fired_rules: tuple[tuple[str, str, float], ...] = field(default=(), repr=False)
+    sensor_check: str = "ok"
+    sync_vrms_mm_s: float = math.nan
+    background_vrms_mm_s: float = math.nan
+    statistic: str = ""
 
 
 @dataclass(frozen=True)
@@ -136,6 +163,10 @@ class Diagnosis:
         Anomaly thresholds used.
     settings : InferenceSettings
         Zone table and likelihoods used.
+    phase : dict[str, PhaseInfo]
+        Record -> how its crank angle is known.
+    aligned : dict[str, VibrationRecord]
+        Record -> the record as judged (a measured one trimmed to start at firing TDC).
     """
 
     judgements: tuple[Judgement, ...]
@@ -145,6 +176,8 @@ class Diagnosis:
     knowledge: Knowledge
     thresholds: AnomalyThresholds
     settings: InferenceSettings = field(repr=False)
+    phase: dict[str, PhaseInfo] = field(default_factory=dict)
+    aligned: dict[str, VibrationRecord] = field(default_factory=dict, repr=False)
 
     @property
     def records(self) -> list[str]:
@@ -268,6 +301,137 @@ def action_for(component: str, anomaly: Anomaly, source: str | None, match: Matc
     return match.mode.name, match.mode.action(level)
 
 
+@dataclass(frozen=True)
+class _MeasuredEvidence:
+    """What a measured record's judgement rests on besides its features."""
+
+    sensor: dict[str, str]
+    sync: dict[str, SynchronousAverage]
+    verdicts: dict[str, LevelVerdict]
+    sync_features: dict[str, Features]
+    base_sync_features: dict[str, Features]
+    shape: dict[str, ShapeTest]
+
+    def statistic(self, component: str) -> str:
+        v = self.verdicts.get(component)
+        return v.explanation if v is not None else ""
+
+
+def _tiled(avg: np.ndarray, n: int) -> np.ndarray:
+    return np.tile(avg, n)
+
+
+def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
+                       base_band: Mapping[str, np.ndarray], base_features: dict[str, Features]
+                       ) -> tuple[VibrationRecord, PhaseInfo, _MeasuredEvidence]:
+    """Sensor checks, crank phase, synchronous part and level statistics of a measured
+    record (:mod:`enginehealth.inference.evidence`)."""
+    band = band_limited(record)
+    sensor = {c: sensor_verdict(record, c, band[c], base_features[c].vrms_mm_s)
+              for c in record.components}
+    ok = [c for c in record.components if sensor[c] == "ok"]
+    start, phase = align_phase(record, baseline, band, base_band, ok)
+    if baseline.provenance.get("source") == "measurement" and phase.reliable:
+        base_phase = baseline.provenance.get("phase_source", "assumed")
+        if base_phase != "tdc_pulse":
+            phase = replace(phase, reliable=False, explanation=(
+                f"{phase.explanation}; aligned with the baseline record, whose own crank "
+                f"phase is {base_phase.replace('_', ' ')}: absolute crank angles unknown, "
+                "failure-mode matches withheld"))
+    record = trimmed(record, start)
+    band = band_limited(record) if start else band
+    s = record.samples_per_cycle
+    sync = {c: synchronous_part(band[c], s, f"{record.name}: {c}") for c in ok}
+    base_sync = {c: synchronous_part(base_band[c], s, f"{baseline.name}: {c}") for c in ok}
+    verdicts = level_verdicts(sync, base_sync, not is_measured(baseline))
+    n = record.n_samples // s
+
+    def features_of(avg: SynchronousAverage, rec: VibrationRecord) -> Features:
+        x = _tiled(avg.average, n)
+        return signal_features(x, rec.fs_hz, rec.rpm, rec.crank_deg[:x.size], band_limited=x)
+
+    shape = {c: shape_tests(band[c], base_band[c], s, record.fs_hz, record.rpm, len(ok))
+             for c in ok}
+    return record, phase, _MeasuredEvidence(
+        sensor=sensor, sync=sync, verdicts=verdicts,
+        sync_features={c: features_of(sync[c], record) for c in ok},
+        base_sync_features={c: features_of(base_sync[c], record) for c in ok},
+        shape=shape)
+
+
+def _measured_anomaly(component: str, whole_band: Anomaly, ev: _MeasuredEvidence,
+                      phase: PhaseInfo) -> Anomaly:
+    """A measured component's anomaly: the level from the statistics of its synchronous
+    part, the shape (kurtosis, crest factor, centroid) from the synchronous part's
+    features; the ratio reported stays the whole band's."""
+    v = ev.verdicts[component]
+    shape = compare_features(component, ev.sync_features[component],
+                             ev.base_sync_features[component])
+    rising = v.direction in ("increase", "mixed")
+    if phase.reliable:
+        amplitude = bool(v.flag and rising)
+        level_sectors = [k for k, t in enumerate(v.sector_tests)
+                         if t.flag and t.direction == "increase"]
+    else:  # sector verdicts withheld: the overall level alone
+        amplitude = bool(v.overall.flag and v.overall.direction == "increase")
+        level_sectors = []
+    spread = ev.shape[component].spread
+    kind = {(False, False): "none", (True, False): "amplitude",
+            (False, True): "spread", (True, True): "both"}[(amplitude, spread)]
+    sectors = set(level_sectors)
+    if spread and phase.reliable:
+        sectors.update(shape.sectors)
+    sync = ev.sync[component]
+    head = ("no significant change from the healthy baseline" if kind == "none" else
+            {"amplitude": "anomaly — the engine-synchronous vibration level rose",
+             "spread": "anomaly — the vibration spread across frequency (spikes)",
+             "both": "anomaly — the level rose and spread across frequency"}[kind])
+    explanation = (
+        f"{component}: {head}. Whole-band RMS {whole_band.vrms_mm_s:.3f} mm/s "
+        f"({whole_band.deviation_ratio:.2f} x the baseline's); synchronous part "
+        f"{sync.sync_rms:.3f} mm/s, non-synchronous background {sync.background_rms:.3f} "
+        f"mm/s over {sync.n_cycles} cycles. Level test: {v.explanation}. Shape test, "
+        f"{ev.shape[component].explanation}."
+        + ("" if phase.reliable else f" Crank phase: {phase.explanation}."))
+    return replace(whole_band, flag=kind != "none", kind=kind,
+                   sector_ratios=tuple(float(t.ratio) for t in v.sector_tests),
+                   sectors=tuple(sorted(sectors)), kurtosis_change=shape.kurtosis_change,
+                   crest_ratio=shape.crest_ratio, centroid_ratio=shape.centroid_ratio,
+                   amplitude=amplitude, spread=spread, explanation=explanation)
+
+
+def _phase_withheld(component: str, anomaly: Anomaly, level: int) -> tuple[str, str]:
+    from enginehealth.inference.risk import RISK_LEVELS
+
+    part = component.replace("_", " ")
+    return ("not matched: crank phase unknown",
+            f"{RISK_LEVELS[level].action} Inspect the {part}: its vibration departs from the "
+            f"healthy baseline ({anomaly.kind}); the crank phase of this record is not known "
+            "well enough to tell the failure mode: record with a once-per-cycle TDC pulse.")
+
+
+def _sensor_fault(record: VibrationRecord, component: str, f: Features, fb: Features,
+                  ev: _MeasuredEvidence | None, extra: dict[str, Any]) -> Judgement:
+    """The judgement of a channel that failed its sensor checks: none."""
+    reason = ev.sensor[component] if ev is not None else "sensor fault"
+    part = component.replace("_", " ")
+    an = Anomaly(component=component, flag=False, kind="none", deviation_ratio=math.nan,
+                 vrms_mm_s=f.vrms_mm_s, baseline_vrms_mm_s=fb.vrms_mm_s,
+                 sector_ratios=tuple(math.nan for _ in f.sector_rms_mm_s), sectors=(),
+                 kurtosis_change=math.nan, crest_ratio=math.nan, centroid_ratio=math.nan,
+                 amplitude=False, spread=False,
+                 explanation=f"{component}: not judged — sensor check failed: {reason}.")
+    return Judgement(
+        record=record.name, component=component, rpm=float(record.rpm),
+        vrms_mm_s=f.vrms_mm_s, zone="not judged", impact=math.nan, likelihood=math.nan,
+        risk_score=math.nan, risk_level=0, risk_label="not judged",
+        baseline_vrms_mm_s=fb.vrms_mm_s, anomaly=an, transmitted_from=None, match=None,
+        failure_mode="sensor fault",
+        action=(f"Check the {part} sensor and its cable, mounting and channel settings "
+                f"({reason}); the {part} is not judged until its sensor reads again."),
+        sector_vrms_mm_s=tuple(float(v) for v in f.sector_rms_mm_s), **extra)
+
+
 def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, VibrationRecord],
              settings: InferenceSettings, knowledge: Knowledge | None = None,
              thresholds: AnomalyThresholds = DEFAULT_THRESHOLDS) -> Diagnosis:
@@ -308,21 +472,49 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
 
     features: dict[str, dict[str, Features]] = {}
     bands: dict[str, dict[str, np.ndarray]] = {}
-    every = list(records) + [baselines[r.name] for r in records]
-    for rec in every:
+
+    def featured(rec: VibrationRecord) -> None:
         if rec.name not in features:
             bands[rec.name] = band_limited(rec)
             features[rec.name] = _features(rec, bands[rec.name])
 
-    judgements: list[Judgement] = []
+    for base in {b.name: b for b in baselines.values()}.values():
+        featured(base)
+    judged: list[VibrationRecord] = []
+    phase: dict[str, PhaseInfo] = {}
+    measured: dict[str, _MeasuredEvidence] = {}
     for r in records:
         base = baselines[r.name]
+        if is_measured(r):
+            r, phase[r.name], measured[r.name] = _measured_evidence(
+                r, base, bands[base.name], features[base.name])
+        else:
+            phase[r.name] = KNOWN_PHASE
+        judged.append(r)
+        featured(r)
+
+    judgements: list[Judgement] = []
+    for r in judged:
+        base = baselines[r.name]
+        ev = measured.get(r.name)
+        ok = [c for c in r.components if ev is None or ev.sensor[c] == "ok"]
         found = {c: compare_features(c, features[r.name][c], features[base.name][c],
-                                     thresholds) for c in r.components}
+                                     thresholds) for c in ok}
+        if ev is not None:
+            found = {c: _measured_anomaly(c, found[c], ev, phase[r.name]) for c in ok}
         sources = attribute_sources(found)
         for c in r.components:
             f, fb = features[r.name][c], features[base.name][c]
             vrms = f.vrms_mm_s
+            extra: dict[str, Any] = {}
+            if ev is not None:
+                extra = {"sensor_check": ev.sensor[c], "statistic": ev.statistic(c),
+                         "sync_vrms_mm_s": ev.sync[c].sync_rms if c in ev.sync else math.nan,
+                         "background_vrms_mm_s": (ev.sync[c].background_rms
+                                                  if c in ev.sync else math.nan)}
+            if c not in found:  # a sensor fault: not judged
+                judgements.append(_sensor_fault(r, c, f, fb, ev, extra))
+                continue
             like = likelihood_of(c, settings)
             imp = float(np.asarray(impact(np.array([vrms]), zones=settings.zone_table))[0])
             score_a, level_a = risk(np.array([imp]), np.array([like]))
@@ -330,6 +522,9 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
             an, source = found[c], sources[c]
             match = knowledge.match(c, an.kind, an.sectors) if an.flag and not source else None
             mode, action = action_for(c, an, source, match, level)
+            if an.flag and not source and not phase[r.name].reliable:
+                match = None
+                mode, action = _phase_withheld(c, an, level)
             fired = [("impact", name, s)
                      for name, s in _fired(fuzzy_impact.rule_strengths(np.array([vrms])))]
             fired += [("risk", name, s) for name, s in
@@ -341,15 +536,17 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
                 baseline_vrms_mm_s=fb.vrms_mm_s, anomaly=an, transmitted_from=source,
                 match=match, failure_mode=mode, action=action,
                 sector_vrms_mm_s=tuple(float(v) for v in f.sector_rms_mm_s),
-                fired_rules=tuple(fired)))
+                fired_rules=tuple(fired), **extra))
 
+    every = list(judged) + [baselines[r.name] for r in records]
     traces = {rec.name: level_traces(rec, settings, bands[rec.name])
               for rec in {rec.name: rec for rec in every}.values()}
     return Diagnosis(
         judgements=tuple(judgements),
         baseline_of={r.name: baselines[r.name].name for r in records},
         components_of={r.name: r.components for r in records},
-        traces=traces, knowledge=knowledge, thresholds=thresholds, settings=settings)
+        traces=traces, knowledge=knowledge, thresholds=thresholds, settings=settings,
+        phase=phase, aligned={r.name: r for r in judged})
 
 
 __all__ = [

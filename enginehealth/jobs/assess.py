@@ -59,8 +59,8 @@ import numpy as np
 from enginehealth import COMPONENTS, cycle
 from enginehealth.errors import InputError
 from enginehealth.fileio import check_output_dir
+from enginehealth.inference.diagnosis import diagnose
 from enginehealth.jobs.project import Project
-from enginehealth.jobs.scoring import assess_results
 from enginehealth.measurement.processing import (
     Analysed,
     analyse_record,
@@ -71,7 +71,7 @@ from enginehealth.measurement.processing import (
 from enginehealth.measurement.records import read_record
 from enginehealth.model.result import SimulationResult
 from enginehealth.model.runtime import Runtime
-from enginehealth.reports.assessment import Assessment
+from enginehealth.reports.assessment import Assessment, tabulate
 from enginehealth.signals.record import VibrationRecord
 
 #: Cycles of each record written to the report's time series and vibration figure.
@@ -107,7 +107,35 @@ def _unique(name: str, taken: set[str]) -> str:
     return out
 
 
-def record_of(name: str, analysed: Analysed) -> VibrationRecord:
+#: Samples the quantisation step of a CSV channel is estimated from (sorting a whole
+#: 10-minute record would cost seconds; a few seconds of signal show its step).
+STEP_SAMPLES = 100_000
+
+
+def raw_sensor_checks(record: Any, analysed: Analysed) -> dict[str, str]:
+    """The sensor checks that need the raw channels (dead, flat, clipped against the
+    channel's full scale where the file states it, mains pickup), per component:
+    ``"ok"`` or the reasons (:func:`enginehealth.inference.sensor_check.check_channel`)."""
+    from enginehealth.inference.sensor_check import check_channel, quantisation_step
+
+    out: dict[str, str] = {}
+    for ch in record.vibration:
+        c = ch.spec.component or ""
+        step = ch.step if ch.step is not None else quantisation_step(ch.values[:STEP_SAMPLES])
+        out[c] = check_channel(ch.values, what=f"{record.path}: {ch.spec.column}",
+                               full_scale=ch.full_scale, step=step or None,
+                               fs_hz=record.fs_hz, rpm=analysed.rpm)
+    return out
+
+
+def phase_source(analysed: Analysed) -> str:
+    """How the crank angle of an analysed record is known: ``"tdc_pulse"``,
+    ``"rev_pulse"`` or ``"assumed"`` (:data:`enginehealth.inference.evidence.PHASE_SOURCES`)."""
+    return {1: "tdc_pulse", 2: "rev_pulse"}.get(analysed.speed.pulses_per_cycle, "assumed")
+
+
+def record_of(name: str, analysed: Analysed,
+              sensor_checks: Mapping[str, str] | None = None) -> VibrationRecord:
     """A processed file as the record the diagnosis reads (module docstring).
 
     Parameters
@@ -116,6 +144,8 @@ def record_of(name: str, analysed: Analysed) -> VibrationRecord:
         Record name for the report.
     analysed : Analysed
         From :func:`~enginehealth.measurement.processing.analyse_record`.
+    sensor_checks : mapping of str to str, optional
+        :func:`raw_sensor_checks` of the file (every channel ``"ok"`` by default).
     """
     return VibrationRecord(
         name=name, rpm=float(analysed.rpm), fs_hz=float(analysed.fs_hz),
@@ -127,7 +157,9 @@ def record_of(name: str, analysed: Analysed) -> VibrationRecord:
                     "source_fs_hz": analysed.source_fs_hz,
                     "samples_per_cycle": analysed.samples_per_cycle,
                     "cycles": analysed.n_cycles, "speed_source": analysed.speed.source,
-                    "start_s": analysed.start_s, "columns": dict(analysed.columns)},
+                    "start_s": analysed.start_s, "columns": dict(analysed.columns),
+                    "phase_source": phase_source(analysed),
+                    "sensor_checks": dict(sensor_checks or {})},
     )
 
 
@@ -373,9 +405,11 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     analysed: dict[str, Analysed] = {}
     notes: list[str] = []
     warns: list[str] = []
+    checks: dict[str, dict[str, str]] = {}
     for name, path in zip(names, paths, strict=True):
         rec = read_record(path, **read_kw)
         a = analyse_record(rec, rpm=rpm)
+        checks[name] = raw_sensor_checks(rec, a)
         del rec  # the raw record is no longer needed: keep memory bounded
         analysed[name] = a
         notes += list(a.notes)
@@ -383,7 +417,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         if progress:
             progress(str(path))
 
-    records = {n: record_of(n, a) for n, a in analysed.items()}
+    records = {n: record_of(n, a, checks[n]) for n, a in analysed.items()}
     baselines: dict[str, VibrationRecord] = {}
     base_views: dict[str, SimulationResult] = {}
     base_label: dict[str, str] = {}
@@ -408,6 +442,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     else:
         rec = read_record(baseline, **read_kw)
         speed = measure_speed(rec, rpm)
+        base_checks: dict[str, str] | None = None
         stem = _safe_name(Path(baseline).stem)
         by_grid: dict[tuple[float, int], VibrationRecord] = {}
         several = len({(a.rpm, a.samples_per_cycle) for a in analysed.values()}) > 1
@@ -415,20 +450,34 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
             key = (a.rpm, a.samples_per_cycle)
             if key not in by_grid:
                 b = analyse_record(rec, samples_per_cycle=a.samples_per_cycle, speed=speed)
+                if base_checks is None:
+                    base_checks = raw_sensor_checks(rec, b)
+                    failed = {c: v for c, v in base_checks.items() if v != "ok"}
+                    if failed:
+                        raise InputError(
+                            f"{rec.path}: the baseline record fails its sensor checks, so "
+                            "nothing can be compared with it: " + "; ".join(failed.values()))
                 bname = f"baseline-{stem}" + (f"-at-{a.rpm:g}rpm" if several else "")
                 by_grid[key] = _record_baseline(_unique(bname, taken), b, a)
                 if len(by_grid) == 1:
                     notes += list(b.notes)
                     warns += list(b.warnings)
             baselines[name] = by_grid[key]
-            base_views[name] = report_excerpt(_view_of(by_grid[key]), records[name].components)
             base_label[name] = (f"{baselines[name].name} (record {rec.path}, re-timed to "
                                 f"{a.rpm:g} rpm)")
         del rec
 
-    assessment = assess_results([records[n] for n in names], baselines, inference,
-                                knowledge=knowledge)
-    views = [report_excerpt(_view_of(records[n]), records[n].components) for n in names]
+    diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge)
+    assessment = tabulate(diagnosis)
+    views = [report_excerpt(_view_of(diagnosis.aligned[n]), records[n].components)
+             for n in names]
+    if baseline is not None:
+        base_views.update({n: report_excerpt(_view_of(baselines[n]), records[n].components)
+                           for n in names})
+    for n in names:
+        ph = diagnosis.phase[n]
+        if ph.source not in ("pulse", "model"):
+            notes.append(f"{analysed[n].path}: crank phase {ph.source}: {ph.explanation}")
     lines = {n: _describe(n, analysed[n], base_label[n]) for n in names}
     return AssessedRecords(assessment, views, base_views, scenarios, lines,
                            list(dict.fromkeys(notes)), list(dict.fromkeys(warns)))

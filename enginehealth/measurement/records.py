@@ -248,10 +248,19 @@ class Channel:
     values : ndarray, shape (n,)
         Samples: acceleration [m/s^2] (columns in g are converted), velocity [mm/s],
         speed [rev/min] or pulse signal [any unit].
+    full_scale : float or None
+        Largest magnitude the acquisition can record, in the unit of ``values`` (a WAV
+        channel: its channel map's ``full_scale`` times the largest code over the code
+        range); None where the file does not say (CSV).
+    step : float or None
+        Quantisation step in the unit of ``values`` (a WAV channel: one code); None where
+        unknown.
     """
 
     spec: ColumnSpec
     values: np.ndarray
+    full_scale: float | None = None
+    step: float | None = None
 
 
 @dataclass(frozen=True)
@@ -833,10 +842,12 @@ def read_wav_record(path: str | Path, channel_map: str | Path | None = None,
     filled = 0
     for ch, (spec, full_scale) in sorted(mapping.items()):
         v = np.array(data2[:, ch - 1], dtype=np.float64)
-        w = clipping_warning(v, where, f"{spec.column} (channel {ch})", lines=False) \
-            if spec.kind == "vibration" else None
-        if w:
-            warns.append(w)
+        # clipping is judged against this full scale (sensor checks), not the record's max
+        integer = np.issubdtype(data2.dtype, np.integer)
+        top = (divisor - 1.0) / divisor if integer else 1.0
+        unit = STANDARD_GRAVITY_M_S2 if spec.unit == "g" else 1.0
+        ch_full_scale = full_scale * top * unit
+        ch_step = full_scale / divisor * unit if integer else None
         finite = np.isfinite(v)
         with np.errstate(over="ignore", invalid="ignore"):
             if offset:
@@ -855,7 +866,7 @@ def read_wav_record(path: str | Path, channel_map: str | Path | None = None,
                         word="sample")
         if spec.unit == "g":
             v *= STANDARD_GRAVITY_M_S2
-        channels.append(Channel(spec, v))
+        channels.append(Channel(spec, v, ch_full_scale, ch_step))
     unmapped = [str(i + 1) for i in range(n_ch) if i + 1 not in mapping]
     if unmapped:
         notes.append(f"{where}: channel(s) {', '.join(unmapped)} not in the channel map, "

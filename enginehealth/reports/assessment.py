@@ -23,7 +23,8 @@ import pandas as pd
 from enginehealth import COMPONENTS
 from enginehealth.cycle import sector_width_deg
 from enginehealth.inference.anomaly import Anomaly, AnomalyThresholds
-from enginehealth.inference.diagnosis import Diagnosis
+from enginehealth.inference.diagnosis import Diagnosis, Judgement
+from enginehealth.inference.evidence import PhaseInfo
 from enginehealth.inference.knowledge import Knowledge, Match
 from enginehealth.inference.settings import InferenceSettings
 
@@ -31,7 +32,7 @@ from enginehealth.inference.settings import InferenceSettings
 SUMMARY_COLUMNS: tuple[str, ...] = (
     "scenario", "component", "rpm", "vrms_mm_s", "zone", "impact", "likelihood",
     "risk_score", "risk_level", "risk_label", "baseline_vrms_mm_s", "deviation_ratio",
-    "anomaly", "failure_mode", "action",
+    "anomaly", "failure_mode", "action", "sensor_check",
 )
 
 #: Decimals of velocity RMS values [mm/s] and of every other float in the tables.
@@ -71,6 +72,11 @@ class Assessment:
     transmitted : dict[str, dict[str, str | None]]
         Per record and judged component: the component whose fault this anomaly is
         transmitted from, or None for a source or no anomaly.
+    judgements : dict[str, dict[str, Judgement]]
+        Per record and component: the judgement itself (sensor check, synchronous and
+        background levels, the statistic behind a flag).
+    phase : dict[str, PhaseInfo]
+        Per record: how its crank angle is known.
     """
 
     summary: pd.DataFrame
@@ -84,6 +90,8 @@ class Assessment:
     thresholds: AnomalyThresholds
     settings: InferenceSettings = field(repr=False)
     transmitted: dict[str, dict[str, str | None]] = field(default_factory=dict)
+    judgements: dict[str, dict[str, Judgement]] = field(default_factory=dict, repr=False)
+    phase: dict[str, PhaseInfo] = field(default_factory=dict)
 
     @property
     def scenarios(self) -> list[str]:
@@ -135,7 +143,7 @@ def tabulate(diagnosis: Diagnosis) -> Assessment:
             "baseline_vrms_mm_s": round(j.baseline_vrms_mm_s, VRMS_DECIMALS),
             "deviation_ratio": round(j.anomaly.deviation_ratio, DECIMALS),
             "anomaly": bool(j.anomaly.flag), "failure_mode": j.failure_mode,
-            "action": j.action,
+            "action": j.action, "sensor_check": j.sensor_check,
         })
         rule_rows += [{"scenario": s, "component": c, "system": system, "rule": rule,
                        "strength": round(strength, DECIMALS)}
@@ -153,6 +161,8 @@ def tabulate(diagnosis: Diagnosis) -> Assessment:
         baseline_of=dict(diagnosis.baseline_of), knowledge=diagnosis.knowledge,
         thresholds=diagnosis.thresholds, settings=diagnosis.settings,
         transmitted=transmitted,
+        judgements={r: diagnosis.of(r) for r in diagnosis.records},
+        phase=dict(diagnosis.phase),
     )
 
 

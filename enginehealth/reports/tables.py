@@ -309,7 +309,10 @@ def findings_table(assessment: Assessment) -> str:
         label = str(part.loc[part["risk_level"].idxmax(), "risk_label"])
         sources = part[part["anomaly"].astype(bool)
                        & ~part["failure_mode"].astype(str).str.startswith("transmitted")]
-        if sources.empty:
+        for _, row in part[part["sensor_check"].astype(str) != "ok"].iterrows():
+            rows.append([s, f"{level} ({label})", f"{row['component']}: sensor fault",
+                         "sensor fault", row["action"]])
+        if sources.empty and (part["sensor_check"].astype(str) == "ok").all():
             rows.append([s, f"{level} ({label})", "no anomaly against the healthy baseline",
                          "—", str(part.iloc[0]["action"])])
             continue
@@ -347,6 +350,28 @@ def fmea_markdown(assessment: Assessment, results: Sequence[SimulationResult],
     return "\n".join(out)
 
 
+def signal_quality_lines(assessment: Assessment, scenario: str) -> list[str]:
+    """How far a measured record can be trusted: crank phase, sensor checks, synchronous
+    and background levels and the statistic behind each level verdict (empty for a
+    simulation, whose phase is exact and which has no sensor)."""
+    phase = assessment.phase.get(scenario)
+    if phase is None or phase.source == "model":
+        return []
+    rows = []
+    for c, j in assessment.judgements.get(scenario, {}).items():
+        rows.append([c, j.sensor_check, fmt(j.vrms_mm_s, 3), fmt(j.sync_vrms_mm_s, 3),
+                     fmt(j.background_vrms_mm_s, 3), j.statistic or "—"])
+    return ["## Signal quality", "",
+            f"Crank phase: {phase.source} — {phase.explanation}.", "",
+            "The ISO RMS and zone are taken on the whole band, as the standard defines them; "
+            "the level and shape verdicts on the engine-synchronous part (time-synchronous "
+            "average over the record's cycles), tested against the baseline with the record's "
+            "own cycle-to-cycle scatter at a 1 % false-alarm rate per record.", "",
+            md_table(rows, ["component", "sensor check", "whole band [mm/s]",
+                            "synchronous [mm/s]", "background [mm/s]", "level statistic"]),
+            ""]
+
+
 def scenario_markdown(assessment: Assessment, result: SimulationResult,
                       meta: Mapping[str, Any], figures: Sequence[str]) -> str:
     """The ``<scenario>/report.md``: table, anomalies, sectors, rules, figures, caveat."""
@@ -357,11 +382,16 @@ def scenario_markdown(assessment: Assessment, result: SimulationResult,
                     f"{c} ({assessment.anomalies[s][c].kind}, "
                     f"{format_ranges(sector_ranges(assessment.anomalies[s][c].sectors))})"
                     for c in flagged) + ".")
+    faulty = [c for c, j in assessment.judgements.get(s, {}).items() if j.sensor_check != "ok"]
+    if faulty:
+        headline += (" Sensor fault, not judged: " + ", ".join(faulty)
+                     + " (check the sensor and its cable).")
     out = [f"# Scenario {s}", "",
            f"{result.rpm:g} rpm, {result.n_cycles:.2f} cycles of 720° at {result.fs_hz:g} Hz; "
            f"healthy baseline: {assessment.baseline_of[s]}; seed {result.seed}.", "",
-           headline, "", "## Assessment", "", scenario_table(assessment, s), "",
-           "## Against the healthy baseline", ""]
+           headline, "", "## Assessment", "", scenario_table(assessment, s), ""]
+    out += signal_quality_lines(assessment, s)
+    out += ["## Against the healthy baseline", ""]
     out += anomaly_lines(assessment, s)
     out += ["", "## Sector RMS (45° sectors of the 720° cycle, 0 = firing TDC)", "",
             sector_table(assessment, s), "", "## Fired rules", "", rules_table(assessment, s),

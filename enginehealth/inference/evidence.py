@@ -1,0 +1,347 @@
+"""What a measured record can be trusted for, before and behind each judgement.
+
+A simulated record knows its crank angle exactly, has no sensor and no background; a
+measured one has none of these guarantees. For a measured record
+(``provenance["source"] == "measurement"``) :func:`enginehealth.inference.diagnosis.diagnose`
+uses the steps here, in this order:
+
+1. **Sensor checks** (:func:`sensor_verdict`). The checks that need the raw channel
+   (dead, flat, clipped against full scale, mains pickup) were made when the file was
+   read (``provenance["sensor_checks"]``); here the ones that need the baseline are added
+   (disconnected, implausibly low). A channel that fails is a *sensor fault*: it is
+   reported with its own action and never judged as a healthy or a faulty component.
+2. **Crank phase** (:func:`align_phase`). With a once-per-cycle TDC pulse the phase is
+   known. Otherwise the record's cycle average (all channels that passed their checks)
+   is aligned with the baseline's by circular cross-correlation over 720 degrees
+   (:func:`enginehealth.inference.phase.estimate_phase`); a once-per-revolution pulse only
+   leaves firing against gas-exchange TDC open (:func:`~enginehealth.inference.phase.
+   resolve_revolution`). The record is then trimmed to start at firing TDC. Below
+   :data:`~enginehealth.inference.phase.PHASE_MIN_CONFIDENCE` the phase is left as
+   assumed and every sector-based verdict and failure-mode match is withheld; overall
+   RMS, zone, impact and risk still stand.
+3. **Synchronous and background** (:func:`synchronous_part`). Time-synchronous averaging
+   over the record's cycles separates what the engine makes (synchronous, repeats every
+   cycle) from non-synchronous ship background and sensor noise. The ISO RMS and zone stay
+   on the whole band signal, as the standard defines them; level statistics and shape
+   judgements use the synchronous part; both levels are reported.
+4. **Statistics** (:func:`enginehealth.inference.statistics.compare_levels`). The
+   synchronous overall and 16 sector levels are tested against the baseline's with the
+   record's own cycle-to-cycle scatter, Sidak-corrected so that a healthy engine raises a
+   component anomaly in at most 1 % of records (:data:`FALSE_ALARM_RATE`); against the
+   model a change must also exceed the model-uncertainty margins (x1.25 overall, x1.5 per
+   sector); against an earlier record of the engine it must exceed the repeatability of
+   a measurement point between sessions (:data:`REPEATABILITY_MARGINS`, x1.10 overall,
+   x1.25 per sector: remounting, temperature, load; an *estimate* until a site measures
+   its own), because the within-record scatter does not see those and would call a 3 %
+   difference between two quiet records "significant".
+5. **Shape** (:func:`shape_tests`). Kurtosis, crest factor and spectral centroid of the
+   synchronous cycle count as "spread" only when their change exceeds the fixed threshold
+   of :mod:`enginehealth.inference.anomaly` (+1, x1.5, x1.25) by ``z_crit`` jackknife
+   standard errors (leave-one-cycle-out averages of record and baseline), ``z_crit`` from
+   the same Sidak family (20 tests per component: 17 levels and 3 shape statistics).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from enginehealth.cycle import CYCLE_DEG
+from enginehealth.inference.phase import (
+    PHASE_MIN_CONFIDENCE,
+    estimate_phase,
+    resolve_revolution,
+)
+from enginehealth.inference.sensor_check import check_disconnected, check_low
+from enginehealth.inference.statistics import (
+    DEFAULT_ALPHA,
+    MODEL_MARGINS,
+    TESTS_PER_COMPONENT,
+    LevelVerdict,
+    Margins,
+    compare_levels,
+)
+from enginehealth.inference.synchronous import (
+    SynchronousAverage,
+    as_cycles,
+    sync_levels,
+    synchronous_average,
+)
+from enginehealth.signals.record import VibrationRecord
+
+#: Family-wise false-alarm probability of one record's component anomalies [-].
+FALSE_ALARM_RATE = DEFAULT_ALPHA
+
+#: Minimum changes against an earlier record of the same engine: session-to-session
+#: repeatability of a measurement point (*estimate*, module docstring step 4).
+REPEATABILITY_MARGINS = Margins(math.log(1.10), math.log(1.25))
+
+#: ``provenance["phase_source"]`` values: how the crank angle of a record is known.
+PHASE_SOURCES = ("model", "tdc_pulse", "rev_pulse", "assumed")
+
+
+@dataclass(frozen=True)
+class PhaseInfo:
+    """How a record's crank angle is known.
+
+    Attributes
+    ----------
+    source : str
+        ``"model"`` (simulated), ``"pulse"`` (once-per-cycle TDC pulse), ``"pulse +
+        correlation"`` (once-per-revolution pulse, firing TDC found by correlation),
+        ``"estimated"`` (no pulse: correlation with the baseline), ``"assumed"`` (no
+        pulse and no usable correlation: firing TDC at the first sample).
+    offset_deg : float
+        Crank angle of the record's first sample found by correlation [deg] (0 when not
+        estimated); the record was trimmed to start at firing TDC.
+    confidence : float
+        1 for a model or a TDC pulse, else the correlation's confidence in [0, 1].
+    reliable : bool
+        Whether sector verdicts and failure-mode matches stand.
+    explanation : str
+        One line for the report.
+    """
+
+    source: str
+    offset_deg: float
+    confidence: float
+    reliable: bool
+    explanation: str
+
+
+KNOWN_PHASE = PhaseInfo("model", 0.0, 1.0, True, "crank angle exact (simulation)")
+
+
+def is_measured(record: VibrationRecord) -> bool:
+    """Whether a record comes from a file (and so needs the checks of this module)."""
+    return record.provenance.get("source") == "measurement"
+
+
+def sensor_verdict(record: VibrationRecord, component: str, band_mm_s: np.ndarray,
+                   baseline_vrms_mm_s: float) -> str:
+    """``"ok"`` or the reasons a channel cannot be judged (module docstring, step 1)."""
+    raw = dict(record.provenance.get("sensor_checks", {})).get(component, "ok")
+    if raw != "ok":
+        return raw
+    what = f"{record.name}: {component}"
+    s = record.samples_per_cycle
+    if baseline_vrms_mm_s <= 0.0 or band_mm_s.size < s:
+        return "ok"
+    found = [check_disconnected(band_mm_s, s, baseline_vrms_mm_s, what)]
+    if not found[0]:
+        level = float(np.sqrt(np.mean(as_cycles(band_mm_s, s, what) ** 2)))
+        found.append(check_low(level, baseline_vrms_mm_s, what))
+    reasons = [r for r in found if r]
+    return "; ".join(reasons) if reasons else "ok"
+
+
+def _cycle_means(signals: Mapping[str, np.ndarray], components: Sequence[str],
+                 s: int) -> np.ndarray:
+    return np.stack([as_cycles(signals[c], s).mean(axis=0) for c in components])
+
+
+def align_phase(record: VibrationRecord, baseline: VibrationRecord,
+                band: Mapping[str, np.ndarray], base_band: Mapping[str, np.ndarray],
+                components: Sequence[str]) -> tuple[int, PhaseInfo]:
+    """Where firing TDC is in a measured record (module docstring, step 2).
+
+    Parameters
+    ----------
+    record, baseline : VibrationRecord
+        The record (its ``provenance["phase_source"]``) and its baseline, which starts at
+        firing TDC.
+    band, base_band : mapping of str to ndarray
+        Their ISO-band velocities [mm/s].
+    components : sequence of str
+        Channels to correlate (those that passed their sensor checks).
+
+    Returns
+    -------
+    (start, PhaseInfo)
+        The first sample at firing TDC (0 when the phase is known or not reliable) and
+        how the phase is known.
+    """
+    source = record.provenance.get("phase_source", "assumed")
+    if source == "tdc_pulse":
+        return 0, PhaseInfo("pulse", 0.0, 1.0, True,
+                            "crank angle from the once-per-cycle TDC pulse")
+    s = record.samples_per_cycle
+    if not components or record.n_samples < 2 * s:
+        return 0, PhaseInfo("assumed", 0.0, 0.0, False, "no channel to estimate the crank "
+                            "phase from: firing TDC assumed at the first sample")
+    rec_avg = _cycle_means(band, components, s)
+    base_avg = _cycle_means(base_band, components, s)
+    threshold = f"(confidence threshold {PHASE_MIN_CONFIDENCE:g})"
+    if source == "rev_pulse":
+        dec = resolve_revolution(rec_avg, base_avg)
+        if not dec.reliable:
+            return 0, PhaseInfo("pulse, revolution unresolved", 0.0, dec.confidence, False,
+                                f"once-per-revolution pulse: firing or gas-exchange TDC "
+                                f"could not be told apart by correlation, confidence "
+                                f"{dec.confidence:.2f} {threshold}; first pulse taken as "
+                                "firing TDC, sector verdicts withheld")
+        start = (s // 2) if dec.offset_deg else 0
+        return start, PhaseInfo("pulse + correlation", dec.offset_deg, dec.confidence, True,
+                                f"once-per-revolution pulse; firing TDC at the "
+                                f"{'second' if start else 'first'} pulse by correlation with "
+                                f"the baseline (confidence {dec.confidence:.2f} {threshold})")
+    est = estimate_phase(rec_avg, base_avg)
+    if not est.reliable:
+        return 0, PhaseInfo("assumed", est.offset_deg, est.confidence, False,
+                            f"no pulse; correlation with the baseline is not conclusive "
+                            f"(confidence {est.confidence:.2f} {threshold}): firing TDC "
+                            "assumed at the first sample, sector verdicts and failure-mode "
+                            "matches withheld")
+    k = int(round(est.offset_deg / (CYCLE_DEG / s))) % s
+    start = (s - k) % s
+    return start, PhaseInfo("estimated", est.offset_deg, est.confidence, True,
+                            f"no pulse; crank phase estimated by correlating the cycle "
+                            f"average of {est.channels_used} channel(s) with the baseline: "
+                            f"the record starts {est.offset_deg:.1f}° after firing TDC "
+                            f"(confidence {est.confidence:.2f} {threshold})")
+
+
+def trimmed(record: VibrationRecord, start: int) -> VibrationRecord:
+    """The record from sample ``start`` (firing TDC) on, in whole cycles."""
+    s = record.samples_per_cycle
+    n = (record.n_samples - start) // s * s
+    if start == 0 and n == record.n_samples:
+        return record
+    keep = slice(start, start + n)
+    return replace(record, crank_deg=record.crank_deg[:n],
+                   velocity_mm_s={c: v[keep] for c, v in record.velocity_mm_s.items()},
+                   provenance={**record.provenance, "trimmed_samples": start})
+
+
+def synchronous_part(band_mm_s: np.ndarray, samples_per_cycle: int,
+                     what: str) -> SynchronousAverage:
+    """Synchronous average and background of one channel (module docstring, step 3)."""
+    return synchronous_average(band_mm_s, samples_per_cycle, what)
+
+
+#: Shape statistics tested per component (kurtosis, crest factor, centroid).
+SHAPE_TESTS = 3
+#: Tests per component in the record's Sidak family: levels and shape.
+TESTS_PER_JUDGED_COMPONENT = TESTS_PER_COMPONENT + SHAPE_TESTS
+
+
+@dataclass(frozen=True)
+class ShapeTest:
+    """The shape of a component's synchronous cycle against the baseline's.
+
+    Attributes
+    ----------
+    kurtosis_change, kurtosis_se : float
+        Kurtosis minus the baseline's, and its standard error [-].
+    crest_log, crest_se : float
+        ln(crest factor / baseline's) and its standard error [-].
+    centroid_log, centroid_se : float
+        ln(spectral centroid / baseline's) and its standard error [-].
+    z_crit : float
+        Standard errors a change must clear beyond its threshold [-].
+    spread : bool
+        Any of the three clears its threshold by ``z_crit`` errors.
+    explanation : str
+        One line for the report.
+    """
+
+    kurtosis_change: float
+    kurtosis_se: float
+    crest_log: float
+    crest_se: float
+    centroid_log: float
+    centroid_se: float
+    z_crit: float
+    spread: bool
+    explanation: str
+
+
+def _shape_stats(cycles: np.ndarray, fs_hz: float, band_hz: tuple[float, float]
+                 ) -> np.ndarray:
+    """(kurtosis, ln crest, ln centroid) of each row (one periodic cycle each)."""
+    x = cycles - cycles.mean(axis=1, keepdims=True)
+    var = np.mean(x * x, axis=1)
+    safe = np.where(var > 0.0, var, 1.0)
+    kurt = np.where(var > 0.0, np.mean(x ** 4, axis=1) / safe ** 2, 0.0)
+    crest = np.where(var > 0.0, np.max(np.abs(x), axis=1) / np.sqrt(safe), 1.0)
+    power = np.abs(np.fft.rfft(x, axis=1)) ** 2
+    f = np.fft.rfftfreq(cycles.shape[1], 1.0 / fs_hz)
+    inband = (f >= band_hz[0]) & (f <= band_hz[1])
+    total = power[:, inband].sum(axis=1)
+    centroid = np.where(total > 0.0, (power[:, inband] * f[inband]).sum(axis=1)
+                        / np.where(total > 0.0, total, 1.0), 1.0)
+    return np.stack([kurt, np.log(np.maximum(crest, 1e-12)),
+                     np.log(np.maximum(centroid, 1e-12))], axis=1)
+
+
+def _jackknife(cycles: np.ndarray, fs_hz: float, band_hz: tuple[float, float]
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Shape statistics of the cycle average and their jackknife standard errors."""
+    n = cycles.shape[0]
+    full = _shape_stats(cycles.mean(axis=0)[None, :], fs_hz, band_hz)[0]
+    if n < 3:
+        return full, np.zeros(3)
+    loo = (cycles.sum(axis=0)[None, :] - cycles) / (n - 1.0)
+    stats = _shape_stats(loo, fs_hz, band_hz)
+    dev = stats - stats.mean(axis=0)
+    return full, np.sqrt((n - 1.0) / n * np.sum(dev * dev, axis=0))
+
+
+def shape_tests(band: np.ndarray, base_band: np.ndarray, samples_per_cycle: int,
+                fs_hz: float, rpm: float, n_components: int,
+                thresholds: tuple[float, float, float] = (1.0, 1.5, 1.25)) -> ShapeTest:
+    """Spread of a component's synchronous cycle against the baseline's (module
+    docstring, step 5). ``thresholds``: kurtosis rise, crest-factor and centroid ratios
+    (those of :class:`~enginehealth.inference.anomaly.AnomalyThresholds`)."""
+    from enginehealth.inference.statistics import sidak_threshold
+    from enginehealth.signals.band import iso_band_hz
+
+    s = samples_per_cycle
+    band_hz = iso_band_hz(rpm)
+    r, se_r = _jackknife(as_cycles(band, s), fs_hz, band_hz)
+    b, se_b = _jackknife(as_cycles(base_band, s), fs_hz, band_hz)
+    d = r - b
+    se = np.sqrt(se_r ** 2 + se_b ** 2)
+    _, z = sidak_threshold(FALSE_ALARM_RATE, TESTS_PER_JUDGED_COMPONENT * max(1, n_components))
+    limits = np.array([thresholds[0], np.log(thresholds[1]), np.log(thresholds[2])])
+    clears = d - z * se >= limits
+    names = ("kurtosis change", "ln crest-factor ratio", "ln centroid ratio")
+    parts = [f"{name} {value:+.2f} ± {err:.2f} (needs > {lim:.2f} by {z:.1f} errors)"
+             for name, value, err, lim in zip(names, d, se, limits, strict=True)]
+    return ShapeTest(float(d[0]), float(se[0]), float(d[1]), float(se[1]), float(d[2]),
+                     float(se[2]), float(z), bool(clears.any()),
+                     "shape of the synchronous cycle: " + "; ".join(parts))
+
+
+def level_verdicts(record: Mapping[str, SynchronousAverage],
+                   baseline: Mapping[str, SynchronousAverage], baseline_is_model: bool
+                   ) -> dict[str, LevelVerdict]:
+    """The statistical level test of every judged component (module docstring, step 4);
+    the Sidak family is every test of the record (20 per component, shape included)."""
+    margins = MODEL_MARGINS if baseline_is_model else REPEATABILITY_MARGINS
+    n_tests = TESTS_PER_JUDGED_COMPONENT * max(1, len(record))
+    return {c: compare_levels(sync_levels(record[c]), sync_levels(baseline[c]), c,
+                              margins=margins, alpha=FALSE_ALARM_RATE, n_tests=n_tests)
+            for c in record}
+
+
+__all__ = [
+    "FALSE_ALARM_RATE",
+    "KNOWN_PHASE",
+    "PHASE_SOURCES",
+    "REPEATABILITY_MARGINS",
+    "PhaseInfo",
+    "SHAPE_TESTS",
+    "ShapeTest",
+    "TESTS_PER_JUDGED_COMPONENT",
+    "align_phase",
+    "is_measured",
+    "level_verdicts",
+    "sensor_verdict",
+    "shape_tests",
+    "synchronous_part",
+    "trimmed",
+]
