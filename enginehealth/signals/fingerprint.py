@@ -659,6 +659,9 @@ def fingerprint_from_cycles(cycles: Mapping[str, np.ndarray], rpm: float, *,
     n, s = next(iter(shapes))
     if n < MIN_CYCLES:
         raise InputError(f"{where}: {n} cycles; a fingerprint needs at least {MIN_CYCLES}")
+    if s < N_SECTORS or s % N_SECTORS:
+        raise InputError(f"{where}: {s} samples per cycle is not a positive multiple of "
+                         f"{N_SECTORS}")
     if s > MAX_SAMPLES_PER_CYCLE:
         raise InputError(f"{where}: {s} samples per cycle is more than "
                          f"{MAX_SAMPLES_PER_CYCLE}")
