@@ -642,3 +642,31 @@ def test_calibration_from_a_record_and_its_errors(fp):
     silent = {c: level_stats(np.zeros((5, S))) for c in COMPONENTS}
     with pytest.raises(InputError, match="piston: the record is silent"):
         calibration_offset(silent, fp)
+
+
+def test_the_models_faults_are_not_calibration_differences_and_a_gain_is():
+    """On the model's engine at 1600 rpm (analysis grid): the piston fault (local, x2 on the
+    piston) and the crankshaft fault (spread unevenly, x1.1-1.5) are level changes; the
+    healthy engine read through a 0.7 gain on every channel is a calibration difference."""
+    from enginehealth.measurement.processing import analysis_samples_per_cycle, resample_periodic
+    from enginehealth.model.runtime import Runtime
+    from enginehealth.model.scenarios import PRESETS
+    from enginehealth.model.simulate import simulate
+
+    runtime = Runtime()
+    s = analysis_samples_per_cycle(RPM)
+
+    def record(name: str, gain: float = 1.0) -> VibrationRecord:
+        r = simulate(PRESETS[name], runtime=runtime)
+        n = int(round(r.t_s.size * s / 2400))
+        v = {c: gain * resample_periodic(r.velocity_mm_s[c], n, r.fs_hz, RPM) for c in COMPONENTS}
+        return VibrationRecord(name, RPM, s * RPM / 120.0, (np.arange(n) % s) * 720.0 / s, v,
+                               True)
+
+    base = fingerprint_from_record(record("medium-rpm"))
+    piston = calibration_offset(record_levels(record("piston-fault")), base)
+    crank = calibration_offset(record_levels(record("crankshaft-fault")), base)
+    gain = calibration_offset(record_levels(record("medium-rpm", 0.7)), base)
+    assert not piston.uniform and "level change of the piston" in piston.explanation
+    assert not crank.uniform and "level change of the crankshaft" in crank.explanation
+    assert gain.uniform and gain.factor == pytest.approx(0.7, rel=1e-6)
