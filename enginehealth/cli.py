@@ -172,8 +172,13 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
 @click.option("--fs", "fs_hz", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Sample rate [Hz] of CSV records without a time_s column.")
 @click.option("--baseline", "baseline", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Earlier record of the same engine to compare with "
+              default=None, help="Earlier record, or a fingerprint made with "
+                                 "--save-baseline, of the same engine to compare with "
                                  "(default: the model's healthy engine at the same speed).")
+@click.option("--save-baseline", "save_baseline", type=click.Path(dir_okay=False,
+              path_type=Path), default=None,
+              help="Store the fingerprint of this (one, known-healthy) record in FILE, for "
+                   "later --baseline FILE.")
 @click.option("--channel-map", "channel_map",
               type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="TOML channel map of WAV records (default: RECORD.toml beside each).")
@@ -187,7 +192,8 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
 @_quiet_option
 @_errors
 def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
-           baseline: Path | None, channel_map: Path | None, interpolate_gaps: bool,
+           baseline: Path | None, save_baseline: Path | None, channel_map: Path | None,
+           interpolate_gaps: bool,
            config_path: Path | None, out: Path, quiet: bool) -> None:
     """Score measured vibration records and write the same report as `report`.
 
@@ -207,6 +213,8 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
       enginehealth assess run1.csv --rpm 1600
       enginehealth assess logs/ --baseline logs/commissioning.csv --out trend/
       enginehealth assess 'logs/*.wav' --channel-map logger.toml
+      enginehealth assess commissioning.csv --save-baseline engine1.json
+      enginehealth assess today.csv --baseline engine1.json
     """
     from enginehealth.jobs.assess import assess as run_assess
     from enginehealth.measurement.records import expand_record_paths
@@ -217,7 +225,7 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
         assessed = run_assess(
             paths, project=project, out=out, rpm=rpm, fs_hz=fs_hz, baseline=baseline,
             channel_map=channel_map, interpolate_gaps=interpolate_gaps,
-            progress=lambda _p: bar.update(1))
+            save_baseline_to=save_baseline, progress=lambda _p: bar.update(1))
     for text in assessed.warnings:
         click.echo(f"warning: {text}", err=True)
     if not quiet:

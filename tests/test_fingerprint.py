@@ -19,8 +19,7 @@ from hypothesis import strategies as st
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import ConfigError, InputError
-from enginehealth.inference.statistics import RECORD_MARGINS, compare_levels
-from enginehealth.signals.fingerprint import (
+from enginehealth.inference.fingerprint import (
     MAX_FINGERPRINT_BYTES,
     SENSOR_QUANTITY_UNITS,
     Fingerprint,
@@ -38,6 +37,7 @@ from enginehealth.signals.fingerprint import (
     save_fingerprint,
     sensors_from_columns,
 )
+from enginehealth.inference.statistics import RECORD_MARGINS, compare_levels
 from enginehealth.signals.record import VibrationRecord
 
 S = 240          # samples per cycle (the analysis grid at 1600 rpm)

@@ -331,7 +331,7 @@ def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
               for c in record.components}
     ok = [c for c in record.components if sensor[c] == "ok"]
     start, phase = align_phase(record, baseline, band, base_band, ok)
-    if baseline.provenance.get("source") == "measurement" and phase.reliable:
+    if is_measured(baseline) and phase.reliable:
         base_phase = baseline.provenance.get("phase_source", "assumed")
         if base_phase != "tdc_pulse":
             phase = replace(phase, reliable=False, explanation=(
@@ -343,7 +343,9 @@ def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
     s = record.samples_per_cycle
     sync = {c: synchronous_part(band[c], s, f"{record.name}: {c}") for c in ok}
     base_sync = {c: synchronous_part(base_band[c], s, f"{baseline.name}: {c}") for c in ok}
-    verdicts = level_verdicts(sync, base_sync, not is_measured(baseline))
+    verdicts = level_verdicts(sync, base_sync,
+                              baseline.provenance.get("source") == "simulation",
+                              baseline.provenance.get("sync_levels"))
     n = record.n_samples // s
 
     def features_of(avg: SynchronousAverage, rec: VibrationRecord) -> Features:

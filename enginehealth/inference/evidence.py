@@ -66,6 +66,7 @@ from enginehealth.inference.statistics import (
 )
 from enginehealth.inference.synchronous import (
     SynchronousAverage,
+    SyncLevels,
     as_cycles,
     sync_levels,
     synchronous_average,
@@ -165,6 +166,9 @@ def align_phase(record: VibrationRecord, baseline: VibrationRecord,
         how the phase is known.
     """
     source = record.provenance.get("phase_source", "assumed")
+    if source == "tdc_pulse" and baseline.provenance.get("source") == "fingerprint":
+        return 0, PhaseInfo("pulse", 0.0, 1.0, True,
+                            "crank angle from the once-per-cycle TDC pulse")
     if source == "tdc_pulse":
         return 0, PhaseInfo("pulse", 0.0, 1.0, True,
                             "crank angle from the once-per-cycle TDC pulse")
@@ -317,14 +321,18 @@ def shape_tests(band: np.ndarray, base_band: np.ndarray, samples_per_cycle: int,
 
 
 def level_verdicts(record: Mapping[str, SynchronousAverage],
-                   baseline: Mapping[str, SynchronousAverage], baseline_is_model: bool
+                   baseline: Mapping[str, SynchronousAverage], baseline_is_model: bool,
+                   baseline_levels: Mapping[str, SyncLevels] | None = None
                    ) -> dict[str, LevelVerdict]:
     """The statistical level test of every judged component (module docstring, step 4);
-    the Sidak family is every test of the record (20 per component, shape included)."""
+    the Sidak family is every test of the record (20 per component, shape included).
+    ``baseline_levels`` replace the levels of the baseline's own cycles where they are
+    known better (a fingerprint keeps the scatter of the record it was made from)."""
     margins = MODEL_MARGINS if baseline_is_model else REPEATABILITY_MARGINS
     n_tests = TESTS_PER_JUDGED_COMPONENT * max(1, len(record))
-    return {c: compare_levels(sync_levels(record[c]), sync_levels(baseline[c]), c,
-                              margins=margins, alpha=FALSE_ALARM_RATE, n_tests=n_tests)
+    known = dict(baseline_levels or {})
+    return {c: compare_levels(sync_levels(record[c]), known.get(c) or sync_levels(baseline[c]),
+                              c, margins=margins, alpha=FALSE_ALARM_RATE, n_tests=n_tests)
             for c in record}
 
 

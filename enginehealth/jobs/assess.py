@@ -58,8 +58,9 @@ import numpy as np
 
 from enginehealth import COMPONENTS, cycle
 from enginehealth.errors import InputError
-from enginehealth.fileio import check_output_dir
+from enginehealth.fileio import check_output_dir, check_output_file
 from enginehealth.inference.diagnosis import diagnose
+from enginehealth.inference.fingerprint import is_fingerprint, load_fingerprint
 from enginehealth.jobs.project import Project
 from enginehealth.measurement.processing import (
     Analysed,
@@ -90,6 +91,7 @@ __all__ = [
     "model_baseline",
     "record_of",
     "report_excerpt",
+    "save_baseline",
     "write_assessment",
 ]
 
@@ -316,6 +318,8 @@ class AssessedRecords:
         Record name -> one line on the record (file, length, speed, grid, components).
     notes, warnings : list of str
         What was assumed or done, and doubts about the data.
+    aligned : dict[str, VibrationRecord]
+        Record name -> the record as judged (trimmed to start at firing TDC).
     """
 
     assessment: Assessment
@@ -325,6 +329,7 @@ class AssessedRecords:
     records: dict[str, str]
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    aligned: dict[str, VibrationRecord] = field(default_factory=dict, repr=False)
 
     def meta(self) -> dict[str, Any]:
         """Entries for the report's ``meta`` (seeds, and one line per record)."""
@@ -439,6 +444,24 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                 taken.add(scen.name)
             baselines[name], base_views[name] = res.record, res
             base_label[name] = f"{res.scenario} (the model's healthy engine at this speed)"
+    elif is_fingerprint(baseline):
+        fp = load_fingerprint(baseline)
+        stem = _safe_name(Path(baseline).stem)
+        bname = _unique(f"baseline-{stem}", taken)
+        for name, a in analysed.items():
+            missing = [c for c in records[name].components if c not in fp.components]
+            if missing:
+                raise InputError(f"{baseline}: the fingerprint has no {', '.join(missing)}, "
+                                 f"which {a.path} measures; make one with the same sensors")
+            b = fp.to_record(a.rpm, a.fs_hz, a.n_cycles, name=bname)
+            b = dataclasses.replace(b, velocity_mm_s={c: b.velocity_mm_s[c]
+                                                      for c in records[name].components},
+                                    provenance={**b.provenance, "sync_levels": {
+                                        c: fp.sync_levels(c) for c in records[name].components}})
+            baselines[name] = b
+            base_views[name] = report_excerpt(_view_of(b), records[name].components)
+            base_label[name] = (f"{bname} (fingerprint {baseline} of this engine, made from "
+                                f"{fp.n_cycles} cycles at {fp.rpm:g} rpm)")
     else:
         rec = read_record(baseline, **read_kw)
         speed = measure_speed(rec, rpm)
@@ -468,19 +491,114 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         del rec
 
     diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge)
+    calibrated = _calibration(diagnosis, baselines)
+    if calibrated:  # judge against the baseline at the common gain: what is left is real
+        for n, (factor, text) in calibrated.items():
+            notes.append(f"{analysed[n].path}: {text}")
+            b = baselines[n]
+            baselines[n] = dataclasses.replace(
+                b, name=f"{b.name}-x{factor:.2f}",
+                velocity_mm_s={c: v * factor for c, v in b.velocity_mm_s.items()})
+            base_label[n] += f", scaled by the calibration factor {factor:.3f}"
+        diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge)
     assessment = tabulate(diagnosis)
     views = [report_excerpt(_view_of(diagnosis.aligned[n]), records[n].components)
              for n in names]
-    if baseline is not None:
+    if baseline is not None or calibrated:
         base_views.update({n: report_excerpt(_view_of(baselines[n]), records[n].components)
-                           for n in names})
+                           for n in names if baseline is not None or n in calibrated})
     for n in names:
         ph = diagnosis.phase[n]
         if ph.source not in ("pulse", "model"):
             notes.append(f"{analysed[n].path}: crank phase {ph.source}: {ph.explanation}")
     lines = {n: _describe(n, analysed[n], base_label[n]) for n in names}
     return AssessedRecords(assessment, views, base_views, scenarios, lines,
-                           list(dict.fromkeys(notes)), list(dict.fromkeys(warns)))
+                           list(dict.fromkeys(notes)), list(dict.fromkeys(warns)),
+                           dict(diagnosis.aligned))
+
+
+#: Smallest common gain between a record and its baseline called a calibration
+#: difference [-]: below 10 % it is within the repeatability of a measurement point.
+CALIBRATION_MIN_FACTOR = 1.10
+
+
+def _calibration(diagnosis: Any, baselines: Mapping[str, VibrationRecord]
+                 ) -> dict[str, tuple[float, str]]:
+    """Records whose difference from their baseline is one uniform gain on every channel
+    with unchanged shape (another sensor mount, another amplifier gain): record -> (gain,
+    explanation). Needs two or more channels that passed their checks. The record's
+    engine-synchronous part is compared (its cycle average, repeated): the background a
+    measured record carries would otherwise change the shape of its quiet sectors."""
+    from enginehealth.inference.fingerprint import (
+        calibration_offset,
+        fingerprint_from_record,
+        record_levels,
+    )
+
+    out: dict[str, tuple[float, str]] = {}
+    for name in diagnosis.records:
+        judged = diagnosis.of(name)
+        ok = [c for c, j in judged.items() if j.sensor_check == "ok"]
+        if len(ok) < 2 or not diagnosis.phase[name].reliable:
+            continue
+        rec = diagnosis.aligned[name]
+        s = rec.samples_per_cycle
+        n = rec.n_samples // s
+        sync = {c: np.tile(rec.velocity_mm_s[c][:n * s].reshape(n, s).mean(axis=0), n)
+                for c in ok}
+        rec = dataclasses.replace(rec, velocity_mm_s=sync, crank_deg=rec.crank_deg[:n * s])
+        base = baselines[name]
+        base = dataclasses.replace(base, velocity_mm_s={c: base.velocity_mm_s[c] for c in ok})
+        found = calibration_offset(record_levels(rec), fingerprint_from_record(base))
+        gain = max(found.factor, 1.0 / found.factor)
+        if found.uniform and gain >= CALIBRATION_MIN_FACTOR:
+            out[name] = (found.factor, "calibration difference, not a component fault: "
+                         f"{found.explanation}; the record is judged against the baseline "
+                         f"scaled by {found.factor:.3f} (check the sensors' gains and "
+                         "mounting against the baseline's)")
+    return out
+
+
+def save_baseline(assessed: AssessedRecords, path: str | Path) -> Path:
+    """Store the fingerprint of a known-healthy engine from the one record ``assessed``
+    judged (``assess RECORD --save-baseline FILE``): refused unless every channel passed
+    its sensor checks, the crank phase is known and nothing departs from the baseline.
+
+    Raises
+    ------
+    InputError, ConfigError
+        More than one record, a failed check, an anomaly, an unusable path.
+    """
+    from enginehealth.inference.fingerprint import (
+        Provenance,
+        fingerprint_from_record,
+        save_fingerprint,
+        sensors_from_columns,
+    )
+
+    names = list(assessed.aligned)
+    if len(names) != 1:
+        raise InputError(f"--save-baseline: give exactly one record of the healthy engine, "
+                         f"got {len(names)}")
+    name = names[0]
+    judged = assessed.assessment.judgements[name]
+    bad = [f"{c}: {j.sensor_check}" for c, j in judged.items() if j.sensor_check != "ok"]
+    if bad:
+        raise InputError(f"--save-baseline: {name}: a channel failed its checks ({'; '.join(bad)})")
+    phase = assessed.assessment.phase[name]
+    if not phase.reliable:
+        raise InputError(f"--save-baseline: {name}: the crank phase is not known "
+                         f"({phase.explanation}); record with a TDC pulse")
+    flagged = [c for c, j in judged.items() if j.anomaly.flag]
+    if flagged:
+        raise InputError(f"--save-baseline: {name}: {', '.join(flagged)} depart(s) from the "
+                         "healthy model; a baseline must be a healthy engine")
+    rec = assessed.aligned[name]
+    fp = fingerprint_from_record(
+        rec, sensors=sensors_from_columns(dict(rec.provenance.get("columns", {}))),
+        provenance=Provenance(source=str(rec.provenance.get("path", name)),
+                              notes=(f"crank phase: {phase.source}",)))
+    return save_fingerprint(fp, path)
 
 
 def assess(paths: Sequence[str | Path], *, project: Project | None = None,
@@ -488,10 +606,13 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
            fs_hz: float | None = None, baseline: str | Path | None = None,
            channel_map: str | Path | None = None, interpolate_gaps: bool = False,
            settings: Any = None, runtime: Runtime | None = None,
+           save_baseline_to: str | Path | None = None,
            progress: Callable[[str], None] | None = None) -> AssessedRecords:
     """The ``assess`` job: :func:`assess_records` with the project's parameters and
     inference settings, then its report written to ``out`` (atomically; ``out=None``
-    writes nothing). ``paths`` are files, directories or quoted globs.
+    writes nothing). ``paths`` are files, directories or quoted globs; ``baseline`` an
+    earlier record or a fingerprint (:mod:`enginehealth.inference.fingerprint`);
+    ``save_baseline_to`` stores the fingerprint of the (one, healthy) record there.
 
     Raises
     ------
@@ -503,10 +624,14 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
     project = project or Project.load()
     if out is not None:
         check_output_dir(out)  # fail before the long run
+    if save_baseline_to is not None:
+        check_output_file(save_baseline_to, "--save-baseline")
     assessed = assess_records(
         expand_record_paths(paths), rpm=rpm, fs_hz=fs_hz, baseline=baseline,
         channel_map=channel_map, interpolate_gaps=interpolate_gaps, params=project.params,
         inference=project.inference, settings=settings, runtime=runtime, progress=progress)
+    if save_baseline_to is not None:
+        save_baseline(assessed, save_baseline_to)
     if out is not None:
         write_assessment(out, assessed, project.meta(assessed.scenarios))
     return assessed

@@ -78,7 +78,6 @@ import numpy as np
 from enginehealth import COMPONENTS, __version__
 from enginehealth.errors import InputError
 from enginehealth.fileio import atomic_file, open_regular, read_limited
-from enginehealth.inference.metrics import ISO_BAND_HIGH_HZ
 from enginehealth.inference.statistics import (
     DEFAULT_ALPHA,
     SECTOR_FLOOR_FRACTION,
@@ -93,6 +92,7 @@ from enginehealth.inference.synchronous import (
     sync_levels,
     synchronous_average,
 )
+from enginehealth.signals.band import ISO_BAND_HIGH_HZ
 from enginehealth.signals.record import VibrationRecord
 
 #: Format tag and version of the fingerprint file.

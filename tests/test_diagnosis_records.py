@@ -1,0 +1,163 @@
+"""The judgement on records the model did not make the same way (issue: diagnosis that holds).
+
+Records are the model's own signals written as a logger would (acceleration with 2 %
+white sensor noise), then changed as real installations change them: the record starts
+at another crank angle and has no pulse, a once-per-revolution pulse marks the wrong
+TDC, a channel is dead, flat or at 5 % of its level, the "record" is tones that the
+engine does not make, or every channel reads 1.4x through another gain. Each case has an
+independent expectation: a shifted healthy engine is healthy (nothing about it changed
+but where the record starts); the piston fault is the piston's wherever the record
+starts; a failed sensor is a sensor fault, never a verdict on its component.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from enginehealth import COMPONENTS
+from enginehealth.cli import cli
+from enginehealth.jobs.assess import assess_records
+from enginehealth.model.runtime import Runtime
+from enginehealth.model.scenarios import PRESETS
+from enginehealth.model.simulate import SimulationSettings, simulate
+
+SETTINGS = SimulationSettings(cycles=12)
+SPC = SETTINGS.samples_per_cycle  # simulated samples per 720-degree cycle
+
+
+@pytest.fixture(scope="module")
+def runtime():
+    return Runtime()
+
+
+@pytest.fixture(scope="module")
+def sims(runtime):
+    return {n: simulate(PRESETS[n], settings=SETTINGS, runtime=runtime)
+            for n in ("medium-rpm", "piston-fault")}
+
+
+def as_csv(path: Path, sim, shift_deg: float = 0.0, seed: int = 1, change=None,
+           pulse: str | None = None) -> Path:
+    """``sim`` as a logger's CSV starting ``shift_deg`` into the cycle (module docstring)."""
+    rng = np.random.default_rng(seed)
+    k = int(round(shift_deg / 720.0 * SPC))
+    n = sim.t_s.size - k
+    cols: dict[str, np.ndarray] = {"time_s": sim.t_s[:n]}
+    for c in COMPONENTS:
+        x = sim.acceleration_m_s2[c][k:k + n]
+        x = x + 0.02 * np.sqrt(np.mean(x ** 2)) * rng.standard_normal(n)
+        cols[f"{c}_accel_m_s2"] = change(c, x) if change else x
+    if pulse == "rev":  # a mark at every TDC (both revolutions)
+        angle = np.mod(sim.crank_deg[k:k + n], 360.0)
+        cols["rev_pulse"] = (angle < 5.0).astype(float)
+    pd.DataFrame(cols).to_csv(path, index=False, float_format="%.10g")
+    return path
+
+
+def _assess(paths, runtime):
+    got = assess_records(paths, rpm=1600.0, settings=SETTINGS, runtime=runtime)
+    return got, got.assessment.summary
+
+
+@pytest.mark.parametrize("shift", [45.0, 180.0, 517.5])
+def test_a_healthy_engine_recorded_from_anywhere_in_the_cycle_raises_no_alarm(
+        sims, runtime, tmp_path, shift):
+    got, s = _assess([as_csv(tmp_path / "h.csv", sims["medium-rpm"], shift)], runtime)
+    assert not s["anomaly"].any(), s[["component", "anomaly", "failure_mode"]]
+    assert (s["sensor_check"] == "ok").all()
+    phase = got.assessment.phase["h"]
+    assert phase.source == "estimated" and phase.reliable
+    # the estimate is the shift, to one analysis-grid step
+    step = 720.0 / got.aligned["h"].samples_per_cycle
+    assert abs((phase.offset_deg - shift + 360.0) % 720.0 - 360.0) <= step
+
+
+def test_the_piston_fault_is_the_pistons_wherever_the_record_starts(sims, runtime, tmp_path):
+    got, s = _assess([as_csv(tmp_path / "pf.csv", sims["piston-fault"], 180.0)], runtime)
+    s = s.set_index("component")
+    sources = s[s["anomaly"] & ~s["failure_mode"].str.startswith("transmitted")]
+    assert list(sources.index) == ["piston"]
+    assert "piston" in sources.loc["piston", "failure_mode"].lower() or \
+        "slap" in sources.loc["piston", "failure_mode"].lower()
+    # the report says what the flag rests on: the statistic and the two levels
+    j = got.assessment.judgements["pf"]["piston"]
+    assert "false-alarm level" in j.statistic and j.background_vrms_mm_s > 0.0
+
+
+def test_failed_sensors_are_sensor_faults_not_component_verdicts(sims, runtime, tmp_path):
+    base = sims["medium-rpm"]
+    paths = [
+        as_csv(tmp_path / "dead.csv", base, 90.0, change=lambda c, x: 0 * x
+               if c == "piston" else x),
+        as_csv(tmp_path / "flat.csv", base, 90.0, change=lambda c, x: 0 * x + 0.3
+               if c == "timing_gear" else x),
+        as_csv(tmp_path / "low.csv", base, 90.0, change=lambda c, x: 0.05 * x
+               if c == "camshaft" else x),
+    ]
+    got, s = _assess(paths, runtime)
+    faulty = s[s["sensor_check"] != "ok"].set_index("scenario")
+    assert faulty["component"].to_dict() == {"dead": "piston", "flat": "timing_gear",
+                                             "low": "camshaft"}
+    assert "dead" in faulty.loc["dead", "sensor_check"]
+    assert "flat" in faulty.loc["flat", "sensor_check"]
+    assert "implausibly low" in faulty.loc["low", "sensor_check"]
+    assert (faulty["failure_mode"] == "sensor fault").all()
+    assert (faulty["zone"] == "not judged").all() and (faulty["risk_level"] == 0).all()
+    assert faulty["action"].str.contains("Check the .* sensor and its cable").all()
+    # the other channels are judged, and the engine is healthy
+    assert not s["anomaly"].any()
+
+
+def test_tones_the_engine_does_not_make_are_not_a_fault(sims, runtime, tmp_path):
+    t = sims["medium-rpm"].t_s
+    cols = {"time_s": t}
+    for c in COMPONENTS:  # non-synchronous tones at about the engine's level
+        a = 0.9 * np.sqrt(2.0) * np.sqrt(np.mean(sims["medium-rpm"].acceleration_m_s2[c] ** 2))
+        cols[f"{c}_accel_m_s2"] = a * np.sin(2 * np.pi * 137.3 * t) + \
+            0.5 * a * np.sin(2 * np.pi * 411.7 * t)
+    path = tmp_path / "tones.csv"
+    pd.DataFrame(cols).to_csv(path, index=False, float_format="%.10g")
+    got, s = _assess([path], runtime)
+    assert not s["anomaly"].any()
+    assert not s["failure_mode"].str.contains("slap|misalignment", case=False).any()
+    assert not got.assessment.phase["tones"].reliable  # nothing engine-like to align
+
+
+def test_a_once_per_revolution_pulse_at_gas_exchange_tdc_is_resolved(sims, runtime, tmp_path):
+    """Starting 350 deg into the cycle, the first rev_pulse edge is gas-exchange TDC (at
+    360 deg); taken as firing TDC it would put every sector half a cycle off."""
+    got, s = _assess([as_csv(tmp_path / "rev.csv", sims["piston-fault"], 350.0,
+                             pulse="rev")], runtime)
+    phase = got.assessment.phase["rev"]
+    assert phase.source == "pulse + correlation" and phase.offset_deg == 360.0
+    src = s[s["anomaly"] & ~s["failure_mode"].str.startswith("transmitted")]
+    assert list(src["component"]) == ["piston"]
+
+
+def test_save_baseline_then_judge_against_the_engines_own_fingerprint(sims, tmp_path):
+    runner = CliRunner()
+    healthy = as_csv(tmp_path / "commissioning.csv", sims["medium-rpm"], 90.0, seed=5)
+    fp = tmp_path / "engine1.json"
+    res = runner.invoke(cli, ["assess", str(healthy), "--rpm", "1600", "--save-baseline",
+                              str(fp), "--out", str(tmp_path / "o1"), "-q"])
+    assert res.exit_code == 0, res.output
+    assert fp.read_text().lstrip().startswith("{")
+    later = as_csv(tmp_path / "later.csv", sims["medium-rpm"], 270.0, seed=6)
+    worn = as_csv(tmp_path / "worn.csv", sims["piston-fault"], 30.0, seed=7)
+    res = runner.invoke(cli, ["assess", str(later), str(worn), "--rpm", "1600", "--baseline",
+                              str(fp), "--out", str(tmp_path / "o2"), "-q"])
+    assert res.exit_code == 0, res.output
+    s = pd.read_csv(tmp_path / "o2" / "summary.csv")
+    assert not s[s["scenario"] == "later"]["anomaly"].any()
+    w = s[(s["scenario"] == "worn")].set_index("component")
+    assert bool(w.loc["piston", "anomaly"])
+    # a faulty record is refused as a baseline
+    res = runner.invoke(cli, ["assess", str(worn), "--rpm", "1600", "--save-baseline",
+                              str(tmp_path / "bad.json"), "--out", str(tmp_path / "o3"), "-q"])
+    assert res.exit_code == 1 and "healthy" in res.output
+    assert not (tmp_path / "bad.json").exists()
