@@ -306,3 +306,19 @@ def test_sensor_acceleration_is_the_band_limited_derivative_of_velocity():
     spec[1:] /= 1j * omega[1:]
     spec[0] = 0.0
     assert np.allclose(1e3 * np.fft.irfft(spec, t.size), vel, atol=1e-9 * a)
+
+
+def test_long_grids_are_not_stored_in_the_compile_cache(tmp_path, monkeypatch):
+    """A serialised integrator grows with its output grid; above the bound it runs
+    interpreted and leaves no cache entry (a 1000-cycle sweep made a 1.9 GB entry)."""
+    from enginehealth.model import compiled
+    from enginehealth.model.engine import EngineModel
+    from enginehealth.model.runtime import MAX_CACHED_GRID_POINTS, build_cycle_integrator
+    from enginehealth.model.simulate import SimulationSettings
+
+    monkeypatch.setenv(compiled.ENV_CACHE_DIR, str(tmp_path / "cache"))
+    monkeypatch.setenv(compiled.ENV_JIT, "1")
+    cycles = MAX_CACHED_GRID_POINTS // 360 + 1
+    build_cycle_integrator(EngineModel(), SimulationSettings(
+        cycles=cycles, warmup_cycles=0, samples_per_cycle=360))
+    assert not list((tmp_path / "cache").glob("engine_cycles-*"))

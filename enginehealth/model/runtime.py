@@ -37,6 +37,11 @@ JIT_KEYS = frozenset({"jit", "jit_options", "compiler", "jit_serialize", "jit_cl
                       "jit_name", "jit_temp_suffix"})
 #: Integrators and output maps kept per runtime: a few settings at most; keeps memory flat.
 CACHE_SIZE = 8
+#: Output grids longer than this [samples] are integrated interpreted and not stored in
+#: the compile cache: a serialised integrator grows with its grid (about 2 kB per output
+#: point: 1000 cycles of 2400 samples made a 1.9 GB cache entry), and such long runs are
+#: rare. The default report grid (11 cycles x 2400) is 26,400 points.
+MAX_CACHED_GRID_POINTS = 100_000
 
 #: The outputs a SimulationResult holds (the model has more: forces, lifts, accelerations
 #: that need the whole right-hand side); evaluating only these is ~5x cheaper.
@@ -70,6 +75,8 @@ def build_cycle_integrator(model: EngineModel, settings: SimulationSettings) -> 
 
     if JIT_KEYS & set(settings.cvodes_options):
         return build({})  # the user compiles (or not) as they asked
+    if n > MAX_CACHED_GRID_POINTS:
+        return build({})  # interpreted: same numbers, no gigabyte cache entry
     ode_function = ca.Function("engine_cycle_ode", [s, x, p], [ode])
     return compiled("engine_cycles",
                     fingerprint(BUILD_VERSION, ode_function.serialize(), settings.key()), build)
@@ -160,6 +167,7 @@ def _cached(cache: OrderedDict[Any, ca.Function], key: Any,
 
 __all__ = [
     "BUILD_VERSION",
+    "MAX_CACHED_GRID_POINTS",
     "RESULT_OUTPUTS",
     "Runtime",
     "build_cycle_integrator",
