@@ -1,5 +1,9 @@
 """``python -m benchmarks [--quick] [--out FILE.md] [--only SECTION ...]``: every section
-in one process, a markdown table per section, headed by the machine."""
+in one process, a markdown table per section, headed by the machine.
+
+The speed and scale sections (:data:`benchmarks.SECTIONS`) run first, then the detection
+section :mod:`benchmarks.diagnosis` (detection rates of ``assess`` on a perturbed model
+corpus, about 10 minutes in full, 1 minute with ``--quick``)."""
 
 from __future__ import annotations
 
@@ -13,17 +17,20 @@ from collections.abc import Sequence
 from benchmarks import SECTIONS
 from benchmarks.machine import machine_markdown, say
 
+#: Every section ``python -m benchmarks`` runs, in order: speed and scale, then detection.
+ALL_SECTIONS: tuple[str, ...] = (*SECTIONS, *(s for s in ("diagnosis",) if s not in SECTIONS))
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks",
-        description="Speed and scale benchmarks of enginehealth (issue 5).")
+        description="Speed, scale and detection benchmarks of enginehealth.")
     ap.add_argument("--quick", action="store_true",
                     help="tiny configuration of every section (seconds, for smoke tests)")
     ap.add_argument("--out", metavar="FILE.md", help="also write the markdown to this file")
-    ap.add_argument("--only", nargs="+", choices=SECTIONS, metavar="SECTION",
-                    help=f"run only these sections ({', '.join(SECTIONS)})")
+    ap.add_argument("--only", nargs="+", choices=ALL_SECTIONS, metavar="SECTION",
+                    help=f"run only these sections ({', '.join(ALL_SECTIONS)})")
     return ap
 
 
@@ -36,7 +43,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parts = [f"# enginehealth benchmarks ({mode} run, {time.strftime('%Y-%m-%d %H:%M')})",
              machine_markdown()]
     print("\n\n".join(parts), flush=True)
-    for name in args.only or SECTIONS:
+    for name in args.only or ALL_SECTIONS:
         say(f"section {name} ({mode})")
         module = importlib.import_module(f"benchmarks.{name}")
         text = module.run(quick=args.quick).to_markdown()

@@ -673,12 +673,19 @@ class Rates:
         return sum(k for k, _ in ks), sum(n for _, n in ks)
 
 
-def rates(outcomes: Sequence[Outcome], method: str) -> Rates:
-    """Count false alarms, detections, correct sources and modes of ``method``."""
+def mode_names() -> dict[str, frozenset[str]]:
+    """Component -> names of its FMEA failure modes (the packaged knowledge)."""
     from enginehealth.inference.knowledge import load_knowledge
 
-    knowledge = load_knowledge()
-    names = {c: {m.name for m in ck.modes} for c, ck in knowledge.components.items()}
+    return {c: frozenset(m.name for m in ck.modes)
+            for c, ck in load_knowledge().components.items()}
+
+
+def rates(outcomes: Sequence[Outcome], method: str,
+          names: dict[str, frozenset[str]] | None = None) -> Rates:
+    """Count false alarms, detections, correct sources and modes of ``method``
+    (``names``: :func:`mode_names`, read when not given)."""
+    names = names if names is not None else mode_names()
     done = [o for o in outcomes if not o.refused]
     healthy = [o for o in done if o.spec.case.kind == "healthy"]
     faulty = [o for o in done if o.spec.case.kind != "healthy"]
@@ -702,9 +709,10 @@ def rates(outcomes: Sequence[Outcome], method: str) -> Rates:
         refused=(len(outcomes) - len(done), len(outcomes)))
 
 
-def perturbation_table(title: str, outcomes: Sequence[Outcome]) -> Table:
+def perturbation_table(title: str, outcomes: Sequence[Outcome],
+                       names: dict[str, frozenset[str]]) -> Table:
     """Rows: every count; columns: the methods side by side."""
-    r = {m: rates(outcomes, m) for m in METHODS}
+    r = {m: rates(outcomes, m, names) for m in METHODS}
     rows = [["false alarms, records"] + [_frac(*r[m].fa_records) for m in METHODS],
             ["false alarms, components"] + [_frac(*r[m].fa_components) for m in METHODS]]
     for key in r["diagnosis"].detected:
@@ -731,7 +739,8 @@ def _ratio_text(outcomes: Sequence[Outcome]) -> str:
     return f"{np.median(values):.2f} ({max(values):.2f})" if values else "-"
 
 
-def overview_tables(cfg: Config, outcomes: Sequence[Outcome]) -> list[Table]:
+def overview_tables(cfg: Config, outcomes: Sequence[Outcome],
+                    names: dict[str, frozenset[str]]) -> list[Table]:
     """The diagnosis per perturbation, and every method's headline numbers."""
     preset, half = _preset_half(cfg)
     groups = [(k, [o for o in outcomes if o.spec.perturbation == k]) for k in cfg.perturbations]
@@ -744,14 +753,14 @@ def overview_tables(cfg: Config, outcomes: Sequence[Outcome]) -> list[Table]:
     conv = Table("Overview: every method per perturbation (false alarms, records / detected "
                  "at preset / at half)", ["perturbation"] + list(METHODS), [])
     for key, group in groups:
-        r = rates(group, "diagnosis")
+        r = rates(group, "diagnosis", names)
         diag.rows.append([key, len(group), _frac(*r.fa_records), _frac(*r.fa_components),
                           _frac(*r.detection_at(preset)), _frac(*r.detection_at(half)),
                           _frac(*r.source), _frac(*r.mode), r.refused[0],
                           _ratio_text(group)])
         row = [key]
         for m in METHODS:
-            rm = rates(group, m)
+            rm = rates(group, m, names)
             row.append(" / ".join(f"{100.0 * k / n:.0f} %" if n else "-" for k, n in
                                   (rm.fa_records, rm.detection_at(preset),
                                    rm.detection_at(half))))
@@ -759,7 +768,7 @@ def overview_tables(cfg: Config, outcomes: Sequence[Outcome]) -> list[Table]:
     return [diag, conv]
 
 
-def case_table(outcomes: Sequence[Outcome]) -> Table:
+def case_table(outcomes: Sequence[Outcome], names: dict[str, frozenset[str]]) -> Table:
     """The diagnosis by simulated case (all perturbations pooled)."""
     table = Table("The diagnosis by case (all perturbations pooled; flagged = false alarm "
                   "for healthy, detection for faults)",
@@ -770,7 +779,7 @@ def case_table(outcomes: Sequence[Outcome]) -> Table:
         c = o.spec.case
         keyed.setdefault((c.kind, c.severity, c.rpm, c.load), []).append(o)
     for (kind, sev, rpm, load), group in keyed.items():
-        r = rates(group, "diagnosis")
+        r = rates(group, "diagnosis", names)
         flagged = r.fa_records if kind == "healthy" else (
             sum(k for k, _ in r.detected.values()), sum(n for _, n in r.detected.values()))
         counts: dict[str, int] = {}
@@ -784,7 +793,8 @@ def case_table(outcomes: Sequence[Outcome]) -> Table:
     return table
 
 
-def add_targets(section: Section, cfg: Config, outcomes: Sequence[Outcome]) -> None:
+def add_targets(section: Section, cfg: Config, outcomes: Sequence[Outcome],
+                names: dict[str, frozenset[str]]) -> None:
     """Judge the targets for every method on all records, and for the diagnosis on the
     clean records alone."""
     preset, half = _preset_half(cfg)
@@ -794,7 +804,7 @@ def add_targets(section: Section, cfg: Config, outcomes: Sequence[Outcome]) -> N
                         ("diagnosis",)))
     for label, group, methods in sets:
         for m in methods:
-            r = rates(group, m)
+            r = rates(group, m, names)
             checks = [(f"false alarms <= {FALSE_ALARM_TARGET:.0%} of healthy records",
                        r.fa_records, lambda k, n: k <= FALSE_ALARM_TARGET * n),
                       (f"detection >= {DETECTION_PRESET_TARGET:.0%} at the preset severity",
@@ -807,23 +817,35 @@ def add_targets(section: Section, cfg: Config, outcomes: Sequence[Outcome]) -> N
                 section.target(f"{m}, {label}: {name}", _frac(k, n), ok(k, n) if n else None)
 
 
-def _body(section: Section, cfg: Config) -> None:
+def measure(cfg: Config, progress: Callable[[str], None] = say
+            ) -> tuple[list[Outcome], dict[str, float]]:
+    """Run the corpus in a temporary directory with a private compile cache (the
+    integrators of the corpus' lengths are the benchmark's own, and never enter the
+    user's cache); returns the outcomes and the wall time of each stage [s]."""
     work = Path(tempfile.mkdtemp(prefix="bench_detect_"))
     timing: dict[str, float] = {}
     try:
         with private_compile_cache("bench_detect_cache_"):
-            outcomes = run_corpus(cfg, work, timing=timing)
+            outcomes = run_corpus(cfg, work, progress, timing)
     finally:
         shutil.rmtree(work, ignore_errors=True)
+    return outcomes, timing
+
+
+def report(section: Section, cfg: Config, outcomes: Sequence[Outcome],
+           timing: dict[str, float]) -> None:
+    """Fill ``section`` with the tables, targets and notes of a measured corpus."""
     n_h = sum(o.spec.case.kind == "healthy" for o in outcomes)
-    section.tables += overview_tables(cfg, outcomes)
+    names = mode_names()
+    section.tables += overview_tables(cfg, outcomes, names)
     for key in cfg.perturbations:
         group = [o for o in outcomes if o.spec.perturbation == key]
         section.tables.append(perturbation_table(f"Perturbation `{key}`: "
-                                                 f"{PERTURBATIONS[key]}", group))
-    section.tables.append(perturbation_table("All records (every perturbation)", outcomes))
-    section.tables.append(case_table(outcomes))
-    add_targets(section, cfg, outcomes)
+                                                 f"{PERTURBATIONS[key]}", group, names))
+    section.tables.append(perturbation_table("All records (every perturbation)", outcomes,
+                                             names))
+    section.tables.append(case_table(outcomes, names))
+    add_targets(section, cfg, outcomes, names)
     section.notes += [
         f"corpus seed {cfg.seed}; {len(outcomes)} records ({n_h} healthy, "
         f"{len(outcomes) - n_h} faulty), {cfg.repeats} draw(s) per random perturbation; "
@@ -853,7 +875,7 @@ def _body(section: Section, cfg: Config) -> None:
 def run(quick: bool = False, cfg: Config | None = None) -> Section:
     """Run the section (``quick``: the small corpus of :data:`QUICK`; ``cfg`` overrides)."""
     cfg = cfg or (QUICK if quick else FULL)
-    return run_section(TITLE, lambda s: _body(s, cfg))
+    return run_section(TITLE, lambda s: report(s, cfg, *measure(cfg)))
 
 
 def main(argv: list[str] | None = None) -> None:
