@@ -105,6 +105,8 @@ SEED = 20261215
 LOGGER_FS_HZ = 12_800.0
 #: Anti-alias brick wall, as a fraction of the lower of the logger's and the model's rate.
 ANTI_ALIAS_FRACTION = 0.4
+#: Significant digits written to the CSV records (a 24-bit logger resolves ~7).
+CSV_DIGITS = 7
 #: Width of the tdc_pulse after each firing TDC [crank deg].
 PULSE_WIDTH_DEG = 10.0
 #: Conventional method: RMS ratio threshold.
@@ -437,8 +439,34 @@ def _anti_alias(x: np.ndarray, fs_sim: float, cutoff_hz: float) -> np.ndarray:
     return np.fft.irfft(spec, x.shape[0], axis=0)
 
 
-def log_record(sim: Any, case: Case, cond: Condition, fs_hz: float = LOGGER_FS_HZ
-               ) -> dict[str, np.ndarray]:
+@dataclass(frozen=True)
+class Prepared:
+    """What every record of one simulation reads: the anti-aliased acceleration as a
+    spline over simulated time, and each component's ISO-band velocity RMS [mm/s]."""
+
+    spline: Any
+    levels_mm_s: dict[str, float]
+    t_end_s: float
+    rpm: float
+
+
+def prepare(sim: Any, fs_hz: float = LOGGER_FS_HZ) -> Prepared:
+    """Filter ``sim``'s acceleration by the logger's anti-alias brick wall and fit the
+    cubic spline the logger's samples are read from (once per simulation)."""
+    from scipy.interpolate import make_interp_spline
+
+    from enginehealth import COMPONENTS
+    from enginehealth.inference.metrics import velocity_rms
+
+    acc = np.column_stack([sim.acceleration_m_s2[c] for c in COMPONENTS])
+    acc = _anti_alias(acc, sim.fs_hz, ANTI_ALIAS_FRACTION * min(fs_hz, sim.fs_hz))
+    return Prepared(make_interp_spline(sim.t_s, acc, k=3, axis=0),
+                    {c: velocity_rms(sim.velocity_mm_s[c], sim.fs_hz, sim.rpm)
+                     for c in COMPONENTS}, float(sim.t_s[-1]), float(sim.rpm))
+
+
+def log_record(sim: Any, case: Case, cond: Condition, fs_hz: float = LOGGER_FS_HZ,
+               prepared: Prepared | None = None) -> dict[str, np.ndarray]:
     """The CSV columns a logger writes of simulation ``sim`` under ``cond``.
 
     Parameters
@@ -452,6 +480,8 @@ def log_record(sim: Any, case: Case, cond: Condition, fs_hz: float = LOGGER_FS_H
         Perturbations of this record.
     fs_hz : float
         Logger sample rate [Hz].
+    prepared : Prepared, optional
+        :func:`prepare` of ``sim`` at ``fs_hz`` (computed when not given).
 
     Returns
     -------
@@ -459,29 +489,25 @@ def log_record(sim: Any, case: Case, cond: Condition, fs_hz: float = LOGGER_FS_H
         ``time_s`` [s], ``<component>_accel_m_s2`` [m/s^2] for every component and, with
         ``cond.pulse``, ``tdc_pulse`` (0/1).
     """
-    from scipy.interpolate import make_interp_spline
-
     from enginehealth import COMPONENTS
-    from enginehealth.inference.metrics import velocity_rms
 
+    prep = prepared if prepared is not None else prepare(sim, fs_hz)
     rng = np.random.default_rng(cond.seed)
     n = record_samples(cond, case.rpm, fs_hz)
     t = np.arange(n) / fs_hz
-    period = 120.0 / sim.rpm
+    period = 120.0 / prep.rpm
     duration = (n - 1) / fs_hz
     tau = logger_to_sim_time(t, duration, cond.start_fraction * period, cond.drift)
-    if tau[-1] > sim.t_s[-1]:
-        raise ValueError(f"{case.label}: simulation of {sim.t_s[-1]:.3f} s is shorter than "
-                         f"the record needs ({tau[-1]:.3f} s)")
-    acc = np.column_stack([sim.acceleration_m_s2[c] for c in COMPONENTS])
-    acc = _anti_alias(acc, sim.fs_hz, ANTI_ALIAS_FRACTION * min(fs_hz, sim.fs_hz))
-    y = make_interp_spline(sim.t_s, acc, k=3, axis=0)(tau)
+    if tau[-1] > prep.t_end_s:
+        raise ValueError(f"{case.label}: simulation of {prep.t_end_s:.3f} s is shorter "
+                         f"than the record needs ({tau[-1]:.3f} s)")
+    y = prep.spline(tau)
     cols: dict[str, np.ndarray] = {"time_s": t}
     freqs = tone_frequencies(case.rpm, rng) if cond.tones else []
     for j, c in enumerate(COMPONENTS):
         x = y[:, j]
         if cond.tones:
-            level = velocity_rms(sim.velocity_mm_s[c], sim.fs_hz, sim.rpm)  # [mm/s]
+            level = prep.levels_mm_s[c]
             for f in freqs:
                 amp = rng.uniform(*TONE_AMPLITUDE_RANGE) * level  # velocity amplitude
                 phi = rng.uniform(0.0, 2.0 * np.pi)
@@ -502,7 +528,8 @@ def write_csv(path: Path, cols: dict[str, np.ndarray]) -> Path:
     """Write the columns as an ``assess`` CSV record."""
     import pandas as pd
 
-    pd.DataFrame(cols).to_csv(path, index=False, float_format="%.8g", lineterminator="\n")
+    pd.DataFrame(cols).to_csv(path, index=False, float_format=f"%.{CSV_DIGITS}g",
+                              lineterminator="\n")
     return path
 
 
@@ -626,9 +653,12 @@ def run_corpus(cfg: Config, work: Path, progress: Callable[[str], None] = say,
             sim = simulate(case.scenario(), settings=SimulationSettings(cycles=lengths[case]),
                            runtime=runtime)
             timing["simulate"] += time.perf_counter() - start
+            start = time.perf_counter()
+            prepared = prepare(sim)
+            timing["log and perturb"] += time.perf_counter() - start
             for s in by_case[case]:
                 start = time.perf_counter()
-                cols = log_record(sim, case, s.condition)
+                cols = log_record(sim, case, s.condition, prepared=prepared)
                 timing["log and perturb"] += time.perf_counter() - start
                 start = time.perf_counter()
                 todo.append((s, write_csv(work / f"{s.name}.csv", cols)))
@@ -772,8 +802,8 @@ def case_table(outcomes: Sequence[Outcome], names: dict[str, frozenset[str]]) ->
     """The diagnosis by simulated case (all perturbations pooled)."""
     table = Table("The diagnosis by case (all perturbations pooled; flagged = false alarm "
                   "for healthy, detection for faults)",
-                  ["case", "records", "flagged", "source correct", "components flagged as "
-                   "source (count)"], [])
+                  ["case", "records", "flagged", "clean record flagged", "source correct",
+                   "components flagged as source (count)"], [])
     keyed: dict[tuple[str, float, float, float], list[Outcome]] = {}
     for o in outcomes:
         c = o.spec.case
@@ -787,7 +817,10 @@ def case_table(outcomes: Sequence[Outcome], names: dict[str, frozenset[str]]) ->
             for c in o.sources.get("diagnosis", ()):
                 counts[c] = counts.get(c, 0) + 1
         what = "healthy" if kind == "healthy" else f"{kind} fault, severity {sev:g}"
+        clean = [o for o in group if o.spec.perturbation == "clean" and not o.refused]
         table.rows.append([f"{what}, {rpm:g} rpm, load {load:g}", len(group), _frac(*flagged),
+                           ", ".join("yes" if o.flagged["diagnosis"] else "no" for o in clean)
+                           or "-",
                            _frac(*r.source) if kind != "healthy" else "-",
                            ", ".join(f"{c} {k}" for c, k in sorted(counts.items())) or "-"])
     return table
