@@ -321,3 +321,16 @@ def test_fault_presets_are_the_documented_degradation():
         assert PRESETS[name].rpm == 1600.0 and PRESETS[name].baseline == "medium-rpm"
     assert (PRESETS["piston-fault"].piston_noise_start_deg,
             PRESETS["piston-fault"].piston_noise_end_deg) == (135.0, 360.0)
+
+
+def test_a_user_scenario_cannot_take_the_healthy_twins_name(tmp_path):
+    """Issue: a scenario named ``x.healthy`` silently became faulty ``x``'s baseline (ratio
+    1.00, no anomaly). The twin's name is reserved, so the collision cannot happen."""
+    from enginehealth.model.scenarios import TWIN_SUFFIX, load_scenarios
+
+    config = {"scenarios": {"x": {"rpm": 1600, "piston_damping_factor": 0.3},
+                            "x.healthy": {"rpm": 1600, "piston_damping_factor": 0.3}}}
+    with pytest.raises(ConfigError, match=r"x\.healthy.*may not end in '\.healthy'"):
+        load_scenarios(config, "cfg.toml")
+    twin = load_scenarios({"scenarios": {"x": config["scenarios"]["x"]}})["x"].healthy_twin()
+    assert twin.name == "x" + TWIN_SUFFIX and twin.healthy
