@@ -1,15 +1,20 @@
 """Command line: parse options, call a job (:mod:`enginehealth.jobs`), print, map errors.
 
 No engineering logic lives here: every command is one call of a documented job function.
-Exit codes: 0 success, 1 data / configuration / solver error, 2 usage error.
+Exit codes: 0 success, 1 data / configuration / solver error, 2 usage error, 130
+interrupted by SIGINT (Ctrl-C), 143 terminated by SIGTERM; an interrupted run prints
+"interrupted; no output was written" and leaves no output and no worker behind.
 """
 
 from __future__ import annotations
 
 import functools
 import logging
+import math
 import os
+import signal
 import sys
+import threading
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -21,6 +26,53 @@ from enginehealth import COMPONENTS, __version__
 from enginehealth.errors import EngineHealthError
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+
+#: Sanity range of an engine speed given on the command line [rev/min]: measured engines
+#: may run outside the model's range (``RPM_RANGE``); the model baseline says when it
+#: cannot help.
+RPM_OPTION_RANGE = (1.0, 20_000.0)
+#: Sanity range of a sample rate given on the command line [Hz].
+FS_OPTION_RANGE = (1.0, 10e6)
+#: Message of an interrupted run.
+INTERRUPTED = "interrupted; no output was written"
+
+
+class FiniteFloat(click.ParamType):
+    """A float option that must be finite and within [``lo``, ``hi``] (a usage error
+    naming the option otherwise, exit code 2).
+
+    Parameters
+    ----------
+    lo, hi : float
+        Allowed range, in the option's unit.
+    unit : str
+        Unit for the message, e.g. ``"rpm"``.
+    """
+
+    name = "number"
+
+    def __init__(self, lo: float, hi: float, unit: str = "") -> None:
+        self.lo, self.hi, self.unit = float(lo), float(hi), unit
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> float:
+        if isinstance(value, float) and math.isfinite(value) and self.lo <= value <= self.hi:
+            return value
+        unit = f" {self.unit}" if self.unit else ""
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number (give a value from {self.lo:g} to "
+                      f"{self.hi:g}{unit})", param, ctx)
+        if not self.lo <= number <= self.hi:
+            self.fail(f"{value!r} is outside the allowed range {self.lo:g} to "
+                      f"{self.hi:g}{unit}", param, ctx)
+        return number
+
+    def __repr__(self) -> str:
+        return f"FiniteFloat({self.lo:g}, {self.hi:g})"
 
 
 def _config_option(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -167,9 +219,9 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
 
 @cli.command(context_settings=CONTEXT)
 @click.argument("records", metavar="RECORD...", nargs=-1, required=True)
-@click.option("--rpm", type=click.FloatRange(min=0.0, min_open=True), default=None,
+@click.option("--rpm", type=FiniteFloat(*RPM_OPTION_RANGE, "rpm"), default=None,
               help="Engine speed [rev/min] for records without an rpm or pulse column.")
-@click.option("--fs", "fs_hz", type=click.FloatRange(min=0.0, min_open=True), default=None,
+@click.option("--fs", "fs_hz", type=FiniteFloat(*FS_OPTION_RANGE, "Hz"), default=None,
               help="Sample rate [Hz] of CSV records without a time_s column.")
 @click.option("--baseline", "baseline", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Earlier record of the same engine to compare with "
@@ -351,21 +403,71 @@ def _console_output() -> None:
         log.setLevel(logging.INFO)
 
 
+class Interrupted(BaseException):
+    """Raised in the main thread by SIGINT or SIGTERM (:func:`main`): a BaseException,
+    so that no ``except Exception`` on the way swallows it, and not a KeyboardInterrupt,
+    which click would turn into "Aborted!"."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _exit_interrupted(signum: int) -> None:
+    click.echo(INTERRUPTED, err=True)
+    sys.exit(128 + signum)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
-    """Console-script entry point; never shows a traceback for a known error."""
+    """Console-script entry point; never shows a traceback for a known error.
+
+    Exit codes: 0, 1 (bad data, configuration, solver; or an internal error), 2 (usage),
+    130 after SIGINT (Ctrl-C), 143 after SIGTERM, each with the one line
+    "interrupted; no output was written": the signal raises :class:`Interrupted` in the
+    running job, whose staging output is removed and whose workers are stopped on the
+    way out. Further signals during that clean-up are ignored.
+    """
     _console_output()
+    received: list[int] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        if received:  # clean-up after the first one is under way
+            return
+        received.append(signum)
+        raise Interrupted(signum)
+
+    handled = (signal.SIGINT, signal.SIGTERM)
+    previous = ({s: signal.signal(s, on_signal) for s in handled}
+                if threading.current_thread() is threading.main_thread() else {})
     try:
-        cli.main(args=list(argv) if argv is not None else None, prog_name="enginehealth")
-    except KeyboardInterrupt:
-        click.echo("interrupted; no output was written", err=True)
-        sys.exit(130)
-    except Exception as exc:  # a bug, not bad input: still no traceback for the crew
-        if os.environ.get("ENGINEHEALTH_DEBUG"):
-            raise
-        click.echo(f"enginehealth: internal error: {type(exc).__name__}: {exc}\n"
-                   "No output was written. Please report this; set ENGINEHEALTH_DEBUG=1 "
-                   "to see the traceback.", err=True)
-        sys.exit(1)
+        try:
+            code = cli.main(args=list(argv) if argv is not None else None,
+                            prog_name="enginehealth", standalone_mode=False)
+        except Interrupted as exc:
+            _exit_interrupted(exc.signum)
+        except click.exceptions.Abort:  # EOF at a prompt, or a KeyboardInterrupt
+            if received:
+                _exit_interrupted(received[0])
+            click.echo("Aborted!", err=True)
+            sys.exit(1)
+        except click.ClickException as exc:
+            exc.show()
+            sys.exit(exc.exit_code)
+        except Exception as exc:  # a bug, not bad input: still no traceback for the crew
+            if received:  # an extension module turned the signal into its own error
+                _exit_interrupted(received[0])
+            if os.environ.get("ENGINEHEALTH_DEBUG"):
+                raise
+            click.echo(f"enginehealth: internal error: {type(exc).__name__}: {exc}\n"
+                       "No output was written. Please report this; set ENGINEHEALTH_DEBUG=1 "
+                       "to see the traceback.", err=True)
+            sys.exit(1)
+        if received:  # the signal came after the work was done
+            _exit_interrupted(received[0])
+        sys.exit(code if isinstance(code, int) else 0)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 __all__ = ["cli", "main", "COMPONENTS"]

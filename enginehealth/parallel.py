@@ -8,15 +8,38 @@ costly shared thing, the :class:`~enginehealth.model.runtime.Runtime` (model and
 functions), travels empty and is built or loaded from the on-disk compile cache once per
 batch of tasks in each worker (:func:`map_with_runtime`). With one job or one item
 everything runs in this process, which keeps tracebacks and profiles simple.
+
+Workers die with their parent: each worker asks the kernel for ``SIGKILL`` when its
+parent exits (Linux ``prctl(PR_SET_PDEATHSIG)``) and, where that is missing, polls
+``os.getppid()`` every :data:`PARENT_POLL_S` seconds, so a parent killed even by
+``SIGKILL`` leaves no worker behind. Workers ignore ``SIGINT`` (a Ctrl-C reaches the
+whole process group): the parent alone handles it, and on any exception or interrupt in
+the parent the pool's workers are terminated and the pool shut down before it is raised
+on, without waiting for running tasks.
 """
 
 from __future__ import annotations
 
+import collections
 import concurrent.futures as cf
+import contextlib
+import ctypes
+import ctypes.util
+import itertools
 import multiprocessing
 import os
-from collections.abc import Callable, Iterator, Sequence
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
+
+#: Interval [s] at which a worker without ``PR_SET_PDEATHSIG`` checks that its parent
+#: is alive.
+PARENT_POLL_S = 0.5
+#: ``PR_SET_PDEATHSIG`` of ``<linux/prctl.h>``.
+_PR_SET_PDEATHSIG = 1
 
 
 def default_jobs(n_items: int) -> int:
@@ -24,19 +47,95 @@ def default_jobs(n_items: int) -> int:
     return max(1, min(n_items, os.cpu_count() or 1))
 
 
-def fork_map(func: Callable[[Any], Any], items: Sequence[Any],
-             jobs: int | None = None) -> Iterator[Any]:
+def _die_with_parent(parent: int) -> bool:
+    """Ask the kernel to SIGKILL this process when its parent exits; True when it
+    will (Linux), False when the caller must watch the parent itself."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        ok = libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+    if ok and os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+    return ok
+
+
+def _watch_parent(parent: int) -> None:
+    """Exit this process as soon as ``parent`` is no longer its parent (polling)."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
+
+
+def worker_init(parent: int) -> None:
+    """Set up a worker process: die with ``parent`` (``PR_SET_PDEATHSIG`` or a polling
+    thread), and ignore ``SIGINT`` (the parent handles it and stops the workers).
+
+    Parameters
+    ----------
+    parent : int
+        Process id of the parent that forked the worker.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if not _die_with_parent(parent):
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
+                         name="enginehealth-parent-watch").start()
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def _stop(pool: cf.ProcessPoolExecutor, workers: Iterable[Any]) -> None:
+    """Stop a pool at once: cancel what has not started, terminate the workers."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in workers:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in workers:
+        with contextlib.suppress(Exception):
+            proc.join(5.0)
+    pool.shutdown(wait=True)
+
+
+def fork_map(func: Callable[[Any], Any], items: Iterable[Any],
+             jobs: int | None = None, window: int | None = None) -> Iterator[Any]:
     """``map(func, items)`` across ``jobs`` forked processes, lazily and in input order.
 
-    An exception in a worker is raised here, at the item it belongs to.
+    ``items`` may be any iterable, an endless generator too: at most ``window`` items
+    (default ``4 * jobs``) are in flight at a time, so memory stays bounded. An
+    exception in a worker is raised here, at the item it belongs to; an exception or
+    interrupt here (or in the consumer of the results) terminates the workers.
     """
-    jobs = default_jobs(len(items)) if jobs is None else max(1, min(jobs, len(items)))
+    if jobs is None:
+        jobs = default_jobs(len(items)) if isinstance(items, Sequence) else default_jobs(
+            1 << 30)
+    elif isinstance(items, Sequence):
+        jobs = min(jobs, len(items))
+    jobs = max(1, jobs)
     if jobs <= 1:
         yield from map(func, items)
         return
+    window = max(jobs, window or 4 * jobs)
     ctx = multiprocessing.get_context("fork")
-    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        yield from pool.map(func, items)
+    before = set(multiprocessing.active_children())
+    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=worker_init,
+                                  initargs=(os.getpid(),))
+    workers: list[Any] = []
+    try:
+        stream = iter(items)
+        pending = collections.deque(pool.submit(func, item)
+                                    for item in itertools.islice(stream, window))
+        workers = [p for p in multiprocessing.active_children() if p not in before]
+        while pending:
+            result = pending.popleft().result()
+            pending.extend(pool.submit(func, item) for item in itertools.islice(stream, 1))
+            yield result
+    except BaseException:
+        _stop(pool, workers)
+        raise
+    pool.shutdown(wait=True)
 
 
 #: Batches per worker in :func:`map_with_runtime` for long task lists: a few, so that the
@@ -44,14 +143,31 @@ def fork_map(func: Callable[[Any], Any], items: Sequence[Any],
 BATCHES_PER_WORKER = 4
 
 
+#: Largest batch of :func:`map_with_runtime`: bounds what a worker holds and returns at
+#: once when a long stream is split into batches.
+MAX_BATCH = 256
+
+
+def batch_size(n_items: int, jobs: int) -> int:
+    """Items per batch for ``n_items`` items on ``jobs`` workers: one batch per worker
+    for short lists (each worker builds its runtime once), :data:`BATCHES_PER_WORKER`
+    per worker for long ones (progress and load balance), at most :data:`MAX_BATCH`."""
+    count = jobs if n_items <= BATCHES_PER_WORKER * jobs else BATCHES_PER_WORKER * jobs
+    return max(1, min(MAX_BATCH, -(-n_items // max(1, count))))
+
+
 def batches(items: Sequence[Any], jobs: int) -> list[list[Any]]:
-    """Consecutive batches of ``items`` for ``jobs`` workers: one per worker for short
-    lists (each worker builds its runtime once), :data:`BATCHES_PER_WORKER` per worker
-    for long ones (progress and load balance)."""
-    n = len(items)
-    count = jobs if n <= BATCHES_PER_WORKER * jobs else BATCHES_PER_WORKER * jobs
-    size = -(-n // max(1, count))
-    return [list(items[k:k + size]) for k in range(0, n, size)]
+    """Consecutive batches of ``items`` for ``jobs`` workers (:func:`batch_size`)."""
+    size = batch_size(len(items), jobs)
+    return [list(items[k:k + size]) for k in range(0, len(items), size)]
+
+
+def stream_batches(items: Iterable[Any], size: int) -> Iterator[list[Any]]:
+    """Consecutive lists of ``size`` items of a stream (the last one may be shorter),
+    generated lazily."""
+    stream = iter(items)
+    while batch := list(itertools.islice(stream, size)):
+        yield batch
 
 
 def _run_batch(task: tuple[Callable[[Any, Any], Any], Any, list[Any]]) -> list[Any]:
@@ -59,21 +175,27 @@ def _run_batch(task: tuple[Callable[[Any, Any], Any], Any, list[Any]]) -> list[A
     return [func(runtime, item) for item in batch]
 
 
-def map_with_runtime(func: Callable[[Any, Any], Any], items: Sequence[Any], runtime: Any,
-                     jobs: int | None = None) -> Iterator[Any]:
+def map_with_runtime(func: Callable[[Any, Any], Any], items: Iterable[Any], runtime: Any,
+                     jobs: int | None = None, total: int | None = None) -> Iterator[Any]:
     """``func(runtime, item)`` for each item across ``jobs`` processes, in input order.
 
-    ``runtime`` is passed to the workers as an argument (a Runtime pickles empty and
-    builds or loads what it needs there, once per batch); in this process (one job, or
-    one item) the given runtime itself is used.
+    ``items`` may be a sequence or a stream (any iterable, generated lazily): it is cut
+    into batches (:func:`batch_size` of ``total`` items, its length for a sequence) and
+    at most a few batches per worker are in flight, so memory does not grow with the
+    number of items. ``runtime`` is passed to the workers as an argument (a Runtime
+    pickles empty and builds or loads what it needs there, once per batch); in this
+    process (one job, or one item) the given runtime itself is used.
     """
-    jobs = default_jobs(len(items)) if jobs is None else max(1, min(jobs, len(items)))
+    if total is None and isinstance(items, Sequence):
+        total = len(items)
+    n = total if total is not None else 1 << 30
+    jobs = default_jobs(n) if jobs is None else max(1, min(jobs, n))
     if jobs <= 1:
         for item in items:
             yield func(runtime, item)
         return
-    tasks = [(func, runtime, batch) for batch in batches(items, jobs)]
-    for results in fork_map(_run_batch, tasks, jobs):
+    tasks = ((func, runtime, batch) for batch in stream_batches(items, batch_size(n, jobs)))
+    for results in fork_map(_run_batch, tasks, jobs, window=2 * jobs):
         yield from results
 
 
@@ -92,8 +214,11 @@ def fork_call(func: Callable[..., None], *args: Any) -> Callable[..., None]:
     ctx = multiprocessing.get_context("fork")
     receive, send = ctx.Pipe(duplex=False)
 
+    parent = os.getpid()
+
     def run() -> None:
         try:
+            worker_init(parent)
             func(*args)
             send.send(None)
         except BaseException as exc:  # noqa: BLE001 - handed to the parent
