@@ -36,6 +36,14 @@ old and the new entries together, so even after a crash mid-swap (power loss, ``
 entries of such a crash may be deleted by hand. Two runs into the same ``DIR`` take
 turns for the swap (an advisory ``flock`` on ``DIR``).
 
+Leftovers of a killed run: the staging directory, the entries renamed aside and the
+temporary file of :func:`atomic_file` carry the id of the process that made them
+(``.enginehealth-staging.<pid>-<random>``, ``.<DIR name>.enginehealth-staging.<pid>-...``
+beside ``DIR``, ``.enginehealth-old.<pid>-<random>.<entry>``, ``.<file>.<pid>-<random>.tmp``).
+Every later run into the same ``DIR`` or file first removes those of its own naming
+pattern whose process is gone or that are older than :data:`STALE_AFTER_S`
+(:func:`remove_stale`); nothing else is touched.
+
 Output files
 ------------
 :func:`atomic_file` writes a temporary file beside the target and renames it onto the
@@ -49,10 +57,12 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import stat
 import sys
 import tempfile
+import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import BinaryIO, TextIO
@@ -69,6 +79,9 @@ MANIFEST_MAX_BYTES = 1 << 20
 STAGING_PREFIX = ".enginehealth-staging."
 #: Prefix of old entries renamed aside during a swap.
 ASIDE_PREFIX = ".enginehealth-old."
+#: Age [s] after which a leftover staging entry is removed even if its process id is
+#: in use (by a later process that reused the id).
+STALE_AFTER_S = 3600.0
 
 __all__ = [
     "ASIDE_PREFIX",
@@ -76,12 +89,14 @@ __all__ = [
     "MANIFEST_MAX_BYTES",
     "MANIFEST_NAME",
     "STAGING_PREFIX",
+    "STALE_AFTER_S",
     "atomic_file",
     "check_output_dir",
     "check_output_file",
     "open_regular",
     "read_limited",
     "read_manifest",
+    "remove_stale",
     "staged_directory",
 ]
 
@@ -244,7 +259,10 @@ def atomic_file(path: str | Path) -> Iterator[TextIO]:
     except OSError:
         mode = 0o666 & ~_umask()
     try:
-        fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.", suffix=".tmp")
+        remove_stale(real.parent, re.compile(re.escape(f".{real.name}.") + _OWNER + r"\.tmp"),
+                     "file")
+        fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.{os.getpid()}-",
+                                   suffix=".tmp")
     except OSError as exc:
         raise ConfigError(f"--out {path}: cannot create a file in {real.parent} "
                           f"({exc.strerror or exc})") from None
@@ -489,6 +507,61 @@ def _swap_into(stage: Path, out: Path, entries: dict[str, str]) -> None:
                 _remove(dst)  # best effort: the new output is complete already
 
 
+#: The owner part of a staging name: ``<pid>-<random>`` (the pid is missing in names of
+#: older versions); ``tempfile``'s random part is lower-case letters, digits and ``_``.
+_OWNER = r"(?:(?P<pid>[0-9]+)-)?[a-z0-9_]+"
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return pid > 0  # another user's process, or not a process id at all
+    return True
+
+
+def remove_stale(directory: str | Path, pattern: re.Pattern[str],
+                 kind: str | None = None) -> list[Path]:
+    """Remove leftovers of killed runs from ``directory``: entries whose whole name
+    matches ``pattern`` (with a ``pid`` group) and, when ``kind`` is given, are of that
+    kind (``"file"`` or ``"dir"``; symbolic links never), whose process is no longer
+    running or that are older than :data:`STALE_AFTER_S`. Best effort: what cannot be
+    removed stays.
+
+    Returns
+    -------
+    list of Path
+        What was removed.
+    """
+    directory = Path(directory)
+    removed: list[Path] = []
+    try:
+        names = os.listdir(directory)
+    except OSError:
+        return removed
+    now = time.time()
+    for name in names:
+        m = pattern.fullmatch(name)
+        path = directory / name
+        found = _kind(path) if m else None
+        if not m or found not in ("file", "dir") or (kind and found != kind):
+            continue
+        pid = m.groupdict().get("pid")
+        if pid is not None and int(pid) == os.getpid():
+            continue
+        try:
+            old = now - os.lstat(path).st_mtime > STALE_AFTER_S
+        except OSError:
+            continue
+        if old or (pid is not None and not _process_alive(int(pid))):
+            _remove(path)
+            if not os.path.lexists(path):
+                removed.append(path)
+    return removed
+
+
 def _restore_bytes(path: Path, data: bytes) -> None:
     tmp = path.with_name(path.name + ".restore.tmp")
     tmp.write_bytes(data)
@@ -526,7 +599,13 @@ def staged_directory(out: str | Path) -> Iterator[Path]:
     out = check_output_dir(out)
     existed = out.is_dir()
     where = out if existed else out.resolve().parent
-    prefix = STAGING_PREFIX if existed else f".{out.name}{STAGING_PREFIX[:-1]}."
+    beside = f".{out.name}{STAGING_PREFIX[:-1]}."
+    remove_stale(out.resolve().parent, re.compile(re.escape(beside) + _OWNER), "dir")
+    if existed:
+        remove_stale(out, re.compile(re.escape(STAGING_PREFIX) + _OWNER), "dir")
+        with _locked(out):  # not while another run swaps
+            remove_stale(out, re.compile(re.escape(ASIDE_PREFIX) + _OWNER + r"\..+"))
+    prefix = (STAGING_PREFIX if existed else beside) + f"{os.getpid()}-"
     try:
         stage = Path(tempfile.mkdtemp(dir=where, prefix=prefix))
     except OSError as exc:
