@@ -47,7 +47,7 @@ def default_jobs(n_items: int) -> int:
     return max(1, min(n_items, os.cpu_count() or 1))
 
 
-def _die_with_parent(parent: int) -> bool:
+def die_with_parent(parent: int) -> bool:
     """Ask the kernel to SIGKILL this process when its parent exits; True when it
     will (Linux), False when the caller must watch the parent itself."""
     if not sys.platform.startswith("linux"):
@@ -62,7 +62,7 @@ def _die_with_parent(parent: int) -> bool:
     return ok
 
 
-def _watch_parent(parent: int) -> None:
+def watch_parent(parent: int) -> None:
     """Exit this process as soon as ``parent`` is no longer its parent (polling)."""
     while os.getppid() == parent:
         time.sleep(PARENT_POLL_S)
@@ -80,8 +80,8 @@ def worker_init(parent: int) -> None:
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if not _die_with_parent(parent):
-        threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
+    if not die_with_parent(parent):
+        threading.Thread(target=watch_parent, args=(parent,), daemon=True,
                          name="enginehealth-parent-watch").start()
     if os.getppid() != parent:
         os._exit(1)
