@@ -308,13 +308,16 @@ def _sweep_axes(f: Callable[..., Any]) -> Callable[..., Any]:
               help="Warm-up cycles discarded per run.")
 @click.option("--jobs", type=click.IntRange(1, 256), default=None,
               help="Worker processes [default: the machine's cores].")
+@click.option("--max-runs", "max_runs", type=click.IntRange(1, None), default=None,
+              help="Largest grid to run [default: 100000, about 3 h on two cores]; a "
+                   "larger grid is refused before anything runs.")
 @_config_option
 @click.option("--out", "out", type=click.Path(path_type=Path), default=Path("sweep.csv"),
               show_default=True, help="Output CSV file.")
 @_quiet_option
 @_errors
-def sweep(cycles: int, warmup: int, jobs: int | None, config_path: Path | None, out: Path,
-          quiet: bool, **axes: str) -> None:
+def sweep(cycles: int, warmup: int, jobs: int | None, max_runs: int | None,
+          config_path: Path | None, out: Path, quiet: bool, **axes: str) -> None:
     """Sweep speed, load and fault factors; write one summary row per run.
 
     Every combination of the given values is one run. Each row holds, per component,
@@ -327,12 +330,29 @@ def sweep(cycles: int, warmup: int, jobs: int | None, config_path: Path | None, 
       enginehealth sweep --rpm 1000:2200:7 --piston-damping 0.3,0.6,1
       enginehealth sweep --rpm 1600 --bearing-clearance 1:4:7 --out bearing.csv
     """
-    from enginehealth.jobs.sweep import SweepSpec, option_name, parse_values
+    from enginehealth.jobs.sweep import (
+        MAX_SWEEP_RUNS,
+        SweepSpec,
+        check_size,
+        option_name,
+        parse_values,
+    )
     from enginehealth.jobs.sweep import sweep as run_sweep
     from enginehealth.model.simulate import SimulationSettings
 
-    spec = SweepSpec(**{axis: parse_values(text, option_name(axis))
-                        for axis, text in axes.items()})
+    max_runs = max_runs or MAX_SWEEP_RUNS
+    values = {}
+    for axis, text in axes.items():
+        try:
+            values[axis] = parse_values(text, option_name(axis), max_runs)
+        except EngineHealthError as exc:
+            raise click.BadParameter(str(exc).removeprefix(f"{option_name(axis)} "),
+                                     param_hint=f"'{option_name(axis)}'") from None
+    spec = SweepSpec(**values)
+    try:
+        check_size(spec, max_runs)
+    except EngineHealthError as exc:
+        raise click.UsageError(str(exc)) from None
     project = _project(config_path)
     settings = SimulationSettings(cycles=cycles, warmup_cycles=warmup)
     with _progress(spec.size(), quiet, "sweeping") as bar:
@@ -342,7 +362,7 @@ def sweep(cycles: int, warmup: int, jobs: int | None, config_path: Path | None, 
             bar.update(done - last[0])
             last[0] = done
         n = run_sweep(spec, out, project=project, settings=settings, jobs=jobs,
-                      progress=step)
+                      progress=step, max_runs=max_runs)
     if not quiet:
         click.echo(f"{n} runs -> {out}")
 

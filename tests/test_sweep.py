@@ -51,7 +51,8 @@ def test_sweep_command_writes_one_row_per_run(tmp_path):
 def test_sweep_bad_input(tmp_path):
     runner = CliRunner()
     res = runner.invoke(cli, ["sweep", "--rpm", "fast", "--out", str(tmp_path / "s.csv")])
-    assert res.exit_code == 1 and "--rpm 'fast'" in res.output
+    # a value that is not a number is a usage error naming the option (exit 2)
+    assert res.exit_code == 2 and "Invalid value for '--rpm': 'fast'" in res.output
     res = runner.invoke(cli, ["sweep", "--rpm", "1600", "--out", str(tmp_path / "no" / "s.csv")])
     assert res.exit_code == 1 and "does not exist" in res.output
     res = runner.invoke(cli, ["sweep", "--rpm", "1600", "--out", str(tmp_path)])

@@ -69,8 +69,66 @@ class Project:
         return cls(params, scenarios, inference, where, config)
 
     def select(self, names: Sequence[str] = ()) -> list[Scenario]:
-        """Scenarios by name in the given order; every scenario when ``names`` is empty."""
-        return resolve(list(names) if names else list(self.scenarios), self.scenarios)
+        """Scenarios by name in the given order; every scenario when ``names`` is empty;
+        each checked against the engine parameters (:meth:`check`).
+
+        Raises
+        ------
+        ConfigError
+            An unknown name, or a scenario that takes a parameter out of its range.
+        """
+        chosen = resolve(list(names) if names else list(self.scenarios), self.scenarios)
+        self.check(chosen)
+        return chosen
+
+    def check(self, scenarios: Sequence[Scenario]) -> None:
+        """Refuse, before any simulation, a scenario whose fault factors take an engine
+        parameter out of its range with these parameters (the message names the
+        scenario, its field, the parameter, its range and the config file).
+
+        Raises
+        ------
+        ConfigError
+            As :meth:`Scenario.parameters`, naming :attr:`source`.
+        """
+        for s in scenarios:
+            try:
+                s.parameters(self.params)
+            except ConfigError as exc:
+                origin = self._origin(s)
+                text = str(exc).split(": ", 1)[-1] if "scenarios." in origin else str(exc)
+                raise ConfigError(f"{origin}{text}") from None
+
+    def check_sweep(self, spec: Any) -> None:
+        """:meth:`check` for every run of a sweep grid (``spec``: a
+        :class:`~enginehealth.jobs.sweep.SweepSpec`) without generating it: each scaled
+        parameter is its base value times one axis, so the axes' extremes decide.
+
+        Raises
+        ------
+        ConfigError
+            Naming the option, its value, the parameter and its range.
+        """
+        from enginehealth.jobs.sweep import option_name
+        rpm = spec.axis("rpm")[0]
+        for axis in ("piston_damping_factor", "crankshaft_damping_factor",
+                     "piston_clearance_factor", "bearing_clearance_factor"):
+            for value in sorted({min(spec.axis(axis)), max(spec.axis(axis))}):
+                try:
+                    Scenario("sweep", "sweep run", rpm=rpm, **{axis: value}).parameters(
+                        self.params)
+                except ConfigError as exc:
+                    why = str(exc).split(": ", 1)[-1]
+                    raise ConfigError(f"sweep {option_name(axis)} {value:g}: {why}"
+                                      f"{self._with_parameters()}") from None
+
+    def _origin(self, scenario: Scenario) -> str:
+        if self.source == "defaults" or scenario.name not in self.config.get("scenarios", {}):
+            return "" if self.source == "defaults" else f"{self.source} (parameters): "
+        return f"{self.source}: scenarios.{scenario.name}: "
+
+    def _with_parameters(self) -> str:
+        return "" if self.source == "defaults" else f" (parameters of {self.source})"
 
     def meta(self, scenarios: Sequence[Scenario]) -> dict[str, Any]:
         """The provenance a report records: versions, seeds, scenarios, parameters."""

@@ -66,7 +66,8 @@ def report(names: Sequence[str] = (), *, project: Project | None = None,
     Raises
     ------
     ConfigError
-        Unknown scenario, a name given twice, an unusable ``out``.
+        Unknown scenario, a name given twice, a scenario that takes a parameter out of
+        its range, an unusable ``out`` (all before the first simulation).
     SolverError
         CVODES failed (the message names the scenario).
     """
@@ -78,6 +79,7 @@ def report(names: Sequence[str] = (), *, project: Project | None = None,
     if out is not None:
         check_output_dir(out)  # fail before the long run
     extra = baseline_plan(scenarios, project)
+    project.check(extra)
     results = simulate_many(scenarios + extra, project.params, settings, jobs, progress,
                             runtime)
     by_name = {r.scenario: r for r in results}

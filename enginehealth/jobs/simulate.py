@@ -33,7 +33,8 @@ def simulate_scenarios(names: Sequence[str] = (), *, project: Project | None = N
     Raises
     ------
     ConfigError
-        Unknown scenario, a name given twice, an unusable ``out``.
+        Unknown scenario, a name given twice, a scenario that takes a parameter out of
+        its range, an unusable ``out`` (all before the first simulation).
     SolverError
         CVODES failed (the message names the scenario).
     """

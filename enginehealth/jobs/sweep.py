@@ -1,13 +1,18 @@
 """The ``sweep`` job: speed x load x fault factors, one summary row per run, streamed.
 
-Every combination of the grid's values is one run. The healthy engine at each (speed,
-load) of the grid is simulated first; then each run is simulated, judged against it by
-the same diagnosis as ``report`` and ``assess``
+Every combination of the grid's values is one run. The grid is streamed: runs are
+generated lazily, in chunks of at most :data:`CHUNK_RUNS`; the healthy engine at each
+(speed, load) of a chunk is simulated first, then each run of the chunk is simulated,
+judged against it by the same diagnosis as ``report`` and ``assess``
 (:func:`enginehealth.inference.diagnosis.diagnose`) and reduced to one row in the worker,
 so memory does not grow with the number of runs. A healthy run *is* its grid point's
 baseline simulation (same parameters, same bits) and is not simulated again. Rows are
 written as they arrive to a temporary file that is renamed into place at the end (nothing
 half written on failure).
+
+A grid of more than :data:`MAX_SWEEP_RUNS` runs (100,000: about 3 hours on two cores at
+0.2 s per run) is refused before anything is simulated unless a larger ``max_runs``
+(``--max-runs``) is given; one axis holds at most ``max_runs`` values.
 
 The grid's axes are the scenario fields marked as sweep axes
 (:func:`enginehealth.model.scenarios.sweep_fields`): a new fault factor there is a new
@@ -18,6 +23,7 @@ from __future__ import annotations
 
 import csv
 import itertools
+import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,11 +38,15 @@ from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario, sweep_fields
 from enginehealth.model.simulate import SimulationSettings, simulate
-from enginehealth.parallel import map_with_runtime
+from enginehealth.parallel import map_with_runtime, stream_batches
 from enginehealth.signals.record import VibrationRecord
 
 #: The grid's axes, in the order of the CSV columns and of the grid's nesting.
 AXES: tuple[str, ...] = tuple(f.name for f in sweep_fields())
+#: Largest grid run without an explicit ``max_runs`` (``--max-runs``).
+MAX_SWEEP_RUNS = 100_000
+#: Runs generated, and baselines held, at a time.
+CHUNK_RUNS = 4096
 
 
 def option_name(axis: str) -> str:
@@ -108,8 +118,16 @@ class SweepSpec:
                          load=load) for rpm, load in keys]
 
 
-def parse_values(text: str, option: str) -> tuple[float, ...]:
-    """``"1000:2200:7"`` (start:stop:count, evenly spaced) or ``"0.3,0.6,1"``."""
+def parse_values(text: str, option: str,
+                 max_count: int = MAX_SWEEP_RUNS) -> tuple[float, ...]:
+    """``"1000:2200:7"`` (start:stop:count, evenly spaced) or ``"0.3,0.6,1"``.
+
+    Raises
+    ------
+    ConfigError
+        Neither form, a value that is not a finite number, or more than ``max_count``
+        values.
+    """
     try:
         if ":" in text:
             start, stop, count = text.split(":")
@@ -117,11 +135,41 @@ def parse_values(text: str, option: str) -> tuple[float, ...]:
             if n < 1:
                 raise ValueError
             a, b = float(start), float(stop)
-            return tuple(a + (b - a) * k / (n - 1) for k in range(n)) if n > 1 else (a,)
-        return tuple(float(v) for v in text.split(",") if v.strip())
+            if n > max_count:
+                raise ConfigError(f"{option} {text!r}: {n} values, more than the {max_count} "
+                                  "one axis may hold (--max-runs raises the limit)")
+            values = tuple(a + (b - a) * k / (n - 1) for k in range(n)) if n > 1 else (a,)
+        else:
+            if text.count(",") >= max_count:
+                raise ConfigError(f"{option}: more than the {max_count} values one axis may "
+                                  "hold (--max-runs raises the limit)")
+            values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
         raise ConfigError(f"{option} {text!r}: expected START:STOP:COUNT or a comma list of "
                           "numbers") from None
+    bad = [v for v in values if not math.isfinite(v)]
+    if bad:
+        raise ConfigError(f"{option} {text!r}: {bad[0]!r} is not a finite number")
+    return values
+
+
+def check_size(spec: SweepSpec, max_runs: int = MAX_SWEEP_RUNS) -> int:
+    """The number of runs of ``spec``; refuse a grid of more than ``max_runs``.
+
+    Raises
+    ------
+    ConfigError
+        The grid is larger than ``max_runs`` (the message gives its size, the axes'
+        lengths and the option that raises the limit).
+    """
+    n = spec.size()
+    if n > max_runs:
+        dims = " x ".join(f"{len(spec.axis(a))} {option_name(a)}" for a in AXES
+                          if len(spec.axis(a)) > 1)
+        raise ConfigError(f"sweep: the grid has {n:,} runs ({dims}), more than the limit of "
+                          f"{max_runs:,}; give fewer values, or --max-runs {n} to run it "
+                          "anyway")
+    return n
 
 
 HEADER: tuple[str, ...] = (
@@ -177,47 +225,59 @@ def row(scenario: Scenario, judged: dict[str, Judgement]) -> list[Any]:
 
 def sweep(spec: SweepSpec, out: str | Path = "sweep.csv", *, project: Project | None = None,
           settings: SimulationSettings | None = None, runtime: Runtime | None = None,
-          jobs: int | None = None, progress: Callable[[int], None] | None = None) -> int:
+          jobs: int | None = None, progress: Callable[[int], None] | None = None,
+          max_runs: int = MAX_SWEEP_RUNS) -> int:
     """Run the grid, write ``out`` (one row per run, :data:`HEADER` columns); return the
     number of runs.
 
-    ``progress`` is called with the number of runs finished so far.
+    ``progress`` is called with the number of runs finished so far. Everything is
+    checked before the first simulation: the grid's size against ``max_runs``, ``out``,
+    and the engine parameters every grid value makes
+    (:meth:`~enginehealth.jobs.project.Project.check_sweep`).
 
     Raises
     ------
     ConfigError
-        ``out`` is a directory or its directory does not exist.
+        The grid has more than ``max_runs`` runs; ``out`` is a directory or its
+        directory does not exist; a grid value makes a parameter leave its range.
     SolverError
         CVODES failed in a run (the message names it).
     """
     project = project or Project.load()
     settings = settings or SimulationSettings()
+    check_size(spec, max_runs)
     out_csv = Path(out)
     if out_csv.is_dir():
         raise ConfigError(f"--out {out_csv}: is a directory; give a CSV file name")
     if not out_csv.resolve().parent.is_dir():
         raise ConfigError(f"--out {out_csv}: directory {out_csv.resolve().parent} does not exist")
+    project.check_sweep(spec)
     runtime = (runtime if runtime is not None else Runtime()).prepare(settings)
     params, inference = project.params, project.inference
-    baselines = spec.baselines()
-    base_records: dict[tuple[float, float], VibrationRecord] = {}
-    items = [(s, params, settings) for s in baselines]
-    for s, rec in zip(baselines, map_with_runtime(_baseline_task, items, runtime, jobs),
-                      strict=True):
-        base_records[(s.rpm, s.load)] = rec
-    runs = [_Run(s, base_records[(s.rpm, s.load)], params, settings, inference)
-            for s in spec.scenarios()]
     done = 0
     with atomic_file(out_csv) as fh:
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow(HEADER)
-        for values in map_with_runtime(_run_task, runs, runtime, jobs):
-            writer.writerow(values)
-            fh.flush()
-            done += 1
-            if progress:
-                progress(done)
+        known: dict[tuple[float, float], VibrationRecord] = {}
+        for chunk in stream_batches(spec.scenarios(), CHUNK_RUNS):
+            keys = list(dict.fromkeys((s.rpm, s.load) for s in chunk))
+            known = {k: known[k] for k in keys if k in known}  # hold only this chunk's
+            missing = [Scenario(f"healthy-{rpm:g}rpm-{load:g}", "healthy baseline", rpm=rpm,
+                                load=load) for rpm, load in keys if (rpm, load) not in known]
+            items = [(s, params, settings) for s in missing]
+            for s, rec in zip(missing, map_with_runtime(_baseline_task, items, runtime, jobs),
+                              strict=True):
+                known[(s.rpm, s.load)] = rec
+            runs = (_Run(s, known[(s.rpm, s.load)], params, settings, inference)
+                    for s in chunk)
+            for values in map_with_runtime(_run_task, runs, runtime, jobs, total=len(chunk)):
+                writer.writerow(values)
+                fh.flush()
+                done += 1
+                if progress:
+                    progress(done)
     return done
 
 
-__all__ = ["AXES", "HEADER", "SweepSpec", "option_name", "parse_values", "row", "sweep"]
+__all__ = ["AXES", "CHUNK_RUNS", "HEADER", "MAX_SWEEP_RUNS", "SweepSpec", "check_size",
+           "option_name", "parse_values", "row", "sweep"]

@@ -40,6 +40,13 @@ NOISE_BAND_HZ = (150.0, 2500.0)
 RPM_RANGE = (300.0, 2600.0)   # TF85: idle ~775 rpm on analogues, rated 2200 rpm; margin both ways
 #: A scenario name becomes the folder DIR/<scenario>/: no separators, no leading dot.
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
+#: Longest scenario (and record) name [characters]; the healthy twin the tool makes of a
+#: faulty scenario adds ``.healthy`` to it, file systems allow 255 bytes.
+MAX_NAME_LENGTH = 100
+#: Names a report writes at the top of its directory: no scenario or record may take
+#: them (its folder would collide with the report's own file). Names starting with a
+#: dot (the manifest, staging) are refused by :data:`SAFE_NAME` already.
+RESERVED_NAMES: frozenset[str] = frozenset({"summary.csv", "fmea.md"})
 
 
 #: Crank-angle range of the scripted pulse angles [deg]: the 720-degree cycle.
@@ -134,6 +141,7 @@ class Scenario:
         if not isinstance(self.name, str) or not SAFE_NAME.fullmatch(self.name):
             raise ConfigError(f"{where}: name must be a plain folder name: letters, digits, "
                               "'-', '_' or '.', not starting with '.'")
+        check_name(self.name.removesuffix(TWIN_SUFFIX), "scenario")
         for f in numeric_fields():
             value = getattr(self, f.name)
             lo, hi = f.metadata["range"]
@@ -183,21 +191,33 @@ class Scenario:
                         f"(baseline of {self.name})", rpm=self.rpm, load=self.load)
 
     def parameters(self, base: ParameterSet) -> ParameterSet:
-        """``base`` with this scenario's damping degradation and wear applied."""
-        pf, cf = self.piston_damping_factor, self.crankshaft_damping_factor
-        return base.with_overrides({
-            "piston": {
-                "piston_damping_n_s_m": base["piston_damping_n_s_m"] * pf,
-                "skirt_damping_n_s_m": base["skirt_damping_n_s_m"] * pf,
-                "skirt_clearance_m": base["skirt_clearance_m"] * self.piston_clearance_factor,
-            },
-            "crankshaft": {
-                "crank_damping_n_m_s_rad": base["crank_damping_n_m_s_rad"] * cf,
-                "bearing_damping_n_s_m": base["bearing_damping_n_s_m"] * cf,
-                "bearing_clearance_m": (base["bearing_clearance_m"]
-                                        * self.bearing_clearance_factor),
-            },
-        }, where=f"scenario {self.name}")
+        """``base`` with this scenario's damping degradation and wear applied.
+
+        Raises
+        ------
+        ConfigError
+            A factor takes a parameter out of its range; the message names the
+            scenario, the field and its value, the parameter, what it would become and
+            its range.
+        """
+        overrides: dict[str, dict[str, float]] = {}
+        for group, name, factor in SCALED_PARAMETERS:
+            value = getattr(self, factor)
+            old = base.param(name)
+            new = old.value * value
+            if not old.lo <= new <= old.hi:
+                hint = ""
+                if old.value > 0:
+                    f_lo, f_hi = field_range(factor)
+                    lo, hi = max(f_lo, old.lo / old.value), min(f_hi, old.hi / old.value)
+                    hint = (f": give a {factor} from {lo:.3g} to {hi:.3g} with these "
+                            "parameters" if lo <= hi else "")
+                raise ConfigError(
+                    f"scenario {self.name!r}: {factor} = {value:g} makes {group}.{name} = "
+                    f"{old.value:g} x {value:g} = {new:g}, outside its allowed range "
+                    f"[{old.lo:g}, {old.hi:g}]{hint}")
+            overrides.setdefault(group, {})[name] = new
+        return base.with_overrides(overrides, where=f"scenario {self.name}")
 
     def operating(self) -> dict[str, float]:
         """Operating and fault-excitation entries of ``p`` (seeded, deterministic)."""
@@ -238,6 +258,36 @@ class Scenario:
         return d
 
 
+#: The engine parameters a scenario scales: (group, parameter, scenario field); each is
+#: the base value times the field, so its extremes over a set of field values are
+#: reached at the field's extremes.
+SCALED_PARAMETERS: tuple[tuple[str, str, str], ...] = (
+    ("piston", "piston_damping_n_s_m", "piston_damping_factor"),
+    ("piston", "skirt_damping_n_s_m", "piston_damping_factor"),
+    ("piston", "skirt_clearance_m", "piston_clearance_factor"),
+    ("crankshaft", "crank_damping_n_m_s_rad", "crankshaft_damping_factor"),
+    ("crankshaft", "bearing_damping_n_s_m", "crankshaft_damping_factor"),
+    ("crankshaft", "bearing_clearance_m", "bearing_clearance_factor"),
+)
+
+
+def check_name(name: str, what: str) -> None:
+    """Refuse a scenario or record name longer than :data:`MAX_NAME_LENGTH` or equal
+    to one of :data:`RESERVED_NAMES` (the report's own files).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``what`` (``"scenario"``, ``"record"``), the name and the rule.
+    """
+    if len(name) > MAX_NAME_LENGTH:
+        raise ConfigError(f"{what} name {name[:40]!r}... has {len(name)} characters; at most "
+                          f"{MAX_NAME_LENGTH} are allowed (it names the output folder)")
+    if name.lower() in RESERVED_NAMES:
+        raise ConfigError(f"{what} name {name!r} is the name of a file the report writes "
+                          f"itself ({', '.join(sorted(RESERVED_NAMES))}); choose another")
+
+
 def _slots_even(angles: tuple[float, ...], slots: int, where: str) -> None:
     if angles and slots % len(angles) != 0:
         raise ConfigError(f"{where}: {len(angles)} angles given; the model has {slots} slots, "
@@ -275,6 +325,7 @@ def scenario_from_table(name: str, table: Mapping[str, Any], where: str) -> Scen
     if not SAFE_NAME.fullmatch(name):
         raise ConfigError(f"{where}: scenario name {name!r} must be a plain folder name: "
                           "letters, digits, '-', '_' or '.', not starting with '.'")
+    check_name(name, f"{where}: scenario")
     if name.endswith(TWIN_SUFFIX):
         raise ConfigError(f"{where}: scenario name {name!r} may not end in {TWIN_SUFFIX!r}: "
                           f"that names the healthy twin the tool makes for a faulty "
