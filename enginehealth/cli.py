@@ -346,7 +346,8 @@ def sweep(cycles: int, warmup: int, jobs: int | None, max_runs: int | None,
         try:
             values[axis] = parse_values(text, option_name(axis), max_runs)
         except EngineHealthError as exc:
-            raise click.BadParameter(str(exc).removeprefix(f"{option_name(axis)} "),
+            text = str(exc).removeprefix(option_name(axis)).removeprefix(":").strip()
+            raise click.BadParameter(text,
                                      param_hint=f"'{option_name(axis)}'") from None
     spec = SweepSpec(**values)
     try:

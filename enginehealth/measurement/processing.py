@@ -184,6 +184,21 @@ def _check_pulses(edges: np.ndarray, record: Record, column: str, per_cycle: int
             f"(more than {PULSE_TOLERANCE:.0%} off): a missing or extra pulse?")
 
 
+#: Range of a believable mean of an ``rpm`` column [rev/min]: the command line's sanity
+#: range of ``--rpm``; a column outside it (0, negative, 1e6) is refused, ``--rpm`` or not.
+RPM_COLUMN_RANGE = (1.0, 20_000.0)
+
+
+def _rpm_column_mean(values: np.ndarray, where: str) -> float:
+    mean = float(np.mean(values))
+    lo, hi = RPM_COLUMN_RANGE
+    if not lo <= mean <= hi:  # NaN fails too
+        raise InputError(f"{where}: column rpm: mean speed {mean:g} rpm is impossible for "
+                         f"an engine speed (allowed {lo:g} to {hi:g} rpm): a wrong column or "
+                         "unit?")
+    return mean
+
+
 def measure_speed(record: Record, rpm: float | None = None) -> Speed:
     """The record's engine speed (module docstring, step 1).
 
@@ -193,12 +208,15 @@ def measure_speed(record: Record, rpm: float | None = None) -> Speed:
         The measured record.
     rpm : float, optional
         Speed given by the user [rev/min]; without a pulse column it is used as is, with
-        one it is only cross-checked (a warning when more than 2 % off).
+        one it is only cross-checked (a warning when more than 2 % off). An ``rpm``
+        column is always checked (its mean within :data:`RPM_COLUMN_RANGE`) and, with
+        ``rpm``, cross-checked the same way (a warning; ``rpm`` is used).
 
     Raises
     ------
     InputError
-        No way to know the speed, or an irregular pulse train.
+        No way to know the speed, an irregular pulse train, or an impossible ``rpm``
+        column.
     """
     notes: list[str] = []
     warns: list[str] = []
@@ -229,16 +247,19 @@ def measure_speed(record: Record, rpm: float | None = None) -> Speed:
                          f"{column}, {used:g} rpm, by {abs(rpm / used - 1.0):.1%}; the "
                          "measured speed is used")
         return Speed(used, column, edges, per_cycle, tuple(notes), tuple(warns))
+    col_mean = _rpm_column_mean(rpm_col.values, where) if rpm_col is not None else None
     if rpm is not None:
-        if rpm_col is not None:
+        if col_mean is not None:
             notes.append(f"{where}: --rpm {rpm:g} is used instead of the rpm column (mean "
-                         f"{float(np.mean(rpm_col.values)):.1f} rpm)")
-        return Speed(float(rpm), "--rpm", None, 0, tuple(notes), ())
-    if rpm_col is not None:
+                         f"{col_mean:.1f} rpm)")
+            if abs(rpm / col_mean - 1.0) > SPEED_CROSS_CHECK:
+                warns.append(f"{where}: --rpm {rpm:g} differs from the mean of the rpm column, "
+                             f"{col_mean:.1f} rpm, by {abs(rpm / col_mean - 1.0):.1%}; --rpm "
+                             "is used")
+        return Speed(float(rpm), "--rpm", None, 0, tuple(notes), tuple(warns))
+    if rpm_col is not None and col_mean is not None:
         v = rpm_col.values
-        mean = float(np.mean(v))
-        if not mean > 0:
-            raise InputError(f"{where}: column rpm: mean speed {mean:g} rpm is not positive")
+        mean = col_mean
         used = round(mean / RPM_STEP) * RPM_STEP
         variation = float(v.max() - v.min()) / mean
         notes.append(f"{where}: speed {used:g} rpm, the mean of the rpm column")

@@ -902,7 +902,9 @@ def expand_record_paths(args: Iterable[str | Path]) -> list[Path]:
     """Record files named by files, directories (their ``.csv`` / ``.wav`` files) or globs.
 
     Results keep the order given (each directory and glob sorted by name), without
-    duplicates.
+    duplicates: a file reached by two paths (``a.csv`` and ``./a.csv``, a directory and
+    a file in it, a symbolic link and its target) is kept once, under the first path
+    given.
 
     Raises
     ------
@@ -910,6 +912,7 @@ def expand_record_paths(args: Iterable[str | Path]) -> list[Path]:
         A directory without records, or a pattern that matches nothing.
     """
     out: list[Path] = []
+    seen: set[str] = set()
     for arg in args:
         p = Path(arg)
         if p.is_dir():
@@ -926,7 +929,9 @@ def expand_record_paths(args: Iterable[str | Path]) -> list[Path]:
         else:
             found = [p]
         for q in found:
-            if q not in out:
+            key = os.path.realpath(q)
+            if key not in seen:
+                seen.add(key)
                 out.append(q)
     return out
 
