@@ -483,8 +483,10 @@ def main(argv: Sequence[str] | None = None) -> None:
                        "No output was written. Please report this; set ENGINEHEALTH_DEBUG=1 "
                        "to see the traceback.", err=True)
             sys.exit(1)
-        if received:  # the signal came after the work was done
-            _exit_interrupted(received[0])
+        if received:  # the signal came when the work was done, or was lost on the way
+            click.echo("interrupted; the run had finished and its output is complete",
+                       err=True)
+            sys.exit(128 + received[0])
         sys.exit(code if isinstance(code, int) else 0)
     finally:
         for s, handler in previous.items():

@@ -47,6 +47,30 @@ def default_jobs(n_items: int) -> int:
     return max(1, min(n_items, os.cpu_count() or 1))
 
 
+#: Signals held back while this process forks (:func:`signals_deferred`).
+DEFERRED_SIGNALS: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back in this thread while the block runs (they are
+    delivered when it ends).
+
+    Around a fork: a handler that raises could otherwise fire inside the fork's
+    after-fork hooks (where Python prints and drops the exception, so the interrupt is
+    lost), or in the child before :func:`worker_init` set its own handlers. Children
+    start with the signals held and :func:`worker_init` releases them.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, DEFERRED_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def die_with_parent(parent: int) -> bool:
     """Ask the kernel to SIGKILL this process when its parent exits; True when it
     will (Linux), False when the caller must watch the parent itself."""
@@ -80,6 +104,8 @@ def worker_init(parent: int) -> None:
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):  # held by the parent across the fork
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, DEFERRED_SIGNALS)
     if not die_with_parent(parent):
         threading.Thread(target=watch_parent, args=(parent,), daemon=True,
                          name="enginehealth-parent-watch").start()
@@ -125,9 +151,12 @@ def fork_map(func: Callable[[Any], Any], items: Iterable[Any],
     workers: list[Any] = []
     try:
         stream = iter(items)
-        pending = collections.deque(pool.submit(func, item)
-                                    for item in itertools.islice(stream, window))
-        workers = [p for p in multiprocessing.active_children() if p not in before]
+        first = list(itertools.islice(stream, window))
+        with signals_deferred():  # the first submit forks every worker
+            pending = collections.deque(pool.submit(func, item) for item in first[:1])
+            workers = [p for p in multiprocessing.active_children() if p not in before]
+        pending.extend(pool.submit(func, item) for item in first[1:])
+        del first
         while pending:
             result = pending.popleft().result()
             pending.extend(pool.submit(func, item) for item in itertools.islice(stream, 1))
@@ -228,7 +257,8 @@ def fork_call(func: Callable[..., None], *args: Any) -> Callable[..., None]:
                 send.send(RuntimeError(f"{type(exc).__name__}: {exc}"))
 
     proc = ctx.Process(target=run, name=f"enginehealth-{getattr(func, '__name__', 'task')}")
-    proc.start()
+    with signals_deferred():
+        proc.start()
     send.close()
 
     def finish(check: bool = True) -> None:

@@ -42,6 +42,14 @@ def _children(pid: int) -> list[int]:
     return out
 
 
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 def _start(args: list[str], cwd: Path) -> subprocess.Popen[str]:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
     env.pop("ENGINEHEALTH_DEBUG", None)
@@ -87,8 +95,7 @@ def test_a_signal_during_report_is_one_line_and_its_exit_code(warm_cache, tmp_pa
     assert not (tmp_path / "rep").exists()
     assert _leftovers(tmp_path) == []
     time.sleep(0.5)
-    assert not [w for w in workers if os.path.exists(f"/proc/{w}")
-                and open(f"/proc/{w}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"]
+    assert not [w for w in workers if _alive(w)]
 
 
 @pytest.mark.skipif(not LINUX or (os.cpu_count() or 1) < 2, reason="needs /proc, 2 cores")
