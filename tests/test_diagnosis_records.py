@@ -161,3 +161,10 @@ def test_save_baseline_then_judge_against_the_engines_own_fingerprint(sims, tmp_
                               str(tmp_path / "bad.json"), "--out", str(tmp_path / "o3"), "-q"])
     assert res.exit_code == 1 and "healthy" in res.output
     assert not (tmp_path / "bad.json").exists()
+
+
+def test_a_record_named_like_the_reports_own_files_gets_its_own_folder(sims, runtime,
+                                                                        tmp_path):
+    path = as_csv(tmp_path / "summary.csv.csv", sims["medium-rpm"])
+    got = assess_records([path], rpm=1600.0, settings=SETTINGS, runtime=runtime)
+    assert got.assessment.scenarios == ["summary.csv-2"]

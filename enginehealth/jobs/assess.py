@@ -72,6 +72,7 @@ from enginehealth.measurement.processing import (
 from enginehealth.measurement.records import read_record
 from enginehealth.model.result import SimulationResult
 from enginehealth.model.runtime import Runtime
+from enginehealth.model.scenarios import MAX_NAME_LENGTH, RESERVED_NAMES
 from enginehealth.reports.assessment import Assessment, tabulate
 from enginehealth.signals.record import VibrationRecord
 
@@ -97,8 +98,10 @@ __all__ = [
 
 
 def _safe_name(stem: str) -> str:
-    name = re.sub(r"[^A-Za-z0-9._-]+", "-", stem).strip("-.")
-    return name or "record"
+    """A file stem as a report folder name: safe characters, at most
+    :data:`~enginehealth.model.scenarios.MAX_NAME_LENGTH` of them."""
+    name = re.sub(r"[^A-Za-z0-9._-]+", "-", stem).strip("-.")[:MAX_NAME_LENGTH - 8]
+    return name.strip("-.") or "record"
 
 
 def _unique(name: str, taken: set[str]) -> str:
@@ -405,7 +408,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     inference = inference or InferenceSettings.default()
     runtime = runtime if runtime is not None else Runtime()
     read_kw = {"fs_hz": fs_hz, "channel_map": channel_map, "interpolate_gaps": interpolate_gaps}
-    taken: set[str] = set()
+    taken: set[str] = set(RESERVED_NAMES)  # the report's own files are not record names
     names = [_unique(_safe_name(Path(p).stem), taken) for p in paths]
     analysed: dict[str, Analysed] = {}
     notes: list[str] = []
