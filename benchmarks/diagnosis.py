@@ -586,14 +586,15 @@ def judge_rows(spec: RecordSpec, rows: Any) -> Outcome:
 
 
 def assess_group(specs: Sequence[RecordSpec], paths: Sequence[Path], rpm: float,
-                 runtime: Any) -> list[Outcome]:
+                 runtime: Any, load: float | None = None) -> list[Outcome]:
     """Assess records of one nominal speed in one ``assess_records`` call (one record at
     a time if the call refuses one of them, so that each refusal is counted)."""
     from enginehealth.errors import InputError
     from enginehealth.jobs.assess import assess_records
 
     def outcomes(sp: Sequence[RecordSpec], ps: Sequence[Path]) -> list[Outcome]:
-        summary = assess_records(list(ps), rpm=rpm, runtime=runtime).assessment.summary
+        summary = assess_records(list(ps), rpm=rpm, runtime=runtime,
+                                 load=load).assessment.summary
         groups = dict(tuple(summary.groupby("scenario", sort=False)))
         return [judge_rows(s, groups[Path(p).stem]) for s, p in zip(sp, ps, strict=True)]
 
@@ -666,10 +667,15 @@ def run_corpus(cfg: Config, work: Path, progress: Callable[[str], None] = say,
             del sim
         progress(f"diagnosis: {rpm:g} rpm: {len(cases)} simulations, {len(todo)} records; "
                  "assessing")
-        for k in range(0, len(todo), CHUNK):
-            part = todo[k:k + CHUNK]
+        by_load: dict[float, list[tuple[Any, Path]]] = {}
+        for item in todo:  # the operator states the load, as `assess --load` takes it
+            by_load.setdefault(item[0].case.load, []).append(item)
+        parts = [group[k:k + CHUNK] for group in by_load.values()
+                 for k in range(0, len(group), CHUNK)]
+        for part in parts:
             start = time.perf_counter()
-            outcomes += assess_group([s for s, _ in part], [p for _, p in part], rpm, runtime)
+            outcomes += assess_group([s for s, _ in part], [p for _, p in part], rpm, runtime,
+                                     part[0][0].case.load)
             timing["assess_records"] += time.perf_counter() - start
             for _, p in part:
                 p.unlink()
@@ -890,7 +896,8 @@ def report(section: Section, cfg: Config, outcomes: Sequence[Outcome],
         f"records: every component as `<component>_accel_m_s2` at {LOGGER_FS_HZ:g} Hz "
         f"(anti-alias brick wall at {ANTI_ALIAS_FRACTION:g} x the lower rate), "
         f"{cfg.default_cycles} cycles unless the perturbation says otherwise; judged by "
-        "`enginehealth.jobs.assess.assess_records(paths, rpm=<nominal>)` against the "
+        "`enginehealth.jobs.assess.assess_records(paths, rpm=<nominal>, load=<the case's>)` "
+        "against the "
         "model's healthy engine, up to "
         f"{CHUNK} records per call",
         "source correct: the faulted component (piston; crankshaft for the bearing fault) is "

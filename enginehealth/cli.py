@@ -227,6 +227,9 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
               default=None, help="Earlier record, or a fingerprint made with "
                                  "--save-baseline, of the same engine to compare with "
                                  "(default: the model's healthy engine at the same speed).")
+@click.option("--load", "load", type=click.FloatRange(0.0, 1.0), default=None,
+              help="Engine load during the records, fraction of full load, for the model "
+                   "baseline [default: 0.75].")
 @click.option("--save-baseline", "save_baseline", type=click.Path(dir_okay=False,
               path_type=Path), default=None,
               help="Store the fingerprint of this (one, known-healthy) record in FILE, for "
@@ -244,7 +247,8 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
 @_quiet_option
 @_errors
 def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
-           baseline: Path | None, save_baseline: Path | None, channel_map: Path | None,
+           baseline: Path | None, load: float | None, save_baseline: Path | None,
+           channel_map: Path | None,
            interpolate_gaps: bool,
            config_path: Path | None, out: Path, quiet: bool) -> None:
     """Score measured vibration records and write the same report as `report`.
@@ -277,7 +281,7 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
         assessed = run_assess(
             paths, project=project, out=out, rpm=rpm, fs_hz=fs_hz, baseline=baseline,
             channel_map=channel_map, interpolate_gaps=interpolate_gaps,
-            save_baseline_to=save_baseline, progress=lambda _p: bar.update(1))
+            save_baseline_to=save_baseline, load=load, progress=lambda _p: bar.update(1))
     for text in assessed.warnings:
         click.echo(f"warning: {text}", err=True)
     if not quiet:

@@ -190,7 +190,8 @@ def _view_of(record: VibrationRecord) -> SimulationResult:
 
 def model_baseline(rpm: float, samples_per_cycle: int, params: Any = None,
                    settings: Any = None, where: str = "record",
-                   runtime: Runtime | None = None) -> tuple[Any, SimulationResult]:
+                   runtime: Runtime | None = None,
+                   load: float | None = None) -> tuple[Any, SimulationResult]:
     """The model's healthy engine at ``rpm``, on ``samples_per_cycle`` samples per cycle.
 
     Parameters
@@ -207,6 +208,9 @@ def model_baseline(rpm: float, samples_per_cycle: int, params: Any = None,
         The record, for the error message.
     runtime : Runtime, optional
         Built model to reuse.
+    load : float, optional
+        Engine load, fraction of full load [-] (the scenario default, 0.75, when not
+        given): a healthy engine at full load vibrates more than the model at 0.75.
 
     Returns
     -------
@@ -230,9 +234,13 @@ def model_baseline(rpm: float, samples_per_cycle: int, params: Any = None,
                          "(--baseline EARLIER.csv)")
     params = params or ParameterSet.default()
     settings = settings or SimulationSettings()
-    scenario = Scenario(name=MODEL_BASELINE_NAME.format(rpm=rpm),
+    extra = {} if load is None else {"load": float(load)}
+    scenario = Scenario(name=MODEL_BASELINE_NAME.format(rpm=rpm)
+                        + ("" if load is None else f"-load{load:g}"),
                         description=f"the model's healthy engine at the measured speed, "
-                                    f"{rpm:g} rpm (baseline of measured records)", rpm=rpm)
+                                    f"{rpm:g} rpm"
+                                    + ("" if load is None else f", load {load:g}")
+                                    + " (baseline of measured records)", rpm=rpm, **extra)
     sim = simulate(scenario, params, settings, runtime)
     n_out = settings.cycles * int(samples_per_cycle)
     fs = samples_per_cycle * rpm / cycle.CYCLE_SECONDS_RPM
@@ -362,6 +370,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                    channel_map: str | Path | None = None, interpolate_gaps: bool = False,
                    params: Any = None, inference: Any = None, settings: Any = None,
                    knowledge: Any = None, runtime: Runtime | None = None,
+                   load: float | None = None,
                    progress: Callable[[str], None] | None = None) -> AssessedRecords:
     """Read, process and score measured records against their baselines.
 
@@ -389,6 +398,9 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         FMEA knowledge (packaged by default).
     runtime : Runtime, optional
         Built model to reuse for the model baselines.
+    load : float, optional
+        The engine's load during the records, fraction of full load, for the model
+        baseline (the scenario default, 0.75, when not given).
     progress : callable, optional
         Called with each record's path once it is processed.
 
@@ -436,7 +448,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
             key = (a.rpm, a.samples_per_cycle)
             if key not in simulated:  # one simulation per speed and grid
                 simulated[key] = model_baseline(a.rpm, a.samples_per_cycle, params, settings,
-                                                a.path, runtime)
+                                                a.path, runtime, load)
             scen, res = simulated[key]
             if res.scenario in taken and res.scenario not in {s.name for s in scenarios}:
                 res = dataclasses.replace(res, scenario=_unique(res.scenario + "-model", taken))
@@ -609,7 +621,7 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
            fs_hz: float | None = None, baseline: str | Path | None = None,
            channel_map: str | Path | None = None, interpolate_gaps: bool = False,
            settings: Any = None, runtime: Runtime | None = None,
-           save_baseline_to: str | Path | None = None,
+           save_baseline_to: str | Path | None = None, load: float | None = None,
            progress: Callable[[str], None] | None = None) -> AssessedRecords:
     """The ``assess`` job: :func:`assess_records` with the project's parameters and
     inference settings, then its report written to ``out`` (atomically; ``out=None``
@@ -632,7 +644,8 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
     assessed = assess_records(
         expand_record_paths(paths), rpm=rpm, fs_hz=fs_hz, baseline=baseline,
         channel_map=channel_map, interpolate_gaps=interpolate_gaps, params=project.params,
-        inference=project.inference, settings=settings, runtime=runtime, progress=progress)
+        inference=project.inference, settings=settings, runtime=runtime, load=load,
+        progress=progress)
     if save_baseline_to is not None:
         save_baseline(assessed, save_baseline_to)
     if out is not None:
