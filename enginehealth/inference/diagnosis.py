@@ -45,6 +45,7 @@ from enginehealth.inference.evidence import (
     PhaseInfo,
     ShapeTest,
     align_phase,
+    background_excess,
     is_measured,
     level_verdicts,
     sensor_verdict,
@@ -362,10 +363,11 @@ def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
 
 
 def _measured_anomaly(component: str, whole_band: Anomaly, ev: _MeasuredEvidence,
-                      phase: PhaseInfo) -> Anomaly:
+                      phase: PhaseInfo, local_excess: str | None = None) -> Anomaly:
     """A measured component's anomaly: the level from the statistics of its synchronous
-    part, the shape (kurtosis, crest factor, centroid) from the synchronous part's
-    features; the ratio reported stays the whole band's."""
+    part or from its own non-synchronous rise (``local_excess``), the shape (kurtosis,
+    crest factor, centroid) from the synchronous part; the ratio reported stays the
+    whole band's."""
     v = ev.verdicts[component]
     shape = compare_features(component, ev.sync_features[component],
                              ev.base_sync_features[component])
@@ -377,6 +379,7 @@ def _measured_anomaly(component: str, whole_band: Anomaly, ev: _MeasuredEvidence
     else:  # sector verdicts withheld: the overall level alone
         amplitude = bool(v.overall.flag and v.overall.direction == "increase")
         level_sectors = []
+    amplitude = amplitude or local_excess is not None
     spread = ev.shape[component].spread
     kind = {(False, False): "none", (True, False): "amplitude",
             (False, True): "spread", (True, True): "both"}[(amplitude, spread)]
@@ -394,6 +397,7 @@ def _measured_anomaly(component: str, whole_band: Anomaly, ev: _MeasuredEvidence
         f"{sync.sync_rms:.3f} mm/s, non-synchronous background {sync.background_rms:.3f} "
         f"mm/s over {sync.n_cycles} cycles. Level test: {v.explanation}. Shape test, "
         f"{ev.shape[component].explanation}."
+        + (f" Off the engine orders: {local_excess}." if local_excess else "")
         + ("" if phase.reliable else f" Crank phase: {phase.explanation}."))
     return replace(whole_band, flag=kind != "none", kind=kind,
                    sector_ratios=tuple(float(t.ratio) for t in v.sector_tests),
@@ -503,7 +507,12 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
         found = {c: compare_features(c, features[r.name][c], features[base.name][c],
                                      thresholds) for c in ok}
         if ev is not None:
-            found = {c: _measured_anomaly(c, found[c], ev, phase[r.name]) for c in ok}
+            local = background_excess(
+                {c: ev.sync[c] for c in ok}, {c: features[base.name][c].vrms_mm_s for c in ok},
+                {c: features[r.name][c].vrms_mm_s for c in ok}, r.fs_hz, r.rpm) \
+                if phase[r.name].reliable else {}
+            found = {c: _measured_anomaly(c, found[c], ev, phase[r.name], local.get(c))
+                     for c in ok}
         sources = attribute_sources(found)
         for c in r.components:
             f, fb = features[r.name][c], features[base.name][c]

@@ -34,7 +34,19 @@ uses the steps here, in this order:
    x1.25 per sector: remounting, temperature, load; an *estimate* until a site measures
    its own), because the within-record scatter does not see those and would call a 3 %
    difference between two quiet records "significant".
-5. **Shape** (:func:`shape_tests`). Kurtosis, crest factor and spectral centroid of the
+5. **Local non-synchronous rise** (:func:`background_excess`). A fault can raise a
+   part's vibration mostly *off* the engine orders (rough piston/liner contact, a
+   chaotic slap: the piston preset's background is 1.5x the healthy level while its
+   synchronous part rises only 1.3x), which the synchronous test cannot see. Ship
+   background and sensor noise reach every channel; a rise of one channel's
+   non-synchronous level far above the others' is the part's own. It is flagged when
+   the channel's whole-band RMS exceeds the model margin (x1.25) with significance
+   (per-cycle scatter, the record's Sidak threshold), the channel sees the engine (its
+   synchronous part at least half the healthy level; the crank phase established), and
+   its background, relative to the healthy level, is at least :data:`BACKGROUND_EXCESS_MIN` and
+   :data:`BACKGROUND_EXCESS_FACTOR` times the median of the other channels' (three or
+   more channels that passed their checks).
+6. **Shape** (:func:`shape_tests`). Kurtosis, crest factor and spectral centroid of the
    synchronous cycle count as "spread" only when their change exceeds the fixed threshold
    of :mod:`enginehealth.inference.anomaly` (+1, x1.5, x1.25) by ``z_crit`` jackknife
    standard errors (leave-one-cycle-out averages of record and baseline), ``z_crit`` from
@@ -226,6 +238,75 @@ def synchronous_part(band_mm_s: np.ndarray, samples_per_cycle: int,
     return synchronous_average(band_mm_s, samples_per_cycle, what)
 
 
+#: Background (non-synchronous) level relative to the healthy level from which a channel's
+#: own non-synchronous rise counts (half the healthy level), and how far above the other
+#: channels' median it must be (*estimates*, measured in ``benchmarks.diagnosis``).
+BACKGROUND_EXCESS_MIN = 0.5
+BACKGROUND_EXCESS_FACTOR = 3.0
+#: Channels needed to tell a part's own non-synchronous rise from a shared background.
+BACKGROUND_EXCESS_MIN_CHANNELS = 3
+#: Least power-weighted mean frequency of a part's own non-synchronous rise [Hz]: sensor
+#: noise integrated from acceleration sits at about 46 Hz over 10-1000 Hz and ship
+#: structure-borne background is low too, while rough contact and impacts are broadband
+#: (the piston preset's background: about 600 Hz). *Estimate*, measured in
+#: ``benchmarks.diagnosis``.
+BACKGROUND_MIN_CENTROID_HZ = 150.0
+
+
+def background_centroid_hz(avg: SynchronousAverage, fs_hz: float, rpm: float) -> float:
+    """Power-weighted mean frequency of a channel's non-synchronous part within the ISO
+    band [Hz]: sensor noise integrated from acceleration and structure-borne ship
+    background sit low (white acceleration noise gives about 46 Hz over 10-1000 Hz),
+    rough contact and impacts high."""
+    from enginehealth.signals.band import iso_band_hz
+
+    lo, hi = iso_band_hz(rpm)
+    power = np.sum(np.abs(np.fft.rfft(avg.residual, axis=1)) ** 2, axis=0)
+    f = np.fft.rfftfreq(avg.residual.shape[1], 1.0 / fs_hz)
+    inband = (f >= lo) & (f <= hi)
+    total = float(power[inband].sum())
+    return float((f[inband] * power[inband]).sum() / total) if total > 0.0 else 0.0
+
+
+def background_excess(sync: Mapping[str, SynchronousAverage],
+                      baseline_vrms_mm_s: Mapping[str, float],
+                      whole_band_vrms_mm_s: Mapping[str, float], fs_hz: float,
+                      rpm: float) -> dict[str, str]:
+    """Channels whose own non-synchronous level rose (module docstring, step 5):
+    component -> the explanation, for those flagged."""
+    from enginehealth.inference.statistics import sidak_threshold
+
+    comps = [c for c in sync if baseline_vrms_mm_s.get(c, 0.0) > 0.0]
+    if len(comps) < BACKGROUND_EXCESS_MIN_CHANNELS:
+        return {}
+    share = {c: sync[c].background_rms / baseline_vrms_mm_s[c] for c in comps}
+    _, z = sidak_threshold(FALSE_ALARM_RATE, TESTS_PER_JUDGED_COMPONENT * len(comps))
+    margin = MODEL_MARGINS.overall_log
+    out: dict[str, str] = {}
+    for c in comps:
+        others = float(np.median([share[o] for o in comps if o != c]))
+        ratio = whole_band_vrms_mm_s[c] / baseline_vrms_mm_s[c]
+        logs = np.log(np.maximum(sync[c].cycle_rms, 1e-12))
+        se = float(np.std(logs, ddof=1) / math.sqrt(logs.size)) if logs.size > 2 else 0.0
+        excess = math.log(ratio) - margin
+        significant = excess > 0.0 and (se == 0.0 or excess / se > z)
+        engine_seen = sync[c].sync_rms >= BACKGROUND_EXCESS_MIN * baseline_vrms_mm_s[c]
+        if not (significant and engine_seen and share[c] >= BACKGROUND_EXCESS_MIN
+                and share[c] >= BACKGROUND_EXCESS_FACTOR * others):
+            continue
+        centroid = background_centroid_hz(sync[c], fs_hz, rpm)
+        if centroid >= BACKGROUND_MIN_CENTROID_HZ:
+            out[c] = (f"non-synchronous level {sync[c].background_rms:.3f} mm/s is "
+                      f"{share[c]:.2f}x the healthy level against a median {others:.2f}x on "
+                      f"the other channels, and the whole-band RMS is {ratio:.2f}x the "
+                      f"baseline's (> {math.exp(margin):.2f}x, z = "
+                      f"{excess / se if se else math.inf:.1f} > {z:.1f}), centred at "
+                      f"{centroid:.0f} Hz (above {BACKGROUND_MIN_CENTROID_HZ:g} Hz, where "
+                      "sensor noise and ship background sit below): the part's own "
+                      "vibration off the engine orders rose")
+    return out
+
+
 #: Shape statistics tested per component (kurtosis, crest factor, centroid).
 SHAPE_TESTS = 3
 #: Tests per component in the record's Sidak family: levels and shape.
@@ -345,7 +426,13 @@ __all__ = [
     "SHAPE_TESTS",
     "ShapeTest",
     "TESTS_PER_JUDGED_COMPONENT",
+    "BACKGROUND_EXCESS_FACTOR",
+    "BACKGROUND_EXCESS_MIN",
+    "BACKGROUND_EXCESS_MIN_CHANNELS",
+    "BACKGROUND_MIN_CENTROID_HZ",
     "align_phase",
+    "background_centroid_hz",
+    "background_excess",
     "is_measured",
     "level_verdicts",
     "sensor_verdict",
