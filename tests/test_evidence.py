@@ -1,0 +1,62 @@
+"""The local non-synchronous rise (evidence, step 5) on signals built by hand.
+
+Five channels carry the same engine cycle (a synchronous pulse train); one of them gets
+extra non-synchronous content. High-frequency broadband noise on one channel (rough
+contact) is that part's own rise; the same amount of low-frequency noise (what white
+acceleration noise becomes when integrated to velocity) or the same noise on every
+channel (ship background) is not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.signal as ss
+
+from enginehealth.inference.evidence import (
+    BACKGROUND_MIN_CENTROID_HZ,
+    background_centroid_hz,
+    background_excess,
+    synchronous_part,
+)
+
+S, N, FS, RPM = 256, 30, 256 * 1600.0 / 120.0, 1600.0
+COMPONENTS = ("piston", "crankshaft", "camshaft", "timing_gear", "valve_train")
+
+
+def _engine(seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    cycle = np.convolve(rng.standard_normal(S), np.hanning(9), "same")
+    return np.tile(cycle / np.sqrt(np.mean(cycle ** 2)), N)
+
+
+def _noise(band: tuple[float, float], rms: float, seed: int) -> np.ndarray:
+    sos = ss.butter(4, band, btype="bandpass", fs=FS, output="sos")
+    x = ss.sosfilt(sos, np.random.default_rng(seed).standard_normal(S * N))
+    return rms * x / np.sqrt(np.mean(x ** 2))
+
+
+def _judge(signals: dict[str, np.ndarray]) -> dict[str, str]:
+    sync = {c: synchronous_part(x, S, c) for c, x in signals.items()}
+    base = {c: 1.0 for c in signals}  # healthy level: the engine cycle's RMS
+    whole = {c: float(np.sqrt(np.mean(x ** 2))) for c, x in signals.items()}
+    return background_excess(sync, base, whole, FS, RPM)
+
+
+def test_high_frequency_noise_on_one_channel_is_that_parts_own_rise():
+    signals = {c: _engine(k) for k, c in enumerate(COMPONENTS)}
+    signals["piston"] = signals["piston"] + _noise((300.0, 1000.0), 1.5, 1)
+    assert list(_judge(signals)) == ["piston"]
+
+
+def test_low_frequency_noise_is_not():
+    signals = {c: _engine(k) for k, c in enumerate(COMPONENTS)}
+    signals["piston"] = signals["piston"] + _noise((10.0, 80.0), 1.5, 1)
+    assert _judge(signals) == {}
+    avg = synchronous_part(signals["piston"], S, "piston")
+    assert background_centroid_hz(avg, FS, RPM) < BACKGROUND_MIN_CENTROID_HZ
+
+
+def test_the_same_noise_on_every_channel_is_background():
+    signals = {c: _engine(k) + _noise((300.0, 1000.0), 1.5, 10 + k)
+               for k, c in enumerate(COMPONENTS)}
+    assert _judge(signals) == {}
