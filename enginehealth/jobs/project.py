@@ -75,8 +75,10 @@ class Project:
         Raises
         ------
         ConfigError
-            An unknown name, or a scenario that takes a parameter out of its range.
+            An unknown name, a name given twice, or a scenario that takes a parameter
+            out of its range.
         """
+        no_duplicates(list(names), "scenario")
         chosen = resolve(list(names) if names else list(self.scenarios), self.scenarios)
         self.check(chosen)
         return chosen

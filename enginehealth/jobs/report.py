@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from enginehealth.fileio import check_output_dir
-from enginehealth.jobs.project import Project, no_duplicates
+from enginehealth.jobs.project import Project
 from enginehealth.jobs.scoring import assess_results
 from enginehealth.model.result import SimulationResult
 from enginehealth.model.runtime import Runtime
@@ -74,7 +74,6 @@ def report(names: Sequence[str] = (), *, project: Project | None = None,
     from enginehealth.reports.writer import write_report
 
     project = project or Project.load()
-    no_duplicates(list(names), "scenario")
     scenarios = project.select(names)
     if out is not None:  # fail before the long run
         check_output_dir(out, ["summary.csv", "fmea.md", *(s.name for s in scenarios)])

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from enginehealth.fileio import check_output_dir
-from enginehealth.jobs.project import Project, no_duplicates
+from enginehealth.jobs.project import Project
 from enginehealth.model.result import SimulationResult
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.simulate import SimulationSettings, simulate_many
@@ -41,7 +41,6 @@ def simulate_scenarios(names: Sequence[str] = (), *, project: Project | None = N
     from enginehealth.reports.timeseries import write_simulations
 
     project = project or Project.load()
-    no_duplicates(list(names), "scenario")
     scenarios = project.select(names)
     check_output_dir(out, [s.name for s in scenarios])  # fail before the long run
     results = simulate_many(scenarios, project.params, settings, jobs, progress, runtime)
