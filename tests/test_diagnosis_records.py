@@ -168,3 +168,19 @@ def test_a_record_named_like_the_reports_own_files_gets_its_own_folder(sims, run
     path = as_csv(tmp_path / "summary.csv.csv", sims["medium-rpm"])
     got = assess_records([path], rpm=1600.0, settings=SETTINGS, runtime=runtime)
     assert got.assessment.scenarios == ["summary.csv-2"]
+
+
+def test_one_gain_on_every_channel_is_a_calibration_difference_not_a_fault(sims, runtime,
+                                                                           tmp_path):
+    """Another mount or amplifier gain multiplies every channel alike; the engine did not
+    change. A fault under the same gain still shows: the piston's rise is its own."""
+    healthy = as_csv(tmp_path / "gain.csv", sims["medium-rpm"], 90.0,
+                     change=lambda c, x: 1.4 * x)
+    faulty = as_csv(tmp_path / "gainpf.csv", sims["piston-fault"], 90.0,
+                    change=lambda c, x: 1.4 * x)
+    got, s = _assess([healthy, faulty], runtime)
+    assert not s[s["scenario"] == "gain"]["anomaly"].any()
+    assert any("calibration difference" in n and "x1.40" in n for n in got.notes)
+    f = s[s["scenario"] == "gainpf"].set_index("component")
+    assert bool(f.loc["piston", "anomaly"])
+    assert not any("gainpf" in n and "calibration difference" in n for n in got.notes)

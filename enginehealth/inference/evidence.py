@@ -307,6 +307,55 @@ def background_excess(sync: Mapping[str, SynchronousAverage],
     return out
 
 
+#: A uniform gain on every channel (another mount, another amplifier gain): the channels'
+#: synchronous level ratios agree within 10 %, the common ratio is at least 10 % off 1,
+#: and each channel's sector shape (sector level / channel level) agrees within 0.2 of
+#: the channel's level in every sector (a fault that doubles one sector of equal share
+#: moves it by about 0.8; the measured records' quiet valve-train sectors differ from the
+#: model's by about 0.07). *Estimates*; at least 3 channels.
+GAIN_AGREEMENT = 1.10
+GAIN_MIN_FACTOR = 1.10
+GAIN_SHAPE_TOLERANCE = 0.2
+GAIN_MIN_CHANNELS = 3
+
+
+def uniform_gain(record: Mapping[str, SynchronousAverage],
+                 baseline: Mapping[str, SynchronousAverage]) -> tuple[float, bool, str]:
+    """Whether a record differs from its baseline by one gain on every channel with the
+    crank-angle shape unchanged: ``(common gain, uniform, explanation)``. Compared on
+    the bias-corrected synchronous levels, so neither background nor noise enters."""
+    comps = [c for c in record if c in baseline and record[c].sync_rms > 0.0
+             and baseline[c].sync_rms > 0.0]
+    if len(comps) < GAIN_MIN_CHANNELS:
+        return math.nan, False, (f"{len(comps)} channel(s): a uniform gain needs at least "
+                                 f"{GAIN_MIN_CHANNELS} to be told from a level change")
+    logs = {c: math.log(record[c].sync_rms / baseline[c].sync_rms) for c in comps}
+    common = float(np.median(list(logs.values())))
+    per = ", ".join(f"{c} x{math.exp(v):.2f}" for c, v in logs.items())
+    off = [c for c in comps if abs(logs[c] - common) > math.log(GAIN_AGREEMENT)]
+    if off:
+        return math.exp(common), False, (f"not one gain: {', '.join(off)} differ(s) from the "
+                                         f"common x{math.exp(common):.2f} by more than "
+                                         f"{GAIN_AGREEMENT - 1:.0%} ({per})")
+    worst, where = 0.0, ""
+    for c in comps:
+        rs = record[c].sector_sync_rms / record[c].sync_rms
+        bs = baseline[c].sector_sync_rms / baseline[c].sync_rms
+        change = np.abs(rs - bs)
+        j = int(np.argmax(change))
+        if change[j] > worst:
+            worst, where = float(change[j]), f"{c} sector {j * 45}-{(j + 1) * 45} deg"
+    if worst > GAIN_SHAPE_TOLERANCE:
+        return math.exp(common), False, (f"one gain x{math.exp(common):.2f} ({per}) but the "
+                                         f"shape changed at {where} (by {worst:.2f} of the "
+                                         f"channel's level, allowed {GAIN_SHAPE_TOLERANCE:g})")
+    uniform = abs(common) >= math.log(GAIN_MIN_FACTOR)
+    return math.exp(common), uniform, (f"every channel x{math.exp(common):.2f} of the baseline "
+                                       f"({per}) with the crank-angle shape unchanged (every "
+                                       f"sector within {GAIN_SHAPE_TOLERANCE:g} of the "
+                                       "channel's level)")
+
+
 #: Shape statistics tested per component (kurtosis, crest factor, centroid).
 SHAPE_TESTS = 3
 #: Tests per component in the record's Sidak family: levels and shape.
@@ -430,6 +479,10 @@ __all__ = [
     "BACKGROUND_EXCESS_MIN",
     "BACKGROUND_EXCESS_MIN_CHANNELS",
     "BACKGROUND_MIN_CENTROID_HZ",
+    "GAIN_AGREEMENT",
+    "GAIN_MIN_CHANNELS",
+    "GAIN_MIN_FACTOR",
+    "GAIN_SHAPE_TOLERANCE",
     "align_phase",
     "background_centroid_hz",
     "background_excess",
@@ -439,4 +492,5 @@ __all__ = [
     "shape_tests",
     "synchronous_part",
     "trimmed",
+    "uniform_gain",
 ]

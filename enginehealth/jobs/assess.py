@@ -532,45 +532,31 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                            dict(diagnosis.aligned))
 
 
-#: Smallest common gain between a record and its baseline called a calibration
-#: difference [-]: below 10 % it is within the repeatability of a measurement point.
-CALIBRATION_MIN_FACTOR = 1.10
-
-
 def _calibration(diagnosis: Any, baselines: Mapping[str, VibrationRecord]
                  ) -> dict[str, tuple[float, str]]:
     """Records whose difference from their baseline is one uniform gain on every channel
     with unchanged shape (another sensor mount, another amplifier gain): record -> (gain,
-    explanation). Needs two or more channels that passed their checks. The record's
-    engine-synchronous part is compared (its cycle average, repeated): the background a
-    measured record carries would otherwise change the shape of its quiet sectors."""
-    from enginehealth.inference.fingerprint import (
-        calibration_offset,
-        fingerprint_from_record,
-        record_levels,
-    )
+    explanation) (:func:`enginehealth.inference.evidence.uniform_gain`, on the
+    synchronous parts of the channels that passed their checks)."""
+    from enginehealth.inference.diagnosis import band_limited
+    from enginehealth.inference.evidence import synchronous_part, uniform_gain
 
     out: dict[str, tuple[float, str]] = {}
     for name in diagnosis.records:
         judged = diagnosis.of(name)
         ok = [c for c, j in judged.items() if j.sensor_check == "ok"]
-        if len(ok) < 2 or not diagnosis.phase[name].reliable:
+        if not diagnosis.phase[name].reliable:
             continue
-        rec = diagnosis.aligned[name]
+        rec, base = diagnosis.aligned[name], baselines[name]
         s = rec.samples_per_cycle
-        n = rec.n_samples // s
-        sync = {c: np.tile(rec.velocity_mm_s[c][:n * s].reshape(n, s).mean(axis=0), n)
-                for c in ok}
-        rec = dataclasses.replace(rec, velocity_mm_s=sync, crank_deg=rec.crank_deg[:n * s])
-        base = baselines[name]
-        base = dataclasses.replace(base, velocity_mm_s={c: base.velocity_mm_s[c] for c in ok})
-        found = calibration_offset(record_levels(rec), fingerprint_from_record(base))
-        gain = max(found.factor, 1.0 / found.factor)
-        if found.uniform and gain >= CALIBRATION_MIN_FACTOR:
-            out[name] = (found.factor, "calibration difference, not a component fault: "
-                         f"{found.explanation}; the record is judged against the baseline "
-                         f"scaled by {found.factor:.3f} (check the sensors' gains and "
-                         "mounting against the baseline's)")
+        rb, bb = band_limited(rec), band_limited(base)
+        factor, uniform, text = uniform_gain(
+            {c: synchronous_part(rb[c], s, c) for c in ok},
+            {c: synchronous_part(bb[c], s, c) for c in ok})
+        if uniform:
+            out[name] = (factor, f"calibration difference, not a component fault: {text}; "
+                         f"the record is judged against the baseline scaled by {factor:.3f} "
+                         "(check the sensors' gains and mounting against the baseline's)")
     return out
 
 
