@@ -17,6 +17,7 @@ from click.testing import CliRunner
 
 from enginehealth.cli import FiniteFloat, cli
 from enginehealth.fileio import STALE_AFTER_S, remove_stale
+from tests.procs import alive, children
 
 ROOT = Path(__file__).resolve().parents[1]
 MAIN = "from enginehealth.cli import main; main()"
@@ -26,28 +27,6 @@ LINUX = sys.platform.startswith("linux")
 @pytest.fixture
 def runner() -> CliRunner:
     return CliRunner()
-
-
-def _children(pid: int) -> list[int]:
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/stat") as fh:
-                    fields = fh.read().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid and fields[0] != "Z":
-                out.append(int(entry))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 def _start(args: list[str], cwd: Path) -> subprocess.Popen[str]:
@@ -70,7 +49,7 @@ def warm_cache(tmp_path_factory) -> None:
 def _wait_for_workers(proc: subprocess.Popen[str], timeout: float = 60.0) -> None:
     """Until the run has forked its first workers (it is simulating)."""
     end = time.monotonic() + timeout
-    while not _children(proc.pid):
+    while not children(proc.pid):
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < end, "no worker started"
         time.sleep(0.02)
@@ -87,7 +66,7 @@ def test_a_signal_during_report_is_one_line_and_its_exit_code(warm_cache, tmp_pa
                                                                code):
     with _start(["report", "--out", "rep"], tmp_path) as proc:
         _wait_for_workers(proc)
-        workers = _children(proc.pid)
+        workers = children(proc.pid)
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=60)
     assert proc.returncode == code
@@ -95,7 +74,7 @@ def test_a_signal_during_report_is_one_line_and_its_exit_code(warm_cache, tmp_pa
     assert not (tmp_path / "rep").exists()
     assert _leftovers(tmp_path) == []
     time.sleep(0.5)
-    assert not [w for w in workers if _alive(w)]
+    assert not [w for w in workers if alive(w)]
 
 
 @pytest.mark.skipif(not LINUX or (os.cpu_count() or 1) < 2, reason="needs /proc, 2 cores")

@@ -20,6 +20,7 @@ from enginehealth.parallel import (
     stream_batches,
     worker_init,
 )
+from tests.procs import alive, children
 
 ROOT = Path(__file__).resolve().parents[1]
 LINUX = sys.platform.startswith("linux")
@@ -91,30 +92,6 @@ def test_worker_init_ignores_sigint_in_the_worker():
     assert signal.getsignal(signal.SIGINT) != signal.SIG_IGN  # not in this process
 
 
-def _children(pid: int) -> list[int]:
-    """Live (not zombie) child processes of ``pid``, from /proc."""
-    out = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as fh:
-                fields = fh.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid and fields[0] != "Z":
-            out.append(int(entry))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
 def _wait_for(predicate, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -150,12 +127,12 @@ def test_workers_die_when_the_parent_is_sigkilled(poll_only, tmp_path):
                           stdout=subprocess.PIPE, text=True) as proc:
         try:
             assert proc.stdout.readline().strip() == "started"
-            assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 20)
-            workers = _children(proc.pid)
+            assert _wait_for(lambda: len(children(proc.pid)) >= 2, 20)
+            workers = children(proc.pid)
             proc.send_signal(signal.SIGKILL)
             proc.wait(10)
-            assert _wait_for(lambda: not any(_alive(w) for w in workers), 5), \
-                f"workers {[w for w in workers if _alive(w)]} outlived their parent"
+            assert _wait_for(lambda: not any(alive(w) for w in workers), 5), \
+                f"workers {[w for w in workers if alive(w)]} outlived their parent"
         finally:
             if proc.poll() is None:
                 proc.kill()
