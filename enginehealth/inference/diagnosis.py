@@ -52,6 +52,7 @@ from enginehealth.inference.evidence import (
     shape_tests,
     synchronous_part,
     trimmed,
+    uniform_gain,
 )
 from enginehealth.inference.knowledge import Knowledge, Match, load_knowledge
 from enginehealth.inference.settings import InferenceSettings
@@ -166,6 +167,9 @@ class Diagnosis:
         Zone table and likelihoods used.
     phase : dict[str, PhaseInfo]
         Record -> how its crank angle is known.
+    gain : dict[str, tuple[float, bool, str]]
+        Measured record -> :func:`~enginehealth.inference.evidence.uniform_gain` of its
+        channels that passed their checks against the baseline (phase established only).
     aligned : dict[str, VibrationRecord]
         Record -> the record as judged (a measured one trimmed to start at firing TDC).
     """
@@ -178,6 +182,7 @@ class Diagnosis:
     thresholds: AnomalyThresholds
     settings: InferenceSettings = field(repr=False)
     phase: dict[str, PhaseInfo] = field(default_factory=dict)
+    gain: dict[str, tuple[float, bool, str]] = field(default_factory=dict)
     aligned: dict[str, VibrationRecord] = field(default_factory=dict, repr=False)
 
     @property
@@ -307,7 +312,9 @@ class _MeasuredEvidence:
     """What a measured record's judgement rests on besides its features."""
 
     sensor: dict[str, str]
+    band: dict[str, np.ndarray]
     sync: dict[str, SynchronousAverage]
+    base_sync: dict[str, SynchronousAverage]
     verdicts: dict[str, LevelVerdict]
     sync_features: dict[str, Features]
     base_sync_features: dict[str, Features]
@@ -356,7 +363,7 @@ def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
     shape = {c: shape_tests(band[c], base_band[c], s, record.fs_hz, record.rpm, len(ok))
              for c in ok}
     return record, phase, _MeasuredEvidence(
-        sensor=sensor, sync=sync, verdicts=verdicts,
+        sensor=sensor, band=band, sync=sync, base_sync=base_sync, verdicts=verdicts,
         sync_features={c: features_of(sync[c], record) for c in ok},
         base_sync_features={c: features_of(base_sync[c], record) for c in ok},
         shape=shape)
@@ -479,9 +486,9 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
     features: dict[str, dict[str, Features]] = {}
     bands: dict[str, dict[str, np.ndarray]] = {}
 
-    def featured(rec: VibrationRecord) -> None:
+    def featured(rec: VibrationRecord, band: dict[str, np.ndarray] | None = None) -> None:
         if rec.name not in features:
-            bands[rec.name] = band_limited(rec)
+            bands[rec.name] = band if band is not None else band_limited(rec)
             features[rec.name] = _features(rec, bands[rec.name])
 
     for base in {b.name: b for b in baselines.values()}.values():
@@ -497,7 +504,7 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
         else:
             phase[r.name] = KNOWN_PHASE
         judged.append(r)
-        featured(r)
+        featured(r, measured[r.name].band if r.name in measured else None)
 
     judgements: list[Judgement] = []
     for r in judged:
@@ -557,7 +564,9 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
         baseline_of={r.name: baselines[r.name].name for r in records},
         components_of={r.name: r.components for r in records},
         traces=traces, knowledge=knowledge, thresholds=thresholds, settings=settings,
-        phase=phase, aligned={r.name: r for r in judged})
+        phase=phase, aligned={r.name: r for r in judged},
+        gain={name: uniform_gain(ev.sync, ev.base_sync) for name, ev in measured.items()
+              if phase[name].reliable})
 
 
 __all__ = [

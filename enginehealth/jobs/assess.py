@@ -506,7 +506,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         del rec
 
     diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge)
-    calibrated = _calibration(diagnosis, baselines)
+    calibrated = _calibration(diagnosis)
     if calibrated:  # judge against the baseline at the common gain: what is left is real
         for n, (factor, text) in calibrated.items():
             notes.append(f"{analysed[n].path}: {text}")
@@ -532,32 +532,15 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                            dict(diagnosis.aligned))
 
 
-def _calibration(diagnosis: Any, baselines: Mapping[str, VibrationRecord]
-                 ) -> dict[str, tuple[float, str]]:
+def _calibration(diagnosis: Any) -> dict[str, tuple[float, str]]:
     """Records whose difference from their baseline is one uniform gain on every channel
     with unchanged shape (another sensor mount, another amplifier gain): record -> (gain,
-    explanation) (:func:`enginehealth.inference.evidence.uniform_gain`, on the
-    synchronous parts of the channels that passed their checks)."""
-    from enginehealth.inference.diagnosis import band_limited
-    from enginehealth.inference.evidence import synchronous_part, uniform_gain
-
-    out: dict[str, tuple[float, str]] = {}
-    for name in diagnosis.records:
-        judged = diagnosis.of(name)
-        ok = [c for c, j in judged.items() if j.sensor_check == "ok"]
-        if not diagnosis.phase[name].reliable:
-            continue
-        rec, base = diagnosis.aligned[name], baselines[name]
-        s = rec.samples_per_cycle
-        rb, bb = band_limited(rec), band_limited(base)
-        factor, uniform, text = uniform_gain(
-            {c: synchronous_part(rb[c], s, c) for c in ok},
-            {c: synchronous_part(bb[c], s, c) for c in ok})
-        if uniform:
-            out[name] = (factor, f"calibration difference, not a component fault: {text}; "
-                         f"the record is judged against the baseline scaled by {factor:.3f} "
-                         "(check the sensors' gains and mounting against the baseline's)")
-    return out
+    explanation), from :attr:`Diagnosis.gain
+    <enginehealth.inference.diagnosis.Diagnosis.gain>`."""
+    return {name: (factor, f"calibration difference, not a component fault: {text}; "
+                   f"the record is judged against the baseline scaled by {factor:.3f} "
+                   "(check the sensors' gains and mounting against the baseline's)")
+            for name, (factor, uniform, text) in diagnosis.gain.items() if uniform}
 
 
 def save_baseline(assessed: AssessedRecords, path: str | Path) -> Path:
