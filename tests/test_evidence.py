@@ -16,8 +16,8 @@ from enginehealth.inference.evidence import (
     BACKGROUND_MIN_CENTROID_HZ,
     background_centroid_hz,
     background_excess,
-    synchronous_part,
 )
+from enginehealth.inference.synchronous import synchronous_average
 
 S, N, FS, RPM = 256, 30, 256 * 1600.0 / 120.0, 1600.0
 COMPONENTS = ("piston", "crankshaft", "camshaft", "timing_gear", "valve_train")
@@ -36,7 +36,7 @@ def _noise(band: tuple[float, float], rms: float, seed: int) -> np.ndarray:
 
 
 def _judge(signals: dict[str, np.ndarray]) -> dict[str, str]:
-    sync = {c: synchronous_part(x, S, c) for c, x in signals.items()}
+    sync = {c: synchronous_average(x, S, c) for c, x in signals.items()}
     base = {c: 1.0 for c in signals}  # healthy level: the engine cycle's RMS
     whole = {c: float(np.sqrt(np.mean(x ** 2))) for c, x in signals.items()}
     return background_excess(sync, base, whole, FS, RPM)
@@ -52,7 +52,7 @@ def test_low_frequency_noise_is_not():
     signals = {c: _engine(k) for k, c in enumerate(COMPONENTS)}
     signals["piston"] = signals["piston"] + _noise((10.0, 80.0), 1.5, 1)
     assert _judge(signals) == {}
-    avg = synchronous_part(signals["piston"], S, "piston")
+    avg = synchronous_average(signals["piston"], S, "piston")
     assert background_centroid_hz(avg, FS, RPM) < BACKGROUND_MIN_CENTROID_HZ
 
 

@@ -50,14 +50,13 @@ from enginehealth.inference.evidence import (
     level_verdicts,
     sensor_verdict,
     shape_tests,
-    synchronous_part,
     trimmed,
     uniform_gain,
 )
 from enginehealth.inference.knowledge import Knowledge, Match, load_knowledge
 from enginehealth.inference.settings import InferenceSettings
 from enginehealth.inference.statistics import LevelVerdict
-from enginehealth.inference.synchronous import SynchronousAverage
+from enginehealth.inference.synchronous import SynchronousAverage, synchronous_average
 from enginehealth.signals.record import VibrationRecord
 
 #: Window of the running RMS behind the impact and risk traces [crank deg]: one sector,
@@ -349,8 +348,8 @@ def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
     record = trimmed(record, start)
     band = band_limited(record) if start else band
     s = record.samples_per_cycle
-    sync = {c: synchronous_part(band[c], s, f"{record.name}: {c}") for c in ok}
-    base_sync = {c: synchronous_part(base_band[c], s, f"{baseline.name}: {c}") for c in ok}
+    sync = {c: synchronous_average(band[c], s, f"{record.name}: {c}") for c in ok}
+    base_sync = {c: synchronous_average(base_band[c], s, f"{baseline.name}: {c}") for c in ok}
     verdicts = level_verdicts(sync, base_sync,
                               baseline.provenance.get("source") == "simulation",
                               baseline.provenance.get("sync_levels"))

@@ -19,7 +19,8 @@ uses the steps here, in this order:
    :data:`~enginehealth.inference.phase.PHASE_MIN_CONFIDENCE` the phase is left as
    assumed and every sector-based verdict and failure-mode match is withheld; overall
    RMS, zone, impact and risk still stand.
-3. **Synchronous and background** (:func:`synchronous_part`). Time-synchronous averaging
+3. **Synchronous and background**
+   (:func:`~enginehealth.inference.synchronous.synchronous_average`). Averaging
    over the record's cycles separates what the engine makes (synchronous, repeats every
    cycle) from non-synchronous ship background and sensor noise. The ISO RMS and zone stay
    on the whole band signal, as the standard defines them; level statistics and shape
@@ -81,7 +82,6 @@ from enginehealth.inference.synchronous import (
     SyncLevels,
     as_cycles,
     sync_levels,
-    synchronous_average,
 )
 from enginehealth.signals.record import VibrationRecord
 
@@ -230,12 +230,6 @@ def trimmed(record: VibrationRecord, start: int) -> VibrationRecord:
     return replace(record, crank_deg=record.crank_deg[:n],
                    velocity_mm_s={c: v[keep] for c, v in record.velocity_mm_s.items()},
                    provenance={**record.provenance, "trimmed_samples": start})
-
-
-def synchronous_part(band_mm_s: np.ndarray, samples_per_cycle: int,
-                     what: str) -> SynchronousAverage:
-    """Synchronous average and background of one channel (module docstring, step 3)."""
-    return synchronous_average(band_mm_s, samples_per_cycle, what)
 
 
 #: Background (non-synchronous) level relative to the healthy level from which a channel's
@@ -490,7 +484,6 @@ __all__ = [
     "level_verdicts",
     "sensor_verdict",
     "shape_tests",
-    "synchronous_part",
     "trimmed",
     "uniform_gain",
 ]
