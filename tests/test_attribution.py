@@ -8,7 +8,12 @@ import dataclasses
 import pytest
 
 from enginehealth.errors import InputError
-from enginehealth.inference.anomaly import TRANSMITTED_FRACTION, Anomaly, attribute_sources
+from enginehealth.inference.anomaly import (
+    TRANSMITTED_FRACTION,
+    UNFLAGGED_SOURCE_CHANGE,
+    Anomaly,
+    attribute_sources,
+)
 
 
 def _anomaly(component: str, ratio: float, flag: bool = True) -> Anomaly:
@@ -49,3 +54,39 @@ def test_exactly_at_the_fraction_stays_a_source():
     # +80 % against +100 %: 0.8 x 1.0 == 0.8 exactly in floating point; "below" is strict
     found = {"crankshaft": _anomaly("crankshaft", 2.0), "piston": _anomaly("piston", 1.8)}
     assert attribute_sources(found) == {"crankshaft": None, "piston": None}
+
+
+def test_measured_changes_replace_the_whole_band_ratio():
+    # whole band: piston 1.30 (sensor noise on its channel) vs crankshaft 1.35 -> two
+    # sources; the synchronous levels (1.06 vs 1.35) show the piston's rise is passed on
+    found = {"crankshaft": _anomaly("crankshaft", 1.35), "piston": _anomaly("piston", 1.30)}
+    assert attribute_sources(found) == {"crankshaft": None, "piston": None}
+    assert attribute_sources(found, changes={"crankshaft": 1.35, "piston": 1.06}) == {
+        "crankshaft": None, "piston": "crankshaft"}
+
+
+def test_an_unflagged_larger_change_is_the_source_of_a_flagged_neighbour():
+    # a worn bearing: crankshaft +10 % over the cycle (inside the level test's margin),
+    # piston +5 % overall but flagged in one sector -> the crankshaft is the source
+    found = {"crankshaft": _anomaly("crankshaft", 1.10, flag=False),
+             "piston": _anomaly("piston", 1.05), "camshaft": _anomaly("camshaft", 1.0,
+                                                                     flag=False)}
+    assert UNFLAGGED_SOURCE_CHANGE == pytest.approx(0.05)
+    assert attribute_sources(found) == {"crankshaft": None, "piston": None, "camshaft": None}
+    got = attribute_sources(found, unflagged_min_change=UNFLAGGED_SOURCE_CHANGE)
+    assert got == {"crankshaft": None, "piston": "crankshaft", "camshaft": None}
+
+
+def test_an_unflagged_change_below_the_minimum_or_comparable_is_not_a_source():
+    small = {"crankshaft": _anomaly("crankshaft", 1.04, flag=False),
+             "piston": _anomaly("piston", 1.01)}
+    assert attribute_sources(small, unflagged_min_change=0.05) == {
+        "crankshaft": None, "piston": None}
+    comparable = {"crankshaft": _anomaly("crankshaft", 1.10, flag=False),
+                  "piston": _anomaly("piston", 1.09)}
+    assert attribute_sources(comparable, unflagged_min_change=0.05) == {
+        "crankshaft": None, "piston": None}
+    nothing_flagged = {"crankshaft": _anomaly("crankshaft", 1.50, flag=False),
+                       "piston": _anomaly("piston", 1.0, flag=False)}
+    assert attribute_sources(nothing_flagged, unflagged_min_change=0.05) == {
+        "crankshaft": None, "piston": None}

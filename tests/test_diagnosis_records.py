@@ -190,3 +190,29 @@ def test_one_gain_on_every_channel_is_a_calibration_difference_not_a_fault(sims,
     assert len(note) == 1 and "piston depart(s) from that gain" in note[0]
     assert not f.drop(index="piston")["anomaly"].any() or \
         f.drop(index="piston")["failure_mode"].str.startswith("transmitted").all()
+
+
+def test_a_small_bearing_fault_is_the_crankshafts_though_the_piston_shows_it_first(
+        runtime, tmp_path):
+    """A quarter of the crankshaft-fault preset (damping 0.825, bearing clearance 1.375) at
+    2200 rpm: the crankshaft's level rises about 10 % over the whole cycle, inside the
+    level test's 10 % margin against the model, while the piston, fed through the
+    connecting rod, rises about 2x in the sector before firing TDC and passes its test
+    alone. The largest change is the crankshaft's (the model: +10.5 % against the
+    piston's +6 %; a piston fault leaves the crankshaft within 1 %): it is the source, the
+    piston's rise is transmitted (anomaly.UNFLAGGED_SOURCE_CHANGE)."""
+    import dataclasses
+
+    fault = dataclasses.replace(PRESETS["crankshaft-fault"], name="bearing-quarter",
+                                rpm=2200.0, crankshaft_damping_factor=0.825,
+                                bearing_clearance_factor=1.375)
+    sim = simulate(fault, settings=SETTINGS, runtime=runtime)
+    path = as_csv(tmp_path / "bearing.csv", sim, 200.0, seed=4)
+    got = assess_records([path], rpm=2200.0, settings=SETTINGS, runtime=runtime)
+    s = got.assessment.summary.set_index("component")
+    assert s.loc["crankshaft", "anomaly"], s[["anomaly", "failure_mode"]]
+    assert not s.loc["crankshaft", "failure_mode"].startswith("transmitted")
+    assert not s.loc["piston", "anomaly"] or \
+        s.loc["piston", "failure_mode"] == "transmitted from crankshaft"
+    for c in ("camshaft", "timing_gear", "valve_train"):
+        assert not s.loc[c, "anomaly"] or s.loc[c, "failure_mode"].startswith("transmitted")

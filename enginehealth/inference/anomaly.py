@@ -70,6 +70,7 @@ exactly 1 and changes of exactly 0, so a healthy scenario, its own baseline, nev
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -483,28 +484,53 @@ def detect_anomaly(signal_mm_s: np.ndarray, baseline_mm_s: np.ndarray, fs_hz: fl
 #: couplings of the model, the structure of the engine), so the source shows the largest
 #: relative change; within 20 % of it a second, independent source stays possible.
 TRANSMITTED_FRACTION = 0.8
+#: A component without a flag of its own is still the source of a flagged neighbour's
+#: rise when its own level rose by at least this fraction and more than the neighbour's
+#: by :data:`TRANSMITTED_FRACTION`. A worn main bearing raises the crankshaft's level
+#: over the whole cycle by about 10 % at a quarter of the preset's clearance (inside the
+#: 10 % margin of the level test against the model) while the piston, fed through the
+#: connecting rod, shows the same fault as a 2x rise in the one sector before firing TDC,
+#: which alone passes its test. 5 % is 2.5x the spread of a healthy engine's synchronous
+#: level over load 0.5-1.0 against the model at load 0.75 (benchmarks/README.md,
+#: section 5: "healthy RMS ratio ... (max) 1.02").
+UNFLAGGED_SOURCE_CHANGE = 0.05
 
 
 def attribute_sources(anomalies: dict[str, Anomaly],
-                      fraction: float = TRANSMITTED_FRACTION) -> dict[str, str | None]:
+                      fraction: float = TRANSMITTED_FRACTION,
+                      changes: Mapping[str, float] | None = None,
+                      unflagged_min_change: float | None = None) -> dict[str, str | None]:
     """For each flagged component, the component it is transmitted from (None = a source).
 
-    The source is the flagged component with the largest overall level change
-    ``deviation_ratio - 1``; another flagged component is *transmitted* when its own change
-    is below ``fraction`` of the source's. Components without a flag map to None.
+    The source is the flagged component with the largest level change ``ratio - 1``;
+    another flagged component is *transmitted* when its own change is below ``fraction``
+    of the source's. ``ratio`` is ``changes[c]`` where given (a measured record passes the
+    ratio of its synchronous levels: sensor noise and ship background inflate every
+    channel's whole-band ratio by their own share and so blur which part changed most),
+    else the whole-band ``deviation_ratio``. With ``unflagged_min_change``, a component
+    without a flag whose change is at least that competes as the source too (a flagged
+    component may then map to a component that is not flagged: the caller flags it as
+    the source, see :data:`UNFLAGGED_SOURCE_CHANGE`). Components without a flag map to
+    None.
     """
     if not 0.0 < fraction <= 1.0:
         raise InputError(f"attribute_sources: fraction = {fraction!r} must be in (0, 1]")
-    flagged = {c: a for c, a in anomalies.items() if a.flag}
+    known = dict(changes or {})
+    ratio = {c: known.get(c, a.deviation_ratio) for c, a in anomalies.items()}
+    flagged = [c for c, a in anomalies.items() if a.flag]
     out: dict[str, str | None] = {c: None for c in anomalies}
-    if len(flagged) < 2:
+    candidates = list(flagged)
+    if unflagged_min_change is not None and flagged:
+        candidates += [c for c, a in anomalies.items()
+                       if not a.flag and ratio[c] - 1.0 >= unflagged_min_change]
+    if len(candidates) < 2:
         return out
-    source = max(flagged, key=lambda c: (flagged[c].deviation_ratio, -COMPONENTS.index(c)
-                                         if c in COMPONENTS else 0))
-    top = flagged[source].deviation_ratio - 1.0
+    source = max(candidates, key=lambda c: (ratio[c], -COMPONENTS.index(c)
+                                            if c in COMPONENTS else 0))
+    top = ratio[source] - 1.0
     if top <= 0.0:
         return out
-    for c, a in flagged.items():
-        if c != source and (a.deviation_ratio - 1.0) < fraction * top:
+    for c in flagged:
+        if c != source and (ratio[c] - 1.0) < fraction * top:
             out[c] = source
     return out

@@ -33,6 +33,7 @@ from enginehealth.cycle import DEG_PER_S_PER_RPM
 from enginehealth.errors import InputError
 from enginehealth.inference.anomaly import (
     DEFAULT_THRESHOLDS,
+    UNFLAGGED_SOURCE_CHANGE,
     Anomaly,
     AnomalyThresholds,
     Features,
@@ -424,6 +425,43 @@ def _measured_anomaly(component: str, whole_band: Anomaly, ev: _MeasuredEvidence
                    amplitude=amplitude, spread=spread, explanation=explanation)
 
 
+def _sync_changes(found: Mapping[str, Anomaly], ev: _MeasuredEvidence,
+                  local: Mapping[str, str]) -> dict[str, float]:
+    """The level ratio source attribution compares for a measured record: the
+    synchronous level's (what the engine makes; sensor noise and ship background add to
+    every channel's whole-band ratio by their own share), except for a part flagged by
+    its own rise off the engine orders (``local``), whose change is in its whole band."""
+    out = {}
+    for c, an in found.items():
+        sync = ev.verdicts[c].overall.ratio if c in ev.verdicts else math.nan
+        whole = an.deviation_ratio
+        out[c] = max(sync, whole) if c in local or not math.isfinite(sync) else sync
+        if not math.isfinite(out[c]):
+            out[c] = whole
+    return out
+
+
+def _promote_sources(found: dict[str, Anomaly], sources: Mapping[str, str | None],
+                     changes: Mapping[str, float] | None) -> dict[str, Anomaly]:
+    """Flag a component that is the source of a flagged neighbour's rise without a flag
+    of its own (:data:`~enginehealth.inference.anomaly.UNFLAGGED_SOURCE_CHANGE`): an
+    amplitude anomaly at the crank angles where the rise it passes on shows."""
+    out = dict(found)
+    for d in sorted({s for s in sources.values() if s is not None and not found[s].flag}):
+        fed = sorted(c for c, s in sources.items() if s == d)
+        ratio = (changes or {}).get(d, found[d].deviation_ratio)
+        sectors = tuple(sorted({k for c in fed for k in found[c].sectors}))
+        names = " and the ".join(c.replace("_", " ") for c in fed)
+        head = (f"{d}: anomaly — the source of the {names}'s flagged rise: its level rose "
+                f"{100 * (ratio - 1):.0f} % ({ratio:.2f} x the baseline's), the largest "
+                "change in this record, though within the level test's margin on its own "
+                "(a part passes on less than it makes). ")
+        rest = found[d].explanation.split(". ", 1)[-1]
+        out[d] = replace(found[d], flag=True, kind="amplitude", amplitude=True,
+                         sectors=sectors, explanation=head + rest)
+    return out
+
+
 def _phase_withheld(component: str, anomaly: Anomaly, level: int) -> tuple[str, str]:
     from enginehealth.inference.risk import RISK_LEVELS
 
@@ -531,7 +569,12 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
                 if phase[r.name].reliable else {}
             found = {c: _measured_anomaly(c, found[c], ev, phase[r.name], local.get(c))
                      for c in ok}
-        sources = attribute_sources(found)
+        else:
+            local = {}
+        changes = _sync_changes(found, ev, local) if ev is not None else None
+        sources = attribute_sources(found, changes=changes,
+                                    unflagged_min_change=UNFLAGGED_SOURCE_CHANGE)
+        found = _promote_sources(found, sources, changes)
         for c in r.components:
             f, fb = features[r.name][c], features[base.name][c]
             vrms = f.vrms_mm_s
