@@ -10,6 +10,7 @@ channel (ship background) is not.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import scipy.signal as ss
 
 from enginehealth.inference.evidence import (
@@ -17,6 +18,7 @@ from enginehealth.inference.evidence import (
     background_centroid_hz,
     background_excess,
     sector_heard,
+    uniform_gain,
 )
 from enginehealth.inference.synchronous import synchronous_average
 
@@ -79,3 +81,31 @@ def test_a_sector_level_within_the_noise_of_its_average_is_not_heard():
     assert heard.sum() <= 2               # noise alone: almost never SECTOR_MIN_SNR errors
     quiet = synchronous_average(x.ravel(), S)
     assert not sector_heard(quiet).any()
+
+
+def test_a_common_gain_is_found_through_the_noise_of_a_short_average():
+    """Five channels at 0.76 x their baseline's cycle, each with white noise of the
+    cycle's own RMS, over 11 cycles: every sector's share then scatters by about
+    1/sqrt(11 x 16) ~ 0.1 in amplitude terms, sometimes 0.2 and more in one of 80 sectors,
+    which alone is no change of shape (evidence.GAIN_SHAPE_ERRORS). A real change of shape
+    at the same level - one channel's cycle turned by 180 degrees, clean - is still refused,
+    and a channel that rose departs from the common gain."""
+    n_cycles = 11
+    base = {c: synchronous_average(_engine(k)[:S], S, c) for k, c in enumerate(COMPONENTS)}
+    rng = np.random.default_rng(3)
+    noisy = {c: synchronous_average(0.76 * _engine(k)[:S * n_cycles]
+                                    + rng.standard_normal(S * n_cycles), S, c)
+             for k, c in enumerate(COMPONENTS)}
+    gain, uniform, text = uniform_gain(noisy, base)
+    assert uniform, text
+    assert gain == pytest.approx(0.76, rel=0.05)
+    turned = {c: 0.76 * _engine(k)[:S * n_cycles] for k, c in enumerate(COMPONENTS)}
+    turned["camshaft"] = np.roll(turned["camshaft"], S // 4)
+    gain, uniform, text = uniform_gain(
+        {c: synchronous_average(x, S, c) for c, x in turned.items()}, base)
+    assert not uniform and "shape changed at camshaft" in text, text
+    risen = {c: 0.76 * _engine(k)[:S * n_cycles] for k, c in enumerate(COMPONENTS)}
+    risen["camshaft"] = 1.5 * risen["camshaft"]
+    gain, uniform, text = uniform_gain(
+        {c: synchronous_average(x, S, c) for c, x in risen.items()}, base)
+    assert uniform and "camshaft depart" in text, text

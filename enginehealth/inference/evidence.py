@@ -348,6 +348,11 @@ def background_excess(sync: Mapping[str, SynchronousAverage],
 GAIN_AGREEMENT = 1.10
 GAIN_MIN_FACTOR = 1.10
 GAIN_SHAPE_TOLERANCE = 0.2
+#: A sector's shape change counts beyond this many of its standard errors (the noise left
+#: in a short average of a noisy channel moves a sector's share by 0.3 and more: a record
+#: of 11 cycles with 8 % sensor noise, tones and broadband background was refused a common
+#: gain of 0.78 that four of its five channels shared, and its piston fault went unseen).
+GAIN_SHAPE_ERRORS = 3.0
 GAIN_MIN_CHANNELS = 3
 
 
@@ -379,14 +384,22 @@ def uniform_gain(record: Mapping[str, SynchronousAverage],
     for c in agree:
         rs = record[c].sector_sync_rms / record[c].sync_rms
         bs = baseline[c].sector_sync_rms / baseline[c].sync_rms
-        change = np.abs(rs - bs)
+        # a sector's share is known only to its noise (jackknife over cycles, record and
+        # baseline): a change within GAIN_SHAPE_ERRORS of it is not a change of shape
+        noise = GAIN_SHAPE_ERRORS * np.hypot(sync_levels(record[c]).sectors_se
+                                             / record[c].sync_rms,
+                                             sync_levels(baseline[c]).sectors_se
+                                             / baseline[c].sync_rms)
+        change = np.maximum(np.abs(rs - bs) - noise, 0.0)
         j = int(np.argmax(change))
         if change[j] > worst:
             worst, where = float(change[j]), f"{c} sector {j * 45}-{(j + 1) * 45} deg"
     if worst > GAIN_SHAPE_TOLERANCE:
         return math.exp(common), False, (f"one gain x{math.exp(common):.2f} ({per}) but the "
                                          f"shape changed at {where} (by {worst:.2f} of the "
-                                         f"channel's level, allowed {GAIN_SHAPE_TOLERANCE:g})")
+                                         f"channel's level beyond {GAIN_SHAPE_ERRORS:g} "
+                                         f"standard errors, allowed "
+                                         f"{GAIN_SHAPE_TOLERANCE:g})")
     uniform = abs(common) >= math.log(GAIN_MIN_FACTOR)
     which = "every channel" if not off else f"{', '.join(agree)}"
     rest = "" if not off else (f"; {', '.join(off)} depart(s) from that gain and "
@@ -394,7 +407,8 @@ def uniform_gain(record: Mapping[str, SynchronousAverage],
     return math.exp(common), uniform, (f"{which} x{math.exp(common):.2f} of the baseline "
                                        f"({per}) with the crank-angle shape unchanged (every "
                                        f"sector within {GAIN_SHAPE_TOLERANCE:g} of the "
-                                       f"channel's level){rest}")
+                                       f"channel's level beyond {GAIN_SHAPE_ERRORS:g} "
+                                       f"standard errors){rest}")
 
 
 #: Shape statistics tested per component (kurtosis, crest factor, centroid).
@@ -539,6 +553,7 @@ __all__ = [
     "GAIN_AGREEMENT",
     "GAIN_MIN_CHANNELS",
     "GAIN_MIN_FACTOR",
+    "GAIN_SHAPE_ERRORS",
     "GAIN_SHAPE_TOLERANCE",
     "align_phase",
     "background_centroid_hz",
