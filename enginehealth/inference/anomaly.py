@@ -490,9 +490,12 @@ TRANSMITTED_FRACTION = 0.8
 #: over the whole cycle by about 10 % at a quarter of the preset's clearance (inside the
 #: 10 % margin of the level test against the model) while the piston, fed through the
 #: connecting rod, shows the same fault as a 2x rise in the one sector before firing TDC,
-#: which alone passes its test. 5 % is 2.5x the spread of a healthy engine's synchronous
-#: level over load 0.5-1.0 against the model at load 0.75 (benchmarks/README.md,
-#: section 5: "healthy RMS ratio ... (max) 1.02").
+#: which alone passes its test. 5 % is an *estimate*: half the level test's 10 % overall
+#: margin against the model. It never decides whether a record raises an alarm, only which
+#: part is named once a neighbour is flagged. Caveat (model, measured): the engine's load
+#: alone moves the crankshaft's level by -14 to +16 % and the piston's by -10 to +12 %
+#: between load 0.5 and 1.0 against the baseline's 0.75, so a record at another load than
+#: its baseline's can name the crankshaft for a flagged piston; give ``--load``.
 UNFLAGGED_SOURCE_CHANGE = 0.05
 
 
