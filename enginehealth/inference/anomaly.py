@@ -185,6 +185,9 @@ class Anomaly:
     sector_vrms_mm_s, baseline_sector_vrms_mm_s : tuple of float
         Band-limited RMS of each 45-degree sector of the signal and of its baseline
         [mm/s] (empty where not known), the values ``sector_ratios`` regularises.
+    attribution : str
+        How the source of this anomaly was decided, when not by the largest-change rule
+        (:mod:`enginehealth.inference.signatures`); empty otherwise.
     """
 
     component: str
@@ -203,6 +206,7 @@ class Anomaly:
     explanation: str = field(default="", compare=False)
     sector_vrms_mm_s: tuple[float, ...] = ()
     baseline_sector_vrms_mm_s: tuple[float, ...] = ()
+    attribution: str = field(default="", compare=False)
 
     @property
     def sector_ranges_deg(self) -> list[tuple[float, float]]:

@@ -58,6 +58,13 @@ from enginehealth.inference.evidence import (
 )
 from enginehealth.inference.knowledge import Knowledge, Match, load_knowledge
 from enginehealth.inference.settings import InferenceSettings
+from enginehealth.inference.signatures import (
+    MODEL_SD,
+    SIGNATURE_ATTRIBUTION,
+    Signature,
+    SignatureLibrary,
+    explain,
+)
 from enginehealth.inference.statistics import LevelVerdict
 from enginehealth.inference.synchronous import SynchronousAverage, synchronous_average
 from enginehealth.signals.record import VibrationRecord
@@ -441,6 +448,41 @@ def _sync_changes(found: Mapping[str, Anomaly], ev: _MeasuredEvidence,
     return out
 
 
+#: A flagged part whose level rose this many standard errors (its own and the model's
+#: discrepancy, signatures.MODEL_SD) above what the fitted fault type predicts for it is a
+#: second source, not fed by the first.
+SECOND_SOURCE_SIGMA = 3.0
+
+
+def _by_signature(found: dict[str, Anomaly], sources: dict[str, str | None],
+                  ev: _MeasuredEvidence, signatures: Sequence[Signature]
+                  ) -> tuple[dict[str, str | None], dict[str, Anomaly]]:
+    """Sources by the model's fault signatures (:mod:`enginehealth.inference.signatures`)
+    where one fault type fits the record's level changes clearly; else ``sources`` as
+    given, with the reason in each flagged anomaly's ``attribution``."""
+    judged = [c for c in found if c in ev.verdicts]
+    u = {c: ev.verdicts[c].overall.log_ratio for c in judged}
+    se = {c: ev.verdicts[c].overall.se_log for c in judged}
+    why = explain(u, se, signatures)
+    src = why.component
+    if src is None or src not in found:
+        text = f"Source by the largest change: {why.text}."
+        return sources, {c: replace(a, attribution=text) if a.flag else a
+                         for c, a in found.items()}
+    sig = next(s for s in signatures if s.fault.name == why.fault)
+    out: dict[str, str | None] = {c: None for c in found}
+    for c, a in found.items():
+        if not a.flag or c == src:
+            continue
+        predicted = float(sig.predict(np.array([why.severity]), c)[0]) if c in u else 0.0
+        sd = math.hypot(se.get(c, 0.0), MODEL_SD)
+        own = c in u and (u[c] - predicted) / sd > SECOND_SOURCE_SIGMA
+        out[c] = None if own else src
+    text = f"{SIGNATURE_ATTRIBUTION}: {why.text}."
+    return out, {c: replace(a, attribution=text) if a.flag or c == src else a
+                 for c, a in found.items()}
+
+
 def _promote_sources(found: dict[str, Anomaly], sources: Mapping[str, str | None],
                      changes: Mapping[str, float] | None) -> dict[str, Anomaly]:
     """Flag a component that is the source of a flagged neighbour's rise without a flag
@@ -452,10 +494,16 @@ def _promote_sources(found: dict[str, Anomaly], sources: Mapping[str, str | None
         ratio = (changes or {}).get(d, found[d].deviation_ratio)
         sectors = tuple(sorted({k for c in fed for k in found[c].sectors}))
         names = " and the ".join(c.replace("_", " ") for c in fed)
-        head = (f"{d}: anomaly — the source of the {names}'s flagged rise: its level rose "
-                f"{100 * (ratio - 1):.0f} % ({ratio:.2f} x the baseline's), the largest "
-                "change in this record, though within the level test's margin on its own "
-                "(a part passes on less than it makes). ")
+        if found[d].attribution:  # named by the model's fault signatures
+            head = (f"{d}: anomaly — the source of the {names}'s flagged change: its own "
+                    f"level is {ratio:.2f} x the baseline's, within the level test's "
+                    "margin alone, and the pattern over the parts is this part's fault "
+                    "(see the attribution). ")
+        else:
+            head = (f"{d}: anomaly — the source of the {names}'s flagged rise: its level "
+                    f"rose {100 * (ratio - 1):.0f} % ({ratio:.2f} x the baseline's), the "
+                    "largest change in this record, though within the level test's margin "
+                    "on its own (a part passes on less than it makes). ")
         rest = found[d].explanation.split(". ", 1)[-1]
         out[d] = replace(found[d], flag=True, kind="amplitude", amplitude=True,
                          sectors=sectors, explanation=head + rest)
@@ -496,7 +544,8 @@ def _sensor_fault(record: VibrationRecord, component: str, f: Features, fb: Feat
 
 def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, VibrationRecord],
              settings: InferenceSettings, knowledge: Knowledge | None = None,
-             thresholds: AnomalyThresholds = DEFAULT_THRESHOLDS) -> Diagnosis:
+             thresholds: AnomalyThresholds = DEFAULT_THRESHOLDS,
+             signatures: SignatureLibrary | None = None) -> Diagnosis:
     """Judge every component of every record against its healthy baseline.
 
     Parameters
@@ -512,6 +561,11 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
         FMEA knowledge; the packaged file by default.
     thresholds : AnomalyThresholds
         Anomaly thresholds (see :mod:`enginehealth.inference.anomaly`).
+    signatures : SignatureLibrary, optional
+        The model's fault signatures: with them, the source of a measured record's
+        anomalies is the part of the fault type that fits its level changes where one
+        fits clearly (:mod:`enginehealth.inference.signatures`); without, and where none
+        fits, the largest change is the source.
 
     Returns
     -------
@@ -574,6 +628,8 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
         changes = _sync_changes(found, ev, local) if ev is not None else None
         sources = attribute_sources(found, changes=changes,
                                     unflagged_min_change=UNFLAGGED_SOURCE_CHANGE)
+        if ev is not None and signatures is not None and any(a.flag for a in found.values()):
+            sources, found = _by_signature(found, sources, ev, signatures.at(r.rpm))
         found = _promote_sources(found, sources, changes)
         for c in r.components:
             f, fb = features[r.name][c], features[base.name][c]

@@ -435,7 +435,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                    load: float | None = None,
                    progress: Callable[[str], None] | None = None,
                    life: Any = None, severity: bool = True, scheduler: Any = None,
-                   jobs: int = 1) -> AssessedRecords:
+                   jobs: int = 1, signatures: bool = True) -> AssessedRecords:
     """Read, process and score measured records against their baselines.
 
     ``life`` (a :class:`~enginehealth.inference.likelihood.LifeSettings`) re-scores the
@@ -484,6 +484,10 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     jobs : int
         Local worker processes that read the records without ``scheduler`` (1: in
         this process).
+    signatures : bool
+        Name the source of a record's anomalies by the model's fault signatures where
+        one fits (:mod:`enginehealth.inference.signatures`; short simulations at each
+        record speed with a flag); False keeps the largest-change rule alone.
 
     Returns
     -------
@@ -587,7 +591,12 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                                 f"{a.rpm:g} rpm)")
         del rec
 
-    diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge)
+    from enginehealth.inference.signatures import SignatureLibrary
+
+    library = SignatureLibrary(params=params, settings=settings, runtime=runtime,
+                               load=0.75 if load is None else load) if signatures else None
+    diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge,
+                         signatures=library)
     calibrated = _calibration(diagnosis)
     if calibrated:  # judge against the baseline at the common gain: what is left is real
         for n, (factor, text) in calibrated.items():
@@ -597,7 +606,8 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                 b, name=f"{b.name}-x{factor:.2f}",
                 velocity_mm_s={c: v * factor for c, v in b.velocity_mm_s.items()})
             base_label[n] += f", scaled by the calibration factor {factor:.3f}"
-        diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge)
+        diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge,
+                             signatures=library)
     rescored = None
     if life is not None:
         from enginehealth.inference.likelihood import assess_likelihood
