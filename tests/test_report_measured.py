@@ -76,3 +76,22 @@ def test_measured_record_prints_no_seed_and_no_nan(out):
 def test_measured_report_lines_stay_short(out, name):
     lines = (out / name).read_text(encoding="utf-8").splitlines()
     assert [len(ln) for ln in lines if len(ln) > LINE_LIMIT and "version" not in ln] == []
+
+
+def test_a_part_whose_only_sensor_failed_is_not_judged_in_the_worksheet(tmp_path):
+    """A dead timing-gear channel (all zero) is a sensor fault with no risk level; the
+    FMEA worksheet says its modes were not judged instead of failing to find an action
+    for risk level 0 (the report of such a record used to stop with a ConfigError)."""
+    sim = simulate(PRESETS["medium-rpm"], settings=SimulationSettings(cycles=11))
+    rng = np.random.default_rng(5)
+    cols: dict[str, np.ndarray] = {"time_s": sim.t_s}
+    for c in COMPONENTS:
+        x = sim.acceleration_m_s2[c]
+        x = x + 0.01 * np.sqrt(np.mean(x ** 2)) * rng.standard_normal(x.size)
+        cols[f"{c}_accel_m_s2"] = np.zeros_like(x) if c == "timing_gear" else x
+    pd.DataFrame(cols).to_csv(tmp_path / "dead.csv", index=False, float_format="%.10g")
+    assess([tmp_path / "dead.csv"], rpm=1600.0, out=tmp_path / "report")
+    fmea = _flat(tmp_path / "report" / "fmea.md")
+    assert "Not judged: the sensor on this part failed its checks in every record" in fmea
+    summary = pd.read_csv(tmp_path / "report" / "summary.csv").set_index("component")
+    assert summary.loc["timing_gear", "sensor_check"] != "ok"

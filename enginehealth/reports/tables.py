@@ -27,6 +27,7 @@ from tabulate import tabulate
 from enginehealth import COMPONENTS
 from enginehealth.inference.anomaly import TRANSMITTED_FRACTION, sector_ranges
 from enginehealth.inference.knowledge import DEFAULT_KNOWLEDGE_PATH
+from enginehealth.inference.signatures import SIGNATURE_ATTRIBUTION
 from enginehealth.inference.zones import ZoneTable
 from enginehealth.model.result import SimulationResult
 from enginehealth.reports.assessment import Assessment
@@ -287,10 +288,16 @@ def anomaly_lines(assessment: Assessment, scenario: str) -> list[str]:
         text = an.explanation
         source = assessment.transmitted.get(scenario, {}).get(c)
         if an.flag and source is not None:
-            text += (f" Its change is below {TRANSMITTED_FRACTION:.0%} of the "
-                     f"{source.replace('_', ' ')}'s, the largest in this record: taken as "
-                     f"transmitted from the {source.replace('_', ' ')}.")
+            part = source.replace("_", " ")
+            if an.attribution.startswith(SIGNATURE_ATTRIBUTION):
+                text += f" Taken as transmitted from the {part}. {an.attribution}"
+            else:
+                text += (f" Its change is below {TRANSMITTED_FRACTION:.0%} of the {part}'s, "
+                         f"the largest in this record: taken as transmitted from the {part}."
+                         + (f" {an.attribution}" if an.attribution else ""))
         elif an.flag:
+            if an.attribution:
+                text += f" {an.attribution}"
             if m is None:
                 text += " No failure mode of a fitting kind is known for this component."
             else:
@@ -360,11 +367,15 @@ def worksheet(assessment: Assessment) -> str:
         pool = comp_rows[comp_rows["scenario"].isin(indicated)] if indicated else comp_rows
         level = int(pool["risk_level"].max())
         like = float(comp_rows["likelihood"].iloc[0])
+        judged = level >= 1  # level 0: every record's sensor on this part failed its checks
         rows.append([
-            m.component, m.name, m.severity, m.detection, number(like, 1), level,
+            m.component, m.name, m.severity, m.detection, number(like, 1),
+            level if judged else MISSING,
             ", ".join(indicated) if indicated else MISSING, m.cause,
             f"{m.local_effect} → {m.end_effect}", signature_text(m.signature),
-            m.action(level),
+            m.action(level) if judged else
+            "Not judged: the sensor on this part failed its checks in every record; "
+            "check the sensor and its cable.",
         ])
     return split_table(rows, ["component", "failure mode", "severity", "detection",
                               "likelihood", "risk level", "indicated by", "cause",
