@@ -456,10 +456,12 @@ SECOND_SOURCE_SIGMA = 3.0
 
 def _by_signature(found: dict[str, Anomaly], sources: dict[str, str | None],
                   ev: _MeasuredEvidence, signatures: Sequence[Signature]
-                  ) -> tuple[dict[str, str | None], dict[str, Anomaly]]:
+                  ) -> tuple[dict[str, str | None], dict[str, Anomaly], Signature | None,
+                             float]:
     """Sources by the model's fault signatures (:mod:`enginehealth.inference.signatures`)
     where one fault type fits the record's level changes clearly; else ``sources`` as
-    given, with the reason in each flagged anomaly's ``attribution``."""
+    given, with the reason in each flagged anomaly's ``attribution``. Also the fitted
+    signature and its severity (None and nan without a decisive fit)."""
     judged = [c for c in found if c in ev.verdicts]
     u = {c: ev.verdicts[c].overall.log_ratio for c in judged}
     se = {c: ev.verdicts[c].overall.se_log for c in judged}
@@ -468,7 +470,7 @@ def _by_signature(found: dict[str, Anomaly], sources: dict[str, str | None],
     if src is None or src not in found:
         text = f"Source by the largest change: {why.text}."
         return sources, {c: replace(a, attribution=text) if a.flag else a
-                         for c, a in found.items()}
+                         for c, a in found.items()}, None, math.nan
     sig = next(s for s in signatures if s.fault.name == why.fault)
     out: dict[str, str | None] = {c: None for c in found}
     for c, a in found.items():
@@ -480,7 +482,29 @@ def _by_signature(found: dict[str, Anomaly], sources: dict[str, str | None],
         out[c] = None if own else src
     text = f"{SIGNATURE_ATTRIBUTION}: {why.text}."
     return out, {c: replace(a, attribution=text) if a.flag or c == src else a
-                 for c, a in found.items()}
+                 for c, a in found.items()}, sig, why.severity
+
+
+#: A channel refused as implausibly low reads what the fitted fault type predicts for it
+#: when the two agree within this factor: said beside the sensor verdict.
+PREDICTED_LOW_FACTOR = 2.0
+
+
+def _low_as_predicted(component: str, ratio: float, reason: str, fit: Signature | None,
+                      severity: float) -> str:
+    """A sentence for a channel refused as implausibly low whose level is what the
+    record's fitted fault type predicts for it (a fatigued valve spring quietens the
+    timing gear to 0.02x at 1600 rpm), else ''."""
+    if fit is None or "implausibly low" not in reason or component not in fit.log_ratios:
+        return ""
+    predicted = math.exp(float(fit.predict(np.array([severity]), component)[0]))
+    if not (math.isfinite(ratio) and ratio > 0.0
+            and abs(math.log(ratio / predicted)) <= math.log(PREDICTED_LOW_FACTOR)):
+        return ""
+    return (f" Its level ({ratio:.3g}x the baseline's) is also what the model's "
+            f"{fit.fault.name} at {severity:.2f} of the preset predicts for it "
+            f"({predicted:.3g}x), the fault that fits the other parts: if the sensor is "
+            f"sound, the {fit.fault.component.replace('_', ' ')} is the part to inspect.")
 
 
 def _promote_sources(found: dict[str, Anomaly], sources: Mapping[str, str | None],
@@ -628,8 +652,10 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
         changes = _sync_changes(found, ev, local) if ev is not None else None
         sources = attribute_sources(found, changes=changes,
                                     unflagged_min_change=UNFLAGGED_SOURCE_CHANGE)
+        fit, fit_severity = None, math.nan
         if ev is not None and signatures is not None and any(a.flag for a in found.values()):
-            sources, found = _by_signature(found, sources, ev, signatures.at(r.rpm))
+            sources, found, fit, fit_severity = _by_signature(found, sources, ev,
+                                                              signatures.at(r.rpm))
         found = _promote_sources(found, sources, changes)
         for c in r.components:
             f, fb = features[r.name][c], features[base.name][c]
@@ -641,7 +667,14 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
                          "background_vrms_mm_s": (ev.sync[c].background_rms
                                                   if c in ev.sync else math.nan)}
             if c not in found:  # a sensor fault: not judged
-                judgements.append(_sensor_fault(r, c, f, fb, ev, extra))
+                j = _sensor_fault(r, c, f, fb, ev, extra)
+                note = _low_as_predicted(c, f.vrms_mm_s / fb.vrms_mm_s if fb.vrms_mm_s > 0
+                                         else math.nan, j.anomaly.explanation, fit,
+                                         fit_severity)
+                if note:
+                    j = replace(j, action=j.action + note, anomaly=replace(
+                        j.anomaly, explanation=j.anomaly.explanation + note))
+                judgements.append(j)
                 continue
             like = likelihood_of(c, settings)
             imp = float(np.asarray(impact(np.array([vrms]), zones=settings.zone_table))[0])
