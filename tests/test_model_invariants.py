@@ -287,6 +287,12 @@ def test_settings_with_nested_options_share_one_integrator():
     plain = SimulationSettings(cycles=1, warmup_cycles=0)
     rt = Runtime()
     assert rt.integrator(plain) is rt.integrator(SimulationSettings(cycles=1, warmup_cycles=0))
+    # the run's length is the number of one-cycle calls, not part of the integrator
+    longer = SimulationSettings(cycles=7, warmup_cycles=2)
+    assert longer.key() != plain.key() and longer.integrator_key() == plain.integrator_key()
+    assert rt.integrator(longer) is rt.integrator(plain)
+    assert SimulationSettings(samples_per_cycle=720).integrator_key() != plain.integrator_key()
+    assert SimulationSettings(reltol=1e-7).integrator_key() != plain.integrator_key()
 
 
 def test_sensor_acceleration_is_the_band_limited_derivative_of_velocity():
@@ -308,17 +314,28 @@ def test_sensor_acceleration_is_the_band_limited_derivative_of_velocity():
     assert np.allclose(1e3 * np.fft.irfft(spec, t.size), vel, atol=1e-9 * a)
 
 
-def test_long_grids_are_not_stored_in_the_compile_cache(tmp_path, monkeypatch):
-    """A serialised integrator grows with its output grid; above the bound it runs
-    interpreted and leaves no cache entry (a 1000-cycle sweep made a 1.9 GB entry)."""
+def test_every_run_length_uses_one_cache_entry_of_bounded_size(tmp_path, monkeypatch):
+    """The compiled integrator covers one cycle: its cache entry does not depend on
+    ``cycles``/``warmup_cycles`` (issue 14: the whole-grid integrator made one 6-11 MB
+    entry per pair, 1.9 GB for 1000 cycles). A 1000-cycle setting finds the entry a
+    1-cycle one compiled, and that entry is the size of one cycle's grid."""
     from enginehealth.model import compiled
     from enginehealth.model.engine import EngineModel
-    from enginehealth.model.runtime import MAX_CACHED_GRID_POINTS, build_cycle_integrator
+    from enginehealth.model.runtime import build_cycle_integrator
     from enginehealth.model.simulate import SimulationSettings
 
-    monkeypatch.setenv(compiled.ENV_CACHE_DIR, str(tmp_path / "cache"))
+    if compiled.find_compiler() is None:
+        pytest.skip("no C compiler")
+    cache = tmp_path / "cache"
+    monkeypatch.setenv(compiled.ENV_CACHE_DIR, str(cache))
     monkeypatch.setenv(compiled.ENV_JIT, "1")
-    cycles = MAX_CACHED_GRID_POINTS // 360 + 1
-    build_cycle_integrator(EngineModel(), SimulationSettings(
-        cycles=cycles, warmup_cycles=0, samples_per_cycle=360))
-    assert not list((tmp_path / "cache").glob("engine_cycles-*"))
+    model = EngineModel()
+    short = build_cycle_integrator(model, SimulationSettings(cycles=1, warmup_cycles=0))
+    entries = sorted(cache.glob("engine_cycles-*"))
+    assert len(entries) == 1
+    long = build_cycle_integrator(model, SimulationSettings(cycles=1000, warmup_cycles=1000))
+    assert sorted(cache.glob("engine_cycles-*")) == entries
+    # one cycle of 2400 samples, whatever the run length
+    assert short.size_out("xf") == long.size_out("xf") == (len(model.state_names), 2400)
+    size = sum(p.stat().st_size for p in entries[0].iterdir() if p.is_file())
+    assert size < 5e6, size  # measured 1.4 MB; the 11-cycle whole-grid entry was 11 MB

@@ -106,3 +106,25 @@ def test_each_grid_point_is_simulated_once_and_progress_counts_runs(tmp_path, mo
     assert n == 4 and seen == [1, 2, 3, 4]
     assert sorted(simulated) == [(1200.0, 1.0), (1200.0, 2.0), (1600.0, 1.0), (1600.0, 2.0)]
     assert len(pd.read_csv(tmp_path / "s.csv")) == 4
+
+
+def test_sweeps_of_different_lengths_share_one_compiled_integrator(tmp_path, monkeypatch):
+    """Issue 14: every ``--cycles/--warmup`` pair compiled the model again and stored
+    another 6-11 MB entry. The compiled integrator covers one cycle, so two sweeps of
+    different lengths leave one integrator entry in the cache directory."""
+    from enginehealth.model import compiled
+
+    if compiled.find_compiler() is None:
+        pytest.skip("no C compiler")
+    cache = tmp_path / "cache"
+    monkeypatch.setenv(compiled.ENV_CACHE_DIR, str(cache))
+    monkeypatch.setenv(compiled.ENV_JIT, "1")
+    for cycles, warmup in (("1", "0"), ("2", "1")):
+        out = tmp_path / f"s{cycles}.csv"
+        res = CliRunner().invoke(cli, ["sweep", "--rpm", "1600", "--cycles", cycles,
+                                       "--warmup", warmup, "--jobs", "1", "--out", str(out),
+                                       "--quiet"])
+        assert res.exit_code == 0, res.output
+        assert len(pd.read_csv(out)) == 1
+    entries = sorted(p.name for p in cache.iterdir())
+    assert len([n for n in entries if n.startswith("engine_cycles-")]) == 1, entries

@@ -61,7 +61,7 @@ from enginehealth.model.engine import STATES, EngineModel
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import RPM_RANGE, Scenario
-from enginehealth.model.simulate import SimulationSettings, evaluate, scenario_vector
+from enginehealth.model.simulate import SimulationSettings, integrate_cycles, scenario_vector
 from enginehealth.parallel import map_with_runtime
 
 #: Mass or inertia parameter of each position state's degree of freedom [kg or kg m^2].
@@ -157,7 +157,7 @@ def mean_state(runtime: Runtime, p: np.ndarray,
     model = runtime.model()
     x0 = np.zeros(len(model.state_names))
     try:
-        xf, _ = evaluate(runtime.integrator(settings), {"x0": x0, "p": p}, "xf")
+        xf, _ = integrate_cycles(runtime, settings, p, x0)
     except RuntimeError as exc:
         raise SolverError(f"modes: CVODES failed at rpm {p[model.index('rpm')]:g} "
                           f"({str(exc).strip().splitlines()[-1]}); hint: check the "

@@ -31,18 +31,12 @@ if TYPE_CHECKING:
     from enginehealth.model.simulate import SimulationSettings
 
 #: Part of every compiled-function cache key: bump when the way a Function is built changes.
-BUILD_VERSION = "simulate-1"
+BUILD_VERSION = "simulate-2"  # 2: one-cycle integrator, cycle index in p
 #: CasADi options by which a user takes charge of compilation (see ``compiled``).
 JIT_KEYS = frozenset({"jit", "jit_options", "compiler", "jit_serialize", "jit_cleanup",
                       "jit_name", "jit_temp_suffix"})
 #: Integrators and output maps kept per runtime: a few settings at most; keeps memory flat.
 CACHE_SIZE = 8
-#: Output grids longer than this [samples] are integrated interpreted and not stored in
-#: the compile cache: a serialised integrator grows with its grid (about 2 kB per output
-#: point: 1000 cycles of 2400 samples made a 1.9 GB cache entry), and such long runs are
-#: rare. The default report grid (11 cycles x 2400) is 26,400 points.
-MAX_CACHED_GRID_POINTS = 100_000
-
 #: The outputs a SimulationResult holds (the model has more: forces, lifts, accelerations
 #: that need the whole right-hand side); evaluating only these is ~5x cheaper.
 RESULT_OUTPUTS: tuple[str, ...] = ("crank_deg", "cylinder_pressure_pa") + tuple(
@@ -57,29 +51,49 @@ def cvodes_options(settings: SimulationSettings) -> dict[str, Any]:
 
 
 def build_cycle_integrator(model: EngineModel, settings: SimulationSettings) -> ca.Function:
-    """CVODES over the cycle-time grid of ``settings`` (compiled and cached when possible).
+    """CVODES over ONE cycle of ``settings``'s grid (compiled and cached when possible).
 
     The ODE is written in cycle time ``s = t / T_cycle``, so one integrator serves every
-    speed: a scenario changes ``p`` only.
+    speed: a scenario changes ``p`` only. It integrates ``s`` over ``[0, 1]`` with
+    outputs at ``s = j / samples_per_cycle``, ``j = 1 ... samples_per_cycle``; its
+    parameter vector is the model's ``p`` followed by the cycle index ``k`` (a float
+    holding an integer), and the right-hand side sees the absolute time ``t = (k + s)
+    T_cycle`` exactly where the whole-grid integrator saw ``t = s T_cycle``: the
+    scripted excitations (the piston fault's seeded multi-tone noise ``sin(2 pi f t +
+    phi)``, crank angle ``omega t``) run on across cycles unchanged.
+    :func:`enginehealth.model.simulate.integrate_cycles` chains cycles ``k = 0, 1, ...``,
+    each starting from the last state of the one before.
+
+    The grid and so the compiled Function do not depend on ``cycles`` or
+    ``warmup_cycles``: the cache key is the ODE, the tolerances, the method, the
+    samples per cycle and the CVODES options (``SimulationSettings.integrator_key``),
+    so every run length uses one cache entry (issue 14: the whole-grid integrator made
+    a new 6-11 MB entry per ``--cycles/--warmup`` pair and 1.9 GB for 1000 cycles).
+    Measured against the whole-grid call (``python -m benchmarks.integrators cycles``):
+    the CVODES restart at each cycle start costs no extra steps worth measuring (Adams
+    restarts at order 1 with a small step, ~0.5 % of a cycle's ~4000-6000 steps), and
+    results agree with the whole-grid integrator to the integrator's tolerance
+    (README "How it is integrated").
     """
     t, x, p = model.rhs.sx_in()
     s = ca.SX.sym("s")
+    k = ca.SX.sym("cycle_index")
     period = cycle_period_s(p[model.index("rpm")])
-    ode = period * model.rhs(s * period, x, p)
-    n = (settings.warmup_cycles + settings.cycles) * settings.samples_per_cycle
-    grid = np.arange(1, n + 1) / settings.samples_per_cycle
+    ode = period * model.rhs((k + s) * period, x, p)
+    n = settings.samples_per_cycle
+    grid = np.arange(1, n + 1) / n
+    pk = ca.vertcat(p, k)
 
     def build(jit_options: dict[str, Any]) -> ca.Function:
-        return ca.integrator("engine_cycles", "cvodes", {"t": s, "x": x, "p": p, "ode": ode},
+        return ca.integrator("engine_cycle", "cvodes", {"t": s, "x": x, "p": pk, "ode": ode},
                              0.0, grid, {**jit_options, **cvodes_options(settings)})
 
     if JIT_KEYS & set(settings.cvodes_options):
         return build({})  # the user compiles (or not) as they asked
-    if n > MAX_CACHED_GRID_POINTS:
-        return build({})  # interpreted: same numbers, no gigabyte cache entry
-    ode_function = ca.Function("engine_cycle_ode", [s, x, p], [ode])
+    ode_function = ca.Function("engine_cycle_ode", [s, x, pk], [ode])
     return compiled("engine_cycles",
-                    fingerprint(BUILD_VERSION, ode_function.serialize(), settings.key()), build)
+                    fingerprint(BUILD_VERSION, ode_function.serialize(),
+                                settings.integrator_key()), build)
 
 
 def build_outputs_function(model: EngineModel) -> ca.Function:
@@ -130,8 +144,9 @@ class Runtime:
         return self._model
 
     def integrator(self, settings: SimulationSettings) -> ca.Function:
-        """The cycle-time CVODES integrator for ``settings`` (built or loaded once)."""
-        return _cached(self._integrators, settings.key(),
+        """The one-cycle CVODES integrator for ``settings`` (:func:`build_cycle_integrator`;
+        built or loaded once per ``settings.integrator_key()``)."""
+        return _cached(self._integrators, settings.integrator_key(),
                        lambda: build_cycle_integrator(self.model(), settings))
 
     def outputs_function(self) -> ca.Function:
@@ -167,7 +182,6 @@ def _cached(cache: OrderedDict[Any, ca.Function], key: Any,
 
 __all__ = [
     "BUILD_VERSION",
-    "MAX_CACHED_GRID_POINTS",
     "RESULT_OUTPUTS",
     "Runtime",
     "build_cycle_integrator",

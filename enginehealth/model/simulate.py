@@ -1,10 +1,20 @@
-"""CVODES simulation of scenarios: one integrator for all, the whole grid in one call.
+"""CVODES simulation of scenarios: one integrator for all, one cycle per call.
 
 The engine equations are integrated in *cycle time* ``s = t / T_cycle`` (``T_cycle =
 120 / rpm``), so one CVODES integrator with one output grid of ``samples_per_cycle``
 points per 720-degree cycle serves every speed: a scenario changes ``p`` only. The
 samples are uniform in time for each scenario, at ``fs = samples_per_cycle * rpm / 120``
 (32 kHz at 1600 rpm with the default 2400 samples per cycle, i.e. 0.3 deg).
+
+The integrator covers one cycle and takes the cycle index as a parameter
+(:func:`enginehealth.model.runtime.build_cycle_integrator`); :func:`integrate_cycles`
+chains ``warmup_cycles + cycles`` calls, each from the state the previous one ended
+in. The compiled integrator therefore does not depend on the run's length: one
+cache entry serves every ``cycles`` / ``warmup_cycles`` (issue 14). Chaining instead of
+one whole-grid call restarts CVODES at each cycle start; measured
+(``python -m benchmarks.integrators cycles``), that changes the step count by under
+1 % and the results at the integrator-tolerance level only (README "How it is
+integrated").
 
 The integrator and the output function are compiled to C and cached on disk when a C
 compiler is available (:mod:`enginehealth.model.compiled`: same bits as CasADi's
@@ -34,6 +44,10 @@ from enginehealth.model.scenarios import Scenario
 from enginehealth.parallel import map_with_runtime
 
 METHODS = ("adams", "bdf")
+#: Settings that set only how many cycles are integrated, not the integrator.
+RUN_LENGTH_FIELDS = ("cycles", "warmup_cycles")
+#: CVODES statistics :func:`integrate_cycles` sums over its calls.
+CVODES_COUNTERS = ("nsteps", "nfevals", "nlinsetups")
 
 
 @dataclass(frozen=True)
@@ -54,7 +68,7 @@ class SimulationSettings:
         CVODES tolerances; ``abstol`` applies to scaled states (1e-3 = 1 nm, 1 um/s,
         1 nrad, 1 urad/s), ``reltol`` relative.
     max_num_steps : int
-        CVODES step budget for the whole grid.
+        CVODES step budget between two output samples (``CVodeSetMaxNumSteps``).
     method : str
         CVODES linear multistep method, ``"adams"`` (default) or ``"bdf"``, both with
         Newton iteration. Measured at the default tolerances (reltol 1e-6, abstol 1e-3)
@@ -94,8 +108,66 @@ class SimulationSettings:
                               f"{', '.join(METHODS)}")
 
     def key(self) -> str:
-        """Hashable identity, for caching integrators (nested options included)."""
+        """Hashable identity of all the settings (nested options included)."""
         return json.dumps(asdict(self), sort_keys=True, default=repr)
+
+    def integrator_key(self) -> str:
+        """Identity of what the one-cycle integrator depends on: :meth:`key` without
+        ``cycles`` and ``warmup_cycles`` (the run's length is the number of calls)."""
+        fields = asdict(self)
+        for name in RUN_LENGTH_FIELDS:
+            del fields[name]
+        return json.dumps(fields, sort_keys=True, default=repr)
+
+
+def integrate_cycles(runtime: Runtime, settings: SimulationSettings, p: np.ndarray,
+                     x0: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, int]]:
+    """States at every sample of ``warmup_cycles + cycles`` cycles from ``x0``.
+
+    One call of the one-cycle integrator per cycle ``k = 0, 1, ...`` with parameters
+    ``(p, k)``, each from the last state of the cycle before.
+
+    Parameters
+    ----------
+    runtime : Runtime
+        Holds the integrator (:meth:`Runtime.integrator`).
+    settings : SimulationSettings
+        Grid, run length and tolerances.
+    p : numpy.ndarray
+        The model's parameter vector (:func:`scenario_vector`).
+    x0 : numpy.ndarray, optional
+        Scaled initial state at ``t = 0`` (zeros: rest deviations).
+
+    Returns
+    -------
+    xf : numpy.ndarray
+        Scaled states, shape ``(n_states, (warmup_cycles + cycles) * samples_per_cycle)``:
+        column ``j`` at ``t = (j + 1) / fs`` (the initial state is not included).
+    stats : dict
+        CVODES counters summed over the cycles: ``nsteps``, ``nfevals``, ``nlinsetups``.
+
+    Raises
+    ------
+    RuntimeError
+        CasADi's, when CVODES fails (callers add what failed and a hint).
+    """
+    integrator = runtime.integrator(settings)
+    model = runtime.model()
+    n_states = len(model.state_names)
+    x = np.zeros(n_states) if x0 is None else np.asarray(x0, dtype=float)
+    n = settings.samples_per_cycle
+    n_cycles = settings.warmup_cycles + settings.cycles
+    xf = np.empty((n_states, n_cycles * n))
+    totals = dict.fromkeys(CVODES_COUNTERS, 0)
+    pk = np.append(np.asarray(p, dtype=float), 0.0)
+    for k in range(n_cycles):
+        pk[-1] = float(k)
+        block, stats = evaluate(integrator, {"x0": x, "p": pk}, "xf")
+        xf[:, k * n:(k + 1) * n] = block
+        x = block[:, -1]
+        for name in CVODES_COUNTERS:
+            totals[name] += int(stats.get(name, 0))
+    return xf, totals
 
 
 def integrate_time(p: np.ndarray, t_grid: np.ndarray,
@@ -193,11 +265,11 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
     runtime = runtime if runtime is not None else Runtime()
     model = runtime.model()
     p = scenario_vector(model, scenario, params)
-    integrator = runtime.integrator(settings)
     x0 = np.zeros(len(model.state_names))
+    runtime.integrator(settings)  # built or loaded outside the timed integration
     start = time.perf_counter()
     try:
-        xf, stats = evaluate(integrator, {"x0": x0, "p": p}, "xf")
+        xf, stats = integrate_cycles(runtime, settings, p, x0)
     except RuntimeError as exc:
         raise SolverError(
             f"scenario {scenario.name!r}: CVODES failed ({_short(exc)}); hint: raise "
