@@ -60,18 +60,31 @@ The issue's target -- CVODES at least 50x faster than the fastest scipy method, 
 within 1e-4 relative -- is judged at the default tolerance (every preset) and at
 1e-10 / 1e-7 (medium-rpm, from the tolerance study).
 
+Chaining study (issue 14; also alone: ``python -m benchmarks.integrators cycles``):
+``simulate()`` integrates one cycle per CVODES call and chains the calls
+(:func:`enginehealth.model.simulate.integrate_cycles`), so that its compiled integrator
+and cache entry do not depend on the run's length. Against it, the arrangement it
+replaced: one whole-grid call over all ``warmup + cycles`` cycles (the same cycle-time
+ODE, compiled through the same cache), for the report's grid (3 + 8 cycles x 2400) and
+the sweep's default (2 + 4). Per preset: build (compile / load), cache entry size, wall
+of the integration (median of ``reps``, alternating), the ratio, CVODES steps, and the
+ISO RMS deviation (largest over components, kept cycles) between the two and of each
+from its own run at reltol 1e-11 / abstol 1e-8.
+
 ``--quick``: medium-rpm, 0.1 cycle, CVODES compiled and interpreted, LSODA with the
 interpreted and the compiled RHS + Jacobian, 2 repetitions, tolerance study at
-1e-10 / 1e-7 only.
+1e-10 / 1e-7 only; chaining on medium-rpm over 1 + 1 cycles of 600 samples.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import time
 import timeit
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -122,16 +135,25 @@ class Config:
     tolerance_study: tuple[tuple[float, float], ...]
     call_number: int          # calls per timing of the per-call cost table
     samples_per_cycle: int = 2400
+    #: chaining study: (label, warm-up cycles, kept cycles, samples per cycle) and presets
+    chaining: tuple[tuple[str, int, int, int], ...] = ()
+    chaining_presets: tuple[str, ...] = ()
+    chaining_tight: bool = False  # also the reltol 1e-11 references
+    chaining_reps: int = 2
 
 
 FULL = Config(presets=("high-rpm", "medium-rpm", "low-rpm", "piston-fault", "crankshaft-fault"),
               cycles=1.0, methods=("LSODA", "BDF", "Radau"),
               scipy_sides=("fd", "interpreted", "compiled"), reps=3, other_methods=True,
               cycle_time=True, tolerance_study=(DEFAULT_TOL, (1e-8, 1e-5), TIGHT),
-              call_number=5_000)
+              call_number=5_000,
+              chaining=(("report", 3, 8, 2400), ("sweep", 2, 4, 2400)),
+              chaining_presets=("high-rpm", "medium-rpm", "low-rpm", "piston-fault",
+                                "crankshaft-fault"), chaining_tight=True, chaining_reps=5)
 QUICK = Config(presets=("medium-rpm",), cycles=0.1, methods=("LSODA",),
                scipy_sides=("interpreted", "compiled"), reps=2, other_methods=False,
-               cycle_time=False, tolerance_study=(TIGHT,), call_number=1_000)
+               cycle_time=False, tolerance_study=(TIGHT,), call_number=1_000,
+               chaining=(("short", 1, 1, 600),), chaining_presets=("medium-rpm",))
 
 
 # --------------------------------------------------------------------------------------
@@ -308,9 +330,11 @@ def cvodes_runner(integrator: Any, prob: Problem) -> Callable[[], tuple[np.ndarr
 
     x0 = np.zeros(integrator.nnz_in("x0"))
     previous = dict.fromkeys(_COUNTERS, 0.0)
+    # simulate's one-cycle integrator takes the cycle index after p (cycle 0 here)
+    p = prob.p if integrator.nnz_in("p") == prob.p.size else np.append(prob.p, 0.0)
 
     def run() -> tuple[np.ndarray, dict]:
-        xf, st = evaluate(integrator, {"x0": x0, "p": prob.p}, "xf")
+        xf, st = evaluate(integrator, {"x0": x0, "p": p}, "xf")
         now = {k: float(st.get(k, float("nan"))) for k in _COUNTERS}
         accumulated = now["n_call_daeF"] > st["nfevals"]   # else reset by this call
         call = {k: now[k] - previous[k] if accumulated else now[k] for k in _COUNTERS}
@@ -545,7 +569,184 @@ def _body(section: Section, cfg: Config) -> None:
         if cfg.tolerance_study:
             study_table, study = _tolerance_study(cfg)
             section.tables.append(study_table)
+    if cfg.chaining:
+        _chaining_body(section, cfg)
     _verdicts(section, cfg, findings, study)
+
+
+# --------------------------------------------------------------------------------------
+# chaining one-cycle calls vs one whole-grid call (issue 14)
+# --------------------------------------------------------------------------------------
+CHAIN_TIGHT = (1e-11, 1e-8)
+
+
+def whole_grid_integrator(model: Any, settings: Any, name: str) -> Any:
+    """The arrangement ``simulate()`` used before issue 14: CVODES over the whole grid of
+    ``warmup + cycles`` cycles in one call, the same cycle-time ODE (``t = s T``),
+    compiled through :func:`enginehealth.model.compiled.compiled` (entry ``name``)."""
+    import casadi as ca
+
+    from enginehealth.cycle import cycle_period_s
+    from enginehealth.model.compiled import compiled, fingerprint
+    from enginehealth.model.runtime import cvodes_options
+
+    _, x, p = model.rhs.sx_in()
+    s = ca.SX.sym("s")
+    period = cycle_period_s(p[model.index("rpm")])
+    ode = period * model.rhs(s * period, x, p)
+    n = (settings.warmup_cycles + settings.cycles) * settings.samples_per_cycle
+    grid = np.arange(1, n + 1) / settings.samples_per_cycle
+
+    def build(jit_options: dict[str, Any]) -> Any:
+        return ca.integrator("bench_whole_grid", "cvodes", {"t": s, "x": x, "p": p, "ode": ode},
+                             0.0, grid, {**jit_options, **cvodes_options(settings)})
+
+    key = fingerprint("benchmarks-whole-grid-1",
+                      ca.Function("f", [s, x, p], [ode]).serialize(), settings.key())
+    return compiled(name, key, build)
+
+
+def _entries(cache: str, prefix: str) -> set[Any]:
+    from pathlib import Path
+
+    return set(Path(cache).glob(f"{prefix}-*"))
+
+
+def _entry_mb(entries: set[Any]) -> float:
+    return sum(f.stat().st_size for d in entries for f in d.iterdir() if f.is_file()) / 1e6
+
+
+class _CpuTimed:
+    """A callable that records the CPU time of each call (``time.process_time``: this
+    process only, so the other users of a shared machine disturb it less than wall)."""
+
+    def __init__(self, func: Callable[[], Any]) -> None:
+        self.func, self.cpu = func, []
+
+    def __call__(self) -> Any:
+        start = time.process_time()
+        out = self.func()
+        self.cpu.append(time.process_time() - start)
+        return out
+
+
+def _iso_rms(model: Any, settings: Any, p: np.ndarray, xf: np.ndarray, rpm: float
+             ) -> dict[str, float]:
+    """ISO RMS [mm/s] per component over the kept cycles of states ``xf`` (no x0)."""
+    from enginehealth import COMPONENTS
+    from enginehealth.inference.metrics import velocity_rms
+
+    n = settings.samples_per_cycle
+    first = settings.warmup_cycles * n
+    keep = xf[:, first - 1:first - 1 + settings.cycles * n] if first else np.hstack(
+        [np.zeros((xf.shape[0], 1)), xf[:, :settings.cycles * n - 1]])
+    fs = n * rpm / 120.0
+    t = (first + np.arange(keep.shape[1])) / fs
+    rows = [model.output_index[f"{c}_velocity_mm_s"] for c in COMPONENTS]
+    v = np.asarray(model.outputs.map(keep.shape[1], "serial")(t, keep, p))[rows]
+    return {c: velocity_rms(v[i], fs, rpm) for i, c in enumerate(COMPONENTS)}
+
+
+def _rms_dev(a: dict[str, float], b: dict[str, float]) -> float:
+    return max(abs(a[c] / b[c] - 1.0) for c in b)
+
+
+def _chaining_body(section: Section, cfg: Config) -> None:
+    """The chaining table, in its own private compile cache (entry sizes are read there)."""
+    with private_compile_cache("bench_chaining_") as cache:
+        section.tables.append(_chaining_table(cfg, cache, section))
+
+
+def _chaining_table(cfg: Config, cache: str, section: Section) -> Table:
+    from enginehealth.model.runtime import Runtime
+    from enginehealth.model.scenarios import PRESETS
+    from enginehealth.model.simulate import (
+        SimulationSettings,
+        evaluate,
+        integrate_cycles,
+        scenario_vector,
+    )
+
+    table = Table(
+        f"Chaining one-cycle calls (simulate) vs one whole-grid call, compiled, median of "
+        f"{cfg.chaining_reps} alternating; ISO RMS dev = max over components |rms / rms_ref - 1|, "
+        f"tight = reltol {fmt_tol(CHAIN_TIGHT[0])} / abstol {fmt_tol(CHAIN_TIGHT[1])}",
+        ["grid", "preset", "whole: build, entry", "chained: build, entry",
+         "whole CPU / wall", "chained CPU / wall", "chained / whole (CPU / wall)",
+         "steps whole / chained", "RMS dev chained vs whole",
+         "whole vs its tight", "chained vs its tight"])
+    ratios: dict[str, list[float]] = {}
+    worst: dict[str, float] = {}
+    for label, warmup, cycles, samples in cfg.chaining:
+        settings = SimulationSettings(cycles=cycles, warmup_cycles=warmup,
+                                      samples_per_cycle=samples)
+        rt = Runtime()
+        model = rt.model()
+        name = f"bench_whole_{label}"
+        build_whole = partial(whole_grid_integrator, model, settings, name)
+        t_first, _ = timed(build_whole)
+        t_load, whole = timed(build_whole)
+        whole_mb = _entry_mb(_entries(cache, name))
+        before = _entries(cache, "engine_cycles")
+        c_first, _ = timed(partial(Runtime().integrator, settings))
+        c_load, _ = timed(partial(rt.integrator, settings))
+        new = _entries(cache, "engine_cycles") - before
+        chained_entry = (f"new entry {_entry_mb(new):.1f} MB" if new else
+                         "no new entry (an earlier grid's)")
+        tight = SimulationSettings(cycles=cycles, warmup_cycles=warmup,
+                                   samples_per_cycle=samples, reltol=CHAIN_TIGHT[0],
+                                   abstol=CHAIN_TIGHT[1])
+        whole_tight = (whole_grid_integrator(model, tight, f"{name}_tight")
+                       if cfg.chaining_tight else None)
+        for preset in cfg.chaining_presets:
+            say(f"integrators: chaining, {label} grid, {preset}")
+            sc = PRESETS[preset]
+            p = scenario_vector(model, sc)
+            x0 = np.zeros(len(model.state_names))
+            funcs = {"whole": _CpuTimed(partial(evaluate, whole, {"x0": x0, "p": p}, "xf")),
+                     "chained": _CpuTimed(partial(integrate_cycles, rt, settings, p, x0))}
+            times, last = alternate(funcs, cfg.chaining_reps)
+            t_w, t_c = median(times["whole"]), median(times["chained"])
+            cpu_w, cpu_c = median(funcs["whole"].cpu), median(funcs["chained"].cpu)
+            rms_w = _iso_rms(model, settings, p, last["whole"][0], sc.rpm)
+            rms_c = _iso_rms(model, settings, p, last["chained"][0], sc.rpm)
+            dev = _rms_dev(rms_c, rms_w)
+            tight_w = tight_c = "-"
+            if whole_tight is not None:
+                ref_w = _iso_rms(model, tight, p,
+                                 evaluate(whole_tight, {"x0": x0, "p": p}, "xf")[0], sc.rpm)
+                ref_c = _iso_rms(model, tight, p, integrate_cycles(rt, tight, p, x0)[0],
+                                 sc.rpm)
+                tight_w, tight_c = fmt_e(_rms_dev(rms_w, ref_w)), fmt_e(_rms_dev(rms_c, ref_c))
+                worst["tight references apart"] = max(worst.get("tight references apart", 0.0),
+                                                      _rms_dev(ref_c, ref_w))
+            ratios.setdefault(label, []).append(cpu_c / cpu_w)
+            worst[label] = max(worst.get(label, 0.0), dev)
+            table.rows.append([
+                f"{label} ({warmup} + {cycles} x {samples})", preset,
+                f"{fmt_build(t_first, t_load)}, {whole_mb:.1f} MB",
+                f"{fmt_build(c_first, c_load)}, {chained_entry}",
+                f"{fmt_s(cpu_w)} / {fmt_s(t_w)}", f"{fmt_s(cpu_c)} / {fmt_s(t_c)}",
+                f"{fmt_x(cpu_c / cpu_w)} / {fmt_x(t_c / t_w)}",
+                f"{last['whole'][1]['nsteps']} / {last['chained'][1]['nsteps']}", fmt_e(dev),
+                tight_w, tight_c])
+    for label, values in ratios.items():
+        section.notes.append(
+            f"chaining, {label} grid: chained / whole-grid CPU time {min(values):.2f}-"
+            f"{max(values):.2f}x (median {median(values):.2f}x); largest ISO RMS deviation "
+            f"between them {worst[label]:.1e}")
+    if "tight references apart" in worst:
+        section.notes.append(
+            "chaining: the two arrangements' tight-tolerance runs agree to "
+            f"{worst['tight references apart']:.1e} in ISO RMS (the same ODE solution)")
+    return table
+
+
+def run_chaining(quick: bool = False) -> Section:
+    """Only the chaining study (``python -m benchmarks.integrators cycles [--quick]``)."""
+    cfg = QUICK if quick else FULL
+    return run_section("1b. Integrator: one-cycle calls chained vs one whole-grid call",
+                       lambda s: _chaining_body(s, cfg))
 
 
 def _measure(section: Section, cfg: Config) -> Findings:
@@ -753,8 +954,16 @@ def run(quick: bool = False) -> Section:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m benchmarks.integrators [--quick]``."""
-    section_main(__doc__, run, argv)
+    """``python -m benchmarks.integrators [cycles] [--quick]`` (``cycles``: only the
+    chaining study)."""
+    import sys
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    if "cycles" in args:
+        args.remove("cycles")
+        section_main(__doc__, run_chaining, args)
+    else:
+        section_main(__doc__, run, args)
 
 
 if __name__ == "__main__":

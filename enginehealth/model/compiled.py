@@ -112,7 +112,7 @@ LIBRARY_SUFFIXES = (".so", ".dylib", ".dll")
 #: compiler that hangs.
 COMPILE_TIMEOUT_S = 120.0
 STALE_SOURCE_S = 3600.0  # a loaded integrator's source older than this has no owner
-MAX_ENTRIES = 16  # one per settings and model version in use; an integrator entry is ~11 MB
+MAX_ENTRIES = 16  # one per integrator settings and model version in use; ~1.4 MB each (one cycle)
 _MAX_MANIFEST_BYTES = 65536
 _INTERPRETED = "the model runs in CasADi's interpreter (same results, about 2x slower)"
 
@@ -294,7 +294,7 @@ def recorded_libraries(serialised: bytes) -> list[str]:
     CasADi serialises a string as its length (4 bytes, little-endian) and its bytes; every
     such string that ends in a shared-library suffix (:data:`LIBRARY_SUFFIXES`, at most
     4096 bytes long) is returned, in order. Only the neighbourhood of each suffix is
-    decoded (a serialised integrator is ~11 MB).
+    decoded (a serialised one-cycle integrator is ~1.4 MB, most of it its grid).
     """
     found: list[tuple[int, str]] = []
     for suffix in LIBRARY_SUFFIXES:

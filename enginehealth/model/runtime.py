@@ -11,6 +11,26 @@ scheduler tomorrow) receives it as an argument and builds or loads from the comp
 what it needs, once per batch of tasks (:func:`enginehealth.parallel.map_with_runtime`).
 The results do not depend on where a Function was built: the compiled code is
 bit-identical to CasADi's interpreter (tested).
+
+Why the compiled integrator covers one cycle (issue 14). The serialised integrator embeds
+its output grid (about 400 bytes per output point on top of ~0.4 MB), so a whole-grid
+integrator keyed on ``cycles``/``warmup_cycles`` made a new 6-11 MB cache entry per
+``--cycles/--warmup`` pair (1.9 GB for 1000 cycles). Two ways out were measured:
+
+* (a) *one cycle per call* (chosen): the grid is one cycle, the cycle index ``k`` is a
+  parameter and the right-hand side sees ``t = (k + s) T_cycle`` as before; the key is
+  the ODE, the tolerances, the method and ``samples_per_cycle``. One 1.4 MB entry serves
+  every run length. Cost: a CVODES restart at each cycle start -- steps change by under
+  1 % (either way) and wall time by a few percent (``python -m benchmarks.integrators
+  cycles``); results move at the integrator-tolerance level only (every preset's ISO RMS
+  within 3.2e-4 of reltol 1e-11, and the tight runs of both arrangements agree to 2e-8);
+  interpreter, cold compile and cache hit stay bit-identical.
+* (b) *compile only the ODE* and build CVODES around it at run time: the earlier attempt
+  (an external Function) was not bit-identical to the interpreted path (max |dx| = 116
+  in scaled states on piston-fault after 2 cycles), most likely because the ODE's
+  derivatives (the Newton Jacobian) are then no longer generated from the expression
+  graph the interpreter evaluates; interpreter = compiled is the cache's central
+  promise, and (a) keeps it without new entry kinds. Not taken.
 """
 
 from __future__ import annotations
