@@ -74,8 +74,9 @@ class SimulationSettings:
         Newton iteration. Measured at the default tolerances (reltol 1e-6, abstol 1e-3)
         against reltol 1e-11 / abstol 1e-8 with Adams (``python -m benchmarks.contacts
         tolerance``, README "How it is integrated"): every preset's ISO RMS within
-        3.5e-4 (crankshaft-fault; piston-fault 6.3e-5, healthy presets 3.5e-5 to
-        9.5e-5). Every preset converges; none is chaotic at these tolerances.
+        3.2e-4 (spring-fatigue; the five report presets 3.5e-5 to 7.4e-5; one cycle
+        per call, see :func:`integrate_cycles`). Every preset converges; none is
+        chaotic at these tolerances.
     cvodes_options : dict
         Further options passed to ``casadi.integrator`` verbatim. The integrator is
         compiled and cached by :mod:`enginehealth.model.compiled` unless these hold
