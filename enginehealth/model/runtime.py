@@ -21,9 +21,10 @@ integrator keyed on ``cycles``/``warmup_cycles`` made a new 6-11 MB cache entry 
   parameter and the right-hand side sees ``t = (k + s) T_cycle`` as before; the key is
   the ODE, the tolerances, the method and ``samples_per_cycle``. One 1.4 MB entry serves
   every run length. Cost: a CVODES restart at each cycle start -- steps change by under
-  1 % (either way) and wall time by a few percent (``python -m benchmarks.integrators
-  cycles``); results move at the integrator-tolerance level only (every preset's ISO RMS
-  within 3.2e-4 of reltol 1e-11, and the tight runs of both arrangements agree to 2e-8);
+  1 % (either way), CPU time by a median 1.01x on the report grid and 1.08x on the
+  sweep's (``python -m benchmarks.integrators cycles``); results move at the
+  integrator-tolerance level only (every preset's ISO RMS within 3.2e-4 of reltol
+  1e-11, and the tight runs of both arrangements agree to 2e-8);
   interpreter, cold compile and cache hit stay bit-identical.
 * (b) *compile only the ODE* and build CVODES around it at run time: the earlier attempt
   (an external Function) was not bit-identical to the interpreted path (max |dx| = 116
@@ -90,10 +91,10 @@ def build_cycle_integrator(model: EngineModel, settings: SimulationSettings) -> 
     so every run length uses one cache entry (issue 14: the whole-grid integrator made
     a new 6-11 MB entry per ``--cycles/--warmup`` pair and 1.9 GB for 1000 cycles).
     Measured against the whole-grid call (``python -m benchmarks.integrators cycles``):
-    the CVODES restart at each cycle start costs no extra steps worth measuring (Adams
-    restarts at order 1 with a small step, ~0.5 % of a cycle's ~4000-6000 steps), and
-    results agree with the whole-grid integrator to the integrator's tolerance
-    (README "How it is integrated").
+    with the CVODES restart at each cycle start the step count stays within 1 % (either
+    way), CPU time is 1.01x (median, report grid) and 1.08x (sweep grid), and results
+    agree with the whole-grid integrator to the integrator's tolerance (README "How it
+    is integrated").
     """
     t, x, p = model.rhs.sx_in()
     s = ca.SX.sym("s")
