@@ -15,7 +15,7 @@ bit-identical to CasADi's interpreter (tested).
 Why the compiled integrator covers one cycle (issue 14). The serialised integrator embeds
 its output grid (about 400 bytes per output point on top of ~0.4 MB), so a whole-grid
 integrator keyed on ``cycles``/``warmup_cycles`` made a new 6-11 MB cache entry per
-``--cycles/--warmup`` pair (1.9 GB for 1000 cycles). Two ways out were measured:
+``--cycles/--warmup`` pair (1.9 GB for 1000 cycles). Two ways out were weighed:
 
 * (a) *one cycle per call* (chosen): the grid is one cycle, the cycle index ``k`` is a
   parameter and the right-hand side sees ``t = (k + s) T_cycle`` as before; the key is
