@@ -216,3 +216,31 @@ def test_a_small_bearing_fault_is_the_crankshafts_though_the_piston_shows_it_fir
         s.loc["piston", "failure_mode"] == "transmitted from crankshaft"
     for c in ("camshaft", "timing_gear", "valve_train"):
         assert not s.loc[c, "anomaly"] or s.loc[c, "failure_mode"].startswith("transmitted")
+
+
+def test_a_fatigued_spring_is_the_valve_trains_though_it_quietens_the_gear_most(
+        runtime, tmp_path):
+    """The spring-fatigue preset (stiffness and preload x0.2) run at 1600 rpm: below its
+    float speed the weak spring lowers the valve train (x0.33), the camshaft (x0.6) and
+    the timing gear (x0.02: its backlash impacts stop with the cam's torque reversals).
+    No part rose, the camshaft's spikes are flagged, the gear reads as an implausibly low
+    sensor. The model's fault signatures fit the valve spring: the valve train is the
+    source, and the gear's sensor verdict says its level is what that fault predicts."""
+    import dataclasses
+
+    fault = dataclasses.replace(PRESETS["spring-fatigue"], name="spring-1600", rpm=1600.0)
+    sim = simulate(fault, settings=SETTINGS, runtime=runtime)
+    path = as_csv(tmp_path / "spring.csv", sim, 0.0, seed=6)
+    got = assess_records([path], rpm=1600.0, settings=SETTINGS, runtime=runtime)
+    j = got.assessment.judgements["spring"]
+    sources = {c for c, v in j.items() if v.anomaly.flag and not v.transmitted_from}
+    assert sources == {"valve_train"}, {c: v.failure_mode for c, v in j.items()}
+    assert j["valve_train"].anomaly.attribution.startswith(
+        "Source by the model's fault signatures")
+    assert j["timing_gear"].failure_mode == "sensor fault"
+    assert "spring-fatigue" in j["timing_gear"].action
+    assert "the valve train is the part to inspect" in j["timing_gear"].action
+    without = assess_records([path], rpm=1600.0, settings=SETTINGS, runtime=runtime,
+                             signatures=False).assessment.judgements["spring"]
+    assert {c for c, v in without.items() if v.anomaly.flag and not v.transmitted_from} \
+        != {"valve_train"}
