@@ -15,6 +15,7 @@ import scipy.signal as ss
 
 from enginehealth.inference.evidence import (
     BACKGROUND_MIN_CENTROID_HZ,
+    SECTOR_MIN_SNR,
     background_centroid_hz,
     background_excess,
     sector_heard,
@@ -109,3 +110,47 @@ def test_a_common_gain_is_found_through_the_noise_of_a_short_average():
     gain, uniform, text = uniform_gain(
         {c: synchronous_average(x, S, c) for c, x in risen.items()}, base)
     assert uniform and "camshaft depart" in text, text
+
+
+def _integrated_noise(seed: int, S: int, N: int, fs: float, rpm: float) -> np.ndarray:
+    """White acceleration noise integrated to velocity and band-limited like a record:
+    its power sits at the ISO band's 10-Hz edge, near the first cycle harmonics."""
+    from enginehealth.inference.metrics import band_limit
+
+    acc = np.random.default_rng(seed).standard_normal(S * N)
+    V = np.fft.rfft(acc)
+    f = np.fft.rfftfreq(acc.size, 1.0 / fs)
+    V[0] = 0.0
+    V[1:] /= 2j * np.pi * f[1:]
+    return band_limit(np.fft.irfft(V, n=acc.size), fs, rpm)
+
+
+def test_low_frequency_noise_left_in_an_average_is_not_heard():
+    """Integrated sensor noise alone at 1000 rpm, 21 cycles: the noise left in the average
+    sits in a few low cycle harmonics (few degrees of freedom), so 3 noise errors are
+    often passed (evidence.SECTOR_MIN_SNR alone: 13 of 200 seeds); read from the record's
+    own spectrum between the harmonics (evidence.sector_noise_power) it is rarely
+    heard (2 of 200)."""
+    S, N, rpm = 1232, 21, 1000.0
+    fs = S * rpm / 120.0
+    snr_only = both = 0
+    for seed in range(60):
+        avg = synchronous_average(_integrated_noise(seed, S, N, fs, rpm), S)
+        noise = avg.sector_background_rms / np.sqrt(avg.n_cycles)
+        snr_only += bool((avg.sector_sync_rms > SECTOR_MIN_SNR * noise).any())
+        both += bool(sector_heard(avg).any())
+    assert snr_only >= 2          # the weakness: measured 13 of 200
+    assert both <= 1 and both < snr_only
+
+
+def test_an_engine_sector_above_low_frequency_noise_is_still_heard():
+    """The same noise plus a burst of 3x its RMS in one sector of every cycle."""
+    S, N, rpm = 1232, 21, 1000.0
+    fs = S * rpm / 120.0
+    x = _integrated_noise(1, S, N, fs, rpm).reshape(N, S)
+    w = S // 16
+    burst = np.zeros(S)
+    burst[5 * w:6 * w] = 3.0 * np.std(x) * np.sqrt(2.0) * np.sin(
+        np.linspace(0.0, 8.0 * np.pi, w))
+    heard = sector_heard(synchronous_average((x + burst).ravel(), S))
+    assert heard[5]

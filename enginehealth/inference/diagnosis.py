@@ -44,6 +44,7 @@ from enginehealth.inference.anomaly import (
 from enginehealth.inference.evidence import (
     KNOWN_PHASE,
     SECTOR_MIN_SNR,
+    SECTOR_NOISE_ALPHA,
     PhaseInfo,
     ShapeTest,
     align_phase,
@@ -422,8 +423,10 @@ def _measured_anomaly(component: str, whole_band: Anomaly, ev: _MeasuredEvidence
         f"mm/s over {sync.n_cycles} cycles. Level test: {v.explanation}. Shape test, "
         f"{ev.shape[component].explanation}."
         + (f" Off the engine orders: {local_excess}." if local_excess else "")
-        + (f" Not counted: {', '.join(unheard)} rose within {SECTOR_MIN_SNR:g} noise errors "
-           "of its cycle average (leftover noise, not the engine)." if unheard else "")
+        + (f" Not counted: {', '.join(unheard)} rose within the noise left in its cycle "
+           f"average ({SECTOR_MIN_SNR:g} noise errors, or the level such noise reaches once "
+           f"in {1 / SECTOR_NOISE_ALPHA:,.0f} averages: leftover noise, not the engine)."
+           if unheard else "")
         + ("" if phase.reliable else f" Crank phase: {phase.explanation}."))
     return replace(whole_band, flag=kind != "none", kind=kind,
                    sector_ratios=tuple(float(t.ratio) for t in v.sector_tests),

@@ -65,7 +65,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from enginehealth.cycle import CYCLE_DEG
+from enginehealth.cycle import CYCLE_DEG, N_SECTORS
 from enginehealth.inference.phase import (
     PHASE_MIN_CONFIDENCE,
     estimate_phase,
@@ -512,13 +512,81 @@ def shape_tests(band: np.ndarray, base_band: np.ndarray, samples_per_cycle: int,
 #: normal near zero (*estimate*; the false alarms of ``benchmarks.diagnosis`` under heavy
 #: sensor noise came from sectors at 1-1.6 such errors).
 SECTOR_MIN_SNR = 3.0
+#: ... and only when noise of the record's own spectrum reaches the sector's level in the
+#: average with probability below this (per sector). The average keeps the noise at the
+#: cycle harmonics themselves: white acceleration noise integrated to velocity peaks at
+#: the ISO band's 10-Hz edge, where at 1000 rpm the cycle's first harmonic (8.3 Hz) sits,
+#: so the noise left in a 21-cycle average was 70 % one once-per-cycle sinusoid (two
+#: degrees of freedom), 2.5x the level that independent cycles predict, and read as a
+#: camshaft sector at 6.3x a silent baseline sector in a healthy record with 28 % noise.
+#: 1e-5 leaves room for the error of a noise spectrum read from few bins: of 200 records
+#: of such noise alone at 1000 rpm (21 cycles), the SNR rule above heard a sector in 13,
+#: both rules in 2 (1e-4: 3, 1e-6: 1; ``tests/test_evidence.py``).
+SECTOR_NOISE_ALPHA = 1e-5
+#: Random draws of the average's noise behind each sector's distribution, their fixed
+#: seed (deterministic verdicts), and the cycles whose spectrum gives the noise (the
+#: first ones; enough bins between harmonics, cost bounded for long records).
+SECTOR_NOISE_DRAWS = 200
+SECTOR_NOISE_SEED = 20261215
+SECTOR_NOISE_MAX_CYCLES = 64
+
+
+def sector_noise_power(avg: SynchronousAverage) -> np.ndarray:
+    """Per 45-degree sector: the mean-square level [(mm/s)^2] that the noise left in the
+    cycle average reaches with probability :data:`SECTOR_NOISE_ALPHA` (shape (16,)).
+
+    The noise at each cycle harmonic ``h`` is read from the record's own spectrum between
+    the harmonics (the mean periodogram of the bins within half a harmonic below ``h`` or
+    above it, the larger: beside the ISO band's lower edge one side is filtered away;
+    over the first :data:`SECTOR_NOISE_MAX_CYCLES` cycles): a harmonic's coefficient in
+    the average of ``N`` cycles carries ``S / N`` times that power. :data:`SECTOR_NOISE_DRAWS`
+    averages of such noise (complex Gaussian coefficients, fixed seed) give each sector's
+    mean-square level, fitted by a scaled chi-square with Satterthwaite's degrees of
+    freedom ``nu = 2 m^2 / v`` (mean ``m``, variance ``v`` over the draws), whose
+    ``1 - alpha`` quantile is returned. With fewer than 3 cycles: zeros (nothing to
+    learn the noise from)."""
+    from scipy.stats import chi2
+
+    n, S = avg.residual.shape
+    if n < 3:
+        return np.zeros(N_SECTORS)
+    k = min(n, SECTOR_NOISE_MAX_CYCLES)
+    x = (np.asarray(avg.residual[:k], dtype=float) + np.asarray(avg.average)).ravel()
+    P = np.abs(np.fft.rfft(x)) ** 2 / x.size                  # periodogram, bins of 1/k
+    harmonics = np.arange(1, S // 2 + 1)
+    below = np.clip(harmonics[:, None] * k - np.arange(1, k // 2 + 1)[None, :], 0, P.size - 1)
+    above = np.clip(harmonics[:, None] * k + np.arange(1, k // 2 + 1)[None, :], 0, P.size - 1)
+    # the larger side: beside a band edge (the ISO band's 10 Hz) one side is filtered
+    psd = np.maximum(P[below].mean(axis=1), P[above].mean(axis=1))  # noise at harmonic h
+    var = S * psd / n                                          # E|A_h|^2 in the average
+    rng = np.random.default_rng(SECTOR_NOISE_SEED)
+    coef = np.zeros((SECTOR_NOISE_DRAWS, S // 2 + 1), dtype=complex)
+    coef[:, 1:] = np.sqrt(var / 2.0) * (rng.standard_normal((SECTOR_NOISE_DRAWS, S // 2))
+                                        + 1j * rng.standard_normal((SECTOR_NOISE_DRAWS,
+                                                                    S // 2)))
+    if S % 2 == 0:
+        coef[:, -1] = coef[:, -1].real * math.sqrt(2.0)       # the real Nyquist term
+    noise = np.fft.irfft(coef, n=S, axis=1)
+    power = np.mean(noise.reshape(SECTOR_NOISE_DRAWS, N_SECTORS, S // N_SECTORS) ** 2,
+                    axis=2)
+    m = power.mean(axis=0)
+    v = power.var(axis=0, ddof=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nu = np.where(v > 0.0, 2.0 * m * m / np.where(v > 0.0, v, 1.0), 1e6)
+    nu = np.clip(nu, 1.0, 1e6)
+    return m * chi2.ppf(1.0 - SECTOR_NOISE_ALPHA, nu) / nu
 
 
 def sector_heard(avg: SynchronousAverage) -> np.ndarray:
     """Per 45-degree sector: whether the synchronous level stands :data:`SECTOR_MIN_SNR`
-    times above the noise of the cycle average there (bool, shape (16,))."""
+    times above the noise of the cycle average there and the average's mean-square level
+    in it above what noise alone reaches (:func:`sector_noise_power`) (bool, shape
+    (16,))."""
     noise = avg.sector_background_rms / math.sqrt(max(avg.n_cycles, 1))
-    return avg.sector_sync_rms > SECTOR_MIN_SNR * noise
+    S = avg.average.size
+    raw = np.mean(np.asarray(avg.average, dtype=float).reshape(N_SECTORS, S // N_SECTORS)
+                  ** 2, axis=1)
+    return (avg.sector_sync_rms > SECTOR_MIN_SNR * noise) & (raw > sector_noise_power(avg))
 
 
 def level_verdicts(record: Mapping[str, SynchronousAverage],
@@ -561,7 +629,12 @@ __all__ = [
     "background_high_fraction",
     "is_measured",
     "SECTOR_MIN_SNR",
+    "SECTOR_NOISE_ALPHA",
+    "SECTOR_NOISE_DRAWS",
+    "SECTOR_NOISE_MAX_CYCLES",
+    "SECTOR_NOISE_SEED",
     "sector_heard",
+    "sector_noise_power",
     "level_verdicts",
     "sensor_verdict",
     "shape_tests",
