@@ -201,16 +201,19 @@ def test_seed_changes_the_fault_signal_only():
     fault = PRESETS["piston-fault"]
     assert fault.piston_noise_rms_n > 0.0
     other = dataclasses.replace(fault, seed=fault.seed + 1)
-    # the seed draws the noise tones and nothing else
+    # the seed draws the noise tones and the combustion-scatter draws, nothing else
+    # (the scatter draws act only with a nonzero combustion_cov / timing spread)
     op_a, op_b = fault.operating(), other.operating()
     changed = {k for k in op_a if op_a[k] != op_b[k]}
-    assert changed and all(k.startswith("noise_tone") for k in changed)
+    assert changed and all(k.startswith(("noise_tone", "combustion_dev", "combustion_shift"))
+                           for k in changed)
     a, b = simulate(fault, settings=settings), simulate(other, settings=settings)
     again = simulate(dataclasses.replace(fault), settings=settings)
     assert not np.array_equal(a.velocity_mm_s["piston"], b.velocity_mm_s["piston"])
     assert np.array_equal(a.velocity_mm_s["piston"], again.velocity_mm_s["piston"])
     assert (a.seed, b.seed) == (fault.seed, fault.seed + 1)  # recorded
-    # a healthy scenario has no noise: its seed changes nothing
+    # a healthy scenario has no noise and no combustion scatter: its seed changes nothing
+    # (bit for bit, though the scatter draws in p differ)
     healthy = PRESETS["low-rpm"]
     h1 = simulate(healthy, settings=settings)
     h2 = simulate(dataclasses.replace(healthy, seed=12345), settings=settings)

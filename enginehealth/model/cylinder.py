@@ -3,11 +3,20 @@
 Crank angle ``phi`` [rad] counts from firing TDC; the four-stroke cycle is 4 pi
 (expansion 0..pi, exhaust pi..2pi, intake 2pi..3pi, compression 3pi..4pi). All
 functions take CasADi symbols (or floats) and SI parameters.
+
+Cycle-to-cycle combustion scatter (:func:`cycle_scatter`): every cycle burns a little
+more or less fuel and starts burning a little earlier or later, as every real diesel
+does (Heywood, *Internal Combustion Engine Fundamentals*, 2nd ed., McGraw-Hill 2018,
+ch. 9, cyclic variability: COV of IMEP typically 1-3 %, diesels below spark-ignition
+engines). The per-cycle values are seeded draws held in ``p``; with zero CoV and zero
+timing spread the pressure is bit for bit that of the engine without scatter.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any
 
 import casadi as ca
@@ -97,7 +106,76 @@ def start_of_combustion_deg(rpm: Any, pv: dict[str, Any]) -> Any:
     return pv["injection_timing_deg"] + 6.0 * rpm * pv["ignition_delay_ms"] * 1e-3
 
 
-def cylinder_pressure(phi: Any, load: Any, pv: dict[str, Any], rpm: Any = REFERENCE_RPM) -> Any:
+#: Cycles whose own scatter values ``p`` holds; cycle ``n`` takes the values of cycle
+#: ``n mod 64`` (a record of up to 64 cycles, warm-up included, never repeats one; the
+#: diagnosis benchmark's longest simulation is 58 cycles).
+N_SCATTER_CYCLES = 64
+#: Logistic scale of the blend from one cycle's scatter values to the next [crank deg],
+#: centred on the gas-exchange TDC (360 deg): 10-90 % over about 9 deg, 220 deg from
+#: the nearest valve event that closes or opens the cylinder (IVC 580, EVO 135 deg).
+SCATTER_BLEND_DEG = 2.0
+#: The scatter entries of ``p`` and their defaults (no scatter): the CoV of the heat
+#: released per cycle [-], the standard deviation of the start of combustion [crank
+#: deg], and per cycle slot ``k`` a standardised draw for each (``combustion_dev{k}``,
+#: ``combustion_shift{k}``: mean 0, standard deviation 1 over the 64 slots).
+SCATTER_DEFAULTS: Mapping[str, float] = MappingProxyType({
+    "combustion_cov": 0.0,
+    "combustion_timing_sd_deg": 0.0,
+    **{f"combustion_dev{k}": 0.0 for k in range(N_SCATTER_CYCLES)},
+    **{f"combustion_shift{k}": 0.0 for k in range(N_SCATTER_CYCLES)},
+})
+
+
+def cycle_scatter(phi: Any, pv: Mapping[str, Any]) -> tuple[Any, Any]:
+    """This cycle's relative change of the heat released [-] and its start-of-combustion
+    shift [crank deg], blended smoothly from one cycle to the next.
+
+    Cycle ``n`` runs from the gas-exchange TDC before firing TDC ``n`` (``phi = 4 pi n``)
+    to the one after it, i.e. ``n = floor(u)`` with ``u = (phi + 2 pi) / (4 pi)``; it takes
+    slot ``k = n mod N_SCATTER_CYCLES`` and gives ``delta = combustion_cov x
+    combustion_dev{k}`` and ``shift = combustion_timing_sd_deg x combustion_shift{k}``.
+
+    Smooth in time: even and odd cycles read two interleaved half-tables, weighted by
+    ``w_even`` (1 on even cycles, 0 on odd ones, a product of two logistic steps of
+    scale :data:`SCATTER_BLEND_DEG` at the gas-exchange TDCs) and ``1 - w_even``. Each
+    half-table's slot index (a ``floor``) moves on in the middle of the cycles where its
+    weight is zero: 360 deg = 180 logistic scales from the blend, where the logistic
+    (written with ``tanh``) is exactly 0.0 in floating point, so the right-hand side is
+    C-infinity and has no jump at all, not even one in the last bit. The blend itself
+    lies where the cylinder is open (the closed-cycle weight in
+    :func:`cylinder_pressure` is below 1e-11 there) and the burn of the cycle before has
+    ended, so the pressure does not depend on it.
+
+    Why this form: a table lookup by the cycle index is one comparison and one product
+    per slot, no transcendental function (a sum of 64 smooth bumps would cost 64
+    exponentials per right-hand-side call, a ``casadi.interpolant`` a call node in the
+    SX graph that the compiled integrator and its Jacobian must carry); the index does
+    not depend on the states, so the Jacobian in ``x`` is unchanged; and ``0 x`` a
+    finite draw is exactly 0, so no scatter gives the old pressure bit for bit.
+    """
+    half = N_SCATTER_CYCLES // 2
+    u = (phi + 2.0 * math.pi) / (4.0 * math.pi)
+    q = u + 0.5 - 2.0 * ca.floor(0.5 * (u + 0.5))  # in [0, 2): even cycles in [0.5, 1.5)
+    w = SCATTER_BLEND_DEG / CYCLE_DEG  # logistic scale [cycles]
+    w_even = logistic((q - 0.5) / w) * logistic((1.5 - q) / w)
+    a = ca.floor(0.5 * (u + 0.5))   # even cycle 2a holds slot 2a (mod N)
+    b = ca.floor(0.5 * (u - 0.5))   # odd cycle 2b + 1 holds slot 2b + 1 (mod N)
+    a = a - half * ca.floor(a / half)
+    b = b - half * ca.floor(b / half)
+    dev_a = dev_b = shift_a = shift_b = 0.0
+    for i in range(half):
+        in_a, in_b = a == i, b == i
+        dev_a += in_a * pv[f"combustion_dev{2 * i}"]
+        dev_b += in_b * pv[f"combustion_dev{2 * i + 1}"]
+        shift_a += in_a * pv[f"combustion_shift{2 * i}"]
+        shift_b += in_b * pv[f"combustion_shift{2 * i + 1}"]
+    delta = pv["combustion_cov"] * (w_even * dev_a + (1.0 - w_even) * dev_b)
+    shift = pv["combustion_timing_sd_deg"] * (w_even * shift_a + (1.0 - w_even) * shift_b)
+    return delta, shift
+
+
+def cylinder_pressure(phi: Any, load: Any, pv: Mapping[str, Any], rpm: Any = REFERENCE_RPM,
+                      scatter: tuple[Any, Any] | None = None) -> Any:
     """Absolute cylinder pressure [Pa] over the 720-degree cycle.
 
     Closed cycle (IVC..EVO): polytropic compression/expansion from the intake pressure
@@ -112,6 +190,16 @@ def cylinder_pressure(phi: Any, load: Any, pv: dict[str, Any], rpm: Any = REFERE
     as ``(rpm / 1600)^duration_speed_exponent``. At full load the indicated torque minus
     the Chen-Flynn friction (:mod:`enginehealth.model.friction`) gives the datasheet's
     brake torque at 1600 rpm and brake power at 2200 rpm.
+
+    Cycle-to-cycle scatter (``scatter``, from :func:`cycle_scatter`): ``(delta,
+    shift_deg)`` multiplies the combustion pressure rise ``PR - 1`` (the heat released)
+    by ``1 + delta`` and moves the start of combustion by ``shift_deg`` crank degrees,
+    the burn durations unchanged. The pressure rise above the motored pressure,
+    ``p - p_mot``, is then ``(1 + delta)`` times that of the mean cycle at every angle,
+    so ``combustion_cov`` is the CoV of the cycle's heat release and, as the net work of
+    the motored cycle is near zero, about that of its IMEP (Heywood's measure); the peak
+    pressure scatters less, by the factor ``(p_max - p_mot) / p_max`` at the peak. None
+    (the default, used for the mean cycle, e.g. by the friction model) is no scatter.
 
     ``pv`` maps parameter names (see ``parameters.py``) to symbols or floats; ``load`` is
     the fuel fraction of full load in [0, 1]; ``rpm`` the crank speed [rev/min].
@@ -129,7 +217,10 @@ def cylinder_pressure(phi: Any, load: Any, pv: dict[str, Any], rpm: Any = REFERE
     evo = pv["evo_deg"] * DEG
     p_in = pv["intake_pressure_pa"]
     p_motored = p_in * (volume(ivc) / volume(theta)) ** pv["polytropic_exponent"]
-    soc = start_of_combustion_deg(rpm, pv) * DEG
+    soc_deg = start_of_combustion_deg(rpm, pv)
+    if scatter is not None:
+        soc_deg = soc_deg + scatter[1]
+    soc = soc_deg * DEG
     stretch = ca.fmax(rpm / REFERENCE_RPM, 0.05) ** pv["duration_speed_exponent"]
     beta = pv["premixed_fraction"]
     x_b = (beta * wiebe(theta, soc, pv["premixed_duration_deg"] * DEG * stretch,
@@ -137,7 +228,10 @@ def cylinder_pressure(phi: Any, load: Any, pv: dict[str, Any], rpm: Any = REFERE
            + (1.0 - beta) * wiebe(theta, soc, pv["diffusion_duration_deg"] * DEG * stretch,
                                   pv["wiebe_a"], pv["wiebe_m_diffusion"]))
     fuel = load * full_load_fuel_factor(rpm, pv)
-    ratio = 1.0 + (pv["full_load_pressure_ratio"] - 1.0) * fuel * x_b
+    rise = (pv["full_load_pressure_ratio"] - 1.0) * fuel * x_b
+    if scatter is not None:
+        rise = rise * (1.0 + scatter[0])
+    ratio = 1.0 + rise
     width = pv["gas_exchange_width_deg"] * DEG
     closed = logistic((theta - ivc) / width) * logistic((evo - theta) / width)
     return p_in + closed * (p_motored * ratio - p_in)

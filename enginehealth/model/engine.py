@@ -190,6 +190,8 @@ OPERATING_DEFAULTS: Mapping[str, float] = MappingProxyType({
        for q, v in (("hz", 1000.0), ("phase_rad", 0.0))},
     **{f"piston_slap{k}_deg": 0.0 for k in range(N_PISTON_SLAPS)},
     **{f"crank_spike{k}_deg": 0.0 for k in range(N_CRANK_SPIKES)},
+    # cycle-to-cycle combustion scatter (cylinder.cycle_scatter), none by default
+    **cylinder.SCATTER_DEFAULTS,
 })
 
 #: The model's *scripted* inputs: excitations written as given functions of the crank
@@ -353,7 +355,8 @@ def _excitation(pv: Mapping[str, Any], t: Any, kin: _Kinematics, kn: _Knobs) -> 
     """
     phi = kin.phi
     area = math.pi / 4.0 * pv["bore_m"] ** 2
-    p_cyl = cylinder.cylinder_pressure(phi, pv["load"], pv, pv["rpm"])
+    p_cyl = cylinder.cylinder_pressure(phi, pv["load"], pv, pv["rpm"],
+                                       scatter=cylinder.cycle_scatter(phi, pv))
     f_gas = _scaled(kn.gas_force_scale, p_cyl - pv["intake_pressure_pa"]) * area
     f_inertia = _scaled(kn.inertia_force_scale, cylinder.reciprocating_inertia_force(
         phi, kin.omega, pv["reciprocating_mass_kg"], kin.r, kin.l_rod))

@@ -28,6 +28,7 @@ import numpy as np
 from enginehealth.config import check_keys, closest, number
 from enginehealth.cycle import CYCLE_DEG
 from enginehealth.errors import ConfigError
+from enginehealth.model.cylinder import N_SCATTER_CYCLES
 from enginehealth.model.engine import (
     N_CRANK_SPIKES,
     N_NOISE_TONES,
@@ -54,15 +55,21 @@ RESERVED_NAMES: frozenset[str] = frozenset({"summary.csv", "fmea.md"})
 ANGLE_RANGE_DEG = (0.0, CYCLE_DEG)
 #: User scenario names may not end so: the healthy twin of scenario ``x`` is ``x.healthy``.
 TWIN_SUFFIX = ".healthy"
+#: Second entropy word of the seed of the combustion scatter draws: they come from
+#: ``numpy.random.default_rng([seed, SCATTER_STREAM])``, a stream of their own, so the
+#: noise tones drawn from ``default_rng(seed)`` are the same with or without scatter.
+SCATTER_STREAM = 1
 
 
 def _number(default: Any, lo: float, hi: float, unit: str, *, healthy: float | None = None,
-            sweep: bool = False) -> Any:
+            sweep: bool = False, source: str = "") -> Any:
     """A numeric scenario field with its allowed range [lo, hi] and unit (``default``
     MISSING: required); ``healthy`` is its value on a healthy engine (fault fields only);
-    ``sweep`` makes it a sweep axis."""
+    ``sweep`` makes it a sweep axis; ``source`` where its typical values come from
+    (``literature: ...`` or ``estimate: ...``), where the field needs one."""
     return field(default=default, metadata={"range": (lo, hi), "unit": unit,
-                                            "healthy": healthy, "sweep": sweep})
+                                            "healthy": healthy, "sweep": sweep,
+                                            "source": source})
 
 
 @dataclass(frozen=True)
@@ -126,6 +133,17 @@ class Scenario:
     baseline : str
         Healthy scenario at the same speed used as anomaly baseline; "" = itself when
         healthy, otherwise a healthy twin at the same speed and load.
+    combustion_cov : float
+        Cycle-to-cycle scatter of combustion: coefficient of variation of the heat
+        released per cycle [-], 0..0.1 (0 = every cycle the same, the default). It
+        multiplies the cycle's combustion pressure rise (``cylinder.cylinder_pressure``),
+        so it is about the CoV of IMEP; the peak pressure scatters about half as much.
+        A healthy four-stroke diesel: 0.01-0.03 (literature, Heywood 2018 ch. 9). Not a
+        fault: a healthy engine scatters, and ``healthy`` ignores it.
+    combustion_timing_sd_deg : float
+        Standard deviation of the start of combustion from cycle to cycle [crank deg],
+        0..3 (0 = none, the default); healthy diesel 0.2-0.5 deg (estimate). The draws
+        of both are seeded by ``seed`` (:meth:`operating`) and independent.
 
     Raises
     ------
@@ -163,6 +181,16 @@ class Scenario:
     crank_spike_deg: tuple[float, ...] = ()
     seed: int = 0
     baseline: str = ""
+    combustion_cov: float = _number(
+        0.0, 0.0, 0.1, "CoV of the heat released per cycle",
+        source="literature: COV of IMEP 1-3 % for a healthy four-stroke diesel (Heywood, "
+               "Internal Combustion Engine Fundamentals, 2nd ed. 2018, ch. 9, cyclic "
+               "variability; diesels vary less than spark-ignition engines); 0.1 is a "
+               "misfiring engine")
+    combustion_timing_sd_deg: float = _number(
+        0.0, 0.0, 3.0, "crank deg (standard deviation of the start of combustion)",
+        source="estimate: 0.2-0.5 deg for a healthy direct-injection diesel, whose "
+               "ignition follows the injection timing closely")
 
     def __post_init__(self) -> None:
         where = f"scenario {self.name!r}"
@@ -271,6 +299,7 @@ class Scenario:
         phases = rng.uniform(0.0, 2.0 * math.pi, N_NOISE_TONES)
         op: dict[str, float] = {
             "rpm": self.rpm, "load": self.load,
+            **self.scatter_operating(),
             "piston_noise_rms_n": self.piston_noise_rms_n,
             "piston_noise_start_deg": self.piston_noise_start_deg,
             "piston_noise_end_deg": self.piston_noise_end_deg,
@@ -292,6 +321,32 @@ class Scenario:
         if spikes:
             op["crank_spike_torque_n_m"] = (self.crank_spike_torque_n_m * len(spikes)
                                             / N_CRANK_SPIKES)
+        return op
+
+    def scatter_draws(self) -> tuple[np.ndarray, np.ndarray]:
+        """The standardised per-cycle draws of the combustion scatter (seeded).
+
+        Returns
+        -------
+        dev, shift : ndarray
+            ``N_SCATTER_CYCLES`` values each (cycle slot ``k``), from
+            ``default_rng([seed, SCATTER_STREAM])``: Gaussian draws shifted and scaled to
+            mean 0 and standard deviation 1 over the slots, so a run of all 64 cycles
+            has exactly the set CoV and timing spread; a shorter record samples them.
+            ``dev`` is the heat-release draw, ``shift`` the timing draw.
+        """
+        rng = np.random.default_rng([self.seed, SCATTER_STREAM])
+        z = rng.standard_normal((2, N_SCATTER_CYCLES))
+        z = (z - z.mean(axis=1, keepdims=True)) / z.std(axis=1, keepdims=True)
+        return z[0], z[1]
+
+    def scatter_operating(self) -> dict[str, float]:
+        """The combustion-scatter entries of ``p`` (``cylinder.SCATTER_DEFAULTS``)."""
+        dev, shift = self.scatter_draws()
+        op = {"combustion_cov": float(self.combustion_cov),
+              "combustion_timing_sd_deg": float(self.combustion_timing_sd_deg)}
+        op.update({f"combustion_dev{k}": float(v) for k, v in enumerate(dev)})
+        op.update({f"combustion_shift{k}": float(v) for k, v in enumerate(shift)})
         return op
 
     def to_dict(self) -> dict[str, Any]:
