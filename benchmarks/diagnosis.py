@@ -26,7 +26,18 @@ Corpus (seeded; the seed is printed with the results)
 * bearing fault: the same for the ``crankshaft-fault`` preset (crankshaft damping 0.3,
   main-bearing clearance 2.5);
 * faults at 1600 rpm (the presets' speed) and at 2200 rpm (rated speed, where a ship's
-  auxiliary generator runs), load 0.75.
+  auxiliary generator runs), load 0.75;
+* every case, healthy or faulty, runs an engine with a healthy level of cycle-to-cycle
+  combustion scatter (``Scenario.combustion_cov``, ``combustion_timing_sd_deg``): a CoV
+  of the heat released per cycle drawn uniformly from 1-3 % (:data:`SCATTER_COV_RANGE`;
+  the COV of IMEP of a healthy diesel, Heywood 2018 ch. 9) and a start-of-combustion
+  spread from 0.2-0.5 deg (:data:`SCATTER_TIMING_SD_RANGE`, an estimate), one draw per
+  case from ``default_rng([case seed, 2])`` (so every other draw of the corpus is the
+  same with or without scatter; the two speed-off twins of a case share it), printed in
+  the by-case table. The model baseline ``assess`` compares against has none, as a real
+  installation's model has none. ``Config.scatter = False`` gives the scatter-free corpus
+  (``run(cfg=replace(QUICK, scatter=False))``). The longest simulation (3 warm-up + 58
+  cycles) stays within the model's 64 cycles of distinct scatter draws.
 
 From simulation to record (:func:`log_record`)
 ----------------------------------------------
@@ -129,6 +140,13 @@ FALSE_ALARM_TARGET = 0.01
 DETECTION_PRESET_TARGET = 0.95
 DETECTION_HALF_TARGET = 0.80
 SOURCE_TARGET = 0.95
+#: Healthy-engine combustion scatter drawn per case: CoV of the heat released per cycle
+#: (literature: COV of IMEP 1-3 %, Heywood 2018 ch. 9) and start-of-combustion standard
+#: deviation [crank deg] (estimate).
+SCATTER_COV_RANGE = (0.01, 0.03)
+SCATTER_TIMING_SD_RANGE = (0.2, 0.5)
+#: Second entropy word of a case's scatter draw: ``default_rng([case.seed, 2])``.
+SCATTER_DRAW_STREAM = 2
 #: Model baseline load (Scenario's default) and the fault cases' load.
 FAULT_LOAD = 0.75
 #: Records per assess_records call (memory stays bounded; one baseline per call and speed).
@@ -196,6 +214,7 @@ class Config:
     combined_cycles: tuple[int, ...]
     perturbations: tuple[str, ...]
     seed: int = SEED
+    scatter: bool = True
 
 
 FULL = Config(healthy_rpm=(1000.0, 1300.0, 1600.0, 2000.0, 2200.0),
@@ -218,7 +237,8 @@ class Case:
     """One simulated engine state: healthy (``kind`` "healthy", severity 0) or a fault.
 
     ``rpm`` is the nominal speed (what the crew would type as ``--rpm``), ``speed_factor``
-    the true speed over it.
+    the true speed over it; ``combustion_cov`` and ``combustion_timing_sd_deg`` the
+    engine's cycle-to-cycle combustion scatter (the Scenario fields of the same names).
     """
 
     kind: str
@@ -227,6 +247,8 @@ class Case:
     load: float
     speed_factor: float = 1.0
     seed: int = 0
+    combustion_cov: float = 0.0
+    combustion_timing_sd_deg: float = 0.0
 
     @property
     def fault_component(self) -> str | None:
@@ -251,7 +273,9 @@ class Case:
         rpm = self.rpm * self.speed_factor
         return Scenario(name=f"bench-{self.label}-x{self.speed_factor:g}",
                         description=f"detection benchmark: {self.label} at {rpm:g} rpm",
-                        rpm=rpm, load=self.load, seed=self.seed, **factors)
+                        rpm=rpm, load=self.load, seed=self.seed,
+                        combustion_cov=self.combustion_cov,
+                        combustion_timing_sd_deg=self.combustion_timing_sd_deg, **factors)
 
 
 @dataclass(frozen=True)
@@ -328,13 +352,23 @@ def _draw_condition(key: str, cfg: Config, rng: np.random.Generator) -> Conditio
     raise ValueError(f"unknown perturbation {key!r}")
 
 
+def with_scatter(case: Case) -> Case:
+    """``case`` with its healthy-engine combustion scatter: CoV and timing spread drawn
+    uniformly from :data:`SCATTER_COV_RANGE` and :data:`SCATTER_TIMING_SD_RANGE` by
+    ``default_rng([case.seed, SCATTER_DRAW_STREAM])``."""
+    rng = np.random.default_rng([case.seed, SCATTER_DRAW_STREAM])
+    return replace(case, combustion_cov=float(rng.uniform(*SCATTER_COV_RANGE)),
+                   combustion_timing_sd_deg=float(rng.uniform(*SCATTER_TIMING_SD_RANGE)))
+
+
 def base_cases(cfg: Config, rng: np.random.Generator) -> list[Case]:
-    """The nominal-speed cases: healthy speeds x loads, then faults x severities x speeds."""
+    """The nominal-speed cases: healthy speeds x loads, then faults x severities x speeds,
+    each with its combustion scatter when ``cfg.scatter`` (:func:`with_scatter`)."""
     cases = [Case("healthy", 0.0, rpm, load, seed=int(rng.integers(2 ** 31)))
              for rpm in cfg.healthy_rpm for load in cfg.healthy_loads]
     cases += [Case(kind, sev, rpm, FAULT_LOAD, seed=int(rng.integers(2 ** 31)))
               for kind in cfg.fault_kinds for sev in cfg.severities for rpm in cfg.fault_rpm]
-    return cases
+    return [with_scatter(c) for c in cases] if cfg.scatter else cases
 
 
 def build_corpus(cfg: Config) -> list[RecordSpec]:
@@ -819,13 +853,17 @@ def case_table(outcomes: Sequence[Outcome], names: dict[str, frozenset[str]]) ->
     """The diagnosis by simulated case (all perturbations pooled)."""
     table = Table("The diagnosis by case (all perturbations pooled; flagged = false alarm "
                   "for healthy, detection for faults)",
-                  ["case", "records", "flagged", "clean record flagged", "source correct",
+                  ["case", "records", "combustion scatter: CoV, timing sd [deg]", "flagged",
+                   "clean record flagged", "source correct",
                    "components flagged as source (count)"], [])
     keyed: dict[tuple[str, float, float, float], list[Outcome]] = {}
     for o in outcomes:
         c = o.spec.case
         keyed.setdefault((c.kind, c.severity, c.rpm, c.load), []).append(o)
     for (kind, sev, rpm, load), group in keyed.items():
+        case = group[0].spec.case
+        scatter = (f"{100.0 * case.combustion_cov:.2f} %, {case.combustion_timing_sd_deg:.2f}"
+                   if case.combustion_cov or case.combustion_timing_sd_deg else "none")
         r = rates(group, "diagnosis", names)
         flagged = r.fa_records if kind == "healthy" else (
             sum(k for k, _ in r.detected.values()), sum(n for _, n in r.detected.values()))
@@ -835,7 +873,8 @@ def case_table(outcomes: Sequence[Outcome], names: dict[str, frozenset[str]]) ->
                 counts[c] = counts.get(c, 0) + 1
         what = "healthy" if kind == "healthy" else f"{kind} fault, severity {sev:g}"
         clean = [o for o in group if o.spec.perturbation == "clean" and not o.refused]
-        table.rows.append([f"{what}, {rpm:g} rpm, load {load:g}", len(group), _frac(*flagged),
+        table.rows.append([f"{what}, {rpm:g} rpm, load {load:g}", len(group), scatter,
+                           _frac(*flagged),
                            ", ".join("yes" if o.flagged["diagnosis"] else "no" for o in clean)
                            or "-",
                            _frac(*r.source) if kind != "healthy" else "-",
@@ -915,8 +954,13 @@ def report(section: Section, cfg: Config, outcomes: Sequence[Outcome],
         "the only source flagged (diagnosis: anomaly, failure mode not 'transmitted from'; "
         "conventional methods: the flagged component of largest RMS ratio); mode correct: its "
         "failure mode is one of that component's FMEA modes",
-        "the model has no cycle-to-cycle scatter (combustion variability): a real engine's "
-        "records scatter more than these",
+        (f"every case's engine has cycle-to-cycle combustion scatter (a healthy diesel's): "
+         f"CoV of the heat released per cycle {SCATTER_COV_RANGE[0]:.0%}-"
+         f"{SCATTER_COV_RANGE[1]:.0%} (~ CoV of IMEP), start-of-combustion sd "
+         f"{SCATTER_TIMING_SD_RANGE[0]:g}-{SCATTER_TIMING_SD_RANGE[1]:g} deg, drawn per case "
+         "(by-case table); the model baseline has none" if cfg.scatter else
+         "no cycle-to-cycle combustion scatter (Config.scatter = False): every simulated "
+         "cycle is the same; a real engine's records scatter more than these"),
         "wall time by stage: " + ", ".join(f"{k} {v:.1f} s" for k, v in timing.items())
         + " (assess_records includes the model baselines it simulates; the first "
         "simulation of each length compiles its integrator into a private cache)",

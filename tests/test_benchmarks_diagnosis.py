@@ -259,6 +259,7 @@ def test_tiny_corpus_runs_through_assess(tiny_run):
 def test_clean_and_pulsed_healthy_records_score_as_the_model(tiny_run):
     # the record is the baseline's own model, sampled by the logger (and, with a pulse,
     # at 1600 x 0.98 / x 1.02 rpm, which the pulse measures): the ISO-band RMS is the model's
+    # (the case's combustion scatter, CoV 1-3 %, moves the cycle-mean RMS well below 3 %)
     for o in tiny_run[0]:
         if o.spec.case.kind == "healthy":
             for c, ratio in o.ratios.items():
@@ -300,3 +301,28 @@ def test_section_reports_a_failure_as_a_skip(monkeypatch):
     monkeypatch.setattr(bd, "measure", boom)
     section = bd.run(cfg=TINY)
     assert section.skipped.startswith("failed with RuntimeError: no model today")
+
+
+def test_every_case_runs_a_healthy_level_of_combustion_scatter_drawn_per_case():
+    specs = bd.build_corpus(bd.QUICK)
+    cases = {s.case for s in specs}
+    for c in cases:
+        assert bd.SCATTER_COV_RANGE[0] <= c.combustion_cov <= bd.SCATTER_COV_RANGE[1]
+        lo, hi = bd.SCATTER_TIMING_SD_RANGE
+        assert lo <= c.combustion_timing_sd_deg <= hi
+        sc = c.scenario()
+        assert (sc.combustion_cov, sc.combustion_timing_sd_deg) == (
+            c.combustion_cov, c.combustion_timing_sd_deg)
+        assert sc.healthy == (c.kind == "healthy")  # scatter is no fault
+    # one draw per case, shared by its speed-off twins, different between cases
+    draws: dict[tuple, set] = {}
+    for c in cases:
+        draws.setdefault((c.kind, c.severity, c.rpm, c.load), set()).add(
+            (c.combustion_cov, c.combustion_timing_sd_deg))
+    assert all(len(v) == 1 for v in draws.values())
+    assert len({v for vs in draws.values() for v in vs}) == len(draws)
+    # the draw takes nothing from the corpus stream: without scatter the corpus is the same
+    plain = bd.build_corpus(replace(bd.QUICK, scatter=False))
+    assert [s.condition for s in plain] == [s.condition for s in specs]
+    assert [s.case for s in plain] == [
+        replace(s.case, combustion_cov=0.0, combustion_timing_sd_deg=0.0) for s in specs]

@@ -293,3 +293,20 @@ def test_vibration_scatters_from_cycle_to_cycle_so_the_jackknife_errors_are_posi
             assert lv.overall_se > 1e-3 * lv.overall, (comp, kind)
             cov_rms = np.std(avg.cycle_rms, ddof=1) / np.mean(avg.cycle_rms)
             assert cov_rms > 0.002, (comp, kind)
+
+
+def test_reports_list_the_scatter_of_every_scenario():
+    # the report's appendix documents every scenario input (tests/golden/fmea.md lists
+    # combustion_cov and combustion_timing_sd_deg, 0 for the presets)
+    from enginehealth.reports.tables import parameters_appendix
+
+    s = dataclasses.replace(PRESETS["medium-rpm"], name="x", combustion_cov=0.02,
+                            combustion_timing_sd_deg=0.3)
+    d = s.to_dict()
+    assert (d["combustion_cov"], d["combustion_timing_sd_deg"]) == (0.02, 0.3)
+    text = parameters_appendix({"scenarios": [PRESETS["medium-rpm"].to_dict(), d]})
+    header = next(line for line in text.splitlines() if "combustion_cov" in line)
+    assert "combustion_timing_sd_deg" in header
+    row = next(line for line in text.splitlines()
+               if line.startswith("| x ") and "0.02" in line)
+    assert "0.3" in row
