@@ -139,7 +139,8 @@ class Scenario:
         multiplies the cycle's combustion pressure rise (``cylinder.cylinder_pressure``),
         so it is about the CoV of IMEP; the peak pressure scatters about half as much.
         A healthy four-stroke diesel: 0.01-0.03 (literature, Heywood 2018 ch. 9). Not a
-        fault: a healthy engine scatters, and ``healthy`` ignores it.
+        fault: a healthy engine scatters, and ``healthy`` ignores it; the healthy twin
+        (:meth:`healthy_twin`, a default baseline) is the mean engine, without scatter.
     combustion_timing_sd_deg : float
         Standard deviation of the start of combustion from cycle to cycle [crank deg],
         0..3 (0 = none, the default); healthy diesel 0.2-0.5 deg (estimate). The draws
