@@ -184,3 +184,60 @@ def test_off_speed_and_drifting_the_piston_fault_is_the_pistons_with_its_mode(of
     assert row["anomaly"]
     assert "transmitted" not in row["failure_mode"].lower()
     assert "slap" in row["failure_mode"].lower()
+
+
+# --------------------------------------------------------------------------------------
+# the cheaper paths give the same answer (issue 14)
+# --------------------------------------------------------------------------------------
+
+def _band_limited(x: np.ndarray, fs: float, top: float) -> np.ndarray:
+    X = np.fft.rfft(x)
+    X[np.fft.rfftfreq(x.size, 1.0 / fs) > top] = 0.0
+    return np.fft.irfft(X, n=x.size)
+
+
+@pytest.mark.parametrize("factor", [1.0, 1.013, 0.975])
+def test_the_comb_of_every_qth_sample_of_a_band_limited_record_is_the_same(factor):
+    """Sampling theorem: a signal holding nothing above 5 kHz, sampled at 40.96 kHz,
+    keeps its spectrum below 5 kHz when every 4th sample is taken (10.24 kHz > 2 x 5 kHz),
+    segments and bin spacing being the same in seconds and hertz: the speed and the line
+    fraction must come out identical, not merely close."""
+    fs = 40_960.0
+    f0 = RPM / 120.0 * factor
+    t = np.arange(int(20 / f0 * fs)) / fs
+    x = comb(4)(f0 * t + 0.3)
+    noise = _band_limited(np.random.default_rng(4).standard_normal(t.size), fs, 5000.0)
+    x = x + 0.5 * np.std(x) * noise / np.std(noise)
+    assert tracking.subsample_step(fs, 5036.0) == 4
+    full = tracking.comb_speed([x, 0.3 * x[::-1]], fs, RPM)
+    sub = tracking.comb_speed([x, 0.3 * x[::-1]], fs, RPM, band_top_hz=5036.0)
+    assert sub == full
+    assert full[0] == pytest.approx(RPM * factor, rel=1e-3)
+
+
+def test_the_kept_constant_speed_grid_is_the_tracking_signal_itself():
+    """Order tracking that confirms the given speed hands its band-limited signal to the
+    grid (every 4th sample): the velocity must equal the direct computation (tracking off)
+    to rounding, and carry the tone's known amplitude (A / sqrt 2 RMS)."""
+    from enginehealth.measurement.processing import analyse_record
+    from enginehealth.measurement.records import Channel, ColumnSpec, Record
+
+    fs = 25_600.0
+    f0 = RPM / 120.0
+    t = np.arange(int(12 / f0 * fs)) / fs
+    x = 5.0 * comb(5)(f0 * t) / np.sqrt(75)
+    spec = ColumnSpec("piston_velocity_mm_s", "vibration", "piston", "velocity", "mm_s")
+    rec = Record("synthetic.csv", fs, 0.0, (Channel(spec, x),))
+    tracked = analyse_record(rec, rpm=RPM)
+    direct = analyse_record(rec, rpm=RPM, tracking_on=False)
+    assert tracked.speed.edges_s is None
+    assert "order tracking confirms" in " ".join(tracked.notes)
+    np.testing.assert_allclose(tracked.velocity_mm_s["piston"], direct.velocity_mm_s["piston"],
+                               rtol=0, atol=1e-12 * np.max(np.abs(x)))
+    tone = 3.0 * np.sin(2 * np.pi * 40 * f0 * t)  # 533 Hz, inside the ISO band
+    rec = Record("tone.csv", fs, 0.0, (Channel(spec, x + tone),))
+    v = analyse_record(rec, rpm=RPM).velocity_mm_s["piston"]
+    w = analyse_record(Record("comb.csv", fs, 0.0, (Channel(spec, x),)),
+                       rpm=RPM).velocity_mm_s["piston"]
+    mid = slice(v.size // 4, 3 * v.size // 4)   # away from the wrap at the ends
+    assert np.sqrt(np.mean((v - w)[mid] ** 2)) == pytest.approx(3.0 / np.sqrt(2), rel=1e-3)

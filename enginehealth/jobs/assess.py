@@ -50,6 +50,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,6 +90,7 @@ __all__ = [
     "BASELINE_SPEED_TOLERANCE",
     "REPORT_CYCLES",
     "AssessedRecords",
+    "BaselineCache",
     "assess",
     "assess_records",
     "model_baseline",
@@ -322,6 +324,71 @@ def model_baseline(rpm: float, samples_per_cycle: int, params: Any = None,
     return scenario, result
 
 
+def _params_key(params: Any) -> tuple[Any, ...]:
+    """Every value, bound and source of a parameter set (defaults when None), hashable."""
+    from enginehealth.model.parameters import ParameterSet
+
+    params = params or ParameterSet.default()
+    return tuple((g, n, repr(p)) for g, table in sorted(params.groups.items())
+                 for n, p in sorted(table.items()))
+
+
+class BaselineCache:
+    """Model baselines (:func:`model_baseline`) kept between ``assess`` calls.
+
+    The model's healthy engine at a speed is a deterministic simulation (its seed is the
+    scenario's), so a caller that assesses many records at the same speeds - a monitor
+    loop, a benchmark, a notebook - simulates each once. The object is explicit: the
+    caller creates it and passes it to :func:`assess` / :func:`assess_records`; nothing
+    is kept at module level. Entries are keyed on everything that determines the
+    result: speed [rev/min], samples per cycle, load, every parameter (value, bounds,
+    source) and every simulation setting (:meth:`SimulationSettings.key
+    <enginehealth.model.simulate.SimulationSettings.key>`). At most ``size`` entries
+    are kept, the least recently used dropped first.
+
+    Parameters
+    ----------
+    size : int
+        Most baselines kept (each about 5 x 4 arrays of ``cycles x samples_per_cycle``
+        floats: 0.3 MB at 8 cycles of 768 samples).
+    """
+
+    def __init__(self, size: int = 16) -> None:
+        if not isinstance(size, int) or size < 1:
+            raise InputError(f"BaselineCache: size must be an integer >= 1, got {size!r}")
+        self.size = size
+        self._entries: OrderedDict[tuple[Any, ...], tuple[Any, SimulationResult]] = \
+            OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def get(self, rpm: float, samples_per_cycle: int, params: Any = None, settings: Any = None,
+            where: str = "record", runtime: Runtime | None = None,
+            load: float | None = None) -> tuple[Any, SimulationResult]:
+        """:func:`model_baseline` with these arguments, simulated only on a miss."""
+        from enginehealth.model.simulate import SimulationSettings
+
+        key = (float(rpm), int(samples_per_cycle), None if load is None else float(load),
+               _params_key(params), (settings or SimulationSettings()).key())
+        if key in self._entries:
+            self.hits += 1
+            self._entries.move_to_end(key)
+            return self._entries[key]
+        self.misses += 1
+        value = model_baseline(rpm, samples_per_cycle, params, settings, where, runtime, load)
+        res = value[1]
+        for arr in (res.t_s, res.crank_deg, res.pressure_pa, *res.velocity_mm_s.values(),
+                    *res.displacement_m.values(), *res.acceleration_m_s2.values()):
+            arr.setflags(write=False)   # shared by later calls: nobody may change it
+        self._entries[key] = value
+        while len(self._entries) > self.size:
+            self._entries.popitem(last=False)
+        return value
+
+
 def _record_baseline(name: str, analysed: Analysed, target: Analysed) -> VibrationRecord:
     """An earlier record, on the target's grid, re-timed to the target's speed."""
     ratio = analysed.rpm / target.rpm
@@ -435,7 +502,8 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                    load: float | None = None,
                    progress: Callable[[str], None] | None = None,
                    life: Any = None, severity: bool = True, scheduler: Any = None,
-                   jobs: int = 1) -> AssessedRecords:
+                   jobs: int = 1, baseline_cache: BaselineCache | None = None
+                   ) -> AssessedRecords:
     """Read, process and score measured records against their baselines.
 
     ``life`` (a :class:`~enginehealth.inference.likelihood.LifeSettings`) re-scores the
@@ -484,6 +552,9 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     jobs : int
         Local worker processes that read the records without ``scheduler`` (1: in
         this process).
+    baseline_cache : BaselineCache, optional
+        Model baselines kept from earlier calls (and filled by this one); without it
+        each call simulates its own.
 
     Returns
     -------
@@ -526,11 +597,12 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     scenarios: list[Any] = []
     if baseline is None:
         simulated: dict[tuple[float, int], tuple[Any, SimulationResult]] = {}
+        cache = baseline_cache if baseline_cache is not None else BaselineCache()
         for name, a in analysed.items():
             key = (a.rpm, a.samples_per_cycle)
             if key not in simulated:  # one simulation per speed and grid
-                simulated[key] = model_baseline(a.rpm, a.samples_per_cycle, params, settings,
-                                                a.path, runtime, load)
+                simulated[key] = cache.get(a.rpm, a.samples_per_cycle, params, settings,
+                                           a.path, runtime, load)
             scen, res = simulated[key]
             if res.scenario in taken and res.scenario not in {s.name for s in scenarios}:
                 res = dataclasses.replace(res, scenario=_unique(res.scenario + "-model", taken))
@@ -687,7 +759,8 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
            save_baseline_to: str | Path | None = None, load: float | None = None,
            progress: Callable[[str], None] | None = None, hours: float | None = None,
            history: str | Path | None = None, severity: bool = True,
-           scheduler: Any = None) -> AssessedRecords:
+           scheduler: Any = None, baseline_cache: BaselineCache | None = None
+           ) -> AssessedRecords:
     """The ``assess`` job: :func:`assess_records` with the project's parameters and
     inference settings, then its report written to ``out`` (atomically; ``out=None``
     writes nothing). ``paths`` are files, directories or quoted globs; ``baseline`` an
@@ -697,6 +770,8 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
     replace the config's ``[engine] running_hours`` and feed the likelihood.
     ``scheduler`` reads and processes the records on a Dask cluster
     (:func:`assess_records`); ``paths`` may then also be fsspec URLs.
+    ``baseline_cache`` (a :class:`BaselineCache`) keeps the model baselines for the
+    caller's next call.
 
     Raises
     ------
@@ -715,7 +790,8 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
         record_sources(paths), rpm=rpm, fs_hz=fs_hz, baseline=baseline,
         channel_map=channel_map, interpolate_gaps=interpolate_gaps, params=project.params,
         inference=project.inference, settings=settings, runtime=runtime, load=load,
-        progress=progress, life=life, severity=severity, scheduler=scheduler)
+        progress=progress, life=life, severity=severity, scheduler=scheduler,
+        baseline_cache=baseline_cache)
     if save_baseline_to is not None:
         save_baseline(assessed, save_baseline_to)
     if out is not None:

@@ -400,9 +400,13 @@ def _cubic_weights(q: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     w[1] = 1.5 * s3 - 2.5 * s2 + 1.0
     w[2] = -1.5 * s3 + 2.0 * s2 + 0.5 * s
     w[3] = 0.5 * s3 - 0.5 * s2
-    idx = np.empty((4, q.size), dtype=np.intp)
-    for k in range(4):
-        np.mod(i + (k - 1), n, out=idx[k])
+    idx = np.add.outer(np.arange(-1, 3, dtype=np.intp), i)
+    # periodic wrap: comparisons instead of an integer modulo of every index (a division
+    # each), then the modulo only if something still lies more than one period out
+    idx[idx < 0] += n
+    idx[idx >= n] -= n
+    if idx.size and (idx.min() < 0 or idx.max() >= n):
+        np.mod(idx, n, out=idx)
     return idx, w
 
 
@@ -659,24 +663,36 @@ def track_speed(record: Record, speed: Speed, samples_per_cycle: int,
     constant given speed. Otherwise, and when the vibration shows no cycle-periodic
     content, ``speed`` is returned unchanged (with a note saying why).
     """
+    return _tracked(record, speed, samples_per_cycle, block, margin)[0]
+
+
+def _tracked(record: Record, speed: Speed, samples_per_cycle: int, block: int, margin: int
+             ) -> tuple[Speed, list[np.ndarray] | None]:
+    """:func:`track_speed`, and the band-limited vibration it compared (at
+    :data:`TRACKING_OVERSAMPLING` times the analysis rate from the record's first
+    sample; None when no tracking ran). When the constant speed is kept, every
+    ``TRACKING_OVERSAMPLING``-th sample of it is the analysis grid's velocity itself:
+    the same positions (``4 k step / 4 = k step`` exactly in binary floating point),
+    the same blocks, the same arithmetic."""
     if speed.edges_s is not None or not record.vibration:
-        return speed
+        return speed, None
     where = record.path
     S = int(samples_per_cycle)
     fs_w = TRACKING_OVERSAMPLING * S * speed.rpm / CYCLE_SECONDS_RPM
     positions = np.arange(0.0, record.n_samples - 1.0, record.fs_hz / fs_w)
     signals = band_velocities([(ch.values, ch.spec.quantity or "") for ch in record.vibration],
                               record.fs_hz, speed.rpm, positions, block, margin)
-    found = tracking.track_cycles(signals, fs_w, speed.rpm, S, TRACKING_MIN_CYCLES)
+    found = tracking.track_cycles(signals, fs_w, speed.rpm, S, TRACKING_MIN_CYCLES,
+                                  band_top_hz=taper_band_hz(speed.rpm)[3])
     if found is None:
         return dataclasses.replace(speed, notes=speed.notes + (
             f"{where}: order tracking found no cycle-periodic vibration within "
             f"{tracking.SEARCH:.0%} of {speed.rpm:g} rpm; the constant speed "
-            f"{speed.rpm:g} rpm ({speed.source}) is used",))
+            f"{speed.rpm:g} rpm ({speed.source}) is used",)), signals
     if found.max_shift_samples <= tracking.ADOPT_SAMPLES:
         return dataclasses.replace(speed, notes=speed.notes + (
             f"{where}: order tracking confirms a constant {speed.rpm:g} rpm (cycle starts "
-            f"within {found.max_shift_samples:.2f} samples of it)",))
+            f"within {found.max_shift_samples:.2f} samples of it)",)), signals
     # the edges are times at the working rate's clock: the same seconds as the record's
     used = round(found.rpm / RPM_STEP) * RPM_STEP
     per_cycle = CYCLE_SECONDS_RPM / np.diff(found.starts_s)
@@ -696,7 +712,7 @@ def track_speed(record: Record, speed: Speed, samples_per_cycle: int,
         warns.append(f"{where}: the vibration shows {used:g} rpm, {off:.1%} from the "
                      f"{speed.rpm:g} rpm given ({speed.source}); the measured speed is used")
     return Speed(used, f"order tracking ({speed.source} {speed.rpm:g} rpm as first guess)",
-                 found.starts_s, 1, tuple(notes), tuple(warns), tracked=True)
+                 found.starts_s, 1, tuple(notes), tuple(warns), tracked=True), None
 
 
 def _check_rate(record: Record) -> None:
@@ -736,12 +752,20 @@ def analyse_record(record: Record, rpm: float | None = None,
     _check_rate(record)
     speed = speed or measure_speed(record, rpm)
     S = samples_per_cycle or analysis_samples_per_cycle(speed.rpm)
+    tracked = None
     if tracking_on:
-        speed = track_speed(record, speed, S, block, margin)
+        speed, tracked = _tracked(record, speed, S, block, margin)
     grid = crank_grid(record, speed, S)
     vib = record.vibration
-    result = band_velocities([(ch.values, ch.spec.quantity or "") for ch in vib],
-                             record.fs_hz, speed.rpm, grid.positions, block, margin)
+    n_grid = grid.positions.size
+    if (tracked is not None and speed.edges_s is None and grid.start_s == 0.0
+            and tracked[0][::TRACKING_OVERSAMPLING].size >= n_grid):
+        # constant speed kept: the grid is every 4th sample of what tracking compared
+        result = [np.ascontiguousarray(x[::TRACKING_OVERSAMPLING][:n_grid]) for x in tracked]
+    else:
+        result = band_velocities([(ch.values, ch.spec.quantity or "") for ch in vib],
+                                 record.fs_hz, speed.rpm, grid.positions, block, margin)
+    del tracked
     velocity = {ch.spec.component or "": v for ch, v in zip(vib, result, strict=True)}
     columns = {ch.spec.component or "": ch.spec.column for ch in vib}
     return Analysed(

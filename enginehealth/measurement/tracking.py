@@ -82,7 +82,7 @@ MAX_ITERATIONS = 8
 #: start by more than this [analysis samples]: below, the constant speed is kept as is.
 ADOPT_SAMPLES = 0.25
 
-__all__ = ["SEARCH", "Tracking", "comb_speed", "track_cycles"]
+__all__ = ["SEARCH", "Tracking", "comb_speed", "subsample_step", "track_cycles"]
 
 
 def _normalised_power(signals: Sequence[np.ndarray], fs_hz: float, segment: int
@@ -104,8 +104,18 @@ def _normalised_power(signals: Sequence[np.ndarray], fs_hz: float, segment: int
     return total, df
 
 
+def subsample_step(fs_hz: float, band_top_hz: float | None) -> int:
+    """Largest step ``q`` [samples] with ``fs_hz / q > 2 band_top_hz`` (1 without a band
+    top): subsampling by it keeps a signal band-limited below ``band_top_hz`` [Hz]
+    alias-free."""
+    if band_top_hz is None or not band_top_hz > 0.0:
+        return 1
+    return max(1, int(math.ceil(fs_hz / (2.0 * band_top_hz))) - 1)
+
+
 def comb_speed(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
-               search: float = SEARCH) -> tuple[float, float]:
+               search: float = SEARCH, band_top_hz: float | None = None
+               ) -> tuple[float, float]:
     """Mean engine speed of a record from the comb of its cycle harmonics (step 1).
 
     Parameters
@@ -118,6 +128,13 @@ def comb_speed(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
         The speed given [rev/min]; the search spans ``+-search`` of it.
     search : float
         Half-width of the search range [-].
+    band_top_hz : float, optional
+        The signals hold nothing above this frequency [Hz] (they are band-limited, e.g.
+        by :func:`enginehealth.measurement.processing.taper_gain`). The spectrum is then
+        taken of every ``q``-th sample, the largest ``q`` whose rate still exceeds twice
+        it: the samples of a band-limited signal at any rate above its Nyquist rate hold
+        the same spectrum (same segments in seconds, same bin spacing), so the comb is
+        the same at ``1/q`` of the cost (:func:`subsample_step`).
 
     Returns
     -------
@@ -126,6 +143,10 @@ def comb_speed(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
     line_fraction : float
         Fraction of that comb's harmonics that are lines (:data:`LINE_OVER_GAP`) [-].
     """
+    q = subsample_step(fs_hz, band_top_hz)
+    if q > 1:
+        signals = [x[::q] for x in signals]
+        fs_hz = fs_hz / q
     n = min(x.size for x in signals)
     f_guess = rpm_guess / CYCLE_SECONDS_RPM
     segment = min(n, int(round(SEGMENT_CYCLES * fs_hz / f_guess)))
@@ -236,8 +257,8 @@ def _smooth(centres: np.ndarray, lags: np.ndarray, weights: np.ndarray,
 
 
 def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
-                 samples_per_cycle: int, min_cycles: int, search: float = SEARCH
-                 ) -> Tracking | None:
+                 samples_per_cycle: int, min_cycles: int, search: float = SEARCH,
+                 band_top_hz: float | None = None) -> Tracking | None:
     """Cycle start times of a record without a pulse, from its vibration (step 2).
 
     Parameters
@@ -256,6 +277,8 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
         than it at the speed found is refused rather than judged at the wrong speed).
     search : float
         Half-width of the mean-speed search [-].
+    band_top_hz : float, optional
+        Band top of the signals [Hz], for the mean-speed spectrum (:func:`comb_speed`).
 
     Returns
     -------
@@ -264,7 +287,7 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
         :data:`MIN_LINE_FRACTION`) or fewer than ``min_cycles`` cycles: the given speed
         is then kept.
     """
-    rpm, line_fraction = comb_speed(signals, fs_hz, rpm_guess, search)
+    rpm, line_fraction = comb_speed(signals, fs_hz, rpm_guess, search, band_top_hz)
     if line_fraction < MIN_LINE_FRACTION:
         return None
     duration = signals[0].size / fs_hz

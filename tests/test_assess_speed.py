@@ -1,0 +1,82 @@
+"""The cheaper ``assess`` paths of issue 14 give the judgement of the plain ones.
+
+* :class:`~enginehealth.jobs.assess.BaselineCache`: a cached model baseline is the one
+  simulated (same arrays, read-only), keyed on everything that decides it, bounded;
+  a record judged with a warm cache gets the summary of a cold run, value for value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from enginehealth import COMPONENTS
+from enginehealth.errors import InputError
+from enginehealth.jobs.assess import BaselineCache, assess_records
+from enginehealth.model.parameters import ParameterSet
+from enginehealth.model.runtime import Runtime
+from enginehealth.model.scenarios import PRESETS
+from enginehealth.model.simulate import SimulationSettings, simulate
+
+SETTINGS = SimulationSettings(cycles=10)
+
+
+@pytest.fixture(scope="module")
+def runtime() -> Runtime:
+    return Runtime()
+
+
+@pytest.fixture(scope="module")
+def record(runtime, tmp_path_factory) -> Path:
+    sim = simulate(PRESETS["piston-fault"], settings=SETTINGS, runtime=runtime)
+    rng = np.random.default_rng(3)
+    cols = {"time_s": sim.t_s}
+    for c in COMPONENTS:
+        x = sim.acceleration_m_s2[c]
+        cols[f"{c}_accel_m_s2"] = x + 0.01 * np.sqrt(np.mean(x ** 2)) * rng.standard_normal(x.size)
+    path = tmp_path_factory.mktemp("speed") / "piston.csv"
+    pd.DataFrame(cols).to_csv(path, index=False, float_format="%.10g")
+    return path
+
+
+def test_a_cached_baseline_is_simulated_once_per_key_and_read_only(runtime):
+    cache = BaselineCache(size=2)
+    a = cache.get(1600.0, 768, settings=SETTINGS, runtime=runtime)
+    b = cache.get(1600.0, 768, settings=SETTINGS, runtime=runtime)
+    assert b is a and (cache.hits, cache.misses) == (1, 1)
+    assert not a[1].velocity_mm_s["piston"].flags.writeable
+    with pytest.raises(ValueError):
+        a[1].velocity_mm_s["piston"][0] = 1.0
+    # everything that decides the simulation is in the key
+    stiffer = ParameterSet.default().with_overrides(
+        {"crankshaft": {"crank_stiffness_n_m_rad": 1.3e5}})
+    others = [dict(rpm=1700.0, samples_per_cycle=768), dict(rpm=1600.0, samples_per_cycle=784),
+              dict(rpm=1600.0, samples_per_cycle=768, load=1.0)]
+    for kw in others:
+        cache.get(settings=SETTINGS, runtime=runtime, **kw)
+    assert cache.misses == 1 + len(others) and len(cache) == 2   # bounded, LRU
+    longer = dataclasses.replace(SETTINGS, cycles=11)
+    c = cache.get(1600.0, 768, settings=longer, runtime=runtime)
+    assert c[1].t_s.size == 11 * 768 and cache.misses == 2 + len(others)
+    cache.get(1600.0, 768, params=stiffer, settings=SETTINGS, runtime=runtime)
+    assert cache.misses == 3 + len(others)
+    with pytest.raises(InputError, match="size"):
+        BaselineCache(size=0)
+
+
+def test_a_warm_cache_gives_the_judgement_of_a_cold_run(record, runtime):
+    cache = BaselineCache()
+    cold = assess_records([record], rpm=1600.0, settings=SETTINGS, runtime=runtime,
+                          severity=False)
+    first = assess_records([record], rpm=1600.0, settings=SETTINGS, runtime=runtime,
+                           severity=False, baseline_cache=cache)
+    warm = assess_records([record], rpm=1600.0, settings=SETTINGS, runtime=runtime,
+                          severity=False, baseline_cache=cache)
+    assert (cache.hits, cache.misses) == (1, 1)
+    for got in (first, warm):
+        pd.testing.assert_frame_equal(got.assessment.summary, cold.assessment.summary)
+    assert warm.assessment.summary.set_index("component").loc["piston", "anomaly"]
