@@ -80,3 +80,33 @@ def test_a_warm_cache_gives_the_judgement_of_a_cold_run(record, runtime):
     for got in (first, warm):
         pd.testing.assert_frame_equal(got.assessment.summary, cold.assessment.summary)
     assert warm.assessment.summary.set_index("component").loc["piston", "anomaly"]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_shape_features_of_a_periodic_signal_do_not_depend_on_the_cycle_count(seed):
+    """diagnosis.SYNC_FEATURE_CYCLES: the features of a synchronous average tiled twice
+    equal those of the same average tiled 40 times (what a long record used to tile),
+    each of them an average or maximum over identical cycles or a ratio of line powers."""
+    from enginehealth.inference.anomaly import signal_features
+    from enginehealth.inference.diagnosis import SYNC_FEATURE_CYCLES
+
+    S, rpm = 768, 1600.0
+    fs = S * rpm / 120.0
+    rng = np.random.default_rng(seed)
+    k = np.arange(1, 120)
+    phase = 2 * np.pi * np.arange(S) / S
+    avg = (rng.uniform(0, 1, k.size) / k) @ np.cos(np.outer(k, phase)
+                                                   + rng.uniform(0, 2 * np.pi, k.size)[:, None])
+    avg[300:310] += 3.0 * np.hanning(10)          # a sharp event in one sector
+
+    def features(n):
+        x = np.tile(avg, n)
+        crank = (np.arange(x.size) % S) * (720.0 / S)
+        return signal_features(x, fs, rpm, crank, band_limited=x)
+
+    short, long = features(SYNC_FEATURE_CYCLES), features(40)
+    for name in ("vrms_mm_s", "kurtosis", "crest_factor", "centroid_hz"):
+        assert getattr(short, name) == pytest.approx(getattr(long, name), rel=1e-9), name
+    np.testing.assert_allclose(short.sector_rms_mm_s, long.sector_rms_mm_s, rtol=1e-9)
+    np.testing.assert_allclose(short.sector_peak_mm_s, long.sector_peak_mm_s, rtol=0)
+    assert short.vrms_mm_s == pytest.approx(np.sqrt(np.mean(avg ** 2)), rel=1e-12)

@@ -139,3 +139,30 @@ def test_bad_input_is_refused():
         check_low(1.0, 0.0)
     with pytest.raises(InputError, match="1-D"):
         check_flat(np.zeros((3, 3)))
+
+
+@pytest.mark.parametrize("fs", [25_600.0, 51_200.0, 12_800.0])
+def test_the_decimated_mains_share_is_the_full_rate_one_and_the_known_one(fs):
+    """mains_share on the decimated channel (issue 14) against the full-rate Welch
+    spectrum and against the known content: hum at 50 and 250 Hz carrying 60 % of the
+    power, an engine order (40 x 13.33 Hz) 40 %, a strong tone at 4040 Hz (5120 - 1080:
+    after decimating 25.6 kHz by 5 it would alias onto the 60 Hz line at 1080 Hz unless
+    the filter removes it) and broadband noise. The two paths differ by the decimation
+    filter's ripple (< 1e-4 of the power); the share is the known one to the noise's
+    and the Hann window's leakage (1e-2)."""
+    from enginehealth.inference.sensor_check import mains_share
+
+    t = np.arange(int(21.7 * fs)) / fs
+    rng = np.random.default_rng(5)
+    hum = np.sqrt(2 * 0.45) * np.sin(2 * np.pi * 50 * t) + np.sqrt(2 * 0.15) * np.sin(
+        2 * np.pi * 250 * t + 1.0)
+    order = np.sqrt(2 * 0.4) * np.sin(2 * np.pi * 40 * RPM / 120 * t)
+    alias = 0.3 * np.sin(2 * np.pi * 4040 * t)
+    x = hum + order + alias + 0.03 * rng.standard_normal(t.size)
+    full = mains_share(x, fs, RPM, decimate=False)
+    fast = mains_share(x, fs, RPM)
+    assert fast[1] == full[1] == 50.0
+    assert fast[0] == pytest.approx(full[0], rel=1e-4)
+    known = 0.6 / (1.0 + 0.3 ** 2 / 2 + 0.03 ** 2)
+    assert fast[0] == pytest.approx(known, rel=1e-2)
+    assert "mains pickup" in check_mains(x, fs, RPM)

@@ -326,6 +326,17 @@ class _MeasuredEvidence:
         return v.explanation if v is not None else ""
 
 
+#: Cycles of a synchronous average the shape features are computed on. Every feature
+#: of an exactly periodic signal is the same for any count >= 2 (to rounding): RMS,
+#: sector RMS and peaks, kurtosis and crest factor are means and maxima over identical
+#: cycles; the centroid's spectrum has the same lines at the same frequencies, each
+#: scaled alike; the dominant order's periodic Hann window spreads a line over +-1 bin
+#: only, and lines of >= 2 cycles lie >= 2 bins apart, so each line bin reads its own
+#: amplitude (one cycle would mix neighbouring harmonics). Test:
+#: tests/test_assess_speed.py.
+SYNC_FEATURE_CYCLES = 2
+
+
 def _tiled(avg: np.ndarray, n: int) -> np.ndarray:
     return np.tile(avg, n)
 
@@ -358,7 +369,9 @@ def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
     n = record.n_samples // s
 
     def features_of(avg: SynchronousAverage, rec: VibrationRecord) -> Features:
-        x = _tiled(avg.average, n)
+        # the features of a periodic signal are those of any whole number >= 2 of its
+        # cycles (issue 14: not the record's thousands; see SYNC_FEATURE_CYCLES)
+        x = _tiled(avg.average, min(n, SYNC_FEATURE_CYCLES))
         return signal_features(x, rec.fs_hz, rec.rpm, rec.crank_deg[:x.size], band_limited=x)
 
     shape = {c: shape_tests(band[c], base_band[c], s, record.fs_hz, record.rpm, len(ok))

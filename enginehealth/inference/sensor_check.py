@@ -264,6 +264,121 @@ def check_disconnected(velocity_grid: np.ndarray, samples_per_cycle: int, baseli
     return None
 
 
+#: The mains check's spectrum below the highest mains harmonic is taken on the channel
+#: decimated (polyphase FIR, :func:`scipy.signal.resample_poly`) to a rate of at least
+#: this many times that harmonic [-] (2: Nyquist; 4 leaves the filter's transition band
+#: well above the last mains line).
+MAINS_DECIMATION_MARGIN = 4.0
+#: Half-length of the decimation filter, in multiples of the decimation factor, and its
+#: Kaiser window's beta: power ripple below 1e-4 up to the last mains line, aliases into
+#: the mains bands attenuated by more than 90 dB (tests/test_sensor_check.py).
+MAINS_FILTER_HALF_LENGTH = 16
+MAINS_FILTER_BETA = 8.0
+
+
+def _mains_decimation(fs: float, segment: int) -> int:
+    """Decimation factor of the mains spectrum (1: none): the largest ``q`` with
+    ``fs / q >= MAINS_DECIMATION_MARGIN x`` the highest mains line that divides the
+    Welch segment and its half (so the decimated segments cover the same seconds)."""
+    top = max(MAINS_FREQUENCIES_HZ) * MAINS_MAX_HARMONIC + MAINS_HALF_WIDTH_HZ
+    q = int(fs // (MAINS_DECIMATION_MARGIN * top))
+    while q > 1 and (segment % q or (segment // 2) % q):
+        q -= 1
+    return max(q, 1)
+
+
+def _segment_power(x: np.ndarray, segment: int, fs: float) -> float:
+    """Sum over all bins of the Welch density of :func:`mains_share` (Hann segments,
+    half overlapping, mean removed per segment) from the samples: by Parseval the
+    one-sided bins of a segment sum to ``N sum((w x)^2) / (fs sum w^2)`` exactly."""
+    w = signal.get_window("hann", segment)
+    starts = range(0, x.size - segment + 1, segment - segment // 2)
+    total = 0.0
+    for a in starts:
+        seg = x[a:a + segment]
+        total += float(np.sum((w * (seg - seg.mean())) ** 2))
+    return total * segment / (fs * float(np.sum(w ** 2))) / len(starts)
+
+
+def mains_share(raw: np.ndarray, fs_hz: float, rpm: float, what: str = "channel",
+                decimate: bool = True) -> tuple[float, float]:
+    """Largest share of the power above :data:`MAINS_MIN_HZ` at 50 or 60 Hz and their
+    harmonics away from engine orders [-], and that mains frequency [Hz]
+    (:func:`check_mains`).
+
+    The power spectrum is Welch's (Hann segments of :data:`MAINS_SEGMENT_S`, or the whole
+    channel when shorter, half overlapping). With ``decimate`` (the default) the bins up
+    to the last mains line are those of the channel decimated to a rate a few times that
+    line (:data:`MAINS_DECIMATION_MARGIN`; same segments in seconds, so the same bins)
+    and the total is the sum over all bins by Parseval from the full-rate samples:
+    the share then differs from the full-rate spectrum's by the decimation filter's
+    ripple (below 1e-4 of the power) at a third of the cost.
+
+    Parameters
+    ----------
+    raw : ndarray
+        The channel in time [any unit], uniformly sampled.
+    fs_hz : float
+        Sample rate [Hz].
+    rpm : float
+        Engine speed [rev/min].
+    what : str
+        Name for the message.
+    decimate : bool
+        Decimate before the spectrum (False: the full-rate spectrum).
+
+    Returns
+    -------
+    (share, mains_hz) : (float, float)
+        0 and 0 for a channel without power above :data:`MAINS_MIN_HZ`.
+    """
+    x = _values(raw, what)
+    fs = _positive(fs_hz, "fs_hz", what)
+    f_order = _positive(rpm, "rpm", what) / CYCLE_SECONDS_RPM
+    # Welch segments of MAINS_SEGMENT_S (0.125 Hz bins, four inside each +-0.5 Hz band):
+    # the same band sums as the whole-record periodogram, at a cost that does not grow
+    # with the record's length beyond one pass
+    segment = min(x.size, int(round(MAINS_SEGMENT_S * fs)))
+    q = _mains_decimation(fs, segment) if decimate and segment == int(round(
+        MAINS_SEGMENT_S * fs)) else 1
+    if q > 1:
+        step = segment - segment // 2
+        x = x[:(x.size - segment) // step * step + segment]   # the samples Welch uses
+        h = signal.firwin(2 * MAINS_FILTER_HALF_LENGTH * q + 1, 1.0 / q,
+                          window=("kaiser", MAINS_FILTER_BETA))
+        y = signal.resample_poly(x, 1, q, window=h)
+        f, p = signal.welch(y, fs=fs / q, window="hann", nperseg=segment // q,
+                            noverlap=(segment // 2) // q, detrend="constant",
+                            scaling="density")
+    else:
+        f, p = signal.welch(x, fs=fs, window="hann", nperseg=segment, noverlap=segment // 2,
+                            detrend="constant", scaling="density")
+    df = float(f[1] - f[0])
+    lo = int(np.searchsorted(f, MAINS_MIN_HZ, "left"))
+    total = (_segment_power(x, segment, fs) - float(np.sum(p[:lo]))) if q > 1 else \
+        float(np.sum(p[lo:]))
+    if total <= 0.0:
+        return 0.0, 0.0
+    half = max(MAINS_HALF_WIDTH_HZ, 2.0 * df)
+    best, best_f = 0.0, 0.0
+    for fm in MAINS_FREQUENCIES_HZ:
+        taken = np.zeros(f.size, dtype=bool)
+        for k in range(1, MAINS_MAX_HARMONIC + 1):
+            h_hz = k * fm
+            if h_hz >= fs / 2.0:
+                break
+            order = round(h_hz / f_order) * f_order
+            if abs(h_hz - order) <= half:
+                continue  # an engine order: not attributable to mains
+            a = max(int(math.ceil((h_hz - half) / df)), lo)
+            b = min(int(math.floor((h_hz + half) / df)) + 1, f.size)
+            taken[a:b] = True
+        share = float(np.sum(p[taken])) / total
+        if share > best:
+            best, best_f = share, fm
+    return best, best_f
+
+
 def check_mains(raw: np.ndarray, fs_hz: float, rpm: float, what: str = "channel") -> str | None:
     """Mains pickup: 50/60 Hz and harmonics carry most of the power, not the engine orders.
 
@@ -274,7 +389,7 @@ def check_mains(raw: np.ndarray, fs_hz: float, rpm: float, what: str = "channel"
     engine order (a multiple of ``rpm / 120`` Hz: at 1500 rpm every 50 Hz harmonic is an
     order, and pickup cannot be told from the engine there). Flagged when the larger of
     the 50 and 60 Hz sums exceeds ``MAINS_POWER_FRACTION`` of the power above
-    ``MAINS_MIN_HZ``.
+    ``MAINS_MIN_HZ`` (:func:`mains_share`).
 
     Parameters
     ----------
@@ -292,37 +407,7 @@ def check_mains(raw: np.ndarray, fs_hz: float, rpm: float, what: str = "channel"
     str or None
         The reason, or None when the channel passes.
     """
-    x = _values(raw, what)
-    fs = _positive(fs_hz, "fs_hz", what)
-    f_order = _positive(rpm, "rpm", what) / CYCLE_SECONDS_RPM
-    # Welch segments of MAINS_SEGMENT_S (0.125 Hz bins, four inside each +-0.5 Hz band):
-    # the same band sums as the whole-record periodogram, at a cost that does not grow
-    # with the record's length beyond one pass
-    segment = min(x.size, int(round(MAINS_SEGMENT_S * fs)))
-    f, p = signal.welch(x, fs=fs, window="hann", nperseg=segment, noverlap=segment // 2,
-                        detrend="constant", scaling="density")
-    df = float(f[1] - f[0])
-    lo = int(np.searchsorted(f, MAINS_MIN_HZ, "left"))
-    total = float(np.sum(p[lo:]))
-    if total <= 0.0:
-        return None
-    half = max(MAINS_HALF_WIDTH_HZ, 2.0 * df)
-    best, best_f = 0.0, 0.0
-    for fm in MAINS_FREQUENCIES_HZ:
-        taken = np.zeros(f.size, dtype=bool)
-        for k in range(1, MAINS_MAX_HARMONIC + 1):
-            h = k * fm
-            if h >= fs / 2.0:
-                break
-            order = round(h / f_order) * f_order
-            if abs(h - order) <= half:
-                continue  # an engine order: not attributable to mains
-            a = max(int(math.ceil((h - half) / df)), lo)
-            b = min(int(math.floor((h + half) / df)) + 1, f.size)
-            taken[a:b] = True
-        share = float(np.sum(p[taken])) / total
-        if share > best:
-            best, best_f = share, fm
+    best, best_f = mains_share(raw, fs_hz, rpm, what)
     if best > MAINS_POWER_FRACTION:
         return (f"{what}: mains pickup ({best:.0%} of the power at {best_f:g} Hz and its "
                 f"harmonics, not engine orders)")

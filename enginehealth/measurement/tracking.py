@@ -82,6 +82,10 @@ MAX_ITERATIONS = 8
 #: start by more than this [analysis samples]: below, the constant speed is kept as is.
 ADOPT_SAMPLES = 0.25
 
+#: Threads of the per-cycle transforms (each cycle's transform is computed alone, so the
+#: result does not depend on it).
+FFT_WORKERS = 2
+
 __all__ = ["SEARCH", "Tracking", "comb_speed", "subsample_step", "track_cycles"]
 
 
@@ -225,10 +229,11 @@ def _cycle_lags(cycles: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarra
     rms = np.sqrt(np.mean(cycles ** 2, axis=(1, 2), keepdims=True))
     z = np.divide(cycles, rms, out=np.zeros_like(cycles), where=rms > 0.0)
     template = z.mean(axis=1, keepdims=True)
-    X = sfft.rfft(z, axis=-1)
+    X = sfft.rfft(z, axis=-1, workers=FFT_WORKERS)
     T = sfft.rfft(template, axis=-1)
     U = LAG_UPSAMPLING
-    xc = sfft.irfft((X * np.conj(T)).sum(axis=0), n=U * S, axis=-1) * U  # cycles x lags
+    xc = sfft.irfft((X * np.conj(T)).sum(axis=0), n=U * S, axis=-1,
+                    workers=FFT_WORKERS) * U  # cycles x lags
     norm = np.sqrt(np.sum(z ** 2, axis=(0, 2)) * np.sum(template ** 2)) + 1e-300
     xc /= norm[:, None]
     n = U * S
