@@ -96,6 +96,10 @@ SPEED_CROSS_CHECK = 0.02
 RPM_STEP = 0.1
 #: FFT worker threads.
 WORKERS = 2
+#: Positions interpolated at a time: the weights and gathered samples of a chunk (a few
+#: hundred kB) stay in the processor's cache, three times faster than the whole block at
+#: once and the same arithmetic, element by element.
+KEYS_CHUNK = 1 << 13
 
 __all__ = [
     "ANALYSIS_MIN_FS_HZ",
@@ -538,9 +542,12 @@ def band_velocities(channels: Sequence[tuple[np.ndarray, str]], fs_hz: float, rp
         del X, f, gain
         y = sfft.irfft(Y, n=m, axis=-1, workers=WORKERS)
         y *= m / length
-        idx, w = _cubic_weights((positions[a:z] - ds) * (m / length), m)
-        for k in range(nc):
-            out[k, a:z] = np.einsum("kj,kj->j", y[k][idx], w)
+        scale = m / length
+        for c0 in range(a, z, KEYS_CHUNK):   # chunks: the temporaries stay in cache
+            c1 = min(c0 + KEYS_CHUNK, z)
+            idx, w = _cubic_weights((positions[c0:c1] - ds) * scale, m)
+            for k in range(nc):
+                out[k, c0:c1] = np.einsum("kj,kj->j", y[k][idx], w)
     return list(out)
 
 

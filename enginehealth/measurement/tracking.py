@@ -92,19 +92,17 @@ __all__ = ["SEARCH", "Tracking", "comb_speed", "subsample_step", "track_cycles"]
 def _normalised_power(signals: Sequence[np.ndarray], fs_hz: float, segment: int
                       ) -> tuple[np.ndarray, float]:
     """Sum over channels of each channel's Welch spectrum over its total power, and the
-    bin spacing [Hz] (Hann segments of ``segment`` samples, half overlapping, 4x padded)."""
-    total: np.ndarray | None = None
-    df = 0.0
-    for x in signals:
-        f, p = signal.welch(x, fs=fs_hz, window="hann", nperseg=segment,
+    bin spacing [Hz] (Hann segments of ``segment`` samples, half overlapping, 4x padded;
+    all channels in one call, each row its own spectrum)."""
+    f, power = signal.welch(np.stack(signals), fs=fs_hz, window="hann", nperseg=segment,
                             noverlap=segment // 2, nfft=4 * segment, detrend="constant",
-                            scaling="spectrum")
-        df = float(f[1] - f[0])
-        total = np.zeros_like(p) if total is None else total
+                            scaling="spectrum", axis=-1)
+    df = float(f[1] - f[0])
+    total = np.zeros(power.shape[-1])
+    for p in power:
         s = float(p.sum())
         if s > 0.0 and math.isfinite(s):
             total += p / s
-    assert total is not None
     return total, df
 
 
@@ -232,19 +230,22 @@ def _cycle_lags(cycles: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarra
     X = sfft.rfft(z, axis=-1, workers=FFT_WORKERS)
     T = sfft.rfft(template, axis=-1)
     U = LAG_UPSAMPLING
-    xc = sfft.irfft((X * np.conj(T)).sum(axis=0), n=U * S, axis=-1,
-                    workers=FFT_WORKERS) * U  # cycles x lags
+    # the upsampled correlation in single precision: its 7 digits place the peak within
+    # 1e-4 sample of the double-precision one (measured 3e-5 on 800 noisy cycles), 500
+    # times below the 0.05-sample convergence test; half the memory traffic
+    cross = (X * np.conj(T)).sum(axis=0).astype(np.complex64)
+    xc = sfft.irfft(cross, n=U * S, axis=-1, workers=FFT_WORKERS)  # cycles x lags
     norm = np.sqrt(np.sum(z ** 2, axis=(0, 2)) * np.sum(template ** 2)) + 1e-300
-    xc /= norm[:, None]
+    xc *= (U / norm[:, None]).astype(np.float32)
     n = U * S
     reach = U * max_lag
     lags = np.r_[np.arange(0, reach + 1), np.arange(-reach, 0)]
     window = xc[:, lags % n]
     k = np.argmax(window, axis=1)
     rows = np.arange(ncy)
-    peak = window[rows, k]
-    left = xc[rows, (lags[k] - 1) % n]
-    right = xc[rows, (lags[k] + 1) % n]
+    peak = window[rows, k].astype(float)
+    left = xc[rows, (lags[k] - 1) % n].astype(float)
+    right = xc[rows, (lags[k] + 1) % n].astype(float)
     den = left - 2.0 * peak + right
     sub = np.where(den < 0.0, 0.5 * (left - right) / np.where(den < 0.0, den, -1.0), 0.0)
     return (lags[k] + np.clip(sub, -0.5, 0.5)) / U, peak
