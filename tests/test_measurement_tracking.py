@@ -241,3 +241,18 @@ def test_the_kept_constant_speed_grid_is_the_tracking_signal_itself():
                        rpm=RPM).velocity_mm_s["piston"]
     mid = slice(v.size // 4, 3 * v.size // 4)   # away from the wrap at the ends
     assert np.sqrt(np.mean((v - w)[mid] ** 2)) == pytest.approx(3.0 / np.sqrt(2), rel=1e-3)
+
+
+@pytest.mark.parametrize("segments", [5, 32, 33, 97])
+def test_the_chunked_welch_spectrum_is_scipys(segments):
+    """welch_mean transforms at most WELCH_CHUNK_SEGMENTS segments at a time (memory of a
+    10-minute record); the mean over all segments must be scipy's, to rounding."""
+    from scipy import signal
+
+    seg = 512
+    x = np.random.default_rng(segments).standard_normal((segments + 1) * seg // 2 + 37)
+    f, p = signal.welch(x, fs=1000.0, window="hann", nperseg=seg, noverlap=seg // 2,
+                        nfft=4 * seg, detrend="constant", scaling="spectrum")
+    g, q = tracking.welch_mean(x, 1000.0, seg)
+    np.testing.assert_array_equal(f, g)
+    np.testing.assert_allclose(q, p, rtol=1e-12)

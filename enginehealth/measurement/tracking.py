@@ -86,23 +86,52 @@ ADOPT_SAMPLES = 0.25
 #: result does not depend on it).
 FFT_WORKERS = 2
 
-__all__ = ["SEARCH", "Tracking", "comb_speed", "subsample_step", "track_cycles"]
+__all__ = ["SEARCH", "Tracking", "comb_speed", "subsample_step", "track_cycles", "welch_mean"]
+
+
+#: Welch segments transformed at a time (scipy's Welch holds every segment's spectrum
+#: at once: 2000 segments of a 10-minute record would be 400 MB per channel).
+WELCH_CHUNK_SEGMENTS = 32
+
+
+def welch_mean(x: np.ndarray, fs_hz: float, segment: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`scipy.signal.welch` of ``x`` (Hann, half overlapping, 4x padded, mean
+    removed, ``scaling="spectrum"``) computed over at most
+    :data:`WELCH_CHUNK_SEGMENTS` segments at a time: each call sees exactly the
+    segments of its stretch (same starts), and the mean of all segment spectra is the
+    segment-weighted mean of the stretches' means."""
+    kw = dict(fs=fs_hz, window="hann", nperseg=segment, noverlap=segment // 2,
+              nfft=4 * segment, detrend="constant", scaling="spectrum")
+    step = segment - segment // 2
+    n_seg = (x.size - segment) // step + 1 if x.size >= segment else 1
+    if n_seg <= WELCH_CHUNK_SEGMENTS:
+        return signal.welch(x, **kw)
+    total: np.ndarray | None = None
+    f = np.empty(0)
+    for first in range(0, n_seg, WELCH_CHUNK_SEGMENTS):
+        k = min(WELCH_CHUNK_SEGMENTS, n_seg - first)
+        a = first * step
+        f, p = signal.welch(x[a:a + (k - 1) * step + segment], **kw)
+        total = p * k if total is None else total + p * k
+    assert total is not None
+    return f, total / n_seg
 
 
 def _normalised_power(signals: Sequence[np.ndarray], fs_hz: float, segment: int
                       ) -> tuple[np.ndarray, float]:
     """Sum over channels of each channel's Welch spectrum over its total power, and the
     bin spacing [Hz] (Hann segments of ``segment`` samples, half overlapping, 4x padded;
-    all channels in one call, each row its own spectrum)."""
-    f, power = signal.welch(np.stack(signals), fs=fs_hz, window="hann", nperseg=segment,
-                            noverlap=segment // 2, nfft=4 * segment, detrend="constant",
-                            scaling="spectrum", axis=-1)
-    df = float(f[1] - f[0])
-    total = np.zeros(power.shape[-1])
-    for p in power:
+    :func:`welch_mean`)."""
+    total: np.ndarray | None = None
+    df = 0.0
+    for x in signals:
+        f, p = welch_mean(x, fs_hz, segment)
+        df = float(f[1] - f[0])
+        total = np.zeros_like(p) if total is None else total
         s = float(p.sum())
         if s > 0.0 and math.isfinite(s):
             total += p / s
+    assert total is not None
     return total, df
 
 
