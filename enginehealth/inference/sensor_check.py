@@ -70,6 +70,7 @@ __all__ = [
     "check_flat",
     "check_low",
     "check_mains",
+    "mains_share",
     "quantisation_step",
 ]
 
