@@ -82,19 +82,50 @@ MAX_ITERATIONS = 8
 #: start by more than this [analysis samples]: below, the constant speed is kept as is.
 ADOPT_SAMPLES = 0.25
 
-__all__ = ["SEARCH", "Tracking", "comb_speed", "track_cycles"]
+#: Threads of the per-cycle transforms (each cycle's transform is computed alone, so the
+#: result does not depend on it).
+FFT_WORKERS = 2
+
+__all__ = ["SEARCH", "Tracking", "comb_speed", "subsample_step", "track_cycles", "welch_mean"]
+
+
+#: Welch segments transformed at a time (scipy's Welch holds every segment's spectrum
+#: at once: 2000 segments of a 10-minute record would be 400 MB per channel).
+WELCH_CHUNK_SEGMENTS = 32
+
+
+def welch_mean(x: np.ndarray, fs_hz: float, segment: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`scipy.signal.welch` of ``x`` (Hann, half overlapping, 4x padded, mean
+    removed, ``scaling="spectrum"``) computed over at most
+    :data:`WELCH_CHUNK_SEGMENTS` segments at a time: each call sees exactly the
+    segments of its stretch (same starts), and the mean of all segment spectra is the
+    segment-weighted mean of the stretches' means."""
+    kw = dict(fs=fs_hz, window="hann", nperseg=segment, noverlap=segment // 2,
+              nfft=4 * segment, detrend="constant", scaling="spectrum")
+    step = segment - segment // 2
+    n_seg = (x.size - segment) // step + 1 if x.size >= segment else 1
+    if n_seg <= WELCH_CHUNK_SEGMENTS:
+        return signal.welch(x, **kw)
+    total: np.ndarray | None = None
+    f = np.empty(0)
+    for first in range(0, n_seg, WELCH_CHUNK_SEGMENTS):
+        k = min(WELCH_CHUNK_SEGMENTS, n_seg - first)
+        a = first * step
+        f, p = signal.welch(x[a:a + (k - 1) * step + segment], **kw)
+        total = p * k if total is None else total + p * k
+    assert total is not None
+    return f, total / n_seg
 
 
 def _normalised_power(signals: Sequence[np.ndarray], fs_hz: float, segment: int
                       ) -> tuple[np.ndarray, float]:
     """Sum over channels of each channel's Welch spectrum over its total power, and the
-    bin spacing [Hz] (Hann segments of ``segment`` samples, half overlapping, 4x padded)."""
+    bin spacing [Hz] (Hann segments of ``segment`` samples, half overlapping, 4x padded;
+    :func:`welch_mean`)."""
     total: np.ndarray | None = None
     df = 0.0
     for x in signals:
-        f, p = signal.welch(x, fs=fs_hz, window="hann", nperseg=segment,
-                            noverlap=segment // 2, nfft=4 * segment, detrend="constant",
-                            scaling="spectrum")
+        f, p = welch_mean(x, fs_hz, segment)
         df = float(f[1] - f[0])
         total = np.zeros_like(p) if total is None else total
         s = float(p.sum())
@@ -104,8 +135,18 @@ def _normalised_power(signals: Sequence[np.ndarray], fs_hz: float, segment: int
     return total, df
 
 
+def subsample_step(fs_hz: float, band_top_hz: float | None) -> int:
+    """Largest step ``q`` [samples] with ``fs_hz / q > 2 band_top_hz`` (1 without a band
+    top): subsampling by it keeps a signal band-limited below ``band_top_hz`` [Hz]
+    alias-free."""
+    if band_top_hz is None or not band_top_hz > 0.0:
+        return 1
+    return max(1, int(math.ceil(fs_hz / (2.0 * band_top_hz))) - 1)
+
+
 def comb_speed(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
-               search: float = SEARCH) -> tuple[float, float]:
+               search: float = SEARCH, band_top_hz: float | None = None
+               ) -> tuple[float, float]:
     """Mean engine speed of a record from the comb of its cycle harmonics (step 1).
 
     Parameters
@@ -118,6 +159,13 @@ def comb_speed(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
         The speed given [rev/min]; the search spans ``+-search`` of it.
     search : float
         Half-width of the search range [-].
+    band_top_hz : float, optional
+        The signals hold nothing above this frequency [Hz] (they are band-limited, e.g.
+        by :func:`enginehealth.measurement.processing.taper_gain`). The spectrum is then
+        taken of every ``q``-th sample, the largest ``q`` whose rate still exceeds twice
+        it: the samples of a band-limited signal at any rate above its Nyquist rate hold
+        the same spectrum (same segments in seconds, same bin spacing), so the comb is
+        the same at ``1/q`` of the cost (:func:`subsample_step`).
 
     Returns
     -------
@@ -126,6 +174,10 @@ def comb_speed(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
     line_fraction : float
         Fraction of that comb's harmonics that are lines (:data:`LINE_OVER_GAP`) [-].
     """
+    q = subsample_step(fs_hz, band_top_hz)
+    if q > 1:
+        signals = [x[::q] for x in signals]
+        fs_hz = fs_hz / q
     n = min(x.size for x in signals)
     f_guess = rpm_guess / CYCLE_SECONDS_RPM
     segment = min(n, int(round(SEGMENT_CYCLES * fs_hz / f_guess)))
@@ -204,21 +256,25 @@ def _cycle_lags(cycles: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarra
     rms = np.sqrt(np.mean(cycles ** 2, axis=(1, 2), keepdims=True))
     z = np.divide(cycles, rms, out=np.zeros_like(cycles), where=rms > 0.0)
     template = z.mean(axis=1, keepdims=True)
-    X = sfft.rfft(z, axis=-1)
+    X = sfft.rfft(z, axis=-1, workers=FFT_WORKERS)
     T = sfft.rfft(template, axis=-1)
     U = LAG_UPSAMPLING
-    xc = sfft.irfft((X * np.conj(T)).sum(axis=0), n=U * S, axis=-1) * U  # cycles x lags
+    # the upsampled correlation in single precision: its 7 digits place the peak within
+    # 1e-4 sample of the double-precision one (measured 3e-5 on 800 noisy cycles), 500
+    # times below the 0.05-sample convergence test; half the memory traffic
+    cross = (X * np.conj(T)).sum(axis=0).astype(np.complex64)
+    xc = sfft.irfft(cross, n=U * S, axis=-1, workers=FFT_WORKERS)  # cycles x lags
     norm = np.sqrt(np.sum(z ** 2, axis=(0, 2)) * np.sum(template ** 2)) + 1e-300
-    xc /= norm[:, None]
+    xc *= (U / norm[:, None]).astype(np.float32)
     n = U * S
     reach = U * max_lag
     lags = np.r_[np.arange(0, reach + 1), np.arange(-reach, 0)]
     window = xc[:, lags % n]
     k = np.argmax(window, axis=1)
     rows = np.arange(ncy)
-    peak = window[rows, k]
-    left = xc[rows, (lags[k] - 1) % n]
-    right = xc[rows, (lags[k] + 1) % n]
+    peak = window[rows, k].astype(float)
+    left = xc[rows, (lags[k] - 1) % n].astype(float)
+    right = xc[rows, (lags[k] + 1) % n].astype(float)
     den = left - 2.0 * peak + right
     sub = np.where(den < 0.0, 0.5 * (left - right) / np.where(den < 0.0, den, -1.0), 0.0)
     return (lags[k] + np.clip(sub, -0.5, 0.5)) / U, peak
@@ -236,8 +292,8 @@ def _smooth(centres: np.ndarray, lags: np.ndarray, weights: np.ndarray,
 
 
 def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
-                 samples_per_cycle: int, min_cycles: int, search: float = SEARCH
-                 ) -> Tracking | None:
+                 samples_per_cycle: int, min_cycles: int, search: float = SEARCH,
+                 band_top_hz: float | None = None) -> Tracking | None:
     """Cycle start times of a record without a pulse, from its vibration (step 2).
 
     Parameters
@@ -256,6 +312,8 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
         than it at the speed found is refused rather than judged at the wrong speed).
     search : float
         Half-width of the mean-speed search [-].
+    band_top_hz : float, optional
+        Band top of the signals [Hz], for the mean-speed spectrum (:func:`comb_speed`).
 
     Returns
     -------
@@ -264,7 +322,7 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
         :data:`MIN_LINE_FRACTION`) or fewer than ``min_cycles`` cycles: the given speed
         is then kept.
     """
-    rpm, line_fraction = comb_speed(signals, fs_hz, rpm_guess, search)
+    rpm, line_fraction = comb_speed(signals, fs_hz, rpm_guess, search, band_top_hz)
     if line_fraction < MIN_LINE_FRACTION:
         return None
     duration = signals[0].size / fs_hz
