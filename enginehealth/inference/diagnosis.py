@@ -457,10 +457,10 @@ def _sync_changes(found: Mapping[str, Anomaly], ev: _MeasuredEvidence,
     out = {}
     for c, an in found.items():
         sync = ev.verdicts[c].overall.ratio if c in ev.verdicts else math.nan
-        whole = an.deviation_ratio
-        out[c] = max(sync, whole) if c in local or not math.isfinite(sync) else sync
-        if not math.isfinite(out[c]):
-            out[c] = whole
+        if not math.isfinite(sync):
+            out[c] = an.deviation_ratio
+        else:
+            out[c] = max(sync, an.deviation_ratio) if c in local else sync
     return out
 
 
