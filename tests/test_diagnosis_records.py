@@ -231,7 +231,12 @@ def test_a_fatigued_spring_is_the_valve_trains_though_it_quietens_the_gear_most(
     fault = dataclasses.replace(PRESETS["spring-fatigue"], name="spring-1600", rpm=1600.0)
     sim = simulate(fault, settings=SETTINGS, runtime=runtime)
     path = as_csv(tmp_path / "spring.csv", sim, 0.0, seed=6)
-    got = assess_records([path], rpm=1600.0, settings=SETTINGS, runtime=runtime)
+    from enginehealth.inference.signatures import SignatureLibrary
+
+    library = SignatureLibrary(settings=SETTINGS, runtime=runtime)  # shared by the caller
+    got = assess_records([path], rpm=1600.0, settings=SETTINGS, runtime=runtime,
+                         signatures=library)
+    assert list(library.built) == [(1600.0, 0.75)]
     j = got.assessment.judgements["spring"]
     sources = {c for c, v in j.items() if v.anomaly.flag and not v.transmitted_from}
     assert sources == {"valve_train"}, {c: v.failure_mode for c, v in j.items()}

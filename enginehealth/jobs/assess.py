@@ -63,6 +63,7 @@ from enginehealth.errors import InputError
 from enginehealth.fileio import check_output_dir, check_output_file
 from enginehealth.inference.diagnosis import diagnose
 from enginehealth.inference.fingerprint import is_fingerprint, load_fingerprint
+from enginehealth.inference.signatures import SignatureLibrary
 from enginehealth.jobs.project import Project
 from enginehealth.measurement.processing import (
     Analysed,
@@ -503,7 +504,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                    progress: Callable[[str], None] | None = None,
                    life: Any = None, severity: bool = True, scheduler: Any = None,
                    jobs: int = 1, baseline_cache: BaselineCache | None = None,
-                   signatures: bool = True) -> AssessedRecords:
+                   signatures: bool | SignatureLibrary = True) -> AssessedRecords:
     """Read, process and score measured records against their baselines.
 
     ``life`` (a :class:`~enginehealth.inference.likelihood.LifeSettings`) re-scores the
@@ -555,10 +556,13 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     baseline_cache : BaselineCache, optional
         Model baselines kept from earlier calls (and filled by this one); without it
         each call simulates its own.
-    signatures : bool
+    signatures : bool or SignatureLibrary
         Name the source of a record's anomalies by the model's fault signatures where
         one fits (:mod:`enginehealth.inference.signatures`; short simulations at each
-        record speed with a flag); False keeps the largest-change rule alone.
+        record speed with a flag); False keeps the largest-change rule alone. A
+        :class:`~enginehealth.inference.signatures.SignatureLibrary` (at the records'
+        load) is used and filled instead of a new one, so that several calls share its
+        runs.
 
     Returns
     -------
@@ -663,10 +667,11 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                                 f"{a.rpm:g} rpm)")
         del rec
 
-    from enginehealth.inference.signatures import SignatureLibrary
-
-    library = SignatureLibrary(params=params, settings=settings, runtime=runtime,
-                               load=0.75 if load is None else load) if signatures else None
+    if isinstance(signatures, SignatureLibrary):
+        library: SignatureLibrary | None = signatures
+    else:
+        library = SignatureLibrary(params=params, settings=settings, runtime=runtime,
+                                   load=0.75 if load is None else load) if signatures else None
     diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge,
                          signatures=library)
     calibrated = _calibration(diagnosis)
