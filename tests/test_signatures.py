@@ -117,14 +117,3 @@ def test_the_models_signatures_at_one_speed(tmp_path):
     assert spring["valve_train"] < -0.5 and spring["camshaft"] < -0.2
     assert spring["timing_gear"] < spring["valve_train"]
     assert MODEL_SD > 0.0
-
-
-def test_a_common_gain_does_not_hide_the_fault_nor_make_one():
-    # the bearing fault at 0.45 read through another mount gain (x1.3 on every part)
-    u = {c: 0.45 * {"crankshaft": 0.47, "piston": 0.30}.get(c, 0.0) + math.log(1.3)
-         for c in PARTS}
-    se = {c: 0.01 for c in PARTS}
-    got = explain(u, se, ALL)
-    assert got.component == "crankshaft" and got.severity == pytest.approx(0.45, abs=0.01)
-    # a gain alone is no fault
-    assert explain({c: math.log(0.75) for c in PARTS}, se, ALL).component is None

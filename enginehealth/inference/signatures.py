@@ -23,10 +23,9 @@ Method
    between.
 2. **Fit** (:func:`explain`). The record's per-component synchronous log level ratios to
    its baseline ``u_c`` (after any calibration gain) are compared with each signature:
-   ``J_k(s) = min_g sum_c (u_c - g - v_kc(s))^2 / (se_c^2 + MODEL_SD^2)`` over the judged
-   components, minimised over ``s`` in [0, 1] on a fine grid; ``g`` is a common log gain
-   (another mount or amplifier), free when :data:`GAIN_MIN_PARTS` or more parts are
-   judged, else 0. ``J_0`` is the healthy engine's misfit (``v = 0``, the same free gain).
+   ``J_k(s) = sum_c (u_c - v_kc(s))^2 / (se_c^2 + MODEL_SD^2)`` over the judged
+   components, minimised over ``s`` in [0, 1] on a fine grid. ``J_0`` is the healthy
+   engine's misfit (``v = 0``).
 3. **Decision.** The best fault type names the source when it explains the record
    clearly better than no fault (``J_0 - J_best >= MIN_IMPROVEMENT``) and better than the
    runner-up fault type of *another* component (``J_other - J_best >= MIN_MARGIN``);
@@ -71,11 +70,6 @@ MIN_IMPROVEMENT = 9.0
 #: Least margin of the best fault type over the best one of another component (chi-square
 #: difference; 4 = 2 sigma).
 MIN_MARGIN = 4.0
-#: Parts judged from which the fit also takes a free common gain: a mount or amplifier
-#: gain shifts every part's log ratio alike and is no fault (the same reading as the
-#: uniform-gain test of :mod:`enginehealth.inference.evidence`, which may have missed a
-#: gain under noise). With fewer parts the gain would eat the evidence.
-GAIN_MIN_PARTS = 4
 #: Opening words of an attribution made by the signatures (reports look for them).
 SIGNATURE_ATTRIBUTION = "Source by the model's fault signatures"
 #: Points of the severity grid the misfit is minimised on.
@@ -262,22 +256,12 @@ def explain(log_ratio: Mapping[str, float], se_log: Mapping[str, float],
                            "comes from by the model's fault signatures")
     u = np.array([log_ratio[c] for c in comps])
     var = np.array([max(se_log.get(c, 0.0), 0.0) ** 2 for c in comps]) + MODEL_SD ** 2
-    w = 1.0 / var
-    free_gain = len(comps) >= GAIN_MIN_PARTS
-
-    def misfit(residual: np.ndarray) -> np.ndarray:
-        # with a free common gain (another mount or amplifier: every part's log ratio
-        # shifted alike), the weighted mean residual is the gain and drops out
-        if free_gain:
-            residual = residual - (residual @ w / w.sum())[..., None]
-        return np.sum(residual ** 2 * w, axis=-1)
-
-    j0 = float(misfit(u))
+    j0 = float(np.sum(u ** 2 / var))
     grid = np.linspace(0.0, 1.0, FINE_POINTS)
     fits = []
     for sig in signatures:
         pred = np.stack([sig.predict(grid, c) for c in comps], axis=1)  # (grid, comps)
-        j = misfit(u[None, :] - pred)
+        j = np.sum((u - pred) ** 2 / var, axis=1)
         k = int(np.argmin(j))
         fits.append((float(j[k]), float(grid[k]), sig))
     fits.sort(key=lambda f: f[0])
@@ -305,7 +289,6 @@ def explain(log_ratio: Mapping[str, float], se_log: Mapping[str, float],
 
 __all__ = [
     "FINE_POINTS",
-    "GAIN_MIN_PARTS",
     "MIN_IMPROVEMENT",
     "MIN_MARGIN",
     "MODEL_SD",
