@@ -249,3 +249,25 @@ def test_a_fatigued_spring_is_the_valve_trains_though_it_quietens_the_gear_most(
                              signatures=False).assessment.judgements["spring"]
     assert {c for c, v in without.items() if v.anomaly.flag and not v.transmitted_from} \
         != {"valve_train"}
+
+
+def test_records_at_one_speed_on_two_grids_are_each_judged_against_their_own_baseline(
+        sims, runtime, tmp_path):
+    """A record without a pulse gets its grid from --rpm (2 % off here), one with a pulse
+    from its own speed: the same measured speed on two grids, so two model baselines. They
+    used to share one name, and the diagnosis (which keeps bands by baseline name) judged
+    one record against the other's grid: a healthy engine read as every part anomalous,
+    but only beside the other record (found in the detection benchmark's batches)."""
+    sim = sims["medium-rpm"]
+    tracked = as_csv(tmp_path / "tracked.csv", sim, 0.0, seed=2)
+    frame = pd.read_csv(as_csv(tmp_path / "pulsed.csv", sim, 0.0, seed=3))
+    frame["tdc_pulse"] = (sim.crank_deg[:len(frame)] < 10.0).astype(float)
+    frame.to_csv(tmp_path / "pulsed.csv", index=False, float_format="%.10g")
+    both = assess_records([tracked, tmp_path / "pulsed.csv"], rpm=1570.0, settings=SETTINGS,
+                          runtime=runtime)
+    s = both.assessment.summary
+    assert not s["anomaly"].any(), s[["scenario", "component", "anomaly", "failure_mode"]]
+    grids = {n: r.samples_per_cycle for n, r in both.aligned.items()}
+    assert grids["tracked"] != grids["pulsed"]  # the case this test is about
+    base = both.assessment.baseline_of
+    assert base["tracked"] != base["pulsed"]

@@ -609,16 +609,18 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         for name, a in analysed.items():
             key = (a.rpm, a.samples_per_cycle)
             if key not in simulated:  # one simulation per speed and grid
-                simulated[key] = cache.get(a.rpm, a.samples_per_cycle, params, settings,
-                                           a.path, runtime, load)
-            scen, res = simulated[key]
-            if res.scenario in taken and res.scenario not in {s.name for s in scenarios}:
-                res = dataclasses.replace(res, scenario=_unique(res.scenario + "-model", taken))
-                scen = dataclasses.replace(scen, name=res.scenario)
+                scen, res = cache.get(a.rpm, a.samples_per_cycle, params, settings, a.path,
+                                      runtime, load)
+                # a record's name, or another grid's baseline at the same speed (a pulse
+                # record and a tracked one at 1020.2 rpm): each baseline its own name
+                if res.scenario in taken:
+                    res = dataclasses.replace(res, scenario=_unique(res.scenario + "-model",
+                                                                    taken))
+                    scen = dataclasses.replace(scen, name=res.scenario)
                 simulated[key] = scen, res
-            if scen.name not in {s.name for s in scenarios}:
                 scenarios.append(scen)
                 taken.add(scen.name)
+            scen, res = simulated[key]
             baselines[name], base_views[name] = res.record, res
             base_label[name] = f"{res.scenario} (the model's healthy engine at this speed)"
     elif is_fingerprint(baseline):
@@ -679,8 +681,9 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         for n, (factor, text) in calibrated.items():
             notes.append(f"{analysed[n].path}: {text}")
             b = baselines[n]
+            scaled = _unique(f"{b.name}-x{factor:.2f}", taken)  # one name, one baseline
             baselines[n] = dataclasses.replace(
-                b, name=f"{b.name}-x{factor:.2f}",
+                b, name=scaled,
                 velocity_mm_s={c: v * factor for c, v in b.velocity_mm_s.items()})
             base_label[n] += f", scaled by the calibration factor {factor:.3f}"
         diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge,
