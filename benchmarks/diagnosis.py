@@ -99,14 +99,14 @@ import math
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from benchmarks.machine import Section, Table, private_compile_cache, run_section, say, section_main
+from benchmarks.machine import Section, Table, private_compile_cache, run_section, say
 
 TITLE = "5. Diagnosis: detection rates of assess on a perturbed model corpus"
 
@@ -630,16 +630,44 @@ def judge_rows(spec: RecordSpec, rows: Any) -> Outcome:
     return out
 
 
+@dataclass
+class SharedModel:
+    """What every ``assess_records`` call of one load may share, as a monitoring loop
+    would (the product's own hooks: ``signatures=`` and ``baseline_cache=``): the fault
+    signatures and the model baselines are deterministic simulations, so sharing them
+    changes no judgement, only how often they are simulated."""
+
+    signatures: Any
+    baselines: Any
+
+
+def shared_model(runtime: Any, load: float, shared: dict[float, SharedModel]
+                 ) -> SharedModel:
+    """The :class:`SharedModel` of ``load`` in ``shared`` (created on first use)."""
+    from enginehealth.inference.signatures import SignatureLibrary
+    from enginehealth.jobs.assess import BaselineCache
+
+    if load not in shared:
+        shared[load] = SharedModel(SignatureLibrary(runtime=runtime, load=load),
+                                   BaselineCache())
+    return shared[load]
+
+
 def assess_group(specs: Sequence[RecordSpec], paths: Sequence[Path], rpm: float,
-                 runtime: Any, load: float | None = None) -> list[Outcome]:
+                 runtime: Any, load: float | None = None,
+                 shared: SharedModel | None = None) -> list[Outcome]:
     """Assess records of one nominal speed in one ``assess_records`` call (one record at
     a time if the call refuses one of them, so that each refusal is counted)."""
     from enginehealth.errors import InputError
     from enginehealth.jobs.assess import assess_records
 
+    hooks: dict[str, Any] = {}
+    if shared is not None:
+        hooks = {"signatures": shared.signatures, "baseline_cache": shared.baselines}
+
     def outcomes(sp: Sequence[RecordSpec], ps: Sequence[Path]) -> list[Outcome]:
         summary = assess_records(list(ps), rpm=rpm, runtime=runtime,
-                                 load=load).assessment.summary
+                                 load=load, **hooks).assessment.summary
         groups = dict(tuple(summary.groupby("scenario", sort=False)))
         return [judge_rows(s, groups[Path(p).stem]) for s, p in zip(sp, ps, strict=True)]
 
@@ -673,10 +701,13 @@ def simulation_lengths(specs: Sequence[RecordSpec]) -> dict[Case, int]:
 
 
 def run_corpus(cfg: Config, work: Path, progress: Callable[[str], None] = say,
-               timing: dict[str, float] | None = None) -> list[Outcome]:
-    """Simulate, log, perturb and assess the whole corpus of ``cfg`` in ``work``.
+               timing: dict[str, float] | None = None,
+               rpms: Collection[float] | None = None) -> list[Outcome]:
+    """Simulate, log, perturb and assess the corpus of ``cfg`` in ``work``.
 
-    ``timing``, when given, accumulates the wall time [s] of each stage.
+    ``timing``, when given, accumulates the wall time [s] of each stage; ``rpms``, when
+    given, keeps only the cases of these nominal speeds (a part of the corpus, for
+    :func:`measure` with several processes: every record is judged the same either way).
     """
     from enginehealth.model.runtime import Runtime
     from enginehealth.model.simulate import SimulationSettings, simulate
@@ -685,8 +716,11 @@ def run_corpus(cfg: Config, work: Path, progress: Callable[[str], None] = say,
     for stage in ("simulate", "log and perturb", "write CSV", "assess_records"):
         timing.setdefault(stage, 0.0)
     specs = build_corpus(cfg)
-    lengths = simulation_lengths(specs)
+    lengths = simulation_lengths(specs)  # of the whole corpus: a part simulates the same
+    if rpms is not None:
+        specs = [s for s in specs if s.case.rpm in set(rpms)]
     runtime = Runtime()
+    shared: dict[float, SharedModel] = {}
     by_case: dict[Case, list[RecordSpec]] = {}
     for s in specs:
         by_case.setdefault(s.case, []).append(s)
@@ -719,8 +753,9 @@ def run_corpus(cfg: Config, work: Path, progress: Callable[[str], None] = say,
                  for k in range(0, len(group), CHUNK)]
         for part in parts:
             start = time.perf_counter()
+            load = part[0][0].case.load
             outcomes += assess_group([s for s, _ in part], [p for _, p in part], rpm, runtime,
-                                     part[0][0].case.load)
+                                     load, shared_model(runtime, load, shared))
             timing["assess_records"] += time.perf_counter() - start
             for _, p in part:
                 p.unlink()
@@ -906,18 +941,62 @@ def add_targets(section: Section, cfg: Config, outcomes: Sequence[Outcome],
                 section.target(f"{m}, {label}: {name}", _frac(k, n), ok(k, n) if n else None)
 
 
-def measure(cfg: Config, progress: Callable[[str], None] = say
-            ) -> tuple[list[Outcome], dict[str, float]]:
-    """Run the corpus in a temporary directory with a private compile cache (the
-    integrators of the corpus' lengths are the benchmark's own, and never enter the
-    user's cache); returns the outcomes and the wall time of each stage [s]."""
+def _measure_part(cfg: Config, rpms: Collection[float] | None,
+                  progress: Callable[[str], None] = say
+                  ) -> tuple[list[Outcome], dict[str, float]]:
     work = Path(tempfile.mkdtemp(prefix="bench_detect_"))
     timing: dict[str, float] = {}
     try:
         with private_compile_cache("bench_detect_cache_"):
-            outcomes = run_corpus(cfg, work, progress, timing)
+            outcomes = run_corpus(cfg, work, progress, timing, rpms)
     finally:
         shutil.rmtree(work, ignore_errors=True)
+    return outcomes, timing
+
+
+def speed_parts(cfg: Config, jobs: int) -> list[tuple[float, ...]]:
+    """The corpus' nominal speeds in at most ``jobs`` groups of about equal record counts
+    (largest first onto the least loaded group)."""
+    counts: dict[float, int] = {}
+    for s in build_corpus(cfg):
+        counts[s.case.rpm] = counts.get(s.case.rpm, 0) + 1
+    groups: list[list[float]] = [[] for _ in range(max(1, min(jobs, len(counts))))]
+    sizes = [0] * len(groups)
+    for rpm in sorted(counts, key=lambda r: (-counts[r], r)):
+        k = sizes.index(min(sizes))
+        groups[k].append(rpm)
+        sizes[k] += counts[rpm]
+    return [tuple(sorted(g)) for g in groups]
+
+
+def measure(cfg: Config, progress: Callable[[str], None] = say, jobs: int = 1
+            ) -> tuple[list[Outcome], dict[str, float]]:
+    """Run the corpus in a temporary directory with a private compile cache (the
+    integrators of the corpus' lengths are the benchmark's own, and never enter the
+    user's cache); returns the outcomes and the time of each stage [s].
+
+    ``jobs`` > 1 runs groups of speeds (:func:`speed_parts`) in that many processes; each
+    record is judged as in one process (a job's records share only what one speed and
+    load share), and the stage times are then summed over the processes.
+    """
+    if jobs <= 1:
+        return _measure_part(cfg, None, progress)
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    parts = speed_parts(cfg, jobs)
+    progress(f"diagnosis: {len(parts)} processes, speeds "
+             + "; ".join(", ".join(f"{r:g}" for r in g) for g in parts))
+    ctx = multiprocessing.get_context("spawn")  # no forked CasADi or thread state
+    with ProcessPoolExecutor(len(parts), mp_context=ctx) as pool:
+        results = list(pool.map(_measure_part, [cfg] * len(parts), parts))
+    order = {s.name: i for i, s in enumerate(build_corpus(cfg))}
+    outcomes = sorted((o for out, _ in results for o in out),
+                      key=lambda o: order[o.spec.name])
+    timing: dict[str, float] = {}
+    for _, t in results:
+        for k, v in t.items():
+            timing[k] = timing.get(k, 0.0) + v
     return outcomes, timing
 
 
@@ -961,21 +1040,39 @@ def report(section: Section, cfg: Config, outcomes: Sequence[Outcome],
          "(by-case table); the model baseline has none" if cfg.scatter else
          "no cycle-to-cycle combustion scatter (Config.scatter = False): every simulated "
          "cycle is the same; a real engine's records scatter more than these"),
-        "wall time by stage: " + ", ".join(f"{k} {v:.1f} s" for k, v in timing.items())
+        "time by stage (wall time of each process, summed over processes): "
+        + ", ".join(f"{k} {v:.1f} s" for k, v in timing.items())
         + " (assess_records includes the model baselines it simulates; the first "
         "simulation of each length compiles its integrator into a private cache)",
     ]
 
 
-def run(quick: bool = False, cfg: Config | None = None) -> Section:
-    """Run the section (``quick``: the small corpus of :data:`QUICK`; ``cfg`` overrides)."""
+def run(quick: bool = False, cfg: Config | None = None, jobs: int = 1) -> Section:
+    """Run the section (``quick``: the small corpus of :data:`QUICK`; ``cfg`` overrides;
+    ``jobs``: processes, see :func:`measure`)."""
     cfg = cfg or (QUICK if quick else FULL)
-    return run_section(TITLE, lambda s: report(s, cfg, *measure(cfg)))
+    return run_section(TITLE, lambda s: report(s, cfg, *measure(cfg, jobs=jobs)))
 
 
-def main(argv: list[str] | None = None) -> None:
-    """``python -m benchmarks.diagnosis [--quick]``."""
-    section_main(__doc__, run, argv)
+def main(argv: Sequence[str] | None = None) -> None:
+    """``python -m benchmarks.diagnosis [--quick] [--repeats N] [--jobs N]``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="the small corpus (QUICK)")
+    ap.add_argument("--repeats", type=int, default=None, metavar="N",
+                    help="draws per random perturbation (FULL: 4)")
+    ap.add_argument("--jobs", type=int, default=1, metavar="N",
+                    help="processes, each a group of speeds (default 1)")
+    args = ap.parse_args(argv)
+    if args.repeats is not None and args.repeats < 1:
+        ap.error(f"--repeats must be at least 1, got {args.repeats}")
+    if args.jobs < 1:
+        ap.error(f"--jobs must be at least 1, got {args.jobs}")
+    cfg = QUICK if args.quick else FULL
+    if args.repeats is not None:
+        cfg = replace(cfg, repeats=args.repeats)
+    print(run(cfg=cfg, jobs=args.jobs).to_markdown())
 
 
 if __name__ == "__main__":
