@@ -16,12 +16,15 @@ import scipy.signal as ss
 from enginehealth.inference.evidence import (
     BACKGROUND_MIN_CENTROID_HZ,
     SECTOR_MIN_SNR,
+    SensorVerdict,
     background_centroid_hz,
     background_excess,
     sector_heard,
+    sensor_verdict,
     uniform_gain,
 )
 from enginehealth.inference.synchronous import synchronous_average
+from enginehealth.signals.record import VibrationRecord
 
 S, N, FS, RPM = 256, 30, 256 * 1600.0 / 120.0, 1600.0
 COMPONENTS = ("piston", "crankshaft", "camshaft", "timing_gear", "valve_train")
@@ -154,3 +157,32 @@ def test_an_engine_sector_above_low_frequency_noise_is_still_heard():
         np.linspace(0.0, 8.0 * np.pi, w))
     heard = sector_heard(synchronous_average((x + burst).ravel(), S))
     assert heard[5]
+
+
+def _record_of(v: np.ndarray) -> VibrationRecord:
+    s, rpm = 240, 1600.0
+    return VibrationRecord("r", rpm, s * rpm / 120.0, (np.arange(v.size) % s) * 3.0,
+                           {"piston": v}, provenance={"source": "measurement"})
+
+
+def test_a_quiet_channel_is_low_only_and_a_silent_one_is_not():
+    # a sound sensor on a part a fault has quietened reads "implausibly low" and nothing
+    # else: the diagnosis may then say what a fitted fault predicts there; a channel with
+    # no engine-order content (disconnected) must never be read that way
+    s = 240
+    u = np.arange(20 * s) / s
+    engine = np.sin(2 * np.pi * 3.0 * u) + 0.5 * np.sin(2 * np.pi * 7.0 * u + 1.0)
+    base = float(np.sqrt(np.mean(engine ** 2)))
+    quiet = sensor_verdict(_record_of(0.05 * engine), "piston", 0.05 * engine, base)
+    assert quiet.low_level_only and "implausibly low" in quiet.text
+    ok = sensor_verdict(_record_of(engine), "piston", engine, base)
+    assert ok == SensorVerdict("ok")
+    silent = np.random.default_rng(3).standard_normal(u.size) * 1e-3 * base
+    cut = sensor_verdict(_record_of(silent), "piston", silent, base)
+    assert cut.text != "ok" and not cut.low_level_only
+    flagged = _record_of(engine)
+    flagged = VibrationRecord(flagged.name, flagged.rpm, flagged.fs_hz, flagged.crank_deg,
+                              flagged.velocity_mm_s, provenance={
+                                  "source": "measurement",
+                                  "sensor_checks": {"piston": "r: clipped (...)"}})
+    assert sensor_verdict(flagged, "piston", engine, base) == SensorVerdict("r: clipped (...)")

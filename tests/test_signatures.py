@@ -117,3 +117,13 @@ def test_the_models_signatures_at_one_speed(tmp_path):
     assert spring["valve_train"] < -0.5 and spring["camshaft"] < -0.2
     assert spring["timing_gear"] < spring["valve_train"]
     assert MODEL_SD > 0.0
+
+
+def test_one_severity_predicts_as_the_array_form_and_interpolates_linearly():
+    # 0 at no fault, the simulated points exactly, linear in between
+    assert GEAR.predict_one(0.0, "timing_gear") == 0.0
+    assert GEAR.predict_one(1.0, "timing_gear") == pytest.approx(0.98)
+    mid = 0.5 * (SEVERITIES[0] + SEVERITIES[1])
+    assert GEAR.predict_one(mid, "camshaft") == pytest.approx(0.79 * mid)
+    assert GEAR.predict_one(0.45, "valve_train") == GEAR.predict(np.array([0.45]),
+                                                                 "valve_train")[0]

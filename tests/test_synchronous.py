@@ -158,3 +158,14 @@ def test_sector_standard_errors_match_the_scatter_between_records_even_where_qui
     assert np.all(np.mean(se[:, 8:], axis=0) > 0)
     np.testing.assert_allclose(ratio[:8], 1.0, atol=0.25)
     assert np.all((ratio[8:] > 0.5) & (ratio[8:] < 1.6)), ratio[8:]
+
+
+def test_raw_sector_mean_square_is_the_averages_own_before_the_bias_correction():
+    # the raw sector mean square is that of the cycle average itself (what the noise test
+    # of evidence.sector_heard compares), and it exceeds the bias-corrected level by the
+    # sigma^2 / N noise the correction removes
+    x = _tones(9, 1.0, 0.0, 5.318, 0.8, seed=4)
+    a = synchronous_average(x, S)
+    by_hand = np.mean(a.average.reshape(16, S // 16) ** 2, axis=1)
+    assert np.array_equal(a.sector_sync_ms_raw, by_hand)
+    assert np.all(a.sector_sync_ms_raw >= a.sector_sync_rms ** 2)

@@ -322,6 +322,7 @@ class _MeasuredEvidence:
     """What a measured record's judgement rests on besides its features."""
 
     sensor: dict[str, str]
+    low_level_only: frozenset[str]
     band: dict[str, np.ndarray]
     sync: dict[str, SynchronousAverage]
     base_sync: dict[str, SynchronousAverage]
@@ -356,8 +357,9 @@ def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
     """Sensor checks, crank phase, synchronous part and level statistics of a measured
     record (:mod:`enginehealth.inference.evidence`)."""
     band = band_limited(record)
-    sensor = {c: sensor_verdict(record, c, band[c], base_features[c].vrms_mm_s)
-              for c in record.components}
+    checked = {c: sensor_verdict(record, c, band[c], base_features[c].vrms_mm_s)
+               for c in record.components}
+    sensor = {c: v.text for c, v in checked.items()}
     ok = [c for c in record.components if sensor[c] == "ok"]
     start, phase = align_phase(record, baseline, band, base_band, ok)
     if is_measured(baseline) and phase.reliable:
@@ -386,7 +388,9 @@ def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
     shape = {c: shape_tests(band[c], base_band[c], s, record.fs_hz, record.rpm, len(ok))
              for c in ok}
     return record, phase, _MeasuredEvidence(
-        sensor=sensor, band=band, sync=sync, base_sync=base_sync, verdicts=verdicts,
+        sensor=sensor, low_level_only=frozenset(c for c, v in checked.items()
+                                                if v.low_level_only),
+        band=band, sync=sync, base_sync=base_sync, verdicts=verdicts,
         sync_features={c: features_of(sync[c], record) for c in ok},
         base_sync_features={c: features_of(base_sync[c], record) for c in ok},
         shape=shape)
@@ -492,7 +496,7 @@ def _by_signature(found: dict[str, Anomaly], sources: dict[str, str | None],
     for c, a in found.items():
         if not a.flag or c == src:
             continue
-        predicted = float(sig.predict(np.array([why.severity]), c)[0]) if c in u else 0.0
+        predicted = sig.predict_one(why.severity, c) if c in u else 0.0
         sd = math.hypot(se.get(c, 0.0), MODEL_SD)
         own = c in u and (u[c] - predicted) / sd > SECOND_SOURCE_SIGMA
         out[c] = None if own else src
@@ -506,14 +510,14 @@ def _by_signature(found: dict[str, Anomaly], sources: dict[str, str | None],
 PREDICTED_LOW_FACTOR = 2.0
 
 
-def _low_as_predicted(component: str, ratio: float, reason: str, fit: Signature | None,
-                      severity: float) -> str:
-    """A sentence for a channel refused as implausibly low whose level is what the
-    record's fitted fault type predicts for it (a fatigued valve spring quietens the
-    timing gear to 0.02x at 1600 rpm), else ''."""
-    if fit is None or "implausibly low" not in reason or component not in fit.log_ratios:
+def _low_as_predicted(component: str, ratio: float, low_level_only: bool,
+                      fit: Signature | None, severity: float) -> str:
+    """A sentence for a channel refused only as implausibly low (``low_level_only``)
+    whose level is what the record's fitted fault type predicts for it (a fatigued valve
+    spring quietens the timing gear to 0.02x at 1600 rpm), else ''."""
+    if fit is None or not low_level_only or component not in fit.log_ratios:
         return ""
-    predicted = math.exp(float(fit.predict(np.array([severity]), component)[0]))
+    predicted = math.exp(fit.predict_one(severity, component))
     if not (math.isfinite(ratio) and ratio > 0.0
             and abs(math.log(ratio / predicted)) <= math.log(PREDICTED_LOW_FACTOR)):
         return ""
@@ -685,8 +689,8 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
             if c not in found:  # a sensor fault: not judged
                 j = _sensor_fault(r, c, f, fb, ev, extra)
                 note = _low_as_predicted(c, f.vrms_mm_s / fb.vrms_mm_s if fb.vrms_mm_s > 0
-                                         else math.nan, j.anomaly.explanation, fit,
-                                         fit_severity)
+                                         else math.nan, ev is not None
+                                         and c in ev.low_level_only, fit, fit_severity)
                 if note:
                     j = replace(j, action=j.action + note, anomaly=replace(
                         j.anomaly, explanation=j.anomaly.explanation + note))

@@ -136,22 +136,40 @@ def is_measured(record: VibrationRecord) -> bool:
     return record.provenance.get("source") == "measurement"
 
 
+@dataclass(frozen=True)
+class SensorVerdict:
+    """What the sensor checks say of one channel.
+
+    Attributes
+    ----------
+    text : str
+        ``"ok"`` or the reasons the channel cannot be judged (``"; "``-joined).
+    low_level_only : bool
+        The only reason is the implausibly low level (:func:`~enginehealth.inference.
+        sensor_check.check_low`): a sound sensor on a part a fault has quietened reads
+        the same, so the diagnosis may say what the fitted fault predicts there.
+    """
+
+    text: str
+    low_level_only: bool = False
+
+
 def sensor_verdict(record: VibrationRecord, component: str, band_mm_s: np.ndarray,
-                   baseline_vrms_mm_s: float) -> str:
-    """``"ok"`` or the reasons a channel cannot be judged (module docstring, step 1)."""
+                   baseline_vrms_mm_s: float) -> SensorVerdict:
+    """The sensor checks of one channel (module docstring, step 1)."""
     raw = dict(record.provenance.get("sensor_checks", {})).get(component, "ok")
     if raw != "ok":
-        return raw
+        return SensorVerdict(raw)
     what = f"{record.name}: {component}"
     s = record.samples_per_cycle
     if baseline_vrms_mm_s <= 0.0 or band_mm_s.size < s:
-        return "ok"
-    found = [check_disconnected(band_mm_s, s, baseline_vrms_mm_s, what)]
-    if not found[0]:
-        level = float(np.sqrt(np.mean(as_cycles(band_mm_s, s, what) ** 2)))
-        found.append(check_low(level, baseline_vrms_mm_s, what))
-    reasons = [r for r in found if r]
-    return "; ".join(reasons) if reasons else "ok"
+        return SensorVerdict("ok")
+    disconnected = check_disconnected(band_mm_s, s, baseline_vrms_mm_s, what)
+    if disconnected:
+        return SensorVerdict(disconnected)
+    level = float(np.sqrt(np.mean(as_cycles(band_mm_s, s, what) ** 2)))
+    low = check_low(level, baseline_vrms_mm_s, what)
+    return SensorVerdict(low, low_level_only=True) if low else SensorVerdict("ok")
 
 
 def _cycle_means(signals: Mapping[str, np.ndarray], components: Sequence[str],
@@ -181,9 +199,6 @@ def align_phase(record: VibrationRecord, baseline: VibrationRecord,
         how the phase is known.
     """
     source = record.provenance.get("phase_source", "assumed")
-    if source == "tdc_pulse" and baseline.provenance.get("source") == "fingerprint":
-        return 0, PhaseInfo("pulse", 0.0, 1.0, True,
-                            "crank angle from the once-per-cycle TDC pulse")
     if source == "tdc_pulse":
         return 0, PhaseInfo("pulse", 0.0, 1.0, True,
                             "crank angle from the once-per-cycle TDC pulse")
@@ -583,10 +598,8 @@ def sector_heard(avg: SynchronousAverage) -> np.ndarray:
     in it above what noise alone reaches (:func:`sector_noise_power`) (bool, shape
     (16,))."""
     noise = avg.sector_background_rms / math.sqrt(max(avg.n_cycles, 1))
-    S = avg.average.size
-    raw = np.mean(np.asarray(avg.average, dtype=float).reshape(N_SECTORS, S // N_SECTORS)
-                  ** 2, axis=1)
-    return (avg.sector_sync_rms > SECTOR_MIN_SNR * noise) & (raw > sector_noise_power(avg))
+    return ((avg.sector_sync_rms > SECTOR_MIN_SNR * noise)
+            & (avg.sector_sync_ms_raw > sector_noise_power(avg)))
 
 
 def level_verdicts(record: Mapping[str, SynchronousAverage],
@@ -636,6 +649,7 @@ __all__ = [
     "sector_heard",
     "sector_noise_power",
     "level_verdicts",
+    "SensorVerdict",
     "sensor_verdict",
     "shape_tests",
     "trimmed",

@@ -153,6 +153,10 @@ class Signature:
         ys = np.concatenate([[0.0], self.log_ratios[component]])
         return np.interp(severity, xs, ys)
 
+    def predict_one(self, severity: float, component: str) -> float:
+        """Log ratio of ``component`` at one ``severity`` (as :meth:`predict`)."""
+        return float(self.predict(np.array([severity]), component)[0])
+
 
 def _sync_level(record: Any, component: str) -> float:  # noqa: ANN401
     from enginehealth.inference.metrics import band_limit

@@ -159,6 +159,8 @@ class SynchronousAverage:
         Non-synchronous (background) level, residual corrected by ``N / (N - 1)``.
     sector_sync_rms, sector_background_rms : ndarray, shape (16,)
         The same two corrected levels per 45-degree sector.
+    sector_sync_ms_raw : ndarray, shape (16,)
+        Mean square of the average in each sector, before the bias correction [unit^2].
     cycle_sector_rms : ndarray, shape (N, 16)
         RMS of each sector in each cycle (total signal).
     cycle_rms : ndarray, shape (N,)
@@ -182,6 +184,7 @@ class SynchronousAverage:
     background_rms: float
     sector_sync_rms: np.ndarray
     sector_background_rms: np.ndarray
+    sector_sync_ms_raw: np.ndarray
     cycle_sector_rms: np.ndarray
     cycle_rms: np.ndarray
     sync_gain: np.ndarray
@@ -238,7 +241,8 @@ def synchronous_average(x: np.ndarray, samples_per_cycle: int,
     sync_ms = float(np.mean(a * a))
     res_ms = float(np.mean(R * R))
     sync, bg = _corrected(np.array(sync_ms), np.array(res_ms), n)
-    sec_sync, sec_bg = _corrected(np.mean(As * As, axis=1), np.mean(Rs * Rs, axis=(0, 2)), n)
+    sec_sync_ms = np.mean(As * As, axis=1)
+    sec_sync, sec_bg = _corrected(sec_sync_ms, np.mean(Rs * Rs, axis=(0, 2)), n)
     cycle_rms = np.sqrt(np.mean(X * X, axis=1))
     sync_gain = _gain(Xs.transpose(1, 0, 2), As).T  # (16, N) -> (N, 16)
     return SynchronousAverage(
@@ -246,7 +250,7 @@ def synchronous_average(x: np.ndarray, samples_per_cycle: int,
         total_rms=float(np.sqrt(np.mean(X * X))),
         sync_rms_raw=float(np.sqrt(sync_ms)), residual_rms_raw=float(np.sqrt(res_ms)),
         sync_rms=float(sync), background_rms=float(bg),
-        sector_sync_rms=sec_sync, sector_background_rms=sec_bg,
+        sector_sync_rms=sec_sync, sector_background_rms=sec_bg, sector_sync_ms_raw=sec_sync_ms,
         cycle_sector_rms=np.sqrt(np.mean(Xs * Xs, axis=2)), cycle_rms=cycle_rms,
         sync_gain=sync_gain, cycle_gain=_gain(X, a),
         trend_per_cycle=_trend(cycle_rms),
