@@ -12,6 +12,7 @@ starts; a failed sensor is a sensor fault, never a verdict on its component.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -271,3 +272,36 @@ def test_records_at_one_speed_on_two_grids_are_each_judged_against_their_own_bas
     assert grids["tracked"] != grids["pulsed"]  # the case this test is about
     base = both.assessment.baseline_of
     assert base["tracked"] != base["pulsed"]
+
+
+@pytest.mark.parametrize("free_gain", [True, False])
+def test_excess_valve_clearance_through_another_gain_is_the_valve_trains(
+        runtime, tmp_path, monkeypatch, free_gain):
+    """Half the valve-clearance preset (0.1 mm) at rated speed, recorded through another
+    mount (every channel x1.3; the detection corpus' case). The fault raises the
+    camshaft's and the gear's 405-450 deg sectors as well, so the uniform-gain test
+    refuses the gain (their shape changed) and every part is flagged; the signature fit
+    with its common gain names the valve train and explains the rest as that fault seen
+    x1.3. Without the free gain (``free_gain`` False: the fit as it was) every part's
+    x1.3 rise reads as a second source."""
+    import dataclasses
+
+    from enginehealth.inference import signatures
+
+    if not free_gain:
+        monkeypatch.setattr(signatures, "GAIN_MIN_PARTS", 99)
+    fault = dataclasses.replace(PRESETS["valve-clearance"], name="lash-2200", rpm=2200.0,
+                                valve_clearance_excess_mm=0.1)
+    sim = simulate(fault, settings=SETTINGS, runtime=runtime)
+    path = as_csv(tmp_path / "lash.csv", sim, 0.0, seed=8, change=lambda c, x: 1.3 * x)
+    got = assess_records([path], rpm=2200.0, settings=SETTINGS, runtime=runtime)
+    j = got.assessment.judgements["lash"]
+    assert all(v.anomaly.flag for v in j.values())  # the gain was not taken out before
+    sources = {c for c, v in j.items() if v.anomaly.flag and not v.transmitted_from}
+    if free_gain:
+        assert sources == {"valve_train"}, {c: v.failure_mode for c, v in j.items()}
+        # the gain the fit found, to the prior's shrinkage and the severity grid's step
+        assert re.search(r"x1\.(29|30|31) \(another mount or gain\)",
+                         j["valve_train"].anomaly.attribution)
+    else:
+        assert sources != {"valve_train"}

@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 
 from enginehealth.inference.signatures import (
+    GAIN_MIN_PARTS,
+    GAIN_PRIOR_SD,
     MIN_IMPROVEMENT,
     MODEL_SD,
     SEVERITIES,
@@ -127,3 +129,31 @@ def test_one_severity_predicts_as_the_array_form_and_interpolates_linearly():
     assert GEAR.predict_one(mid, "camshaft") == pytest.approx(0.79 * mid)
     assert GEAR.predict_one(0.45, "valve_train") == GEAR.predict(np.array([0.45]),
                                                                  "valve_train")[0]
+
+
+def test_a_fault_seen_through_another_gain_is_that_fault_and_the_gain():
+    # a gear fault at 0.6 of the preset on a record whose every channel reads x1.3
+    # (another mount): the fit names the gear and takes the gain out; the prior shrinks
+    # it by w_prior / (sum w + w_prior), under 1 % here, and the severity grid's step
+    # (1/200) trades against the gain by about as much again
+    g = math.log(1.3)
+    u = {c: g + 0.6 * {"timing_gear": 0.98, "camshaft": 0.79, "valve_train": 0.55}.get(c, 0.0)
+         for c in PARTS}
+    got = explain(u, {c: 0.01 for c in PARTS}, ALL)
+    assert got.component == "timing_gear"
+    assert got.severity == pytest.approx(0.6, abs=0.01)
+    assert got.gain_log == pytest.approx(g, rel=0.03)
+    assert f"x{math.exp(got.gain_log):.2f} (another mount or gain)" in got.text
+
+
+def test_a_gain_alone_is_no_fault_and_with_few_parts_the_gain_is_not_free():
+    g = math.log(1.3)
+    se = {c: 0.01 for c in PARTS}
+    alone = explain({c: g for c in PARTS}, se, ALL)
+    assert alone.component is None
+    # all that is left of the misfit is the prior's price of the gain
+    assert alone.healthy_misfit == pytest.approx(g ** 2 / GAIN_PRIOR_SD ** 2, rel=0.02)
+    few = ("piston", "crankshaft", "camshaft")
+    assert GAIN_MIN_PARTS > len(few)
+    got = explain({c: g for c in few}, {c: 0.01 for c in few}, ALL)
+    assert got.gain_log == 0.0

@@ -62,6 +62,7 @@ from enginehealth.inference.settings import InferenceSettings
 from enginehealth.inference.signatures import (
     MODEL_SD,
     SIGNATURE_ATTRIBUTION,
+    Explanation,
     Signature,
     SignatureLibrary,
     explain,
@@ -477,11 +478,11 @@ SECOND_SOURCE_SIGMA = 3.0
 def _by_signature(found: dict[str, Anomaly], sources: dict[str, str | None],
                   ev: _MeasuredEvidence, signatures: Sequence[Signature]
                   ) -> tuple[dict[str, str | None], dict[str, Anomaly], Signature | None,
-                             float]:
+                             Explanation | None]:
     """Sources by the model's fault signatures (:mod:`enginehealth.inference.signatures`)
     where one fault type fits the record's level changes clearly; else ``sources`` as
     given, with the reason in each flagged anomaly's ``attribution``. Also the fitted
-    signature and its severity (None and nan without a decisive fit)."""
+    signature and the fit (None without a decisive fit)."""
     judged = [c for c in found if c in ev.verdicts]
     u = {c: ev.verdicts[c].overall.log_ratio for c in judged}
     se = {c: ev.verdicts[c].overall.se_log for c in judged}
@@ -490,19 +491,20 @@ def _by_signature(found: dict[str, Anomaly], sources: dict[str, str | None],
     if src is None or src not in found:
         text = f"Source by the largest change: {why.text}."
         return sources, {c: replace(a, attribution=text) if a.flag else a
-                         for c, a in found.items()}, None, math.nan
+                         for c, a in found.items()}, None, None
     sig = next(s for s in signatures if s.fault.name == why.fault)
     out: dict[str, str | None] = {c: None for c in found}
     for c, a in found.items():
         if not a.flag or c == src:
             continue
-        predicted = sig.predict_one(why.severity, c) if c in u else 0.0
+        # what the fit explains: its fault at its size, on top of the common gain
+        predicted = why.gain_log + sig.predict_one(why.severity, c) if c in u else 0.0
         sd = math.hypot(se.get(c, 0.0), MODEL_SD)
         own = c in u and (u[c] - predicted) / sd > SECOND_SOURCE_SIGMA
         out[c] = None if own else src
     text = f"{SIGNATURE_ATTRIBUTION}: {why.text}."
     return out, {c: replace(a, attribution=text) if a.flag or c == src else a
-                 for c, a in found.items()}, sig, why.severity
+                 for c, a in found.items()}, sig, why
 
 
 #: A channel refused as implausibly low reads what the fitted fault type predicts for it
@@ -511,13 +513,14 @@ PREDICTED_LOW_FACTOR = 2.0
 
 
 def _low_as_predicted(component: str, ratio: float, low_level_only: bool,
-                      fit: Signature | None, severity: float) -> str:
+                      fit: Signature | None, why: Explanation | None) -> str:
     """A sentence for a channel refused only as implausibly low (``low_level_only``)
     whose level is what the record's fitted fault type predicts for it (a fatigued valve
     spring quietens the timing gear to 0.02x at 1600 rpm), else ''."""
-    if fit is None or not low_level_only or component not in fit.log_ratios:
+    if fit is None or why is None or not low_level_only or component not in fit.log_ratios:
         return ""
-    predicted = math.exp(fit.predict_one(severity, component))
+    severity = why.severity
+    predicted = math.exp(why.gain_log + fit.predict_one(severity, component))
     if not (math.isfinite(ratio) and ratio > 0.0
             and abs(math.log(ratio / predicted)) <= math.log(PREDICTED_LOW_FACTOR)):
         return ""
@@ -672,10 +675,10 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
         changes = _sync_changes(found, ev, local) if ev is not None else None
         sources = attribute_sources(found, changes=changes,
                                     unflagged_min_change=UNFLAGGED_SOURCE_CHANGE)
-        fit, fit_severity = None, math.nan
+        fit, why = None, None
         if ev is not None and signatures is not None and any(a.flag for a in found.values()):
-            sources, found, fit, fit_severity = _by_signature(found, sources, ev,
-                                                              signatures.at(r.rpm))
+            sources, found, fit, why = _by_signature(found, sources, ev,
+                                                     signatures.at(r.rpm))
         found = _promote_sources(found, sources, changes)
         for c in r.components:
             f, fb = features[r.name][c], features[base.name][c]
@@ -690,7 +693,7 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
                 j = _sensor_fault(r, c, f, fb, ev, extra)
                 note = _low_as_predicted(c, f.vrms_mm_s / fb.vrms_mm_s if fb.vrms_mm_s > 0
                                          else math.nan, ev is not None
-                                         and c in ev.low_level_only, fit, fit_severity)
+                                         and c in ev.low_level_only, fit, why)
                 if note:
                     j = replace(j, action=j.action + note, anomaly=replace(
                         j.anomaly, explanation=j.anomaly.explanation + note))

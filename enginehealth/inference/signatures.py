@@ -23,9 +23,18 @@ Method
    between.
 2. **Fit** (:func:`explain`). The record's per-component synchronous log level ratios to
    its baseline ``u_c`` (after any calibration gain) are compared with each signature:
-   ``J_k(s) = sum_c (u_c - v_kc(s))^2 / (se_c^2 + MODEL_SD^2)`` over the judged
-   components, minimised over ``s`` in [0, 1] on a fine grid. ``J_0`` is the healthy
-   engine's misfit (``v = 0``).
+   ``J_k(s) = min_g [sum_c (u_c - g - v_kc(s))^2 / (se_c^2 + MODEL_SD^2) + g^2 /
+   GAIN_PRIOR_SD^2]`` over the judged components, minimised over ``s`` in [0, 1] on a
+   fine grid. ``g`` is a common log gain: another mount, sensor or amplifier shifts every
+   part's log ratio alike and is no fault. The uniform-gain test of
+   :mod:`enginehealth.inference.evidence` takes such a gain out only when every part's
+   shape is unchanged, and a fault changes the shape of the parts it feeds (excess valve
+   clearance raises the camshaft's and the gear's 405-450 deg sector by half), so a
+   record with both a fault and another gain reaches the fit with every part raised. The
+   gain is free (with the weak prior :data:`GAIN_PRIOR_SD`, closed form) when
+   :data:`GAIN_MIN_PARTS` or more parts are judged, else 0: with fewer, a gain would
+   swallow a fault that raises both. ``J_0`` is the healthy engine's misfit (``v = 0``,
+   the same gain).
 3. **Decision.** The best fault type names the source when it explains the record
    clearly better than no fault (``J_0 - J_best >= MIN_IMPROVEMENT``) and better than the
    runner-up fault type of *another* component (``J_other - J_best >= MIN_MARGIN``);
@@ -70,6 +79,14 @@ MIN_IMPROVEMENT = 9.0
 #: Least margin of the best fault type over the best one of another component (chi-square
 #: difference; 4 = 2 sigma).
 MIN_MARGIN = 4.0
+#: Prior spread of the common log gain of a record against its baseline [log units]: an
+#: *estimate* of how far another accelerometer, mount or amplifier setting moves every
+#: channel alike (sensitivity tolerance a few %, stud vs magnet or adhesive mounts up to
+#: some 30 % below 1 kHz): 0.25 is x1.28 at one sd. Weak on purpose: it only keeps the
+#: gain from growing without bound when the fit is loose.
+GAIN_PRIOR_SD = 0.25
+#: Judged parts from which the fit takes a free common gain (module docstring, step 2).
+GAIN_MIN_PARTS = 4
 #: Opening words of an attribution made by the signatures (reports look for them).
 SIGNATURE_ATTRIBUTION = "Source by the model's fault signatures"
 #: Points of the severity grid the misfit is minimised on.
@@ -229,6 +246,8 @@ class Explanation:
         ``J_best``, ``J_0`` and the best misfit of a fault type of another part [-].
     text : str
         One line for the report.
+    gain_log : float
+        The best fit's common log gain ``g`` [log units] (0 when not free).
     """
 
     fault: str | None
@@ -238,6 +257,7 @@ class Explanation:
     healthy_misfit: float
     runner_up_misfit: float
     text: str
+    gain_log: float = 0.0
 
 
 def explain(log_ratio: Mapping[str, float], se_log: Mapping[str, float],
@@ -260,39 +280,55 @@ def explain(log_ratio: Mapping[str, float], se_log: Mapping[str, float],
                            "comes from by the model's fault signatures")
     u = np.array([log_ratio[c] for c in comps])
     var = np.array([max(se_log.get(c, 0.0), 0.0) ** 2 for c in comps]) + MODEL_SD ** 2
-    j0 = float(np.sum(u ** 2 / var))
+    w = 1.0 / var
+    prior = 1.0 / GAIN_PRIOR_SD ** 2 if len(comps) >= GAIN_MIN_PARTS else math.inf
+
+    def fit(residual: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # the common log gain minimising sum w (r - g)^2 + prior g^2, and that misfit
+        g = (residual @ w / (w.sum() + prior) if math.isfinite(prior)
+             else np.zeros(residual.shape[:-1]))
+        r = residual - np.asarray(g)[..., None]
+        return np.sum(r * r * w, axis=-1) + (prior * g * g if math.isfinite(prior) else 0.0), g
+
+    j0_a, g0 = fit(u)
+    j0 = float(j0_a)
     grid = np.linspace(0.0, 1.0, FINE_POINTS)
     fits = []
     for sig in signatures:
         pred = np.stack([sig.predict(grid, c) for c in comps], axis=1)  # (grid, comps)
-        j = np.sum((u - pred) ** 2 / var, axis=1)
+        j, g = fit(u[None, :] - pred)
         k = int(np.argmin(j))
-        fits.append((float(j[k]), float(grid[k]), sig))
+        fits.append((float(j[k]), float(grid[k]), sig, float(np.asarray(g)[k])))
     fits.sort(key=lambda f: f[0])
-    jb, sb, best = fits[0]
+    jb, sb, best, gb = fits[0]
     other = [f for f in fits if f[2].fault.component != best.fault.component]
     jr = other[0][0] if other else math.inf
     name = best.fault.name
     part = best.fault.component.replace("_", " ")
-    facts = (f"best fault type {name} ({part}) at {sb:.2f} of the preset, misfit "
+    gain = (f" with every part x{math.exp(gb):.2f} (another mount or gain)"
+            if abs(gb) >= math.log(1.05) else "")
+    facts = (f"best fault type {name} ({part}) at {sb:.2f} of the preset{gain}, misfit "
              f"{jb:.1f} against {j0:.1f} for no fault"
              + (f" and {jr:.1f} for {other[0][2].fault.name}" if other else "")
              + f" over {len(comps)} parts")
     if j0 - jb < MIN_IMPROVEMENT:
         return Explanation(None, None, sb, jb, j0, jr,
                            f"no fault type of the model explains the changes clearly "
-                           f"({facts}; needs {MIN_IMPROVEMENT:g} better than no fault)")
+                           f"({facts}; needs {MIN_IMPROVEMENT:g} better than no fault)",
+                           float(g0))
     if jr - jb < MIN_MARGIN:
         return Explanation(None, None, sb, jb, j0, jr,
                            f"fault types of different parts fit alike ({facts}; needs a "
-                           f"margin of {MIN_MARGIN:g})")
+                           f"margin of {MIN_MARGIN:g})", float(g0))
     return Explanation(name, best.fault.component, sb, jb, j0, jr,
                        f"the pattern of level changes over the parts is the model's "
-                       f"{name} ({facts})")
+                       f"{name} ({facts})", gb)
 
 
 __all__ = [
     "FINE_POINTS",
+    "GAIN_MIN_PARTS",
+    "GAIN_PRIOR_SD",
     "MIN_IMPROVEMENT",
     "MIN_MARGIN",
     "MODEL_SD",
