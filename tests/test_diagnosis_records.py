@@ -305,3 +305,34 @@ def test_excess_valve_clearance_through_another_gain_is_the_valve_trains(
                          j["valve_train"].anomaly.attribution)
     else:
         assert sources != {"valve_train"}
+
+
+def test_records_on_two_grids_against_one_fingerprint_are_each_judged_on_their_own(
+        sims, runtime, tmp_path):
+    """The fingerprint twin of the two-grids case above: the fingerprint is resampled to
+    each record's grid, and each resampled baseline needs its own name (the diagnosis
+    keeps bands by baseline name), else the second record is judged on the first's grid."""
+    sim = sims["medium-rpm"]
+    fp = tmp_path / "engine.json"
+    res = CliRunner().invoke(cli, ["assess", str(as_csv(tmp_path / "commissioning.csv", sim,
+                                                        90.0, seed=5)),
+                                   "--rpm", "1600", "--save-baseline", str(fp),
+                                   "--out", str(tmp_path / "o1"), "-q"])
+    assert res.exit_code == 0, res.output
+    tracked = as_csv(tmp_path / "tracked.csv", sim, 0.0, seed=2)
+    frame = pd.read_csv(as_csv(tmp_path / "pulsed.csv", sim, 0.0, seed=3))
+    frame["tdc_pulse"] = (sim.crank_deg[:len(frame)] < 10.0).astype(float)
+    frame.to_csv(tmp_path / "pulsed.csv", index=False, float_format="%.10g")
+    both = assess_records([tracked, tmp_path / "pulsed.csv"], rpm=1570.0, baseline=fp,
+                          settings=SETTINGS, runtime=runtime)
+    grids = {n: r.samples_per_cycle for n, r in both.aligned.items()}
+    assert grids["tracked"] != grids["pulsed"]  # the case this test is about
+    base = both.assessment.baseline_of
+    assert base["tracked"] != base["pulsed"]
+    for name in ("tracked", "pulsed"):
+        alone = assess_records([tracked if name == "tracked" else tmp_path / "pulsed.csv"],
+                               rpm=1570.0, baseline=fp, settings=SETTINGS, runtime=runtime)
+        cols = ["component", "anomaly", "failure_mode", "vrms_mm_s", "baseline_vrms_mm_s"]
+        pd.testing.assert_frame_equal(
+            both.assessment.summary.query("scenario == @name")[cols].reset_index(drop=True),
+            alone.assessment.summary[cols].reset_index(drop=True))

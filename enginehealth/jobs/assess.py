@@ -626,20 +626,28 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     elif is_fingerprint(baseline):
         fp = load_fingerprint(baseline)
         stem = _safe_name(Path(baseline).stem)
-        bname = _unique(f"baseline-{stem}", taken)
+        # the fingerprint resampled to each record's grid, length and sensor set: each
+        # distinct one its own name (the diagnosis keeps bands by baseline name: two of
+        # one name judged a tracked record on a pulse record's grid, every part anomalous)
+        made: dict[tuple[float, float, int, tuple[str, ...]], VibrationRecord] = {}
         for name, a in analysed.items():
-            missing = [c for c in records[name].components if c not in fp.components]
+            comps = tuple(records[name].components)
+            missing = [c for c in comps if c not in fp.components]
             if missing:
                 raise InputError(f"{baseline}: the fingerprint has no {', '.join(missing)}, "
                                  f"which {a.path} measures; make one with the same sensors")
-            b = fp.to_record(a.rpm, a.fs_hz, a.n_cycles, name=bname)
-            b = dataclasses.replace(b, velocity_mm_s={c: b.velocity_mm_s[c]
-                                                      for c in records[name].components},
-                                    provenance={**b.provenance, "sync_levels": {
-                                        c: fp.sync_levels(c) for c in records[name].components}})
+            key = (a.rpm, a.fs_hz, a.n_cycles, comps)
+            if key not in made:
+                b = fp.to_record(a.rpm, a.fs_hz, a.n_cycles,
+                                 name=_unique(f"baseline-{stem}", taken))
+                made[key] = dataclasses.replace(
+                    b, velocity_mm_s={c: b.velocity_mm_s[c] for c in comps},
+                    provenance={**b.provenance,
+                                "sync_levels": {c: fp.sync_levels(c) for c in comps}})
+            b = made[key]
             baselines[name] = b
-            base_views[name] = report_excerpt(_view_of(b), records[name].components)
-            base_label[name] = (f"{bname} (fingerprint {baseline} of this engine, made from "
+            base_views[name] = report_excerpt(_view_of(b), list(comps))
+            base_label[name] = (f"{b.name} (fingerprint {baseline} of this engine, made from "
                                 f"{fp.n_cycles} cycles at {fp.rpm:g} rpm)")
     else:
         rec = read_record(baseline, **read_kw)
