@@ -336,3 +336,22 @@ def test_records_on_two_grids_against_one_fingerprint_are_each_judged_on_their_o
         pd.testing.assert_frame_equal(
             both.assessment.summary.query("scenario == @name")[cols].reset_index(drop=True),
             alone.assessment.summary[cols].reset_index(drop=True))
+
+
+def test_two_different_baselines_of_one_name_are_refused():
+    """The guard behind both two-grids tests: the diagnosis keeps bands by baseline name,
+    so two different baseline signals of one name would judge a record on the other's."""
+    from enginehealth.errors import InputError
+    from enginehealth.inference.diagnosis import diagnose
+    from enginehealth.inference.settings import InferenceSettings
+    from enginehealth.signals.record import VibrationRecord
+
+    def rec(name: str, cycles: int, s: int = 240) -> VibrationRecord:
+        n = cycles * s
+        return VibrationRecord(name, 1600.0, s * 1600.0 / 120.0, (np.arange(n) % s) * 720.0 / s,
+                               {"piston": np.sin(2 * np.pi * 3 * np.arange(n) / s)})
+
+    records = [rec("a", 4), rec("b", 4)]
+    with pytest.raises(InputError, match="two different baselines are both named 'base'"):
+        diagnose(records, {"a": rec("base", 4), "b": rec("base", 2)},
+                 InferenceSettings.default())

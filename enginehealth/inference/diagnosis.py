@@ -232,6 +232,18 @@ def _check_inputs(records: Sequence[VibrationRecord],
         if missing:
             raise InputError(f"scenario {b.name!r}: no velocity for {', '.join(missing)}, "
                              f"which {r.name!r} has")
+    # bands and features are kept by baseline name: two baselines of one name must be one
+    # signal (else a record is judged on another record's grid: every part anomalous)
+    seen: dict[str, VibrationRecord] = {}
+    for b in baselines.values():
+        first = seen.setdefault(b.name, b)
+        if first is not b and (first.fs_hz, first.rpm, first.samples_per_cycle,
+                               first.n_samples, sorted(first.velocity_mm_s)) != (
+                b.fs_hz, b.rpm, b.samples_per_cycle, b.n_samples, sorted(b.velocity_mm_s)):
+            raise InputError(f"diagnose: two different baselines are both named {b.name!r} "
+                             f"({first.samples_per_cycle} and {b.samples_per_cycle} samples "
+                             f"per cycle, {first.n_samples} and {b.n_samples} samples); give "
+                             "each its own name")
 
 
 def band_limited(record: VibrationRecord) -> dict[str, np.ndarray]:
