@@ -1047,15 +1047,55 @@ def report(section: Section, cfg: Config, outcomes: Sequence[Outcome],
     ]
 
 
-def run(quick: bool = False, cfg: Config | None = None, jobs: int = 1) -> Section:
+def outcome_rows(outcomes: Sequence[Outcome]) -> Any:
+    """One row per record (a pandas DataFrame): what it was (case, perturbation,
+    condition) and what the diagnosis concluded, with whether it was right; the wrong
+    judgements of a run are then a filter away (``--records-csv``)."""
+    import pandas as pd
+
+    rows = []
+    for o in outcomes:
+        c, k = o.spec.case, o.spec.condition
+        flagged = o.flagged.get("diagnosis", frozenset())
+        sources = o.sources.get("diagnosis", frozenset())
+        want = c.fault_component
+        rows.append({
+            "record": o.spec.name, "perturbation": o.spec.perturbation, "kind": c.kind,
+            "severity": c.severity, "rpm": c.rpm, "load": c.load,
+            "speed_factor": c.speed_factor, "cycles": k.cycles, "pulse": k.pulse,
+            "start_fraction": k.start_fraction, "drift": k.drift, "noise": k.noise,
+            "tones": k.tones, "gain": k.gain, "refused": o.refused,
+            "flagged": " ".join(sorted(flagged)), "sources": " ".join(sorted(sources)),
+            "false_alarm": want is None and bool(flagged),
+            "detected": want is not None and bool(flagged),
+            "source_correct": (sources == frozenset([want])) if want and flagged else None,
+            "modes": "; ".join(f"{p}: {m}" for p, m in o.modes.items() if p in flagged),
+            **{f"ratio_{p}": r for p, r in o.ratios.items()}})
+    return pd.DataFrame(rows)
+
+
+def run(quick: bool = False, cfg: Config | None = None, jobs: int = 1,
+        records_csv: Path | None = None) -> Section:
     """Run the section (``quick``: the small corpus of :data:`QUICK`; ``cfg`` overrides;
-    ``jobs``: processes, see :func:`measure`)."""
+    ``jobs``: processes, see :func:`measure`; ``records_csv``: also write
+    :func:`outcome_rows` there)."""
     cfg = cfg or (QUICK if quick else FULL)
-    return run_section(TITLE, lambda s: report(s, cfg, *measure(cfg, jobs=jobs)))
+
+    def fill(section: Section) -> None:
+        outcomes, timing = measure(cfg, jobs=jobs)
+        if records_csv is not None:
+            from enginehealth.fileio import atomic_file
+
+            with atomic_file(records_csv) as fh:
+                fh.write(outcome_rows(outcomes).to_csv(index=False))
+        report(section, cfg, outcomes, timing)
+
+    return run_section(TITLE, fill)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """``python -m benchmarks.diagnosis [--quick] [--repeats N] [--jobs N]``."""
+    """``python -m benchmarks.diagnosis [--quick] [--repeats N] [--jobs N]
+    [--records-csv FILE]``."""
     import argparse
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -1064,6 +1104,8 @@ def main(argv: Sequence[str] | None = None) -> None:
                     help="draws per random perturbation (FULL: 4)")
     ap.add_argument("--jobs", type=int, default=1, metavar="N",
                     help="processes, each a group of speeds (default 1)")
+    ap.add_argument("--records-csv", type=Path, default=None, metavar="FILE",
+                    help="also write one row per record (what it was, what was concluded)")
     args = ap.parse_args(argv)
     if args.repeats is not None and args.repeats < 1:
         ap.error(f"--repeats must be at least 1, got {args.repeats}")
@@ -1072,7 +1114,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     cfg = QUICK if args.quick else FULL
     if args.repeats is not None:
         cfg = replace(cfg, repeats=args.repeats)
-    print(run(cfg=cfg, jobs=args.jobs).to_markdown())
+    print(run(cfg=cfg, jobs=args.jobs, records_csv=args.records_csv).to_markdown())
 
 
 if __name__ == "__main__":

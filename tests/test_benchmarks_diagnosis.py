@@ -295,7 +295,7 @@ def test_report_tables_count_every_record(tiny_run):
 
 
 def test_section_reports_a_failure_as_a_skip(monkeypatch):
-    def boom(cfg, progress=None):
+    def boom(cfg, progress=None, jobs=1):
         raise RuntimeError("no model today")
 
     monkeypatch.setattr(bd, "measure", boom)
@@ -326,3 +326,36 @@ def test_every_case_runs_a_healthy_level_of_combustion_scatter_drawn_per_case():
     assert [s.condition for s in plain] == [s.condition for s in specs]
     assert [s.case for s in plain] == [
         replace(s.case, combustion_cov=0.0, combustion_timing_sd_deg=0.0) for s in specs]
+
+
+def test_one_row_per_record_says_what_it_was_and_whether_it_was_right(tiny_run, tmp_path):
+    outcomes = tiny_run[0]
+    rows = bd.outcome_rows(outcomes)
+    assert list(rows["record"]) == [o.spec.name for o in outcomes]
+    healthy = rows[rows["kind"] == "healthy"]
+    assert healthy["source_correct"].isna().all() and not healthy["detected"].any()
+    assert (healthy["false_alarm"] == (healthy["flagged"] != "")).all()
+    piston = rows[(rows["kind"] == "piston") & (rows["perturbation"] == "clean")].iloc[0]
+    assert piston["detected"] and piston["sources"] == "piston" and piston["source_correct"]
+    assert {f"ratio_{c}" for c in COMPONENTS} <= set(rows.columns)
+
+
+def test_speeds_are_split_into_groups_of_about_equal_record_counts():
+    parts = bd.speed_parts(bd.FULL, 2)
+    speeds = [r for g in parts for r in g]
+    assert sorted(speeds) == sorted(bd.FULL.healthy_rpm)  # each speed in one group only
+    specs = bd.build_corpus(bd.FULL)
+    counts = [sum(s.case.rpm in g for s in specs) for g in parts]
+    # largest first onto the lighter group: the groups differ by at most one speed's
+    # records, and the last placed is one of the smallest (a healthy-only speed)
+    smallest = min(sum(s.case.rpm == r for s in specs) for r in bd.FULL.healthy_rpm)
+    assert max(counts) - min(counts) <= smallest
+    assert bd.speed_parts(bd.FULL, 1) == [tuple(sorted(bd.FULL.healthy_rpm))]
+    assert len(bd.speed_parts(TINY, 4)) == 1  # never more groups than speeds
+
+
+@pytest.mark.parametrize("args", [["--jobs", "0"], ["--repeats", "0"]])
+def test_bad_command_line_values_are_usage_errors(args, capsys):
+    with pytest.raises(SystemExit) as exc:
+        bd.main(args)
+    assert exc.value.code == 2 and "must be at least 1" in capsys.readouterr().err
