@@ -134,15 +134,16 @@ def test_one_severity_predicts_as_the_array_form_and_interpolates_linearly():
 def test_a_fault_seen_through_another_gain_is_that_fault_and_the_gain():
     # a gear fault at 0.6 of the preset on a record whose every channel reads x1.3
     # (another mount): the fit names the gear and takes the gain out; the prior shrinks
-    # it by w_prior / (sum w + w_prior), under 1 % here, and the severity grid's step
-    # (1/200) trades against the gain by about as much again
+    # it by w_prior / (sum w + w_prior), about 2 % here
     g = math.log(1.3)
     u = {c: g + 0.6 * {"timing_gear": 0.98, "camshaft": 0.79, "valve_train": 0.55}.get(c, 0.0)
          for c in PARTS}
     got = explain(u, {c: 0.01 for c in PARTS}, ALL)
     assert got.component == "timing_gear"
-    assert got.severity == pytest.approx(0.6, abs=0.01)
-    assert got.gain_log == pytest.approx(g, rel=0.03)
+    # the gain is the median part's residual (shrunk), not the least-squares one, so the
+    # misfit's minimum moves a few grid steps from the true size
+    assert got.severity == pytest.approx(0.6, abs=0.025)
+    assert got.gain_log == pytest.approx(g, rel=0.06)
     assert f"x{math.exp(got.gain_log):.2f} (another mount or gain)" in got.text
 
 
@@ -151,9 +152,23 @@ def test_a_gain_alone_is_no_fault_and_with_few_parts_the_gain_is_not_free():
     se = {c: 0.01 for c in PARTS}
     alone = explain({c: g for c in PARTS}, se, ALL)
     assert alone.component is None
-    # all that is left of the misfit is the prior's price of the gain
-    assert alone.healthy_misfit == pytest.approx(g ** 2 / GAIN_PRIOR_SD ** 2, rel=0.02)
+    # all that is left is the price of the shrunk gain: with W = sum of the weights and
+    # P = 1 / GAIN_PRIOR_SD^2, g' = g W / (W + P) and W (g - g')^2 + P g'^2 = g^2 W P / (W + P)
+    W = len(PARTS) / (0.01 ** 2 + MODEL_SD ** 2)
+    P = 1.0 / GAIN_PRIOR_SD ** 2
+    assert alone.healthy_misfit == pytest.approx(g ** 2 * W * P / (W + P), rel=1e-9)
     few = ("piston", "crankshaft", "camshaft")
     assert GAIN_MIN_PARTS > len(few)
     got = explain({c: g for c in few}, {c: 0.01 for c in few}, ALL)
     assert got.gain_log == 0.0
+
+
+def test_the_gain_is_taken_only_when_it_pays_for_itself():
+    # a gear fault that quietens two of four judged parts and leaves two unchanged: the
+    # fault alone fits, and a gain (which a free fit would pull towards the quiet parts)
+    # does not improve it by GAIN_MIN_IMPROVEMENT, so it stays 0
+    quiet = {"piston": 0.0, "crankshaft": 0.0, "camshaft": -0.43, "valve_train": -0.67}
+    drop = _signature("drop", "valve_train", {"camshaft": -0.43, "valve_train": -0.67})
+    got = explain(quiet, {c: 0.01 for c in quiet}, (PISTON, BEARING, drop))
+    assert got.component == "valve_train" and got.gain_log == 0.0
+    assert "another mount" not in got.text

@@ -31,10 +31,12 @@ Method
    shape is unchanged, and a fault changes the shape of the parts it feeds (excess valve
    clearance raises the camshaft's and the gear's 405-450 deg sector by half), so a
    record with both a fault and another gain reaches the fit with every part raised. The
-   gain is free (with the weak prior :data:`GAIN_PRIOR_SD`, closed form) when
-   :data:`GAIN_MIN_PARTS` or more parts are judged, else 0: with fewer, a gain would
-   swallow a fault that raises both. ``J_0`` is the healthy engine's misfit (``v = 0``,
-   the same gain).
+   gain is the median part's residual (robust to the misfit a fault type leaves at one or
+   two parts), shrunk by the prior :data:`GAIN_PRIOR_SD`; it is fitted when
+   :data:`GAIN_MIN_PARTS` or more parts are judged (with fewer, a gain would swallow a
+   fault that raises both) and kept only when it improves the best misfit by
+   :data:`GAIN_MIN_IMPROVEMENT` (one more parameter), else it is 0. ``J_0`` is the
+   healthy engine's misfit (``v = 0``, the same gain).
 3. **Decision.** The best fault type names the source when it explains the record
    clearly better than no fault (``J_0 - J_best >= MIN_IMPROVEMENT``) and better than the
    runner-up fault type of *another* component (``J_other - J_best >= MIN_MARGIN``);
@@ -81,12 +83,17 @@ MIN_IMPROVEMENT = 9.0
 MIN_MARGIN = 4.0
 #: Prior spread of the common log gain of a record against its baseline [log units]: an
 #: *estimate* of how far another accelerometer, mount or amplifier setting moves every
-#: channel alike (sensitivity tolerance a few %, stud vs magnet or adhesive mounts up to
-#: some 30 % below 1 kHz): 0.25 is x1.28 at one sd. Weak on purpose: it only keeps the
-#: gain from growing without bound when the fit is loose.
-GAIN_PRIOR_SD = 0.25
+#: channel alike (sensitivity tolerance a few %, stud vs magnet or adhesive mounts some
+#: 10-30 % apart below 1 kHz): 0.15 is x1.16 at one sd. Measured on the detection
+#: corpus' 54 hardest records: 0.25 let a gain x0.61 and a full-size bearing fault that
+#: cancels it on the piston and crankshaft fit a fatigued spring's quiet cam and valve
+#: train as well as the spring did (source right 36/53 against 39/53 at 0.15).
+GAIN_PRIOR_SD = 0.15
 #: Judged parts from which the fit takes a free common gain (module docstring, step 2).
 GAIN_MIN_PARTS = 4
+#: Least improvement of the best misfit for the fit to take the common gain (one more
+#: parameter: a chi-square of one degree of freedom at 3 sigma, as MIN_IMPROVEMENT).
+GAIN_MIN_IMPROVEMENT = 9.0
 #: Opening words of an attribution made by the signatures (reports look for them).
 SIGNATURE_ATTRIBUTION = "Source by the model's fault signatures"
 #: Points of the severity grid the misfit is minimised on.
@@ -260,6 +267,34 @@ class Explanation:
     gain_log: float = 0.0
 
 
+def _fits(u: np.ndarray, w: np.ndarray, comps: Sequence[str],
+          signatures: Sequence[Signature], prior: float | None
+          ) -> tuple[float, float, list[tuple[float, float, Signature, float]]]:
+    """``(J_0, its gain, [(J_k, severity, signature, gain), ...] best first)``; without
+    a ``prior`` (its weight, 1 / GAIN_PRIOR_SD^2) the gain is held at 0."""
+
+    def fit(residual: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if prior is None:
+            return np.sum(residual * residual * w, axis=-1), np.zeros(residual.shape[:-1])
+        # the common log gain: the median part's residual (a gain moves every part alike;
+        # the misfit a fault type leaves at one or two parts must not move it), shrunk
+        # by the prior as a weighted mean would be; and the misfit at that gain
+        g = np.median(residual, axis=-1) * w.sum() / (w.sum() + prior)
+        r = residual - g[..., None]
+        return np.sum(r * r * w, axis=-1) + prior * g * g, g
+
+    j0, g0 = fit(u)
+    grid = np.linspace(0.0, 1.0, FINE_POINTS)
+    fits = []
+    for sig in signatures:
+        pred = np.stack([sig.predict(grid, c) for c in comps], axis=1)  # (grid, comps)
+        j, g = fit(u[None, :] - pred)
+        k = int(np.argmin(j))
+        fits.append((float(j[k]), float(grid[k]), sig, float(g[k])))
+    fits.sort(key=lambda f: f[0])
+    return float(j0), float(g0), fits
+
+
 def explain(log_ratio: Mapping[str, float], se_log: Mapping[str, float],
             signatures: Sequence[Signature]) -> Explanation:
     """The fault type whose signature fits the record's synchronous log level ratios
@@ -281,25 +316,12 @@ def explain(log_ratio: Mapping[str, float], se_log: Mapping[str, float],
     u = np.array([log_ratio[c] for c in comps])
     var = np.array([max(se_log.get(c, 0.0), 0.0) ** 2 for c in comps]) + MODEL_SD ** 2
     w = 1.0 / var
-    prior = 1.0 / GAIN_PRIOR_SD ** 2 if len(comps) >= GAIN_MIN_PARTS else math.inf
-
-    def fit(residual: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # the common log gain minimising sum w (r - g)^2 + prior g^2, and that misfit
-        g = (residual @ w / (w.sum() + prior) if math.isfinite(prior)
-             else np.zeros(residual.shape[:-1]))
-        r = residual - np.asarray(g)[..., None]
-        return np.sum(r * r * w, axis=-1) + (prior * g * g if math.isfinite(prior) else 0.0), g
-
-    j0_a, g0 = fit(u)
-    j0 = float(j0_a)
-    grid = np.linspace(0.0, 1.0, FINE_POINTS)
-    fits = []
-    for sig in signatures:
-        pred = np.stack([sig.predict(grid, c) for c in comps], axis=1)  # (grid, comps)
-        j, g = fit(u[None, :] - pred)
-        k = int(np.argmin(j))
-        fits.append((float(j[k]), float(grid[k]), sig, float(np.asarray(g)[k])))
-    fits.sort(key=lambda f: f[0])
+    j0, g0, fits = _fits(u, w, comps, signatures, None)
+    if len(comps) >= GAIN_MIN_PARTS:
+        # the gain is one more parameter: taken only when it pays for itself
+        with_gain = _fits(u, w, comps, signatures, 1.0 / GAIN_PRIOR_SD ** 2)
+        if fits[0][0] - with_gain[2][0][0] >= GAIN_MIN_IMPROVEMENT:
+            j0, g0, fits = with_gain
     jb, sb, best, gb = fits[0]
     other = [f for f in fits if f[2].fault.component != best.fault.component]
     jr = other[0][0] if other else math.inf
@@ -327,6 +349,7 @@ def explain(log_ratio: Mapping[str, float], se_log: Mapping[str, float],
 
 __all__ = [
     "FINE_POINTS",
+    "GAIN_MIN_IMPROVEMENT",
     "GAIN_MIN_PARTS",
     "GAIN_PRIOR_SD",
     "MIN_IMPROVEMENT",
