@@ -9,12 +9,15 @@ channel (ship background) is not.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import scipy.signal as ss
 
 from enginehealth.inference.evidence import (
     BACKGROUND_MIN_CENTROID_HZ,
+    LOCAL_LOW_MIN_RATIO,
     SECTOR_MIN_SNR,
     SensorVerdict,
     background_centroid_hz,
@@ -61,6 +64,24 @@ def test_low_frequency_noise_is_not():
     assert _judge(signals) == {}
     avg = synchronous_average(signals["piston"], S, "piston")
     assert background_centroid_hz(avg, FS, RPM) < BACKGROUND_MIN_CENTROID_HZ
+
+
+def test_a_low_frequency_rise_on_one_channel_counts_only_when_it_is_huge():
+    # below 150 Hz, where integrated sensor noise and ship background sit: x1.8 on one
+    # channel is not the part (above), x6 on that channel alone is the part or its sensor
+    # (LOCAL_LOW_MIN_RATIO), and x6 on every channel is background again
+    signals = {c: _engine(k) for k, c in enumerate(COMPONENTS)}
+    rms = math.sqrt(LOCAL_LOW_MIN_RATIO ** 2 * 1.2 ** 2 - 1.0)  # whole band 1.2 x 5 x
+    signals["valve_train"] = signals["valve_train"] + _noise((10.0, 80.0), rms, 2)
+    found = _judge(signals)
+    assert list(found) == ["valve_train"] and "or its sensor's" in found["valve_train"]
+    just_below = dict(signals)
+    below = math.sqrt(0.9 ** 2 * LOCAL_LOW_MIN_RATIO ** 2 - 1.0)
+    just_below["valve_train"] = _engine(4) + _noise((10.0, 80.0), below, 2)
+    assert _judge(just_below) == {}
+    everywhere = {c: _engine(k) + _noise((10.0, 80.0), rms, 20 + k)
+                  for k, c in enumerate(COMPONENTS)}
+    assert _judge(everywhere) == {}
 
 
 def test_the_same_noise_on_every_channel_is_background():

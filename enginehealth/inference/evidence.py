@@ -263,6 +263,19 @@ BACKGROUND_EXCESS_MIN_CHANNELS = 3
 #: (the piston preset's background: about 600 Hz). *Estimate*, measured in
 #: ``benchmarks.diagnosis``.
 BACKGROUND_MIN_CENTROID_HZ = 150.0
+#: A rise off the engine orders centred *below* BACKGROUND_MIN_CENTROID_HZ still counts
+#: when it is this large in the whole band (x the baseline) and the channel's own (its
+#: non-synchronous share BACKGROUND_EXCESS_FACTOR times the other channels' median):
+#: ship background reaches every channel. Healthy records can come close on one channel:
+#: white sensor noise of 30 % of an impact-dominated channel's acceleration RMS,
+#: integrated, put a healthy valve train at 3.2-3.8x its baseline beside 1.2-1.9x on the
+#: others (benchmarks.diagnosis, 525 healthy records), hence 5x (about two ISO zones up;
+#: an *estimate*). Found on excess valve clearance at 2200 rpm, 10 cycles of a drifting
+#: speed with tones and noise: the valve train at 9.8x the baseline in the whole band, its
+#: impacts smeared off the average (synchronous part 3.5x, background 9.2x, centred at
+#: 72 Hz), read as "no change". It may be the part or its sensor (a loose mount, a
+#: cable): the report says both.
+LOCAL_LOW_MIN_RATIO = 5.0
 
 
 def _background_power(avg: SynchronousAverage, fs_hz: float, rpm: float
@@ -334,7 +347,16 @@ def background_excess(sync: Mapping[str, SynchronousAverage],
         if not (whole or above):
             continue
         centroid = background_centroid_hz(sync[c], fs_hz, rpm)
-        if centroid >= BACKGROUND_MIN_CENTROID_HZ:
+        if centroid < BACKGROUND_MIN_CENTROID_HZ and whole and ratio >= LOCAL_LOW_MIN_RATIO:
+            out[c] = (f"non-synchronous level {sync[c].background_rms:.3f} mm/s is "
+                      f"{share[c]:.2f}x the healthy level against a median {others:.2f}x on "
+                      f"the other channels, and the whole-band RMS is {ratio:.2f}x the "
+                      f"baseline's (>= {LOCAL_LOW_MIN_RATIO:g}x, z = "
+                      f"{excess / se if se else math.inf:.1f} > {z:.1f}), centred at "
+                      f"{centroid:.0f} Hz: low, where ship background sits, but on this "
+                      "channel alone, so the part's own vibration off the engine orders "
+                      "rose, or its sensor's (check the mount and the cable as well)")
+        elif centroid >= BACKGROUND_MIN_CENTROID_HZ:
             where = (f"{share[c]:.2f}x the healthy level against a median {others:.2f}x on "
                      "the other channels" if whole else
                      f"{high[c]:.2f}x the healthy level above "
@@ -631,6 +653,7 @@ __all__ = [
     "BACKGROUND_EXCESS_MIN",
     "BACKGROUND_EXCESS_MIN_CHANNELS",
     "BACKGROUND_MIN_CENTROID_HZ",
+    "LOCAL_LOW_MIN_RATIO",
     "GAIN_AGREEMENT",
     "GAIN_MIN_CHANNELS",
     "GAIN_MIN_FACTOR",
