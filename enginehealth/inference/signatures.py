@@ -23,8 +23,8 @@ Method
    between.
 2. **Fit** (:func:`explain`). The record's per-component synchronous log level ratios to
    its baseline ``u_c`` (after any calibration gain) are compared with each signature:
-   ``J_k(s) = min_g [sum_c (u_c - g - v_kc(s))^2 / (se_c^2 + MODEL_SD^2) + g^2 /
-   GAIN_PRIOR_SD^2]`` over the judged components, minimised over ``s`` in [0, 1] on a
+   ``J_k(s) = sum_c (u_c - g - v_kc(s))^2 / (se_c^2 + MODEL_SD^2) + g^2 /
+   GAIN_PRIOR_SD^2`` over the judged components, minimised over ``s`` in [0, 1] on a
    fine grid. ``g`` is a common log gain: another mount, sensor or amplifier shifts every
    part's log ratio alike and is no fault. The uniform-gain test of
    :mod:`enginehealth.inference.evidence` takes such a gain out only when every part's
@@ -328,7 +328,7 @@ def explain(log_ratio: Mapping[str, float], se_log: Mapping[str, float],
     name = best.fault.name
     part = best.fault.component.replace("_", " ")
     gain = (f" with every part x{math.exp(gb):.2f} (another mount or gain)"
-            if abs(gb) >= math.log(1.05) else "")
+            if abs(gb) >= math.log(1.05) else "")  # below 5 %: not worth a word
     facts = (f"best fault type {name} ({part}) at {sb:.2f} of the preset{gain}, misfit "
              f"{jb:.1f} against {j0:.1f} for no fault"
              + (f" and {jr:.1f} for {other[0][2].fault.name}" if other else "")
