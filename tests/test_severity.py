@@ -99,3 +99,35 @@ def test_healthy_record_sizes_as_healthy(runtime: Runtime) -> None:
                      runtime=runtime).record
     s = sv.estimate(again, base, "crankshaft", libraries, fields_=["bearing_clearance_factor"])
     assert s is not None and s.low <= 1.0 <= s.high and s.factor < 1.25
+
+
+def test_libraries_built_in_one_batch_are_those_built_one_at_a_time(
+        runtime: Runtime, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``Libraries.prefetch`` (what a report uses: one set of workers for every library it
+    needs) shares the healthy run of one speed and load between its fields; the features
+    are bit for bit those of each library built alone."""
+    import enginehealth.model.simulate as simulate_module
+
+    settings = SimulationSettings(cycles=2, warmup_cycles=1)
+    grids = {"piston_damping_factor": (0.5,), "bearing_clearance_factor": (2.0,)}
+    calls: list[int] = []
+    real = simulate_module.simulate_many
+
+    def counted(scenarios, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        calls.append(len(scenarios))
+        return real(scenarios, *args, **kwargs)
+
+    monkeypatch.setattr(simulate_module, "simulate_many", counted)
+    batch = sv.Libraries(settings=settings, runtime=runtime, grids=grids)
+    batch.prefetch([(f, 1600.0, 0.75) for f in grids] * 2)  # asked twice: built once
+    assert calls == [3]  # one call: two faulty runs and one shared healthy run
+    alone = sv.Libraries(settings=settings, runtime=runtime, grids=grids)
+    for f in grids:
+        a, b = batch.get(f, 1600.0, 0.75), alone.get(f, 1600.0, 0.75)
+        assert a.grid == b.grid and len(a.grid) == 2
+        for c in a.features:
+            for x, y in zip(a.features[c], b.features[c], strict=True):
+                assert np.array_equal(x.mean, y.mean) and np.array_equal(x.sd, y.sd)
+    assert calls == [3, 2, 2]
+    batch.prefetch([("piston_damping_factor", 1600.0, 0.75)])  # built: nothing to run
+    assert calls == [3, 2, 2]

@@ -54,7 +54,7 @@ field at two speeds (``tests/test_severity.py``; the thorough version in
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -322,8 +322,18 @@ def build_library(field_name: str, rpm: float, *, grid: Sequence[float] | None =
     SolverError
         CVODES failed.
     """
-    from enginehealth.errors import ConfigError
     from enginehealth.model.simulate import simulate_many
+
+    values, scenarios = _library_scenarios(field_name, rpm, load, grid)
+    results = simulate_many(scenarios, params, library_settings(settings), jobs=jobs,
+                            runtime=runtime)
+    return _library_of(field_name, rpm, load, values, results)
+
+
+def _library_scenarios(field_name: str, rpm: float, load: float,
+                       grid: Sequence[float] | None) -> tuple[list[float], list[Scenario]]:
+    """The grid (healthy value included) and one scenario per grid value."""
+    from enginehealth.errors import ConfigError
 
     if field_name not in severity_fields():
         raise ConfigError(f"severity: {field_name!r} is not a fault factor of the model; "
@@ -333,8 +343,11 @@ def build_library(field_name: str, rpm: float, *, grid: Sequence[float] | None =
     scenarios = [Scenario(f"severity-{field_name}-{k}", f"severity library {field_name}={v:g}",
                           rpm=float(rpm), load=float(load), **{field_name: v})
                  for k, v in enumerate(values)]
-    results = simulate_many(scenarios, params, library_settings(settings), jobs=jobs,
-                            runtime=runtime)
+    return values, scenarios
+
+
+def _library_of(field_name: str, rpm: float, load: float, values: Sequence[float],
+                results: Sequence[Any]) -> Library:
     comps = results[0].record.components
     feats = {c: [record_features(r.record, c) for r in results] for c in comps}
     return Library(field=field_name, rpm=float(rpm), load=float(load), grid=tuple(values),
@@ -354,9 +367,48 @@ class Libraries:
     grids: Mapping[str, Sequence[float]] = field(default_factory=dict)
     built: dict[tuple[float, float, str], Library] = field(default_factory=dict)
 
+    def prefetch(self, wanted: Iterable[tuple[str, float, float]]) -> None:
+        """Build every library of ``wanted`` (field, rpm, load) not built yet in one batch
+        of simulations: one set of worker processes for all of them, and one healthy run
+        per speed and load shared by its libraries (every field at its healthy value is
+        the same engine; the run's name enters nothing it computes)."""
+        from enginehealth.model.simulate import simulate_many
+
+        todo = {}
+        for field_name, rpm, load in wanted:
+            key = self._key(field_name, rpm, load)
+            if key not in self.built and key not in todo:
+                todo[key] = _library_scenarios(field_name, rpm, load,
+                                               self.grids.get(field_name))
+        if not todo:
+            return
+        runs: list[Scenario] = []
+        where: dict[tuple[float, float, str], list[int]] = {}
+        healthy: dict[tuple[float, float], int] = {}
+        for key, (values, scenarios) in todo.items():
+            h = int(np.argmin(np.abs(np.asarray(values) - healthy_value(key[2]))))
+            where[key] = []
+            for k, sc in enumerate(scenarios):
+                if k == h and key[:2] in healthy:
+                    where[key].append(healthy[key[:2]])
+                    continue
+                if k == h:
+                    healthy[key[:2]] = len(runs)
+                where[key].append(len(runs))
+                runs.append(sc)
+        results = simulate_many(runs, self.params, library_settings(self.settings),
+                                jobs=self.jobs, runtime=self.runtime)
+        for key, (values, _) in todo.items():
+            self.built[key] = _library_of(key[2], key[0], key[1], values,
+                                          [results[i] for i in where[key]])
+
+    @staticmethod
+    def _key(field_name: str, rpm: float, load: float) -> tuple[float, float, str]:
+        return (round(float(rpm), 9), round(float(load), 9), field_name)
+
     def get(self, field_name: str, rpm: float, load: float = 0.75) -> Library:
         """The library of ``field_name`` at ``rpm`` and ``load`` (built on first use)."""
-        key = (round(float(rpm), 9), round(float(load), 9), field_name)
+        key = self._key(field_name, rpm, load)
         if key not in self.built:
             self.built[key] = build_library(field_name, rpm, grid=self.grids.get(field_name),
                                             load=load, params=self.params,
@@ -545,12 +597,18 @@ def estimate_diagnosis(diagnosis: Any, baselines: Mapping[str, VibrationRecord],
         (record, component) -> Severity, for the sized components only.
     """
     out: dict[tuple[str, str], Severity] = {}
+    todo = []
     for j in diagnosis.judgements:
         if (not j.anomaly.flag or j.transmitted_from or j.sensor_check != "ok"
                 or not diagnosis.phase[j.record].reliable):
             continue
         mode = j.match.mode.id if j.match is not None else None
         at = load.get(j.record, 0.75) if isinstance(load, Mapping) else load
+        todo.append((j, mode, at))
+    # every library the judgements need, simulated in one batch
+    libraries.prefetch((f, diagnosis.aligned[j.record].rpm, at) for j, mode, at in todo
+                       for f in candidate_fields(j.component, mode))
+    for j, mode, at in todo:
         sev = estimate(diagnosis.aligned[j.record], baselines[j.record], j.component,
                        libraries, mode_id=mode, load=at)
         if sev is not None:
