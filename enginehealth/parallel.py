@@ -264,18 +264,19 @@ def session(scheduler: Any = None, workers: int | None = None) -> Iterator[Any]:
         yield client
 
 
-def fork_call(func: Callable[..., None], *args: Any) -> Callable[..., None]:
+def fork_call(func: Callable[..., Any], *args: Any) -> Callable[..., Any]:
     """Start ``func(*args)`` in a forked process (inline on a single core); return the
-    function that waits for it and raises its exception here (``check=False``: waits
-    only).
+    function that waits for it and returns its (picklable) result, or raises its
+    exception here (``check=False``: waits only, returns None; ``stop=True``: stops it
+    first, for a caller on its way out).
 
     A bare forked process rather than a pool: a pool starts a thread in this process,
     and a :func:`fork_map` pool forked after it (the report writer's figures) would
     inherit that thread's state.
     """
     if default_jobs(2) <= 1:
-        func(*args)
-        return lambda check=True: None
+        result = func(*args)
+        return lambda check=True, stop=False: result if check else None
     ctx = multiprocessing.get_context("fork")
     receive, send = ctx.Pipe(duplex=False)
 
@@ -284,8 +285,7 @@ def fork_call(func: Callable[..., None], *args: Any) -> Callable[..., None]:
     def run() -> None:
         try:
             worker_init(parent)
-            func(*args)
-            send.send(None)
+            send.send((func(*args),))  # a 1-tuple: the result, whatever it is
         except BaseException as exc:  # noqa: BLE001 - handed to the parent
             try:
                 send.send(exc)
@@ -297,16 +297,22 @@ def fork_call(func: Callable[..., None], *args: Any) -> Callable[..., None]:
         proc.start()
     send.close()
 
-    def finish(check: bool = True) -> None:
+    def finish(check: bool = True, stop: bool = False) -> Any:
+        if stop:
+            with contextlib.suppress(Exception):
+                proc.terminate()
         try:
             outcome = receive.recv()
         except EOFError:  # it died without a word (killed, out of memory)
             outcome = None
         proc.join()
         receive.close()
-        if outcome is None and proc.exitcode != 0:
+        if outcome is None:
             outcome = RuntimeError(f"{proc.name} stopped with exit code {proc.exitcode}")
-        if check and outcome is not None:
+        if not check:
+            return None
+        if isinstance(outcome, BaseException):
             raise outcome
+        return outcome[0]
 
     return finish

@@ -39,11 +39,14 @@ def _start(args: list[str], cwd: Path) -> subprocess.Popen[str]:
 @pytest.fixture(scope="module")
 def warm_cache(tmp_path_factory) -> None:
     """The compiled model in the session's cache, so that a signal does not land in the
-    first-run compile (an interrupted compile is only redone, with a warning, later)."""
+    first-run compile (an interrupted compile is only redone, with a warning, later):
+    the simulations' integrator and the modes' one (report starts its crossings at once)."""
     where = tmp_path_factory.mktemp("warm")
-    with _start(["simulate", "-q", "medium-rpm", "--out", "sim"], where) as proc:
-        proc.communicate(timeout=300)
-    assert proc.returncode == 0
+    for args in (["simulate", "-q", "medium-rpm", "--out", "sim"],
+                 ["modes", "-q", "--rpm", "1500:1600:2", "--out", "modes"]):
+        with _start(args, where) as proc:
+            proc.communicate(timeout=300)
+        assert proc.returncode == 0
 
 
 def _wait_for_workers(proc: subprocess.Popen[str], timeout: float = 60.0) -> None:

@@ -15,6 +15,7 @@ import pytest
 
 from enginehealth.parallel import (
     batch_size,
+    fork_call,
     fork_map,
     map_with_runtime,
     stream_batches,
@@ -42,6 +43,25 @@ def _bad(x: int) -> int:
 
 def _sigint_ignored(_x: object) -> bool:
     return signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+
+
+def _pid_and(x: object) -> tuple[int, object]:
+    return os.getpid(), x
+
+
+def test_fork_call_returns_the_result_from_another_process_and_raises_its_error(
+        monkeypatch):
+    # what report() uses for its crossings: the result comes back, whatever it is (None
+    # and a tuple included), an exception is raised in the caller, check=False only waits
+    for value in ({"a": [(1, 2.5)]}, None, (None,)):
+        pid, got = fork_call(_pid_and, value)()
+        assert got == value and (pid != os.getpid() or os.cpu_count() == 1)
+    with pytest.raises(ValueError, match="item 3"):
+        fork_call(_bad, 3)()
+    assert fork_call(_bad, 3)(check=False) is None
+    # on one core it runs inline, with the same contract
+    monkeypatch.setattr("enginehealth.parallel.default_jobs", lambda n: 1)
+    assert fork_call(_pid_and, 7)() == (os.getpid(), 7)
 
 
 def test_fork_map_keeps_input_order_for_sequences_and_streams():

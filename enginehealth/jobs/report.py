@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -97,8 +98,47 @@ def report(names: Sequence[str] = (), *, project: Project | None = None,
         check_output_dir(out, ["summary.csv", "fmea.md", *(s.name for s in scenarios)])
     extra = baseline_plan(scenarios, project)
     project.check(extra)
-    results = simulate_many(scenarios + extra, project.params, settings, jobs, progress,
-                            runtime)
+    crossings = None
+    if out is not None:
+        # report.md's crossings (15 linearisations for the five presets) in a process of
+        # their own while the simulations, the severity libraries and the figures run:
+        # those leave a core idle between their stages (measured: 1.5 of 2 cores busy).
+        # The model is built first, so the child starts with it
+        from enginehealth.jobs.modes import scenario_crossings
+        from enginehealth.parallel import fork_call
+
+        runtime = runtime if runtime is not None else Runtime()
+        runtime.model()
+        crossings = fork_call(functools.partial(scenario_crossings, runtime=runtime, jobs=1),
+                              scenarios, project)
+    try:
+        assessment, kept, baselines = _judged(scenarios, extra, project, settings, runtime,
+                                              jobs, progress, on_scoring, severity, life)
+    except BaseException:
+        if crossings is not None:
+            crossings(check=False, stop=True)
+        raise
+    removed: tuple[str, ...] = ()
+    if out is not None and crossings is not None:
+        before = read_manifest(out) if Path(out).is_dir() else None
+        meta = {**project.meta(scenarios), "crossings": crossings()}
+        meta["scripted model inputs"] = scripted_text(scenarios)
+        write_report(out, assessment, kept, baselines, meta)
+        now = read_manifest(out) or {}
+        removed = tuple(sorted(n for n in (before or {}) if n not in now
+                               and not (Path(out) / n).exists()))
+    return ReportOutcome(assessment, kept, baselines, Path(out) if out is not None else None,
+                         removed)
+
+
+def _judged(scenarios: Sequence[Scenario], extra: Sequence[Scenario], project: Project,
+            settings: SimulationSettings | None, runtime: Runtime | None, jobs: int | None,
+            progress: Callable[[SimulationResult], None] | None,
+            on_scoring: Callable[[], None] | None, severity: bool, life: object
+            ) -> tuple[Assessment, list[SimulationResult], dict[str, SimulationResult]]:
+    """Simulate the scenarios and their baselines and judge them (:func:`report`)."""
+    results = simulate_many(list(scenarios) + list(extra), project.params, settings, jobs,
+                            progress, runtime)
     by_name = {r.scenario: r for r in results}
     baselines = {s.name: by_name[s.baseline_name] for s in scenarios}
     kept = [by_name[s.name] for s in scenarios]
@@ -111,19 +151,7 @@ def report(names: Sequence[str] = (), *, project: Project | None = None,
             runtime=runtime, jobs=jobs, load={s.name: s.load for s in scenarios}, life=life)
     else:
         assessment = assess_results(kept, baselines, project.inference, life=life)
-    removed: tuple[str, ...] = ()
-    if out is not None:
-        before = read_manifest(out) if Path(out).is_dir() else None
-        from enginehealth.jobs.modes import scenario_crossings  # report.md's crossings
-        crossings = scenario_crossings(scenarios, project, runtime=runtime, jobs=jobs)
-        meta = {**project.meta(scenarios), "crossings": crossings}
-        meta["scripted model inputs"] = scripted_text(scenarios)
-        write_report(out, assessment, kept, baselines, meta)
-        now = read_manifest(out) or {}
-        removed = tuple(sorted(n for n in (before or {}) if n not in now
-                               and not (Path(out) / n).exists()))
-    return ReportOutcome(assessment, kept, baselines, Path(out) if out is not None else None,
-                         removed)
+    return assessment, kept, baselines
 
 
 def scripted_text(scenarios: Sequence[Scenario]) -> str:

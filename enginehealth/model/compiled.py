@@ -92,6 +92,7 @@ import casadi as ca
 import numpy as np
 
 from enginehealth.errors import ConfigError
+from enginehealth.parallel import signals_deferred
 
 _log = logging.getLogger(__name__)
 
@@ -450,7 +451,11 @@ def _load(entry: Path) -> tuple[ca.Function | None, str | None]:
     if problem:
         return None, problem
     try:
-        function = ca.Function.load(str(entry / ENTRY_FILE))
+        # signals held while CasADi loads: it polls for Ctrl-C inside and turns the
+        # handler's exception into a RuntimeError, which would read here as a bad entry
+        # (the interrupt lost, the entry compiled again); held, it lands after the load
+        with signals_deferred():
+            function = ca.Function.load(str(entry / ENTRY_FILE))
     except RuntimeError as exc:
         return None, f"CasADi cannot load it ({_last_line(exc)})"
     with contextlib.suppress(OSError):

@@ -47,6 +47,7 @@ from enginehealth import COMPONENTS
 from enginehealth.cycle import cycle_period_s
 from enginehealth.model.compiled import compiled, fingerprint
 from enginehealth.model.engine import EngineModel
+from enginehealth.parallel import signals_deferred
 
 if TYPE_CHECKING:
     from enginehealth.model.simulate import SimulationSettings
@@ -161,7 +162,11 @@ class Runtime:
     def model(self) -> EngineModel:
         """The coupled engine model (built once)."""
         if self._model is None:
-            self._model = EngineModel()
+            # signals held while CasADi builds the expressions: it polls for Ctrl-C
+            # inside, and an interrupt raised there can be lost in its C++ code; held,
+            # it lands when the model is built
+            with signals_deferred():
+                self._model = EngineModel()
         return self._model
 
     def integrator(self, settings: SimulationSettings) -> ca.Function:
