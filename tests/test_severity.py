@@ -121,9 +121,10 @@ def test_libraries_built_in_one_batch_are_those_built_one_at_a_time(
     batch = sv.Libraries(settings=settings, runtime=runtime, grids=grids)
     batch.prefetch([(f, 1600.0, 0.75) for f in grids] * 2)  # asked twice: built once
     assert calls == [3]  # one call: two faulty runs and one shared healthy run
-    alone = sv.Libraries(settings=settings, runtime=runtime, grids=grids)
-    for f in grids:
-        a, b = batch.get(f, 1600.0, 0.75), alone.get(f, 1600.0, 0.75)
+    for f in grids:  # each built alone, by the public build_library
+        a = batch.get(f, 1600.0, 0.75)
+        b = sv.build_library(f, 1600.0, grid=grids[f], load=0.75, settings=settings,
+                             runtime=runtime)
         assert a.grid == b.grid and len(a.grid) == 2
         for c in a.features:
             for x, y in zip(a.features[c], b.features[c], strict=True):

@@ -347,29 +347,25 @@ def background_excess(sync: Mapping[str, SynchronousAverage],
         if not (whole or above):
             continue
         centroid = background_centroid_hz(sync[c], fs_hz, rpm)
-        if centroid < BACKGROUND_MIN_CENTROID_HZ and whole and ratio >= LOCAL_LOW_MIN_RATIO:
-            out[c] = (f"non-synchronous level {sync[c].background_rms:.3f} mm/s is "
-                      f"{share[c]:.2f}x the healthy level against a median {others:.2f}x on "
-                      f"the other channels, and the whole-band RMS is {ratio:.2f}x the "
-                      f"baseline's (>= {LOCAL_LOW_MIN_RATIO:g}x, z = "
-                      f"{excess / se if se else math.inf:.1f} > {z:.1f}), centred at "
-                      f"{centroid:.0f} Hz: low, where ship background sits, but on this "
-                      "channel alone, so the part's own vibration off the engine orders "
-                      "rose, or its sensor's (check the mount and the cable as well)")
-        elif centroid >= BACKGROUND_MIN_CENTROID_HZ:
-            where = (f"{share[c]:.2f}x the healthy level against a median {others:.2f}x on "
-                     "the other channels" if whole else
-                     f"{high[c]:.2f}x the healthy level above "
-                     f"{BACKGROUND_MIN_CENTROID_HZ:g} Hz against a median {others_high:.2f}x "
-                     f"on the other channels ({share[c]:.2f}x in the whole band, where "
-                     f"sensor noise and ship background raise every channel)")
-            out[c] = (f"non-synchronous level {sync[c].background_rms:.3f} mm/s is "
-                      f"{where}, and the whole-band RMS is {ratio:.2f}x the "
-                      f"baseline's (> {math.exp(margin):.2f}x, z = "
-                      f"{excess / se if se else math.inf:.1f} > {z:.1f}), centred at "
-                      f"{centroid:.0f} Hz (above {BACKGROUND_MIN_CENTROID_HZ:g} Hz, where "
-                      "sensor noise and ship background sit below): the part's own "
-                      "vibration off the engine orders rose")
+        low = centroid < BACKGROUND_MIN_CENTROID_HZ
+        if low and not (whole and ratio >= LOCAL_LOW_MIN_RATIO):
+            continue
+        where = (f"{share[c]:.2f}x the healthy level against a median {others:.2f}x on "
+                 "the other channels" if whole else
+                 f"{high[c]:.2f}x the healthy level above "
+                 f"{BACKGROUND_MIN_CENTROID_HZ:g} Hz against a median {others_high:.2f}x "
+                 f"on the other channels ({share[c]:.2f}x in the whole band, where "
+                 f"sensor noise and ship background raise every channel)")
+        bar = f">= {LOCAL_LOW_MIN_RATIO:g}x" if low else f"> {math.exp(margin):.2f}x"
+        why = (": low, where ship background sits, but on this channel alone, so the "
+               "part's own vibration off the engine orders rose, or its sensor's (check "
+               "the mount and the cable as well)" if low else
+               f" (above {BACKGROUND_MIN_CENTROID_HZ:g} Hz, where sensor noise and ship "
+               "background sit below): the part's own vibration off the engine orders rose")
+        out[c] = (f"non-synchronous level {sync[c].background_rms:.3f} mm/s is {where}, "
+                  f"and the whole-band RMS is {ratio:.2f}x the baseline's ({bar}, z = "
+                  f"{excess / se if se else math.inf:.1f} > {z:.1f}), centred at "
+                  f"{centroid:.0f} Hz{why}")
     return out
 
 

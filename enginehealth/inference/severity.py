@@ -389,7 +389,7 @@ class Libraries:
             h = int(np.argmin(np.abs(np.asarray(values) - healthy_value(key[2]))))
             where[key] = []
             for k, sc in enumerate(scenarios):
-                if k == h and key[:2] in healthy:
+                if k == h and key[:2] in healthy:  # this speed and load's healthy run
                     where[key].append(healthy[key[:2]])
                     continue
                 if k == h:
@@ -408,13 +408,8 @@ class Libraries:
 
     def get(self, field_name: str, rpm: float, load: float = 0.75) -> Library:
         """The library of ``field_name`` at ``rpm`` and ``load`` (built on first use)."""
-        key = self._key(field_name, rpm, load)
-        if key not in self.built:
-            self.built[key] = build_library(field_name, rpm, grid=self.grids.get(field_name),
-                                            load=load, params=self.params,
-                                            settings=self.settings, runtime=self.runtime,
-                                            jobs=self.jobs)
-        return self.built[key]
+        self.prefetch([(field_name, rpm, load)])
+        return self.built[self._key(field_name, rpm, load)]
 
 
 @dataclass(frozen=True)

@@ -119,7 +119,7 @@ def report(names: Sequence[str] = (), *, project: Project | None = None,
             crossings(check=False, stop=True)
         raise
     removed: tuple[str, ...] = ()
-    if out is not None and crossings is not None:
+    if crossings is not None:  # out is given
         before = read_manifest(out) if Path(out).is_dir() else None
         meta = {**project.meta(scenarios), "crossings": crossings()}
         meta["scripted model inputs"] = scripted_text(scenarios)
