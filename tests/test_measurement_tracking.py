@@ -256,3 +256,85 @@ def test_the_chunked_welch_spectrum_is_scipys(segments):
     g, q = tracking.welch_mean(x, 1000.0, seg)
     np.testing.assert_array_equal(f, g)
     np.testing.assert_allclose(q, p, rtol=1e-12)
+
+
+# --------------------------------------------------------------------------------------
+# long records: the cycles next to the record's ends (issue 14)
+# --------------------------------------------------------------------------------------
+
+def _accelerometers(rpm: float, seconds: float, drift: float, noise: float, seed: int):
+    """Three accelerometer channels [m/s^2] of engine orders (order 0.5 to 40, 0.2 g / h)
+    plus white noise at ``noise`` of each channel's RMS, at a known timing: a speed that
+    drifts linearly by ``drift`` either way over the record."""
+    rng = np.random.default_rng(seed)
+    f0 = rpm / 120.0
+    D = seconds + 0.37 / f0                    # not whole cycles
+    t = np.arange(int(D * FS)) / FS
+    cyc = f0 * (t + drift * (t ** 2 / D - t)) + 0.3
+    chans = []
+    for k in range(3):
+        x = np.zeros(t.size)
+        for h in range(1, 81, 3 + k):
+            x += (0.2 / h) * np.sin(2 * np.pi * h * cyc + rng.uniform(0, 2 * np.pi))
+        x += noise * np.std(x) * rng.standard_normal(t.size)
+        chans.append((9.80665 * x, "accel"))
+    return t, cyc, chans
+
+
+LONG_CASES = {
+    # name: (rpm, seconds, drift, noise, the old fit's error is larger than [samples])
+    "1000 rpm, 30 s": (1000.0, 30.0, 0.0, 0.1, 4.0),
+    "1600 rpm, 60 s": (1600.0, 60.0, 0.0, 0.1, 4.0),
+    "1600 rpm, 20 s, drifting 0.3 %": (1600.0, 20.0, 0.003, 0.1, 4.0),
+    "2200 rpm, 20 s, drifting 0.2 %, noisy": (2200.0, 20.0, 0.002, 0.3, 1.5),
+}
+
+
+def _tracked(rpm: float, seconds: float, drift: float, noise: float):
+    """The record's ISO-band velocity, as order tracking gets it from ``analyse_record``,
+    tracked with and without the band's lower edge; and a function giving the largest
+    error of a tracking's cycle starts [analysis samples] against the truth."""
+    from enginehealth.measurement import processing
+    S = processing.analysis_samples_per_cycle(rpm)
+    t, cyc, chans = _accelerometers(rpm, seconds, drift, noise, seed=2)
+    fs_w = processing.TRACKING_OVERSAMPLING * S * rpm / 120.0
+    signals = processing.band_velocities(chans, FS, rpm, np.arange(0.0, t.size - 1.0,
+                                                                    FS / fs_w))
+    a, _, _, d = processing.taper_band_hz(rpm)
+
+    def error(found: tracking.Tracking) -> float:
+        c = np.interp(found.starts_s, t, cyc)
+        e = c - np.arange(c.size)
+        return float(np.max(np.abs(e - np.median(e)))) * S
+
+    new = tracking.track_cycles(signals, fs_w, rpm, S, 3, band_top_hz=d, band_low_hz=a)
+    old = tracking.track_cycles(signals, fs_w, rpm, S, 3, band_top_hz=d)
+    return new, old, error, a
+
+
+@pytest.mark.parametrize("name", list(LONG_CASES))
+def test_a_long_record_is_timed_without_its_ends(name):
+    """The band-limited velocity of a record that is not whole cycles is off where the
+    circular transform wraps it around: by 5 % of its RMS in the first cycle, 1 % in the
+    second (measured at 1600 rpm). Tracked with them, the lag spline followed the first
+    cycles and the first start, the anchor, carried their error into the record: 6-45
+    analysis samples here (measured; 1.9 for the noisy record). A long record is now
+    tracked from two periods of the band's lowest frequency (0.4 s) after its start to as
+    long before its end: every start must be within 1.5 samples of the truth (measured
+    0.4-1.1; one sample is 0.94 degrees at 1600 rpm), and the old fit must miss by more
+    than the last column (so the test can fail)."""
+    rpm, seconds, drift, noise, old_min = LONG_CASES[name]
+    new, old, error, band_low_hz = _tracked(rpm, seconds, drift, noise)
+    edge = tracking.EDGE_PERIODS / band_low_hz
+    assert new.starts_s[0] >= edge
+    assert new.starts_s.size - 1 >= int((seconds - 2 * edge) * rpm / 120.0)
+    assert error(new) < 1.5
+    assert error(old) > old_min
+
+
+def test_a_short_record_is_tracked_whole():
+    """Fewer than ``EDGE_MIN_CYCLES`` cycles (50 here): every cycle is kept for the
+    statistics and the tracking is the one without the edges, bit for bit."""
+    new, old, _, _ = _tracked(1600.0, 3.75, 0.01, 0.3)
+    assert np.array_equal(new.starts_s, old.starts_s)
+    assert new.starts_s[0] == 0.0

@@ -689,8 +689,9 @@ def _tracked(record: Record, speed: Speed, samples_per_cycle: int, block: int, m
     positions = np.arange(0.0, record.n_samples - 1.0, record.fs_hz / fs_w)
     signals = band_velocities([(ch.values, ch.spec.quantity or "") for ch in record.vibration],
                               record.fs_hz, speed.rpm, positions, block, margin)
+    band = taper_band_hz(speed.rpm)
     found = tracking.track_cycles(signals, fs_w, speed.rpm, S, TRACKING_MIN_CYCLES,
-                                  band_top_hz=taper_band_hz(speed.rpm)[3])
+                                  band_top_hz=band[3], band_low_hz=band[0])
     if found is None:
         return dataclasses.replace(speed, notes=speed.notes + (
             f"{where}: order tracking found no cycle-periodic vibration within "

@@ -28,7 +28,9 @@ repeats the same combustion, slap and valve events. Two steps recover it:
    that changes linearly or smoothly), the cycle start times moved by the smoothed lag,
    and the average taken again, until the largest correction is below
    :data:`CONVERGED_SAMPLES`. A cycle is never re-timed alone: the smoothing keeps noise
-   and a single odd cycle from being "aligned" into the average.
+   and a single odd cycle from being "aligned" into the average. A long record is
+   tracked without its first and last :data:`EDGE_PERIODS` periods of the band's lowest
+   frequency, where the circular band filter's wrap-around distorts the velocity.
 
 The result is a set of cycle start times, used like the edges of a once-per-cycle pulse
 (the crank taken to turn uniformly within each cycle). Its crank *phase* is still unknown
@@ -81,6 +83,21 @@ MAX_ITERATIONS = 8
 #: The tracked timing replaces the constant-speed one only where it moves some cycle
 #: start by more than this [analysis samples]: below, the constant speed is kept as is.
 ADOPT_SAMPLES = 0.25
+#: A long record is tracked from this many periods of the band's lowest frequency after
+#: its start to as many before its end: the band filter is circular, and where it wraps
+#: the record around, the velocity is off (measured on engine orders at 1600 rpm, band
+#: from 5 Hz: by 5 % of the RMS in the first cycle, 1 % in the second, 0.3 % in the third,
+#: 4x less every 75 ms on). Tracked, the first cycles pulled the lag spline, and the first
+#: start, the anchor, carried their error into the record: every cycle but the first off
+#: it by up to 10 samples, the record's timing adopted where the speed was constant. Two
+#: periods (0.4 s): the worst start of a 60 s record at 1600 rpm is then 0.4 sample off
+#: the truth (1.3 at one period, 45 with the ends tracked).
+EDGE_PERIODS = 2.0
+#: Only records of at least this many cycles (besides the ends) are tracked without their
+#: ends: a short record needs every cycle for its statistics (the detection corpus'
+#: records, 10-50 cycles, are judged as before); a long one loses at most 7 % of them
+#: (2200 rpm: 0.8 s is 15 cycles).
+EDGE_MIN_CYCLES = 200
 
 #: Threads of the per-cycle transforms (each cycle's transform is computed alone, so the
 #: result does not depend on it).
@@ -293,7 +310,8 @@ def _smooth(centres: np.ndarray, lags: np.ndarray, weights: np.ndarray,
 
 def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
                  samples_per_cycle: int, min_cycles: int, search: float = SEARCH,
-                 band_top_hz: float | None = None) -> Tracking | None:
+                 band_top_hz: float | None = None, band_low_hz: float | None = None
+                 ) -> Tracking | None:
     """Cycle start times of a record without a pulse, from its vibration (step 2).
 
     Parameters
@@ -314,6 +332,11 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
         Half-width of the mean-speed search [-].
     band_top_hz : float, optional
         Band top of the signals [Hz], for the mean-speed spectrum (:func:`comb_speed`).
+    band_low_hz : float, optional
+        Lowest frequency the band-limited signals hold [Hz]: a record of at least
+        :data:`EDGE_MIN_CYCLES` cycles is then tracked, and its cycles kept, only from
+        :data:`EDGE_PERIODS` of its period after the start to as long before the end.
+        None tracks the whole record.
 
     Returns
     -------
@@ -327,12 +350,16 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
         return None
     duration = signals[0].size / fs_hz
     period = CYCLE_SECONDS_RPM / rpm
-    n_cycles = int(math.floor(duration / period))
+    lo, hi = 0.0, duration - 1.0 / fs_hz      # the span whose cycles are tracked
+    edge_s = EDGE_PERIODS / band_low_hz if band_low_hz else 0.0
+    if edge_s > 0.0 and (hi - 2.0 * edge_s) / period >= EDGE_MIN_CYCLES:
+        lo, hi = edge_s, hi - edge_s
+    n_cycles = int(math.floor((hi - lo) / period))
     if n_cycles < min_cycles:
         return None
     S = int(samples_per_cycle)
     dt = period / S
-    starts = np.arange(n_cycles + 1) * period
+    starts = lo + np.arange(n_cycles + 1) * period
     max_lag = max(int(MAX_LAG_FRACTION * S), 2)
     iterations = 0
     for iterations in range(1, MAX_ITERATIONS + 1):   # noqa: B007 - kept for the result
@@ -344,7 +371,6 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
         step -= step[0]
         sample_len = np.diff(starts) / S
         starts = starts + step * np.r_[sample_len, sample_len[-1]]
-        lo, hi = 0.0, duration - 1.0 / fs_hz
         keep = (starts >= lo) & (starts <= hi)
         if not keep.all():
             first = int(np.argmax(keep))
