@@ -133,6 +133,12 @@ def test_running_rms():
     # the window shrinks at the ends: first sample averages samples 0 .. w//2
     assert r[0] == pytest.approx(np.sqrt(np.mean(x[:101] ** 2)), rel=1e-9)
     np.testing.assert_allclose(running_rms(np.full(50, -2.0), fs, 0.001), 2.0)
+    # every step-th value is the full trace's value there, bit for bit, both edge modes
+    for periodic in (False, True):
+        full = running_rms(x, fs, 1 / f, periodic=periodic)
+        assert np.array_equal(running_rms(x, fs, 1 / f, periodic=periodic, step=7), full[::7])
+    with pytest.raises(InputError, match="step"):
+        running_rms(x, fs, 1 / f, step=0)
 
 
 # --- shape statistics -----------------------------------------------------------------

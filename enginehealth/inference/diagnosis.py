@@ -274,8 +274,8 @@ def level_traces(record: VibrationRecord, settings: InferenceSettings,
     window_s = TRACE_WINDOW_DEG / (DEG_PER_S_PER_RPM * record.rpm)
     present = record.components
     rms = np.stack([
-        np.asarray(running_rms(band[c], record.fs_hz, window_s, periodic=record.periodic),
-                   dtype=float)[keep]
+        np.asarray(running_rms(band[c], record.fs_hz, window_s, periodic=record.periodic,
+                               step=step), dtype=float)
         for c in present])
     imp = np.asarray(impact(rms, zones=settings.zone_table), dtype=float)
     like = np.broadcast_to(np.array([[likelihood_of(c, settings)] for c in present]),

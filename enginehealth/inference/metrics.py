@@ -239,7 +239,7 @@ def sector_rms(signal: Any, crank_deg: Any, n_sectors: int = N_SECTORS,
 
 
 def running_rms(signal: Any, fs_hz: float, window_s: float,
-                periodic: bool = False) -> np.ndarray:
+                periodic: bool = False, step: int = 1) -> np.ndarray:
     """Centred moving RMS of a record, for plots.
 
     Parameters
@@ -259,22 +259,26 @@ def running_rms(signal: Any, fs_hz: float, window_s: float,
         the window is cut to the samples that exist (it shrinks; no padding), unless
         ``periodic``: then the record is taken as whole periods (a simulated steady
         state) and the window wraps around, so the ends are not biased by a half window.
+        With ``step > 1`` only every ``step``-th of them (samples ``0, step, 2 step, ...``:
+        the same values, for a plot that keeps one point in ``step``).
     """
     func = "running_rms"
     x = _signal(func, "signal", signal)
     fs = _positive(func, "fs_hz", fs_hz)
     w = max(1, int(round(_positive(func, "window_s", window_s) * fs)))
+    if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step < 1:
+        raise InputError(f"{func}: step must be a whole number >= 1, got {step!r}")
     n = x.size
     if periodic and n > 1:
         w = min(w, n)
         before, after = (w - 1) // 2, w // 2
         wrapped = np.concatenate((x[n - before:] if before else x[:0], x, x[:after]))
         csum = np.concatenate(([0.0], np.cumsum(wrapped * wrapped)))
-        i = np.arange(n)
+        i = np.arange(0, n, step)
         mean_sq = (csum[i + w] - csum[i]) / w
         return np.sqrt(np.maximum(mean_sq, 0.0))
     csum = np.concatenate(([0.0], np.cumsum(x * x)))
-    i = np.arange(n)
+    i = np.arange(0, n, step)
     lo = np.maximum(i - (w - 1) // 2, 0)
     hi = np.minimum(i + w // 2 + 1, n)
     mean_sq = (csum[hi] - csum[lo]) / (hi - lo)
