@@ -99,6 +99,9 @@ EDGE_PERIODS = 2.0
 #: (2200 rpm: 0.8 s is 15 cycles).
 EDGE_MIN_CYCLES = 200
 
+#: Cycles whose correlations are computed at a time (their upsampled correlations, 6 MB
+#: at 768 samples per cycle, stay in the processor's cache).
+LAG_CHUNK_CYCLES = 256
 #: Threads of the per-cycle transforms (each cycle's transform is computed alone, so the
 #: result does not depend on it).
 FFT_WORKERS = 2
@@ -249,12 +252,12 @@ class Tracking:
     iterations: int
 
 
-def _sample(signals: Sequence[np.ndarray], fs_hz: float, starts_s: np.ndarray,
+def _sample(signals: Sequence[np.ndarray], idx: np.ndarray, starts_s: np.ndarray,
             samples_per_cycle: int) -> np.ndarray:
-    """Channels x cycles x samples: each cycle resampled uniformly between its starts."""
+    """Channels x cycles x samples: each cycle resampled uniformly between its starts
+    (``idx``: the time of every sample of the signals [s], made once per record)."""
     frac = np.arange(samples_per_cycle) / samples_per_cycle
     t = starts_s[:-1, None] + frac[None, :] * np.diff(starts_s)[:, None]
-    idx = np.arange(signals[0].size) / fs_hz
     out = np.empty((len(signals), t.shape[0], samples_per_cycle))
     for c, x in enumerate(signals):
         out[c] = np.interp(t, idx, x)
@@ -273,28 +276,38 @@ def _cycle_lags(cycles: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarra
     rms = np.sqrt(np.mean(cycles ** 2, axis=(1, 2), keepdims=True))
     z = np.divide(cycles, rms, out=np.zeros_like(cycles), where=rms > 0.0)
     template = z.mean(axis=1, keepdims=True)
-    X = sfft.rfft(z, axis=-1, workers=FFT_WORKERS)
-    T = sfft.rfft(template, axis=-1)
-    U = LAG_UPSAMPLING
-    # the upsampled correlation in single precision: its 7 digits place the peak within
-    # 1e-4 sample of the double-precision one (measured 3e-5 on 800 noisy cycles), 500
-    # times below the 0.05-sample convergence test; half the memory traffic
-    cross = (X * np.conj(T)).sum(axis=0).astype(np.complex64)
-    xc = sfft.irfft(cross, n=U * S, axis=-1, workers=FFT_WORKERS)  # cycles x lags
+    T = np.conj(sfft.rfft(template, axis=-1))
     norm = np.sqrt(np.sum(z ** 2, axis=(0, 2)) * np.sum(template ** 2)) + 1e-300
-    xc *= (U / norm[:, None]).astype(np.float32)
+    U = LAG_UPSAMPLING
     n = U * S
     reach = U * max_lag
     lags = np.r_[np.arange(0, reach + 1), np.arange(-reach, 0)]
-    window = xc[:, lags % n]
-    k = np.argmax(window, axis=1)
-    rows = np.arange(ncy)
-    peak = window[rows, k].astype(float)
-    left = xc[rows, (lags[k] - 1) % n].astype(float)
-    right = xc[rows, (lags[k] + 1) % n].astype(float)
-    den = left - 2.0 * peak + right
-    sub = np.where(den < 0.0, 0.5 * (left - right) / np.where(den < 0.0, den, -1.0), 0.0)
-    return (lags[k] + np.clip(sub, -0.5, 0.5)) / U, peak
+    out_lag = np.empty(ncy)
+    out_peak = np.empty(ncy)
+    # a few hundred cycles at a time: each cycle's transforms are its own (the same
+    # numbers in any batch), and the upsampled correlations of a whole long record
+    # (200 MB at 10 minutes) no longer pass through memory
+    for a in range(0, ncy, LAG_CHUNK_CYCLES):
+        b = min(a + LAG_CHUNK_CYCLES, ncy)
+        X = sfft.rfft(z[:, a:b], axis=-1, workers=FFT_WORKERS)
+        # the upsampled correlation in single precision: its 7 digits place the peak
+        # within 1e-4 sample of the double-precision one (measured 3e-5 on 800 noisy
+        # cycles), 500 times below the 0.05-sample convergence test
+        cross = (X * T).sum(axis=0).astype(np.complex64)
+        xc = sfft.irfft(cross, n=n, axis=-1, workers=FFT_WORKERS)  # cycles x lags
+        xc *= (U / norm[a:b, None]).astype(np.float32)
+        window = xc[:, lags % n]
+        k = np.argmax(window, axis=1)
+        rows = np.arange(b - a)
+        peak = window[rows, k].astype(float)
+        left = xc[rows, (lags[k] - 1) % n].astype(float)
+        right = xc[rows, (lags[k] + 1) % n].astype(float)
+        den = left - 2.0 * peak + right
+        sub = np.where(den < 0.0, 0.5 * (left - right) / np.where(den < 0.0, den, -1.0),
+                       0.0)
+        out_lag[a:b] = (lags[k] + np.clip(sub, -0.5, 0.5)) / U
+        out_peak[a:b] = peak
+    return out_lag, out_peak
 
 
 def _smooth(centres: np.ndarray, lags: np.ndarray, weights: np.ndarray,
@@ -361,9 +374,10 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
     dt = period / S
     starts = lo + np.arange(n_cycles + 1) * period
     max_lag = max(int(MAX_LAG_FRACTION * S), 2)
+    idx = np.arange(signals[0].size) / fs_hz
     iterations = 0
     for iterations in range(1, MAX_ITERATIONS + 1):   # noqa: B007 - kept for the result
-        cycles = _sample(signals, fs_hz, starts, S)
+        cycles = _sample(signals, idx, starts, S)
         lags, peak = _cycle_lags(cycles, max_lag)
         step = _smooth(np.arange(n_cycles) + 0.5, lags, np.clip(peak, 0.0, None), n_cycles)
         # a common shift is only the (unknown) phase: anchor the first start, so that a
@@ -382,7 +396,7 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
                 return None
         if float(np.max(np.abs(step))) < CONVERGED_SAMPLES:
             break
-    cycles = _sample(signals, fs_hz, starts, S)
+    cycles = _sample(signals, idx, starts, S)
     _, peak = _cycle_lags(cycles, max_lag)
     mean_rpm = CYCLE_SECONDS_RPM * n_cycles / float(starts[-1] - starts[0])
     given = starts[0] + np.arange(n_cycles + 1) * (CYCLE_SECONDS_RPM / rpm_guess)
