@@ -338,3 +338,18 @@ def test_a_short_record_is_tracked_whole():
     new, old, _, _ = _tracked(1600.0, 3.75, 0.01, 0.3)
     assert np.array_equal(new.starts_s, old.starts_s)
     assert new.starts_s[0] == 0.0
+
+
+def test_a_long_drifting_record_is_timed_block_by_block(monkeypatch):
+    """100 s at 1600 rpm (1333 cycles) drifting 0.2 % either way: at the constant mean
+    speed the middle of the record is 0.67 cycle off, far beyond the per-cycle search
+    (an eighth of a cycle), and the per-cycle fit alone lost the timing there (measured
+    on 150 s: starts 811 samples off, cycles "at" 1312-1971 rpm). The block averages'
+    drift is taken out first: every start within 1.5 samples of the truth (measured
+    0.5), and without it (BLOCK_MIN_BLOCKS out of reach) the fit misses by more than 10
+    (measured 814)."""
+    new, _, error, _ = _tracked(1600.0, 100.0, 0.002, 0.1)
+    assert error(new) < 1.5
+    monkeypatch.setattr(tracking, "BLOCK_MIN_BLOCKS", 10 ** 9)
+    without, _, error, _ = _tracked(1600.0, 100.0, 0.002, 0.1)
+    assert without is None or error(without) > 10.0

@@ -19,18 +19,21 @@ repeats the same combustion, slap and valve events. Two steps recover it:
    is taken to show the engine's comb only when at least :data:`MIN_LINE_FRACTION` of the
    harmonics stand :data:`LINE_OVER_GAP` times above their gaps (noise, a dead channel, a
    few tones do not): otherwise the given speed is kept.
-2. **Cycle timing** (:func:`track_cycles`). From the constant-speed timing of step 1, each
-   cycle is compared with the record's own cycle average (all channels, each normalised
-   by its RMS; circular cross-correlation over the 720-degree cycle, lags within
-   ``+-MAX_LAG_FRACTION`` of a cycle, sub-sample by a parabola through the peak). The
-   per-cycle lags are smoothed by a least-squares cubic spline in time with a knot every
-   :data:`KNOT_CYCLES` cycles (for a record of up to that many cycles a cubic: a speed
-   that changes linearly or smoothly), the cycle start times moved by the smoothed lag,
-   and the average taken again, until the largest correction is below
-   :data:`CONVERGED_SAMPLES`. A cycle is never re-timed alone: the smoothing keeps noise
-   and a single odd cycle from being "aligned" into the average. A long record is
-   tracked without its first and last :data:`EDGE_PERIODS` periods of the band's lowest
-   frequency, where the circular band filter's wrap-around distorts the velocity.
+2. **Cycle timing** (:func:`track_cycles`). From the constant-speed timing of step 1 (on
+   a record of :data:`BLOCK_MIN_BLOCKS` blocks of :data:`BLOCK_CYCLES` cycles or more,
+   first corrected by the drift of the block averages, :func:`_block_timing`: the comb's
+   speed is too coarse to time thousands of cycles), each cycle is compared with the
+   record's own cycle average (all channels, each normalised by its RMS; circular
+   cross-correlation over the 720-degree cycle, lags within ``+-MAX_LAG_FRACTION`` of a
+   cycle, sub-sample by a parabola through the peak). The per-cycle lags are smoothed by
+   a least-squares cubic spline in time with a knot every :data:`KNOT_CYCLES` cycles (for
+   a record of up to that many cycles a cubic: a speed that changes linearly or
+   smoothly), the cycle start times moved by the smoothed lag, and the average taken
+   again, until the largest correction is below :data:`CONVERGED_SAMPLES`. A cycle is
+   never re-timed alone: the smoothing keeps noise and a single odd cycle from being
+   "aligned" into the average. A long record is tracked without its first and last
+   :data:`EDGE_PERIODS` periods of the band's lowest frequency, where the circular band
+   filter's wrap-around distorts the velocity.
 
 The result is a set of cycle start times, used like the edges of a once-per-cycle pulse
 (the crank taken to turn uniformly within each cycle). Its crank *phase* is still unknown
@@ -99,6 +102,15 @@ EDGE_PERIODS = 2.0
 #: (2200 rpm: 0.8 s is 15 cycles).
 EDGE_MIN_CYCLES = 200
 
+#: A record of at least ``BLOCK_MIN_BLOCKS`` blocks of this many cycles is first timed
+#: block by block (:func:`_block_timing`): the comb's mean speed is only as fine as its
+#: 8-cycle segments allow (candidates 0.67 rpm apart at 1600 rpm), and 0.2 rpm off puts
+#: the constant timing an eighth of a cycle off after 1000 cycles, beyond the per-cycle
+#: search (:data:`MAX_LAG_FRACTION`): the middle of a 10-minute record at a constant
+#: 1600 rpm was timed at 1537-1996 rpm. 50 cycles: a block's average smears by under a
+#: tenth of the per-cycle search at that speed error.
+BLOCK_CYCLES = 50
+BLOCK_MIN_BLOCKS = 4
 #: Cycles whose correlations are computed at a time (their upsampled correlations, 6 MB
 #: at 768 samples per cycle, stay in the processor's cache).
 LAG_CHUNK_CYCLES = 256
@@ -310,6 +322,48 @@ def _cycle_lags(cycles: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarra
     return out_lag, out_peak
 
 
+def _block_timing(signals: Sequence[np.ndarray], idx: np.ndarray, starts: np.ndarray,
+                  samples_per_cycle: int) -> np.ndarray:
+    """Cycle starts corrected by the drift of block averages (:data:`BLOCK_CYCLES`).
+
+    Each block's cycle average (every channel normalised by its RMS) is correlated with
+    the next block's over the whole cycle (8x upsampled, parabola through the peak); the
+    lags, summed from the first block, are the offset of every block from ``starts``
+    (consecutive blocks differ by far less than half a cycle, so the sum needs no
+    search), interpolated linearly between the blocks' centres and extended at the slope
+    of the end blocks. The first start stays where it was."""
+    S = int(samples_per_cycle)
+    B = BLOCK_CYCLES
+    n_cycles = starts.size - 1
+    nb = n_cycles // B
+    cycles = _sample(signals, idx, starts[:nb * B + 1], S)
+    rms = np.sqrt(np.mean(cycles ** 2, axis=(1, 2), keepdims=True))
+    z = np.divide(cycles, rms, out=np.zeros_like(cycles), where=rms > 0.0)
+    blocks = z.reshape(z.shape[0], nb, B, S).mean(axis=2)
+    X = sfft.rfft(blocks, axis=-1)
+    cross = (X[:, 1:] * np.conj(X[:, :-1])).sum(axis=0)
+    U = LAG_UPSAMPLING
+    n = U * S
+    xc = sfft.irfft(cross, n=n, axis=-1)
+    k = np.argmax(xc, axis=1)
+    rows = np.arange(nb - 1)
+    left, mid, right = xc[rows, (k - 1) % n], xc[rows, k], xc[rows, (k + 1) % n]
+    den = left - 2.0 * mid + right
+    sub = np.where(den < 0.0, 0.5 * (left - right) / np.where(den < 0.0, den, -1.0), 0.0)
+    signed = np.where(k > n // 2, k - n, k) + np.clip(sub, -0.5, 0.5)
+    offset = np.r_[0.0, np.cumsum(signed / U)]             # [samples], per block
+    centres = (np.arange(nb) + 0.5) * B
+    at = np.arange(n_cycles + 1, dtype=float)
+    shift = np.interp(at, centres, offset)
+    slope_lo = (offset[1] - offset[0]) / B
+    slope_hi = (offset[-1] - offset[-2]) / B
+    shift = np.where(at < centres[0], offset[0] + (at - centres[0]) * slope_lo, shift)
+    shift = np.where(at > centres[-1], offset[-1] + (at - centres[-1]) * slope_hi, shift)
+    shift -= shift[0]
+    sample_len = np.diff(starts) / S
+    return starts + shift * np.r_[sample_len, sample_len[-1]]
+
+
 def _smooth(centres: np.ndarray, lags: np.ndarray, weights: np.ndarray,
             n_cycles: int) -> np.ndarray:
     """Least-squares cubic spline of the lags over cycle number, at the cycle starts."""
@@ -375,6 +429,11 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
     starts = lo + np.arange(n_cycles + 1) * period
     max_lag = max(int(MAX_LAG_FRACTION * S), 2)
     idx = np.arange(signals[0].size) / fs_hz
+    if n_cycles >= BLOCK_MIN_BLOCKS * BLOCK_CYCLES:
+        starts = _block_timing(signals, idx, starts, S)
+        keep = (starts >= lo) & (starts <= hi)
+        starts = starts[keep]             # one run: the shift is smooth in the cycle number
+        n_cycles = starts.size - 1
     iterations = 0
     for iterations in range(1, MAX_ITERATIONS + 1):   # noqa: B007 - kept for the result
         cycles = _sample(signals, idx, starts, S)
