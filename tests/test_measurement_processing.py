@@ -278,3 +278,24 @@ def test_resample_periodic_is_exact_for_band_limited_cycles():
     out = resample_periodic(sig(t_in) + 4.0 * np.sin(2 * np.pi * 6000 * t_in) + 3.0,
                             cycles * S_out, fs_in, RPM)
     assert out == pytest.approx(sig(t_out), abs=1e-9)
+
+
+def test_a_long_grid_keeps_a_cycle_count_the_fft_is_fast_for():
+    """A record of 200 complete cycles or more is judged on the largest count with no
+    prime factor above 11 (7989 = 3 x 2663 made the diagnosis' whole-record transforms
+    2.5x slower on a 10-minute record); shorter ones keep every cycle (the detection
+    corpus); the count is never more than the complete cycles, and never 4.3 % fewer."""
+    from enginehealth.measurement.processing import FAST_PRIMES, fast_cycle_count
+
+    def smooth(m: int) -> bool:
+        for q in FAST_PRIMES:
+            while m % q == 0:
+                m //= q
+        return m == 1
+
+    assert [fast_cycle_count(n) for n in (3, 13, 47, 199)] == [3, 13, 47, 199]
+    assert fast_cycle_count(7989) == 7986 and fast_cycle_count(8000) == 8000
+    for n in range(200, 3000):
+        m = fast_cycle_count(n)
+        assert smooth(m) and m <= n and (n - m) / n < 0.044
+        assert not any(smooth(k) for k in range(m + 1, n + 1))

@@ -331,6 +331,39 @@ class Grid:
         return k * (CYCLE_DEG / self.samples_per_cycle)
 
 
+#: A record of at least this many complete cycles is judged on the largest number of them
+#: with no prime factor above 11 (:func:`fast_cycle_count`): the diagnosis transforms the
+#: whole grid, and a count with a large prime factor makes every transform several times
+#: slower (7989 cycles = 3 x 2663: the 10-minute benchmark record's diagnosis took 36 s,
+#: 14 s with 8000). It leaves at most 4.3 % of the cycles (2.2 % beyond 1000, 1.6 %
+#: beyond 5000); shorter records (the detection corpus) keep every cycle.
+FAST_MIN_CYCLES = 200
+FAST_PRIMES = (2, 3, 5, 7, 11)
+
+
+def fast_cycle_count(n_cycles: int) -> int:
+    """The cycles a grid keeps of ``n_cycles`` complete ones: all below
+    :data:`FAST_MIN_CYCLES`, else the largest count whose prime factors are all in
+    :data:`FAST_PRIMES` (the radices of the FFT)."""
+    if n_cycles < FAST_MIN_CYCLES:
+        return n_cycles
+    for m in range(n_cycles, 0, -1):
+        r = m
+        for q in FAST_PRIMES:
+            while r % q == 0:
+                r //= q
+        if r == 1:
+            return m
+    return n_cycles
+
+
+def _fewer_note(path: str, n_complete: int, n_cycles: int) -> tuple[str, ...]:
+    if n_cycles == n_complete:
+        return ()
+    return (f"{path}: {n_cycles} of the {n_complete} complete cycles are judged (a count "
+            "with small prime factors keeps the whole-record transforms fast)",)
+
+
 def crank_grid(record: Record, speed: Speed, samples_per_cycle: int) -> Grid:
     """The analysis grid of a record (module docstring, step 2).
 
@@ -345,8 +378,9 @@ def crank_grid(record: Record, speed: Speed, samples_per_cycle: int) -> Grid:
         P = speed.pulses_per_cycle
         if S % P:
             raise InputError(f"samples per cycle {S} is not a multiple of {P}")
-        n_cycles = (speed.edges_s.size - 1) // P
-        require_cycles(n_cycles, record.path, speed.rpm)
+        n_complete = (speed.edges_s.size - 1) // P
+        require_cycles(n_complete, record.path, speed.rpm)
+        n_cycles = fast_cycle_count(n_complete)
         e = speed.edges_s[:n_cycles * P + 1] * fs
         frac = np.arange(S // P) / (S // P)
         positions = (e[:-1, None] + frac[None, :] * np.diff(e)[:, None]).ravel()
@@ -357,16 +391,19 @@ def crank_grid(record: Record, speed: Speed, samples_per_cycle: int) -> Grid:
         notes = (f"{record.path}: {n_cycles} complete cycles from {first} at "
                  f"{start:.4f} s; {start:.3f} s before it and {max(tail, 0.0):.3f} s after "
                  "the last complete cycle are not used",)
-        return Grid(positions, S, n_cycles, start, notes)
+        return Grid(positions, S, n_cycles, start,
+                    notes + _fewer_note(record.path, n_complete, n_cycles))
     cycles = record.duration_s * speed.rpm / CYCLE_SECONDS_RPM
-    n_cycles = int(math.floor(cycles + 1e-9))
-    require_cycles(n_cycles, record.path, speed.rpm)
+    n_complete = int(math.floor(cycles + 1e-9))
+    require_cycles(n_complete, record.path, speed.rpm)
+    n_cycles = fast_cycle_count(n_complete)
     fs_a = S * speed.rpm / CYCLE_SECONDS_RPM
     positions = np.arange(n_cycles * S) * (fs / fs_a)
     notes = (f"{record.path}: no tdc_pulse / rev_pulse column, so the crank angle is "
              "assumed: firing TDC at the first sample and constant speed; the sector "
              "results hold only if that is so",)
-    return Grid(positions, S, n_cycles, 0.0, notes)
+    return Grid(positions, S, n_cycles, 0.0,
+                notes + _fewer_note(record.path, n_complete, n_cycles))
 
 
 # --------------------------------------------------------------------------------------
