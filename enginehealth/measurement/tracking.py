@@ -276,6 +276,28 @@ def _sample(signals: Sequence[np.ndarray], idx: np.ndarray, starts_s: np.ndarray
     return out
 
 
+def _normalised(cycles: np.ndarray) -> np.ndarray:
+    """Channels x cycles x samples, each channel over its RMS (so every channel counts
+    alike; a silent channel stays zero)."""
+    rms = np.sqrt(np.mean(cycles ** 2, axis=(1, 2), keepdims=True))
+    return np.divide(cycles, rms, out=np.zeros_like(cycles), where=rms > 0.0)
+
+
+def _parabola(left: np.ndarray, peak: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """Offset [samples, within +-0.5] of the vertex of the parabola through a peak and its
+    two neighbours (0 where they do not bend down)."""
+    den = left - 2.0 * peak + right
+    sub = np.where(den < 0.0, 0.5 * (left - right) / np.where(den < 0.0, den, -1.0), 0.0)
+    return np.clip(sub, -0.5, 0.5)
+
+
+def _moved(starts: np.ndarray, shift: np.ndarray, samples_per_cycle: int) -> np.ndarray:
+    """Cycle starts moved by ``shift`` [samples of the cycle each begins; the last
+    start by the last cycle's]."""
+    sample_len = np.diff(starts) / samples_per_cycle
+    return starts + shift * np.r_[sample_len, sample_len[-1]]
+
+
 def _cycle_lags(cycles: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
     """Lag [samples] of each cycle against the average, and the peak correlation [-].
 
@@ -285,8 +307,7 @@ def _cycle_lags(cycles: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarra
     is biased by up to a few tenths of a sample on a correlation this sharp.
     """
     nch, ncy, S = cycles.shape
-    rms = np.sqrt(np.mean(cycles ** 2, axis=(1, 2), keepdims=True))
-    z = np.divide(cycles, rms, out=np.zeros_like(cycles), where=rms > 0.0)
+    z = _normalised(cycles)
     template = z.mean(axis=1, keepdims=True)
     T = np.conj(sfft.rfft(template, axis=-1))
     norm = np.sqrt(np.sum(z ** 2, axis=(0, 2)) * np.sum(template ** 2)) + 1e-300
@@ -314,10 +335,7 @@ def _cycle_lags(cycles: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarra
         peak = window[rows, k].astype(float)
         left = xc[rows, (lags[k] - 1) % n].astype(float)
         right = xc[rows, (lags[k] + 1) % n].astype(float)
-        den = left - 2.0 * peak + right
-        sub = np.where(den < 0.0, 0.5 * (left - right) / np.where(den < 0.0, den, -1.0),
-                       0.0)
-        out_lag[a:b] = (lags[k] + np.clip(sub, -0.5, 0.5)) / U
+        out_lag[a:b] = (lags[k] + _parabola(left, peak, right)) / U
         out_peak[a:b] = peak
     return out_lag, out_peak
 
@@ -336,9 +354,7 @@ def _block_timing(signals: Sequence[np.ndarray], idx: np.ndarray, starts: np.nda
     B = BLOCK_CYCLES
     n_cycles = starts.size - 1
     nb = n_cycles // B
-    cycles = _sample(signals, idx, starts[:nb * B + 1], S)
-    rms = np.sqrt(np.mean(cycles ** 2, axis=(1, 2), keepdims=True))
-    z = np.divide(cycles, rms, out=np.zeros_like(cycles), where=rms > 0.0)
+    z = _normalised(_sample(signals, idx, starts[:nb * B + 1], S))
     blocks = z.reshape(z.shape[0], nb, B, S).mean(axis=2)
     X = sfft.rfft(blocks, axis=-1)
     cross = (X[:, 1:] * np.conj(X[:, :-1])).sum(axis=0)
@@ -347,10 +363,8 @@ def _block_timing(signals: Sequence[np.ndarray], idx: np.ndarray, starts: np.nda
     xc = sfft.irfft(cross, n=n, axis=-1)
     k = np.argmax(xc, axis=1)
     rows = np.arange(nb - 1)
-    left, mid, right = xc[rows, (k - 1) % n], xc[rows, k], xc[rows, (k + 1) % n]
-    den = left - 2.0 * mid + right
-    sub = np.where(den < 0.0, 0.5 * (left - right) / np.where(den < 0.0, den, -1.0), 0.0)
-    signed = np.where(k > n // 2, k - n, k) + np.clip(sub, -0.5, 0.5)
+    sub = _parabola(xc[rows, (k - 1) % n], xc[rows, k], xc[rows, (k + 1) % n])
+    signed = np.where(k > n // 2, k - n, k) + sub
     offset = np.r_[0.0, np.cumsum(signed / U)]             # [samples], per block
     centres = (np.arange(nb) + 0.5) * B
     at = np.arange(n_cycles + 1, dtype=float)
@@ -359,9 +373,7 @@ def _block_timing(signals: Sequence[np.ndarray], idx: np.ndarray, starts: np.nda
     slope_hi = (offset[-1] - offset[-2]) / B
     shift = np.where(at < centres[0], offset[0] + (at - centres[0]) * slope_lo, shift)
     shift = np.where(at > centres[-1], offset[-1] + (at - centres[-1]) * slope_hi, shift)
-    shift -= shift[0]
-    sample_len = np.diff(starts) / S
-    return starts + shift * np.r_[sample_len, sample_len[-1]]
+    return _moved(starts, shift - shift[0], S)
 
 
 def _smooth(centres: np.ndarray, lags: np.ndarray, weights: np.ndarray,
@@ -442,8 +454,7 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
         # a common shift is only the (unknown) phase: anchor the first start, so that a
         # record of whole cycles keeps them all
         step -= step[0]
-        sample_len = np.diff(starts) / S
-        starts = starts + step * np.r_[sample_len, sample_len[-1]]
+        starts = _moved(starts, step, S)
         keep = (starts >= lo) & (starts <= hi)
         if not keep.all():
             first = int(np.argmax(keep))
