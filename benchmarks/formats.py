@@ -16,10 +16,11 @@ from its cache (a warm-up ``assess`` of a short record first):
 * ``assess``: the whole ``assess`` job with ``--rpm 1600`` and ``out=None`` (read,
   angle-domain processing, model baseline, diagnosis; no report files), reported as
   x real time = 600 s / wall time. Target: >= 300x real time for the binary formats.
-  The model baseline at 1600 rpm is simulated once (by the warm-up) and then taken from
-  a :class:`~enginehealth.jobs.assess.BaselineCache` the benchmark owns, as a monitor
-  or a notebook that assesses records repeatedly would; a ``no cache`` row times the
-  job as one ``enginehealth assess`` command runs it (simulating the baseline).
+  The model baseline and the fault signatures at 1600 rpm are simulated once (by the
+  warm-up) and then taken from a :class:`~enginehealth.jobs.assess.BaselineCache` and
+  a :class:`~enginehealth.inference.signatures.SignatureLibrary` the benchmark owns, as
+  a monitor or a notebook that assesses records repeatedly would; a ``no cache`` row
+  times the job as one ``enginehealth assess`` command runs it (simulating both).
 
 Where the time goes: each stage of one HDF5 float64 ``assess`` timed alone, in the
 order the job runs them, as wall time and as CPU time of this process (all threads; on
@@ -108,12 +109,14 @@ def write_all(cfg: Config, cols: dict[str, np.ndarray], d: Path) -> dict[str, Pa
     return paths
 
 
-def _profile(path: Path, cfg: Config, runtime: Any, cache: Any) -> list[str]:  # noqa: ANN401
+def _profile(path: Path, cfg: Config, runtime: Any, cache: Any,  # noqa: ANN401
+             library: Any) -> list[str]:  # noqa: ANN401
     from enginehealth.jobs.assess import assess
 
     prof = cProfile.Profile()
     prof.enable()
-    assess([path], rpm=cfg.rpm, out=None, runtime=runtime, baseline_cache=cache)
+    assess([path], rpm=cfg.rpm, out=None, runtime=runtime, baseline_cache=cache,
+           signatures=library)
     prof.disable()
     buf = io.StringIO()
     stats = pstats.Stats(prof, stream=buf)
@@ -183,12 +186,14 @@ def _stages(path: Path, cfg: Config, runtime: Any, cache: Any) -> Table:  # noqa
 
 
 def _body(section: Section, cfg: Config) -> None:
+    from enginehealth.inference.signatures import SignatureLibrary
     from enginehealth.jobs.assess import BaselineCache, assess
     from enginehealth.measurement.records import read_record
     from enginehealth.model.runtime import Runtime
 
     runtime = Runtime()
     cache = BaselineCache()
+    library = SignatureLibrary(runtime=runtime)
     with tempfile.TemporaryDirectory(prefix="bench_formats_") as tmp:
         d = Path(tmp)
         say(f"formats: writing a {cfg.duration_s:g} s record in each format")
@@ -199,7 +204,8 @@ def _body(section: Section, cfg: Config) -> None:
         (d / "warm").mkdir()
         warm = write_all(short, synthetic(short), d / "warm")
         assess([warm["HDF5 float64"]], rpm=cfg.rpm, out=None, runtime=runtime,
-               baseline_cache=cache)  # compile/load, and the baseline at this speed
+               baseline_cache=cache, signatures=library)  # compile/load, the baseline
+        # and the fault signatures at this speed
         rows = []
         best_binary = 0.0
         for label, path in paths.items():
@@ -210,7 +216,8 @@ def _body(section: Section, cfg: Config) -> None:
                 reads.append(time.perf_counter() - t0)
                 del rec
                 t0 = time.perf_counter()
-                assess([path], rpm=cfg.rpm, out=None, runtime=runtime, baseline_cache=cache)
+                assess([path], rpm=cfg.rpm, out=None, runtime=runtime, baseline_cache=cache,
+                       signatures=library)
                 runs.append(time.perf_counter() - t0)
             r, a = min(reads), min(runs)
             x = cfg.duration_s / a
@@ -236,7 +243,7 @@ def _body(section: Section, cfg: Config) -> None:
                        f"{best_binary:.0f}x (best binary format)", ok)
         say("formats: stages of one assess")
         section.tables.append(_stages(paths["HDF5 float64"], cfg, runtime, cache))
-        section.notes += _profile(paths["HDF5 float64"], cfg, runtime, cache)
+        section.notes += _profile(paths["HDF5 float64"], cfg, runtime, cache, library)
     section.notes.append(f"noise seed {SEED}; {verdict(ok)}")
 
 

@@ -110,3 +110,28 @@ def test_the_shape_features_of_a_periodic_signal_do_not_depend_on_the_cycle_coun
     np.testing.assert_allclose(short.sector_rms_mm_s, long.sector_rms_mm_s, rtol=1e-9)
     np.testing.assert_allclose(short.sector_peak_mm_s, long.sector_peak_mm_s, rtol=0)
     assert short.vrms_mm_s == pytest.approx(np.sqrt(np.mean(avg ** 2)), rel=1e-12)
+
+
+def test_the_assess_job_hands_its_caches_to_assess_records(monkeypatch, tmp_path):
+    """``assess(baseline_cache=..., signatures=...)`` passes both to ``assess_records``
+    as given (a monitoring loop or the formats benchmark shares them across calls); by
+    default the signatures are built per call (``True``)."""
+    import importlib
+
+    from enginehealth.inference.signatures import SignatureLibrary
+
+    job = importlib.import_module("enginehealth.jobs.assess")  # the module, not the job
+
+    seen: list[dict] = []
+
+    def fake(sources, **kw):
+        seen.append(kw)
+        raise InputError("stop here")
+
+    monkeypatch.setattr(job, "assess_records", fake)
+    cache, library = BaselineCache(), SignatureLibrary()
+    for kw in ({"baseline_cache": cache, "signatures": library}, {}):
+        with pytest.raises(InputError, match="stop here"):
+            job.assess([tmp_path / "r.csv"], out=None, **kw)
+    assert seen[0]["baseline_cache"] is cache and seen[0]["signatures"] is library
+    assert seen[1]["baseline_cache"] is None and seen[1]["signatures"] is True

@@ -785,8 +785,8 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
            save_baseline_to: str | Path | None = None, load: float | None = None,
            progress: Callable[[str], None] | None = None, hours: float | None = None,
            history: str | Path | None = None, severity: bool = True,
-           scheduler: Any = None, baseline_cache: BaselineCache | None = None
-           ) -> AssessedRecords:
+           scheduler: Any = None, baseline_cache: BaselineCache | None = None,
+           signatures: bool | SignatureLibrary = True) -> AssessedRecords:
     """The ``assess`` job: :func:`assess_records` with the project's parameters and
     inference settings, then its report written to ``out`` (atomically; ``out=None``
     writes nothing). ``paths`` are files, directories or quoted globs; ``baseline`` an
@@ -797,7 +797,9 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
     ``scheduler`` reads and processes the records on a Dask cluster
     (:func:`assess_records`); ``paths`` may then also be fsspec URLs.
     ``baseline_cache`` (a :class:`BaselineCache`) keeps the model baselines for the
-    caller's next call.
+    caller's next call, ``signatures`` (a
+    :class:`~enginehealth.inference.signatures.SignatureLibrary`) the fault signatures
+    (:func:`assess_records`).
 
     Raises
     ------
@@ -817,7 +819,7 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
         channel_map=channel_map, interpolate_gaps=interpolate_gaps, params=project.params,
         inference=project.inference, settings=settings, runtime=runtime, load=load,
         progress=progress, life=life, severity=severity, scheduler=scheduler,
-        baseline_cache=baseline_cache)
+        baseline_cache=baseline_cache, signatures=signatures)
     if save_baseline_to is not None:
         save_baseline(assessed, save_baseline_to)
     if out is not None:
