@@ -242,12 +242,16 @@ def test_cache_below_a_file_warns_and_interprets(cache, tmp_path, monkeypatch):
 
 @needs_compiler
 def test_prune_keeps_the_most_recently_used(cache, monkeypatch):
+    """The manifest's time ranks the entries (``_prune``): set it, a older than b, so
+    that loading a makes it the most recent whatever the clock's tick (the kernel stamps
+    files with a coarse clock: b written and a touched within one tick tied, and the
+    test failed now and then when it set the function file's time instead)."""
     monkeypatch.setattr(comp, "MAX_ENTRIES", 2)
     counter = _Counter()
     for i, key in enumerate(("a", "b")):
         comp.compiled("small", key, counter)
         entry = max(cache.glob("small-*"), key=lambda d: (d / comp.ENTRY_FILE).stat().st_mtime)
-        os.utime(entry / comp.ENTRY_FILE, (1000.0 + i, 1000.0 + i))  # a older than b
+        os.utime(entry / comp.MANIFEST_FILE, (1000.0 + i, 1000.0 + i))  # a older than b
     comp.compiled("small", "a", counter)  # loaded: a becomes the most recent
     comp.compiled("small", "c", counter)  # third entry: b, the least recent, goes
     assert counter.compiled == 3
