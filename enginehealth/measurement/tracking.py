@@ -298,6 +298,16 @@ def _moved(starts: np.ndarray, shift: np.ndarray, samples_per_cycle: int) -> np.
     return starts + shift * np.r_[sample_len, sample_len[-1]]
 
 
+def _inside(starts: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """The first run of consecutive cycle starts within ``[lo, hi]`` [s]."""
+    keep = (starts >= lo) & (starts <= hi)
+    if keep.all():
+        return starts
+    first = int(np.argmax(keep))
+    last = first + int(np.argmin(keep[first:])) if not keep[first:].all() else starts.size
+    return starts[first:last]
+
+
 def _cycle_lags(cycles: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
     """Lag [samples] of each cycle against the average, and the peak correlation [-].
 
@@ -442,10 +452,10 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
     max_lag = max(int(MAX_LAG_FRACTION * S), 2)
     idx = np.arange(signals[0].size) / fs_hz
     if n_cycles >= BLOCK_MIN_BLOCKS * BLOCK_CYCLES:
-        starts = _block_timing(signals, idx, starts, S)
-        keep = (starts >= lo) & (starts <= hi)
-        starts = starts[keep]             # one run: the shift is smooth in the cycle number
+        starts = _inside(_block_timing(signals, idx, starts, S), lo, hi)
         n_cycles = starts.size - 1
+        if n_cycles < min_cycles:
+            return None
     iterations = 0
     for iterations in range(1, MAX_ITERATIONS + 1):   # noqa: B007 - kept for the result
         cycles = _sample(signals, idx, starts, S)
@@ -454,16 +464,10 @@ def track_cycles(signals: Sequence[np.ndarray], fs_hz: float, rpm_guess: float,
         # a common shift is only the (unknown) phase: anchor the first start, so that a
         # record of whole cycles keeps them all
         step -= step[0]
-        starts = _moved(starts, step, S)
-        keep = (starts >= lo) & (starts <= hi)
-        if not keep.all():
-            first = int(np.argmax(keep))
-            last = first + int(np.argmin(keep[first:])) if not keep[first:].all() else \
-                starts.size
-            starts = starts[first:last]
-            n_cycles = starts.size - 1
-            if n_cycles < min_cycles:
-                return None
+        starts = _inside(_moved(starts, step, S), lo, hi)
+        n_cycles = starts.size - 1
+        if n_cycles < min_cycles:
+            return None
         if float(np.max(np.abs(step))) < CONVERGED_SAMPLES:
             break
     cycles = _sample(signals, idx, starts, S)
