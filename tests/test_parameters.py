@@ -210,3 +210,48 @@ def test_parameters_that_are_not_a_table_raise_config_error(table):
         ParameterSet.from_toml_table(table, "cfg.toml: parameters")
     msg = str(info.value)
     assert "cfg.toml: parameters" in msg and "table" in msg and repr(table) in msg
+
+
+# -- priors (issue 24): what is known of each value on a particular engine ---------------
+
+def test_every_uncertain_parameter_has_a_prior_and_the_exceptions_say_why():
+    from enginehealth.model.parameters import PRIORS
+    ps = ParameterSet.default()
+    for g, t in ps.groups.items():
+        for n, p in t.items():
+            if p.source in ("datasheet", "derived"):
+                assert p.prior.kind == "none", n  # a datasheet value is not calibrated
+                continue
+            assert n in PRIORS, f"{g}.{n} ({p.source}) has no prior"
+            if p.prior.kind == "none":  # numerical settings and fault fields: a reason
+                assert p.prior.note, n
+            else:
+                assert p.prior.sd > 0 and p.prior.note, n
+                lo, hi = p.prior.interval(p.value)
+                assert lo < p.value < hi, n
+    # the spreads of domain.md section 8
+    assert ps.param("piston_mass_kg").prior.sd == pytest.approx(0.10)      # masses 10 %
+    assert ps.param("crank_damping_n_m_s_rad").prior.sd >= 0.3             # oil: a factor
+    assert ps.param("injection_timing_deg").prior.kind == "normal"         # within a degree
+    assert ps.param("injection_timing_deg").prior.sd == 1.0
+    lo, hi = ps.param("skirt_clearance_m").prior.interval(6e-5, z=1.5)     # 0.045-0.08 mm
+    assert 0.040e-3 < lo < 0.050e-3 and 0.075e-3 < hi < 0.085e-3
+
+
+def test_a_prior_follows_its_parameter_through_overrides_and_a_lognormal_interval_is_a_factor():
+    ps = ParameterSet.default().with_overrides({"piston": {"piston_mass_kg": 1.2}})
+    p = ps.param("piston_mass_kg")
+    assert p.source == "user" and p.prior.kind == "lognormal"
+    lo, hi = p.prior.interval(p.value)
+    assert hi / p.value == pytest.approx(p.value / lo)  # symmetric in log
+    assert hi / p.value == pytest.approx(math.exp(1.96 * 0.10))
+
+
+def test_bad_priors_are_refused():
+    from enginehealth.model.parameters import Prior
+    with pytest.raises(ConfigError, match="kind"):
+        Prior("uniform", 0.1)
+    with pytest.raises(ConfigError, match="sd"):
+        Prior("lognormal", 0.0)
+    with pytest.raises(ConfigError, match="sd"):
+        Prior("none", 0.1)

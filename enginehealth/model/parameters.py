@@ -26,6 +26,55 @@ from typing import Any
 from enginehealth.config import check_keys, closest, number
 from enginehealth.errors import ConfigError
 
+#: Prior distributions of a parameter: what is known of it before an engine's records.
+PRIOR_KINDS = ("lognormal", "normal", "none")
+
+
+@dataclass(frozen=True)
+class Prior:
+    """What is known of a parameter's value on a particular engine before calibration.
+
+    Attributes
+    ----------
+    kind : str
+        ``lognormal`` (a positive physical quantity: ``log value`` is normal),
+        ``normal`` (an angle or a signed quantity) or ``none`` (a datasheet or derived
+        value, a numerical setting, or a fault field: not calibrated).
+    sd : float
+        Spread at one standard deviation: of ``log value`` for ``lognormal`` (0.10 = a
+        factor 1.105), in the parameter's own unit for ``normal``; 0 for ``none``.
+    note : str
+        Why this spread (domain.md section 8 and the parameter's source).
+    """
+
+    kind: str = "none"
+    sd: float = 0.0
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in PRIOR_KINDS:
+            raise ConfigError(f"prior kind {self.kind!r} must be one of {', '.join(PRIOR_KINDS)}")
+        if not (math.isfinite(self.sd) and self.sd >= 0.0) or (self.kind == "none") != (
+                self.sd == 0.0):
+            raise ConfigError(f"prior sd {self.sd!r} must be finite and > 0 (0 for 'none')")
+
+    def interval(self, value: float, z: float = 1.96) -> tuple[float, float]:
+        """The central interval of ``z`` standard deviations about ``value``."""
+        if self.kind == "lognormal":
+            return value * math.exp(-z * self.sd), value * math.exp(z * self.sd)
+        return value - z * self.sd, value + z * self.sd
+
+    def describe(self) -> str:
+        """``lognormal, x/÷1.22`` / ``normal, ±1 deg``-style text for tables."""
+        if self.kind == "lognormal":
+            return f"lognormal, x/÷{math.exp(self.sd):.3g}"
+        if self.kind == "normal":
+            return f"normal, ±{self.sd:g}"
+        return "none"
+
+
+NO_PRIOR = Prior()
+
 
 @dataclass(frozen=True)
 class Param:
@@ -42,6 +91,8 @@ class Param:
         ``calibrated``.
     note : str
         What it is and where the number comes from.
+    prior : Prior
+        Its uncertainty on a particular engine (:data:`PRIORS`).
     """
 
     value: float
@@ -49,6 +100,7 @@ class Param:
     hi: float
     source: str
     note: str
+    prior: Prior = NO_PRIOR
 
 
 def _p(value: float, lo: float, hi: float, source: str, note: str) -> Param:
@@ -265,6 +317,133 @@ _DEFAULTS: dict[str, dict[str, Param]] = {
 
 SOURCES = ("datasheet", "derived", "standard", "literature", "estimate", "calibrated")
 
+# --------------------------------------------------------------------------------------
+# Priors: how far a particular TF85 may sit from each value (domain.md section 8). The
+# spreads are one standard deviation; log-normal spreads are of log(value).
+# --------------------------------------------------------------------------------------
+_MASS = Prior("lognormal", 0.10, "mass or inertia of a cast or forged part from drawings: "
+              "known to about 10 % (a few % once weighed)")
+_GEOMETRY = Prior("lognormal", 0.03, "a dimension from drawings of similar engines: a few %")
+_STRUCTURE = Prior("lognormal", 0.20, "structural stiffness estimated from geometry and "
+                   "material: about 20 %")
+_CONTACT = Prior("lognormal", 0.30, "Hertzian, flank or oil-film contact stiffness: depends "
+                 "on geometry and surface finish, tens of percent")
+_OIL = Prior("lognormal", 0.35, "oil-film damping scales with viscosity, which halves "
+             "between 80 and 100 degC for an SAE 30 oil: uncertain by a factor")
+_DAMPING = Prior("lognormal", 0.30, "structural and contact damping estimated as a share of "
+                 "critical: about 30 %")
+_CLEARANCE = Prior("lognormal", 0.18, "a new engine's clearance lies anywhere in the "
+                   "manual's range (0.045-0.08 mm about 0.06 mm: x/÷1.2 at one sd)")
+_FILM = Prior("lognormal", 0.30, "surface finish (machined striations, gear form deviation) "
+              "of a particular part: tens of percent")
+_COMBUSTION = Prior("lognormal", 0.15, "shape of the heat release of a DI diesel, from "
+                    "analogues: about 15 %")
+_LITERATURE = Prior("lognormal", 0.25, "scatter of a published correlation about its fit")
+_TIMING = Prior("normal", 2.0, "valve event from analogues, deg: a cam ground to a few deg")
+_NUMERICAL = Prior("none", 0.0, "numerical regularisation of a contact or friction law, not a "
+                   "property of the engine (converged: README, Contact laws)")
+_PATH = Prior("lognormal", 0.50, "transmission from the part to a casing sensor on this "
+              "engine: set so that the model reproduces the source study's levels, not "
+              "measured; a factor 1.65 at one sd")
+
+#: The prior of every parameter that has one (the rest: datasheet and derived values).
+PRIORS: Mapping[str, Prior] = MappingProxyType({
+    "conrod_length_m": _GEOMETRY,
+    "reciprocating_mass_kg": _MASS,
+    "compression_ratio": Prior("lognormal", 0.04, "17.5-20 on similar engines: 19 +- 0.8"),
+    "intake_pressure_pa": Prior("lognormal", 0.03, "ambient pressure and intake losses: 3 %"),
+    "polytropic_exponent": Prior("normal", 0.03, "1.32-1.38 for a warm DI diesel"),
+    "full_load_pressure_ratio": Prior("lognormal", 0.03, "fitted to the datasheet's torque, "
+                                      "which is itself given to a few %"),
+    "rated_speed_fuel_fraction": Prior("lognormal", 0.03, "fitted to the datasheet's rated "
+                                       "power, given to a few %"),
+    "injection_timing_deg": Prior("normal", 1.0, "static injection timing is set within "
+                                  "about a degree"),
+    "ignition_delay_ms": Prior("lognormal", 0.25, "ignition delay of a DI diesel: "
+                               "0.4-0.9 ms with fuel and temperature"),
+    "duration_speed_exponent": Prior("normal", 0.1, "0.1-0.4 in published burn-rate fits"),
+    "premixed_fraction": Prior("lognormal", 0.30, "premixed share varies with load and "
+                               "ignition delay"),
+    "premixed_duration_deg": _COMBUSTION,
+    "diffusion_duration_deg": _COMBUSTION,
+    "wiebe_a": Prior("lognormal", 0.05, "6.9 is 99.9 % burned by definition; 5-7 in fits"),
+    "wiebe_m_premixed": _COMBUSTION,
+    "wiebe_m_diffusion": _COMBUSTION,
+    "gas_exchange_width_deg": Prior("lognormal", 0.25, "smoothing of the valve events in "
+                                    "the pressure model, from analogues"),
+    "fmep_constant_pa": _LITERATURE,
+    "fmep_peak_pressure_factor": _LITERATURE,
+    "fmep_piston_speed_pa_s_m": _LITERATURE,
+    "fmep_piston_speed_sq_pa_s2_m2": Prior("none", 0.0, "0 in SAE 650733's fit: no "
+                                           "quadratic term to calibrate"),
+    "friction_smoothing_speed_rad_s": _NUMERICAL,
+    "piston_mass_kg": _MASS,
+    "piston_stiffness_n_m": _STRUCTURE,
+    "piston_damping_n_s_m": _OIL,
+    "skirt_clearance_m": _CLEARANCE,
+    "skirt_stiffness_n_m": _CONTACT,
+    "skirt_damping_n_s_m": _OIL,
+    "skirt_oil_damping_n_s_m": _OIL,
+    "skirt_film_min_m": _FILM,
+    "crank_inertia_kg_m2": _MASS,
+    "crank_stiffness_n_m_rad": _STRUCTURE,
+    "crank_damping_n_m_s_rad": _OIL,
+    "journal_mass_kg": _MASS,
+    "bearing_clearance_m": _CLEARANCE,
+    "bearing_stiffness_n_m": _CONTACT,
+    "bearing_damping_n_s_m": _OIL,
+    "bearing_oil_damping_n_s_m": _OIL,
+    "crank_gear_base_radius_m": _GEOMETRY,
+    "mesh_stiffness_per_width_n_m2": Prior("lognormal", 0.15, "ISO 6336-1's mean value; "
+                                           "single pairs scatter about 15 %"),
+    "face_width_m": _GEOMETRY,
+    "mesh_damping_n_s_m": _DAMPING,
+    "oil_squeeze_damping_n_s_m": _OIL,
+    "backlash_m": Prior("lognormal", 0.25, "0.05-0.15 mm new (Yanmar service manuals): a "
+                        "particular gear pair anywhere in it"),
+    "mesh_film_min_m": _FILM,
+    "backlash_smoothing": _NUMERICAL,
+    "cam_inertia_kg_m2": _MASS,
+    "cam_bearing_damping_n_m_s_rad": _OIL,
+    "cam_drag_torque_n_m": Prior("lognormal", 0.30, "friction of the camshaft and its "
+                                 "accessories: tens of percent"),
+    "cam_base_radius_m": _GEOMETRY,
+    "tappet_mass_kg": _MASS,
+    "rocker_mass_kg": _MASS,
+    "valve_mass_kg": _MASS,
+    "rocker_ratio": _GEOMETRY,
+    "max_valve_lift_m": _GEOMETRY,
+    "cam_contact_stiffness_n_m": _CONTACT,
+    "pushrod_stiffness_n_m": _STRUCTURE,
+    "rocker_contact_stiffness_n_m": _CONTACT,
+    "seat_stiffness_n_m": _CONTACT,
+    "valve_lash_m": Prior("none", 0.0, "a fault field: 0 on a correctly adjusted valve; its "
+                          "excess is the valve-clearance fault, sized by the severity fit"),
+    "valve_spring_stiffness_n_m": Prior("lognormal", 0.10, "spring rates are made to about "
+                                        "10 %"),
+    "valve_spring_preload_n": Prior("lognormal", 0.15, "installed length and spring "
+                                    "tolerance: about 15 %"),
+    "contact_damping_ratio": _DAMPING,
+    "contact_smoothing_m": _NUMERICAL,
+    "ivo_deg": _TIMING,
+    "ivc_deg": _TIMING,
+    "evo_deg": _TIMING,
+    "evc_deg": _TIMING,
+    "piston_path_gain": _PATH,
+    "crankshaft_path_gain": _PATH,
+    "camshaft_path_gain": _PATH,
+    "timing_gear_path_gain": _PATH,
+    "valve_train_path_gain": _PATH,
+})
+
+
+def _with_priors(groups: Mapping[str, Mapping[str, Param]]) -> dict[str, dict[str, Param]]:
+    return {g: {n: replace(p, prior=PRIORS.get(n, NO_PRIOR)) for n, p in t.items()}
+            for g, t in groups.items()}
+
+
+_DEFAULTS = _with_priors(_DEFAULTS)
+
 
 @dataclass(frozen=True)
 class ParameterSet:
@@ -306,6 +485,13 @@ class ParameterSet:
                 new[group][name] = replace(old, value=v, source="user")
         return ParameterSet(new)
 
+    def with_sources(self, sources: Mapping[str, str]) -> ParameterSet:
+        """A new set with the ``source`` of each named parameter replaced (a calibration
+        names where its values come from)."""
+        new = {g: {n: (replace(p, source=sources[n]) if n in sources else p)
+                   for n, p in t.items()} for g, t in self.groups.items()}
+        return ParameterSet(new)
+
     @classmethod
     def from_toml_table(cls, table: Mapping[str, Any], where: str) -> ParameterSet:
         """Defaults overridden by a ``[parameters]`` TOML table."""
@@ -329,12 +515,21 @@ class ParameterSet:
                 return table[name]
         raise KeyError(f"unknown parameter {name!r}{closest(name, self.names())}")
 
-    def table(self) -> list[dict[str, Any]]:
-        """Rows (group, name, value, source, note) for reports."""
-        return [
-            {"group": g, "name": n, "value": p.value, "source": p.source, "note": p.note}
-            for g, t in self.groups.items() for n, p in t.items()
-        ]
+    def table(self, priors: bool = False) -> list[dict[str, Any]]:
+        """Rows (group, name, value, source, note) for reports; with ``priors`` also each
+        prior's kind, spread (``prior_sd``: of log value for log-normal), its 95 %
+        interval and why (``prior_note``)."""
+        rows = []
+        for g, t in self.groups.items():
+            for n, p in t.items():
+                row: dict[str, Any] = {"group": g, "name": n, "value": p.value,
+                                       "source": p.source, "note": p.note}
+                if priors:
+                    lo, hi = p.prior.interval(p.value)
+                    row.update(prior=p.prior.kind, prior_sd=p.prior.sd,
+                               prior_lo=lo, prior_hi=hi, prior_note=p.prior.note)
+                rows.append(row)
+        return rows
 
     # -- validation -------------------------------------------------------------------
     def validate(self) -> None:
