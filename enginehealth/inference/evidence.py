@@ -564,6 +564,25 @@ SECTOR_NOISE_SEED = 20261215
 SECTOR_NOISE_MAX_CYCLES = 64
 
 
+def harmonic_noise_variance(avg: SynchronousAverage) -> np.ndarray:
+    """The noise each cycle harmonic ``h = 1 .. S/2`` of the cycle average still carries:
+    ``E|A_h|^2`` of the average's rfft coefficient [(mm/s)^2 x S^2], read from the record's
+    own spectrum between the harmonics (the mean periodogram of the bins within half a
+    harmonic below ``h`` or above it, the larger: beside the ISO band's lower edge one
+    side is filtered away; over the first :data:`SECTOR_NOISE_MAX_CYCLES` cycles), of
+    which the average of ``N`` cycles keeps ``S / N`` times. Needs 3 cycles or more."""
+    n, S = avg.residual.shape
+    k = min(n, SECTOR_NOISE_MAX_CYCLES)
+    x = (np.asarray(avg.residual[:k], dtype=float) + np.asarray(avg.average)).ravel()
+    P = np.abs(np.fft.rfft(x)) ** 2 / x.size                  # periodogram, bins of 1/k
+    harmonics = np.arange(1, S // 2 + 1)
+    below = np.clip(harmonics[:, None] * k - np.arange(1, k // 2 + 1)[None, :], 0, P.size - 1)
+    above = np.clip(harmonics[:, None] * k + np.arange(1, k // 2 + 1)[None, :], 0, P.size - 1)
+    # the larger side: beside a band edge (the ISO band's 10 Hz) one side is filtered
+    psd = np.maximum(P[below].mean(axis=1), P[above].mean(axis=1))  # noise at harmonic h
+    return S * psd / n                                         # E|A_h|^2 in the average
+
+
 def sector_noise_power(avg: SynchronousAverage) -> np.ndarray:
     """Per 45-degree sector: the mean-square level [(mm/s)^2] that the noise left in the
     cycle average reaches with probability :data:`SECTOR_NOISE_ALPHA` (shape (16,)).
@@ -583,15 +602,7 @@ def sector_noise_power(avg: SynchronousAverage) -> np.ndarray:
     n, S = avg.residual.shape
     if n < 3:
         return np.zeros(N_SECTORS)
-    k = min(n, SECTOR_NOISE_MAX_CYCLES)
-    x = (np.asarray(avg.residual[:k], dtype=float) + np.asarray(avg.average)).ravel()
-    P = np.abs(np.fft.rfft(x)) ** 2 / x.size                  # periodogram, bins of 1/k
-    harmonics = np.arange(1, S // 2 + 1)
-    below = np.clip(harmonics[:, None] * k - np.arange(1, k // 2 + 1)[None, :], 0, P.size - 1)
-    above = np.clip(harmonics[:, None] * k + np.arange(1, k // 2 + 1)[None, :], 0, P.size - 1)
-    # the larger side: beside a band edge (the ISO band's 10 Hz) one side is filtered
-    psd = np.maximum(P[below].mean(axis=1), P[above].mean(axis=1))  # noise at harmonic h
-    var = S * psd / n                                          # E|A_h|^2 in the average
+    var = harmonic_noise_variance(avg)
     rng = np.random.default_rng(SECTOR_NOISE_SEED)
     coef = np.zeros((SECTOR_NOISE_DRAWS, S // 2 + 1), dtype=complex)
     coef[:, 1:] = np.sqrt(var / 2.0) * (rng.standard_normal((SECTOR_NOISE_DRAWS, S // 2))
@@ -659,6 +670,7 @@ __all__ = [
     "background_centroid_hz",
     "background_excess",
     "background_high_fraction",
+    "harmonic_noise_variance",
     "is_measured",
     "SECTOR_MIN_SNR",
     "SECTOR_NOISE_ALPHA",

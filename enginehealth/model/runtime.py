@@ -151,6 +151,7 @@ class Runtime:
         self._integrators: OrderedDict[str, ca.Function] = OrderedDict()
         self._output_maps: OrderedDict[int, ca.Function] = OrderedDict()
         self._outputs: ca.Function | None = None
+        self._derived: OrderedDict[str, ca.Function] = OrderedDict()
 
     # a worker gets an empty runtime and builds (or loads from disk) what it needs
     def __getstate__(self) -> dict[str, Any]:
@@ -188,6 +189,11 @@ class Runtime:
         """
         return _cached(self._output_maps, n, lambda: self.outputs_function().map(
             "engine_outputs_map", "serial", n, [2], []))
+
+    def derived(self, key: str, build: Callable[[], ca.Function]) -> ca.Function:
+        """A Function made from this runtime's model by ``build`` (a sensitivity
+        integrator, an output derivative), built or loaded once per ``key``."""
+        return _cached(self._derived, key, build)
 
     def prepare(self, settings: SimulationSettings) -> Runtime:
         """Build (or load) everything a simulation with ``settings`` needs, now: so that
