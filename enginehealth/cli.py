@@ -458,6 +458,78 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
 
 
 @cli.command(context_settings=CONTEXT)
+@click.argument("records", metavar="RECORD...", nargs=-1, required=True)
+@click.option("--rpm", type=FiniteFloat(*RPM_OPTION_RANGE, "rpm"), default=None,
+              help="Engine speed [rev/min] for records without an rpm or pulse column.")
+@click.option("--load", "load", type=click.FloatRange(0.0, 1.0), default=None,
+              help="Engine load during the records, fraction of full load [default: 0.75].")
+@click.option("--fs", "fs_hz", type=FiniteFloat(*FS_OPTION_RANGE, "Hz"), default=None,
+              help="Sample rate [Hz] of records without a time base.")
+@click.option("--channel-map", "channel_map",
+              type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="TOML channel map of WAV, TDMS, UFF, MAT or HDF5 records.")
+@click.option("--engine", "engine", default=None,
+              help="The engine's identity, written to engine.toml [default: the first "
+                   "record's name].")
+@click.option("--date", "date", default=None,
+              help="Calibration date, YYYY-MM-DD [default: today, UTC].")
+@click.option("--held-out/--no-held-out", "held_out", default=True, show_default=True,
+              help="With records at more than one operating point, calibrate on all but "
+                   "one and predict the one left out, for each (one more fit per record).")
+@_config_option
+@click.option("--out", "out", type=click.Path(path_type=Path),
+              default=Path("enginehealth-calibration"), show_default=True,
+              help="Output directory.")
+@_quiet_option
+@_errors
+def calibrate(records: tuple[str, ...], rpm: float | None, load: float | None,
+              fs_hz: float | None, channel_map: Path | None, engine: str | None,
+              date: str | None, held_out: bool, config_path: Path | None, out: Path,
+              quiet: bool) -> None:
+    """Calibrate the model to this engine from records of it running healthy.
+
+    Fits the parameters the records identify (with their priors: `enginehealth
+    parameters`) and each channel's gain, by least squares on what the diagnosis
+    compares (synchronous levels overall, per sector and per order band) with CVODES
+    sensitivities. Records at several speeds or loads identify more. Then judge the
+    engine against its calibrated twin with --config OUT/engine.toml.
+
+    \b
+    Writes: OUT/engine.toml (use as --config), OUT/calibration.md, OUT/calibration.csv,
+    OUT/fit.csv, OUT/levels.png.
+
+    \b
+    Examples:
+      enginehealth calibrate healthy-1600.csv healthy-2000.csv --engine "MV Example AE1"
+      enginehealth assess today.csv --config enginehealth-calibration/engine.toml
+      enginehealth assess healthy-1600.csv --config enginehealth-calibration/engine.toml \\
+          --save-baseline engine1.json
+    """
+    from enginehealth.jobs.assess import record_sources
+    from enginehealth.jobs.calibrate import calibrate as run_calibrate
+
+    project = _project(config_path)
+    paths = record_sources(records)
+    with _notices(quiet):
+        outcome = run_calibrate(
+            paths, project=project, out=out, rpm=rpm, load=load, fs_hz=fs_hz,
+            channel_map=channel_map, engine=engine, date=date, held_out=held_out,
+            progress=lambda text: _status(text, quiet))
+    for text in outcome.notes:
+        _status(f"note: {text}", quiet)
+    if not quiet:
+        r = outcome.result
+        fitted = r.fitted()
+        click.echo(f"engine {outcome.engine}: {len(fitted)} parameter(s) fitted, "
+                   f"{sum(p.identified for p in fitted)} identified; misfit "
+                   f"{r.cost_before:.4g} -> {r.cost_after:.4g} over "
+                   f"{int(sum(s.size for s in r.sigma))} features")
+        for h in outcome.held_out:
+            click.echo(f"held out {h.point}: rms z {h.rms_standardised:.2f}")
+    _status(f"calibration written to {out}/ (engine.toml: use as --config)", quiet)
+
+
+@cli.command(context_settings=CONTEXT)
 @click.argument("manifest", metavar="MANIFEST.csv",
                 type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--baseline", "baseline", type=click.Path(dir_okay=False, path_type=Path),
@@ -789,7 +861,12 @@ PARAMETER_GROUPS: tuple[str, ...] = tuple(ParameterSet.default().groups)
 @_format_option
 @_errors
 def parameters(config_path: Path | None, group: str | None, fmt: str) -> None:
-    """List the engine parameters with unit-bearing names, values and sources.
+    """List the engine parameters with unit-bearing names, values, sources and priors.
+
+    The prior is what is known of the value on a particular engine before it is
+    calibrated (``enginehealth calibrate``): log-normal (x/÷ factor at one standard
+    deviation) for positive quantities, normal (± in the unit) for angles, none for
+    datasheet values and numerical settings; csv and json add its 95 % interval.
 
     \b
     Examples:
@@ -797,10 +874,21 @@ def parameters(config_path: Path | None, group: str | None, fmt: str) -> None:
       enginehealth parameters --config my-engine.toml --format json
     """
     project = _project(config_path)
-    rows = [r for r in project.params.table() if group is None or r["group"] == group]
-    columns = ("group", "name", "value", "source", "note")
-    click.echo(_listing(rows, columns, fmt, lambda r: (
-        r["group"], r["name"], f"{r['value']:.6g}", r["source"], r["note"])))
+    rows = [r for r in project.params.table(priors=True) if group is None or r["group"] == group]
+    columns = ("group", "name", "value", "source", "prior", "prior_sd", "prior_lo", "prior_hi",
+               "note", "prior_note")
+
+    def cells(r: dict[str, Any]) -> tuple[Any, ...]:
+        prior = project.params.param(r["name"]).prior
+        interval = ("" if prior.kind == "none" else f"{r['prior_lo']:.4g} .. {r['prior_hi']:.4g}")
+        return (r["group"], r["name"], f"{r['value']:.6g}", r["source"], prior.describe(),
+                interval, r["note"])
+
+    text = _listing(rows, columns, fmt, cells)
+    if fmt == "table":  # the table's own headers: one interval column, the note last
+        text = _listing(rows, ("group", "name", "value", "source", "prior",
+                               "95 % interval", "note"), fmt, cells)
+    click.echo(text)
 
 
 def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,

@@ -8,6 +8,8 @@ validated by the module that owns it:
 ``[inference]``            zone table and likelihoods (``enginehealth.inference``)
 ``[engine]``               running hours, hours since overhaul (``inference.likelihood``)
 ``[reliability]``          horizon, Weibull models, Monte Carlo (``inference.likelihood``)
+``[sensors]``              each channel's sensor gain (``jobs.project``; written by calibrate)
+``[calibration]``          the engine, date and records of a calibration (``jobs.project``)
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ from typing import Any
 
 from enginehealth.errors import ConfigError
 
-TOP_LEVEL_TABLES = ("parameters", "scenarios", "inference", "engine", "reliability")
+TOP_LEVEL_TABLES = ("parameters", "scenarios", "inference", "engine", "reliability",
+                    "sensors", "calibration")
 
 
 #: Largest TOML file read (configuration, channel maps) [bytes].

@@ -150,8 +150,13 @@ def test_listings_as_json_parse_back(runner, tmp_path):
     assert rows["piston-fault"]["baseline"] == "medium-rpm"
     res = runner.invoke(cli, ["parameters", "--format", "json"])
     from enginehealth.model.parameters import ParameterSet
-    table = ParameterSet.default().table()
+    table = ParameterSet.default().table(priors=True)
     assert json.loads(res.stdout) == table  # every value to the last bit (float repr)
+    # the priors are listed: the datasheet bore has none, the estimated con-rod one
+    rows = {r["name"]: r for r in json.loads(res.stdout)}
+    assert rows["bore_m"]["prior"] == "none"
+    assert rows["conrod_length_m"]["prior"] == "lognormal" and rows["conrod_length_m"][
+        "prior_lo"] < 0.145 < rows["conrod_length_m"]["prior_hi"]
 
 
 def test_listings_as_csv_parse_back(runner):

@@ -816,7 +816,7 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
         check_output_file(save_baseline_to, "--save-baseline")
     assessed = assess_records(
         record_sources(paths), rpm=rpm, fs_hz=fs_hz, baseline=baseline,
-        channel_map=channel_map, interpolate_gaps=interpolate_gaps, params=project.params,
+        channel_map=channel_map, interpolate_gaps=interpolate_gaps, params=project.measured_params,
         inference=project.inference, settings=settings, runtime=runtime, load=load,
         progress=progress, life=life, severity=severity, scheduler=scheduler,
         baseline_cache=baseline_cache, signatures=signatures)

@@ -224,7 +224,7 @@ def engine_jobs(entries: list[FleetEntry], project: Project, settings: Any = Non
     for engine, rows in by_engine.items():
         rows = sorted(rows, key=lambda e: (e.date, e.line))
         life = project.life.with_inputs(rows[-1].running_hours)
-        jobs.append(EngineJob(engine, tuple(rows), project.params, project.inference, life,
+        jobs.append(EngineJob(engine, tuple(rows), project.measured_params, project.inference, life,
                               settings, load))
     return jobs
 

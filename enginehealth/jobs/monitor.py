@@ -639,7 +639,7 @@ class StreamMonitor:
         if path is None:
             rpm_b = round(rpm / 0.1) * 0.1
             S = analysis_samples_per_cycle(rpm_b)
-            _, res = model_baseline(rpm_b, S, self.project.params, None, self.name,
+            _, res = model_baseline(rpm_b, S, self.project.measured_params, None, self.name,
                                     self.runtime, self.load)
             rec, label = res.record, f"{res.scenario} (the model's healthy engine)"
         else:

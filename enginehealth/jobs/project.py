@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from enginehealth import __version__
-from enginehealth.config import load_toml
+from enginehealth import COMPONENTS, __version__
+from enginehealth.config import check_keys, load_toml, number
 from enginehealth.errors import ConfigError
 from enginehealth.inference.likelihood import LifeSettings
 from enginehealth.inference.settings import InferenceSettings
@@ -52,6 +52,12 @@ class Project:
     life : LifeSettings
         Running hours, life models, horizon and Monte Carlo of the likelihood
         (``[engine]``, ``[reliability]``).
+    sensor_gains : dict[str, float]
+        Component -> gain of its sensor and mount [-] (``[sensors]``; 1 when not given):
+        a measured channel reads the model's sensor-equivalent velocity times this.
+    calibration : Calibration or None
+        Which engine the parameters were calibrated to (``[calibration]``), or None:
+        the nominal TF85 model.
     """
 
     params: ParameterSet
@@ -60,6 +66,29 @@ class Project:
     source: str = "defaults"
     config: Mapping[str, Any] = field(default_factory=dict, repr=False)
     life: LifeSettings = field(default_factory=LifeSettings)
+    sensor_gains: Mapping[str, float] = field(default_factory=dict)
+    calibration: Calibration | None = None
+
+    @property
+    def measured_params(self) -> ParameterSet:
+        """The parameters a measured record is judged with: :attr:`params` with each
+        channel's sensor gain folded into its transmission path's gain, so that every
+        use of the model (baseline, fault signatures, fault size) predicts what that
+        sensor reads."""
+        if not self.sensor_gains:
+            return self.params
+        return self.params.with_overrides({"sensors": {
+            f"{c}_path_gain": self.params[f"{c}_path_gain"] * g
+            for c, g in self.sensor_gains.items()}}, "sensors")
+
+    @property
+    def judged_against(self) -> str:
+        """One line: which model measured records are judged against."""
+        if self.calibration is None:
+            return ("the nominal TF85 model, not calibrated to this engine "
+                    "(enginehealth calibrate)")
+        return (f"the model calibrated to engine {self.calibration.engine} on "
+                f"{self.calibration.date} ({self.source})")
 
     @classmethod
     def load(cls, config_path: str | Path | None = None) -> Project:
@@ -81,7 +110,14 @@ class Project:
         set_in_config = (table or {}).get("likelihood", {}) if isinstance(table, Mapping) else {}
         life = LifeSettings.from_config(config, where, {c: inference.likelihood[c]
                                                         for c in set_in_config})
-        return cls(params, scenarios, inference, where, config, life)
+        gains = _sensor_gains(config.get("sensors", {}), f"{where}: sensors")
+        calibration = (Calibration.from_table(config["calibration"], f"{where}: calibration")
+                       if "calibration" in config else None)
+        if calibration is not None:
+            params = params.with_sources({n: f"calibrated from {', '.join(calibration.records)}"
+                                          for n in calibration.parameters
+                                          if n in params.names()})
+        return cls(params, scenarios, inference, where, config, life, gains, calibration)
 
     def select(self, names: Sequence[str] = ()) -> list[Scenario]:
         """Scenarios by name in the given order; when ``names`` is empty every scenario
@@ -168,6 +204,64 @@ class Project:
         }
 
 
+#: Allowed range of a sensor gain [-].
+SENSOR_GAIN_RANGE = (0.05, 20.0)
+
+
+def _sensor_gains(table: Any, where: str) -> dict[str, float]:
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: expected a table of component = gain, got "
+                          f"{type(table).__name__}")
+    check_keys(table, COMPONENTS, where)
+    return {c: number(table[c], f"{where}.{c}", *SENSOR_GAIN_RANGE)
+            for c in COMPONENTS if c in table}
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The ``[calibration]`` table ``enginehealth calibrate`` writes.
+
+    Attributes
+    ----------
+    engine : str
+        The engine's identity.
+    date : str
+        Calibration date (ISO 8601).
+    records : tuple[str, ...]
+        The records calibrated on (path, speed, load).
+    parameters : tuple[str, ...]
+        The parameters fitted (their source reads "calibrated from ...").
+    """
+
+    engine: str
+    date: str
+    records: tuple[str, ...] = ()
+    parameters: tuple[str, ...] = ()
+
+    @classmethod
+    def from_table(cls, table: Any, where: str) -> Calibration:
+        """Read and check the table.
+
+        Raises
+        ------
+        ConfigError
+            A missing or unknown key, or a value of the wrong type.
+        """
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{where}: expected a table, got {type(table).__name__}")
+        check_keys(table, ("engine", "date", "records", "parameters"), where)
+        for key in ("engine", "date"):
+            if not isinstance(table.get(key), str) or not table[key].strip():
+                raise ConfigError(f"{where}.{key}: expected a text, got {table.get(key)!r}")
+        lists = {}
+        for key in ("records", "parameters"):
+            value = table.get(key, [])
+            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                raise ConfigError(f"{where}.{key}: expected a list of texts")
+            lists[key] = tuple(value)
+        return cls(table["engine"], table["date"], lists["records"], lists["parameters"])
+
+
 def no_duplicates(names: Sequence[str], what: str) -> None:
     """Refuse a name given twice (``report medium-rpm medium-rpm``)."""
     seen: set[str] = set()
@@ -177,4 +271,5 @@ def no_duplicates(names: Sequence[str], what: str) -> None:
         seen.add(n)
 
 
-__all__ = ["RECORDED_PACKAGES", "Project", "no_duplicates"]
+__all__ = ["RECORDED_PACKAGES", "SENSOR_GAIN_RANGE", "Calibration", "Project",
+           "no_duplicates"]

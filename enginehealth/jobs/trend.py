@@ -346,12 +346,12 @@ def trend(manifest: str | Path, *, project: Project | None = None,
         check_output_dir(out, ["trend.csv", "records.csv"])
     runtime = runtime if runtime is not None else Runtime()
     kw: dict[str, Any] = {"rpm": rpm, "fs_hz": fs_hz, "channel_map": channel_map,
-                          "params": project.params, "inference": project.inference,
+                          "params": project.measured_params, "inference": project.inference,
                           "settings": settings, "runtime": runtime, "load": load}
     base_path = Path(baseline) if baseline is not None else _first_healthy(rows, kw)
     assessed = assess_records([r.path for r in rows], baseline=base_path, severity=False, **kw)
     names = list(assessed.aligned)
-    libraries = Libraries(params=project.params, settings=settings, runtime=runtime)
+    libraries = Libraries(params=project.measured_params, settings=settings, runtime=runtime)
     summary = assessed.assessment.summary
     at_load = 0.75 if load is None else load
     points: list[dict[str, Any]] = []
