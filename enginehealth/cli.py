@@ -873,6 +873,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             click.echo("Aborted!", err=True)
             sys.exit(1)
         except click.ClickException as exc:
+            if received:  # an error on the way out of an interrupted run is not the news
+                _exit_interrupted(received[0])
             exc.show()
             sys.exit(exc.exit_code)
         except Exception as exc:  # a bug, not bad input: still no traceback for the crew

@@ -73,6 +73,45 @@ def signals_deferred() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
+@contextlib.contextmanager
+def interrupts_held() -> Iterator[None]:
+    """Keep SIGINT and SIGTERM from Python code called inside the block; a signal that
+    comes meanwhile is handed to its handler when the block ends, so that the handler's
+    exception (the command line's ``Interrupted``, Python's ``KeyboardInterrupt``) is
+    raised there, in ordinary Python code.
+
+    Around native code that checks Python's signals itself: CasADi's integrators do it
+    from their right-hand side, and a handler that raises there becomes a CVODES failure
+    (``CV_RHSFUNC_FAIL``, a ``RuntimeError``, "rhs failed: KeyboardInterrupt" on stderr),
+    which a caller cannot tell from a real one (issue 26 item 1). Only Python-level
+    handlers are held, and only in the main thread (the only one that runs them);
+    elsewhere, and for ``SIG_DFL`` / ``SIG_IGN``, the block just runs. Costs a few
+    microseconds: one ``sigaction`` per signal on the way in and out.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[tuple[int, Any]] = []
+
+    def keep(signum: int, frame: Any) -> None:
+        caught.append((signum, frame))
+
+    previous = {}
+    for s in DEFERRED_SIGNALS:
+        handler = signal.getsignal(s)
+        if callable(handler):
+            previous[s] = handler
+            signal.signal(s, keep)
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if caught:
+            signum, frame = caught[0]
+            previous[signum](signum, frame)
+
+
 def die_with_parent(parent: int) -> bool:
     """Ask the kernel to SIGKILL this process when its parent exits; True when it
     will (Linux), False when the caller must watch the parent itself."""

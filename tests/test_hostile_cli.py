@@ -3,9 +3,11 @@ values, leftovers of killed runs, huge sweep grids, names the report itself uses
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -361,3 +363,70 @@ def test_sweep_chunks_give_the_same_bytes_as_one_chunk(tmp_path, monkeypatch):
         assert sweep_mod.sweep(spec, out, settings=tiny, jobs=2) == 6
         outs.append(out.read_bytes())
     assert outs[0] == outs[1]
+
+
+# --------------------------------------------------------------------------------------
+# a signal while the model is integrated in this process (issue 26 item 1)
+# --------------------------------------------------------------------------------------
+
+def _cpu_s(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _wait_for_integration(proc: subprocess.Popen[str], cpu_after_s: float,
+                          timeout: float = 60.0) -> None:
+    """Until the run has loaded the compiled model (its first simulation) and used
+    ``cpu_after_s`` more seconds of CPU: then it integrates in this process (assess's
+    model baseline, then the fault signatures and severity libraries, all ``jobs=1``)."""
+    end = time.monotonic() + timeout
+    start = None
+    while True:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < end, "the run never integrated"
+        with contextlib.suppress(OSError):
+            if start is None and "engine_cycles" in Path(f"/proc/{proc.pid}/maps").read_text():
+                start = _cpu_s(proc.pid)
+            if start is not None and _cpu_s(proc.pid) - start >= cpu_after_s:
+                return
+        time.sleep(0.02)
+
+
+@pytest.fixture(scope="module")
+def fault_record(warm_cache, tmp_path_factory) -> Path:
+    """A 10-cycle record of the simulated piston fault: assess flags it, so its
+    diagnosis simulates the fault signatures and severity libraries."""
+    from enginehealth.model.scenarios import PRESETS
+    from enginehealth.model.simulate import SimulationSettings, simulate
+    from tests.test_assess_cli import as_record
+    where = tmp_path_factory.mktemp("fault") / "piston.csv"
+    return as_record(simulate(PRESETS["piston-fault"],
+                              settings=SimulationSettings(cycles=10)), where)
+
+
+@pytest.mark.skipif(not LINUX, reason="needs /proc")
+@pytest.mark.parametrize(("command", "sig", "code"), [("assess", signal.SIGINT, 130),
+                                                      ("assess", signal.SIGTERM, 143),
+                                                      ("trend", signal.SIGTERM, 143)])
+def test_a_signal_during_the_integration_in_process_is_an_interruption(fault_record, tmp_path,
+                                                                       command, sig, code):
+    """Issue 26 item 1: CasADi's integrators check Python's signals from their
+    right-hand side; a handler that raised there was a CVODES failure (exit 1, "rhs
+    failed: KeyboardInterrupt", "CVODES failed (CV_RHSFUNC_FAIL); hint: raise
+    max_num_steps"). Now: the one line and the signal's exit code, nothing written."""
+    if command == "assess":
+        args = [str(fault_record)]
+    else:  # a trend of three records, each assessed with its fault signatures
+        rows = ["record,date,running_hours"]
+        for k in range(3):
+            shutil.copy(fault_record, tmp_path / f"r{k}.csv")
+            rows.append(f"r{k}.csv,2024-0{k + 1}-01,{1000 + 500 * k}")
+        (tmp_path / "m.csv").write_text("\n".join(rows) + "\n")
+        args = ["m.csv"]
+    with _start([command, *args, "--rpm", "1600", "--out", "o"], tmp_path) as proc:
+        _wait_for_integration(proc, 1.5)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
+    assert (proc.returncode, err) == (code, "interrupted; no output was written\n")
+    assert not (tmp_path / "o").exists() and _leftovers(tmp_path) == []

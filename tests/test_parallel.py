@@ -17,6 +17,7 @@ from enginehealth.parallel import (
     batch_size,
     fork_call,
     fork_map,
+    interrupts_held,
     map_with_runtime,
     stream_batches,
     worker_init,
@@ -162,3 +163,32 @@ def test_workers_die_when_the_parent_is_sigkilled(poll_only, tmp_path):
         finally:
             if proc.poll() is None:
                 proc.kill()
+
+
+def test_interrupts_held_raise_the_handlers_exception_after_the_block():
+    """A SIGINT inside the block reaches the handler only when the block ends (CasADi
+    runs Python's signal check from CVODES's right-hand side: a raise there was a solver
+    failure, issue 26 item 1); the handlers are restored and a SIGTERM handler too."""
+    seen = []
+
+    def handler(signum, _frame):
+        seen.append(signum)
+        raise KeyboardInterrupt
+
+    before = signal.signal(signal.SIGTERM, handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):  # Python's default SIGINT handler
+            with interrupts_held():
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(1000):  # Python code: the signal would run here
+                    time.sleep(0)
+                reached = True
+        assert reached and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        with pytest.raises(KeyboardInterrupt):
+            with interrupts_held():
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.01)
+                assert seen == []
+        assert seen == [signal.SIGTERM] and signal.getsignal(signal.SIGTERM) is handler
+    finally:
+        signal.signal(signal.SIGTERM, before)

@@ -41,7 +41,7 @@ from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.result import SimulationResult
 from enginehealth.model.runtime import RESULT_OUTPUTS, Runtime, cvodes_options
 from enginehealth.model.scenarios import Scenario
-from enginehealth.parallel import map_with_runtime
+from enginehealth.parallel import interrupts_held, map_with_runtime
 
 METHODS = ("adams", "bdf")
 #: Settings that set only how many cycles are integrated, not the integrator.
@@ -191,7 +191,8 @@ def integrate_time(p: np.ndarray, t_grid: np.ndarray,
                                                 "ode": model.rhs(t, x, pp)},
                       float(t_grid[0]), t_grid[1:], cvodes_options(settings))
     try:
-        xf = np.array(f(x0=x0, p=p)["xf"])
+        with interrupts_held():  # a signal is raised after the call, not inside CVODES
+            xf = np.array(f(x0=x0, p=p)["xf"])
     except RuntimeError as exc:
         raise SolverError(f"CVODES failed in a time-domain run: {_short(exc)}; hint: loosen "
                           "reltol/abstol or raise max_num_steps") from None
@@ -205,7 +206,9 @@ def evaluate(function: ca.Function, args: dict[str, np.ndarray], output: str
     The usual call converts every entry to and from DM (~0.03 s per million entries,
     a fifth of a simulation); here CasADi reads and writes the arrays' memory directly.
     Arguments not given are zero. Returns ``output`` as a (rows, columns) array and the
-    evaluation's statistics (``Function.stats``).
+    evaluation's statistics (``Function.stats``). SIGINT and SIGTERM are held during the
+    call (:func:`~enginehealth.parallel.interrupts_held`): their handler raises when it
+    returns, never inside CVODES, whose failure it would otherwise become.
     """
     buffer, run = function.buffer()
     held = []  # the buffer only points at the arrays: keep them alive until run()
@@ -219,7 +222,8 @@ def evaluate(function: ca.Function, args: dict[str, np.ndarray], output: str
     rows, columns = function.size_out(output)
     result = np.empty((columns, rows))  # C order of the transpose = column-major matrix
     buffer.set_res(function.index_out(output), memoryview(result.reshape(-1)))
-    run()
+    with interrupts_held():  # SIGINT / SIGTERM raise after the call, not inside CVODES
+        run()
     return result.T, buffer.stats()
 
 
