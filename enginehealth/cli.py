@@ -688,7 +688,8 @@ def modes(rpm: tuple[float, ...], config_path: Path | None, out: Path, quiet: bo
 @click.option("--hop", "hop", type=click.IntRange(1, 10_000), default=None,
               help="Cycles between updates  [default: half the window].")
 @click.option("--idle-timeout", type=FiniteFloat(0.0, 1e6, "s"), default=None,
-              help="Stop following a file after this many seconds without new data.")
+              help="End the stream after this many seconds without new data (any "
+                   "source: a file, stdin, TCP): a stall event, then the stop.")
 @_config_option
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
               help="Directory for the rolling record (updates-*.jsonl) and events.jsonl.")
@@ -750,7 +751,8 @@ def monitor(source: str, rpm: float | None, fs_hz: float | None, channel_map: Pa
                    err=True)
         sys.exit(128 + exc.signum)
     if not quiet:
-        click.echo(f"stream ended: {summary.updates} updates, {summary.events} events, "
+        how = "stalled" if summary.stalled_s is not None else "ended"
+        click.echo(f"stream {how}: {summary.updates} updates, {summary.events} events, "
                    f"{summary.malformed_lines} malformed lines, {summary.dropped_samples} "
                    "dropped samples", err=True)
 

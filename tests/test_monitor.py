@@ -473,7 +473,7 @@ def test_a_dead_pulse_is_reported_per_window_and_the_monitor_keeps_going(sims, r
     validate(lines)
     windows = [x for x in lines if x["type"] == "event" and x["kind"] == "window"]
     assert windows and all("tdc_pulse is constant" in w["reason"] for w in windows)
-    assert summary.stopped == "stream ended"
+    assert summary.stopped.startswith("stalled: no data for")   # the idle timeout ends it
 
 
 def test_the_engines_own_fingerprint_as_baseline(sims, runtime, tmp_path):
@@ -583,3 +583,109 @@ def test_a_logger_that_restarts_is_a_gap_not_a_stall(sims, runtime, tmp_path):
     n = data.shape[0] / sims["medium-rpm"].fs_hz
     assert [u for u in ups if u["window"]["start_s"] >= n - 1e-9]   # judged after it
     assert not [x for x in lines if x["type"] == "event" and x["kind"] in STATE_KINDS]
+
+
+# --------------------------------------------------------------------------------------
+# stalled sources (issue 26 item 2)
+# --------------------------------------------------------------------------------------
+
+def _hold(data: bytes) -> tuple[int, threading.Event]:
+    """A loopback TCP peer that accepts, sends ``data`` and then holds the connection,
+    silent, until the returned event is set."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    release = threading.Event()
+
+    def serve() -> None:
+        conn, _ = srv.accept()
+        with conn:
+            conn.sendall(data)
+            release.wait(60)
+        srv.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    return srv.getsockname()[1], release
+
+
+def _events(stdout: bytes) -> list[dict]:
+    lines = [json.loads(t) for t in stdout.decode().splitlines()]
+    validate(lines)
+    return lines
+
+
+def test_a_silent_tcp_peer_is_a_stall_then_the_end_not_a_freeze():
+    """The peer accepts and never sends: before, no line for as long as it lived and
+    --idle-timeout ignored; now a stall event, the stop, exit 1 within seconds."""
+    port, release = _hold(b"")
+    t0 = time.monotonic()
+    try:
+        res = run_cli([f"tcp://127.0.0.1:{port}", "--idle-timeout", "0.5"], b"", timeout=20)
+    finally:
+        release.set()
+    err = res.stderr.decode()
+    assert res.returncode == 1 and "no data for" in err and "Traceback" not in err, err
+    assert [x["kind"] for x in _events(res.stdout)] == ["stall", "stop"]
+    assert time.monotonic() - t0 < 15
+
+
+def test_a_stdin_that_stops_is_a_stall_then_the_end(tmp_path):
+    """stdin stays open and sends nothing (a logger that hangs): the same as a silent
+    peer."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    out, err = tmp_path / "out", tmp_path / "err"
+    with out.open("wb") as o, err.open("wb") as e:
+        proc = subprocess.Popen([sys.executable, "-m", "enginehealth", "monitor", "-",
+                                 "--idle-timeout", "0.5"], stdin=subprocess.PIPE, stdout=o,
+                                stderr=e, env=env)
+        try:
+            proc.wait(timeout=20)      # stdin is still open: only the timeout ends it
+        finally:
+            proc.kill()
+            proc.stdin.close()
+    assert proc.returncode == 1 and b"stdin: no data for" in err.read_bytes()
+    assert [x["kind"] for x in _events(out.read_bytes())] == ["stall", "stop"]
+
+
+def test_a_tcp_peer_that_sends_part_of_a_stream_and_holds_is_judged_then_a_stall(sims,
+                                                                                 runtime):
+    """80 % of a 24-cycle stream, cut inside a line, then silence on an open
+    connection: the windows in it are judged, then a stall event and the stop."""
+    names, data = stream_columns([sims["medium-rpm"]] * 2)
+    text = csv_bytes(names, data)
+    port, release = _hold(text[:int(len(text) * 0.8)])
+    lines: list[dict] = []
+    done: dict = {}
+
+    def run() -> None:
+        done["summary"] = monitor(f"tcp://127.0.0.1:{port}", runtime=runtime,
+                                  idle_timeout_s=0.5, emit=lines.append)
+
+    worker = threading.Thread(target=run, daemon=True)
+    worker.start()
+    worker.join(20)
+    release.set()
+    assert not worker.is_alive(), "the monitor froze on the stalled peer"
+    validate(lines)
+    kinds = [x["kind"] for x in lines if x["type"] == "event"]
+    assert [x for x in lines if x["type"] == "update"] and kinds[-2:] == ["stall", "stop"]
+    stall = next(x for x in lines if x.get("kind") == "stall")
+    assert stall["to"] >= 0.5 and "no data for" in stall["reason"]
+    assert done["summary"].stalled_s >= 0.5 and "stalled" in lines[-1]["reason"]
+
+
+def test_a_tcp_source_has_keepalive_on():
+    import socket as sockets
+
+    from enginehealth.measurement.stream import open_source
+    port, release = _hold(b"")
+    src = open_source(f"tcp://127.0.0.1:{port}")
+    try:
+        sock = sockets.socket(fileno=os.dup(src.fd))
+        with sock:
+            assert sock.getsockopt(sockets.SOL_SOCKET, sockets.SO_KEEPALIVE) == 1
+            if hasattr(sockets, "TCP_KEEPIDLE"):
+                assert sock.getsockopt(sockets.IPPROTO_TCP, sockets.TCP_KEEPIDLE) == 10
+    finally:
+        src.close()
+        release.set()

@@ -187,7 +187,7 @@ def line_schema() -> dict[str, Any]:
             "seq": {"type": "integer", "minimum": 1},
             "time_s": {"type": "number"},
             "kind": {"enum": ["zone", "risk_level", "anomaly", "sensor", "gap", "malformed",
-                              "window", "baseline", "start", "stop"]},
+                              "window", "baseline", "stall", "start", "stop"]},
             "component": {"type": ["string", "null"]},
             "from": {}, "to": {},
             "reason": {"type": "string", "minLength": 1},
@@ -379,6 +379,7 @@ class MonitorSummary:
     gaps: int = 0
     samples: int = 0
     stopped: str = ""
+    stalled_s: float | None = None
     latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=MAX_LATENCIES),
                                       repr=False)
     busy_s: float = 0.0
@@ -855,7 +856,9 @@ def monitor(source: str, *, project: Project | None = None, rpm: float | None = 
     runtime : Runtime, optional
         Built model to reuse.
     idle_timeout_s : float, optional
-        A followed file ends after this long without new data [s].
+        The stream ends after this long without new data [s], whatever the source (a
+        silent TCP peer, a stopped pipe, a file no longer written): a ``stall`` event,
+        then the stop event; without it the monitor waits for ever.
     emit : callable, optional
         Receives every line (update or event) as a dict.
 
@@ -869,7 +872,8 @@ def monitor(source: str, *, project: Project | None = None, rpm: float | None = 
     ------
     InputError, ConfigError
         A source that cannot be opened, a header not in the column grammar, a channel
-        map, ``out`` not usable.
+        map, ``out`` not usable; a stream that ended or stalled before any sample (a
+        stall still gives its ``stall`` and ``stop`` lines first).
     """
     from enginehealth.measurement.stream import blocks, decoder_for, open_source
 
@@ -907,6 +911,20 @@ def monitor(source: str, *, project: Project | None = None, rpm: float | None = 
                         mon.feed(b)
                 pending = []
             mon.feed(block)
+        if src.stalled_s is not None:
+            why = (f"no data for {src.stalled_s:.3g} s (idle timeout {idle_timeout_s:g} s), "
+                   "so the stream ends")
+            reason = f"stalled: {why}"
+            if mon is not None:
+                mon.summary.stalled_s = src.stalled_s
+                mon.event("stall", f"{src.name}: {why}", new=round(src.stalled_s, 3))
+            else:  # no header or no sample rate yet: the two lines by themselves
+                for seq, (kind, text) in enumerate((("stall", why), ("stop", reason)), 1):
+                    emit_all({"type": "event", "schema": SCHEMA_ID, "seq": seq,
+                              "time_s": 0.0, "kind": kind, "component": None,
+                              "from": None, "to": None, "reason": f"{src.name}: {text}"})
+                raise InputError(f"{src.name}: {why}, before any sample (no header or no "
+                                 "data)")
     except BaseException as exc:  # SIGINT / SIGTERM arrive as exceptions: close cleanly
         signum = getattr(exc, "signum", 2 if isinstance(exc, KeyboardInterrupt) else None)
         text = (str(exc).splitlines() or [type(exc).__name__])[0]

@@ -6,11 +6,16 @@ Sources (:func:`open_source`)
     standard input.
 ``tcp://HOST:PORT``
     a TCP server the monitor connects to (a logger's data port); the stream ends when the
-    server closes the connection.
+    server closes the connection. The socket has TCP keepalive on (probes after
+    :data:`KEEPALIVE_IDLE_S` of silence, :data:`KEEPALIVE_COUNT` unanswered ones end it
+    with an error), so a peer whose host is gone does not hold it for ever.
 ``PATH``
     a file that may still be written: read from its start, then followed like
-    ``tail -f`` (polled every :data:`FOLLOW_POLL_S`) until the process is stopped or, with
-    ``idle_timeout_s``, until nothing new has arrived for that long.
+    ``tail -f`` (polled every :data:`FOLLOW_POLL_S`) until the process is stopped.
+
+With ``idle_timeout_s`` every source ends when nothing new has arrived for that long (a
+silent peer, a stopped pipe, a file no longer written); its ``stalled_s`` then says how
+long it had been silent (None when it ended otherwise).
 
 Formats
 -------
@@ -43,6 +48,7 @@ time: a lost frame cannot be seen, only a stream that stops.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import select
@@ -83,6 +89,12 @@ FRAME_VALUE_BYTES = 4
 #: Longest wait of one read when no data is pending [s] (so that a stopped stream and a
 #: signal are noticed).
 READ_WAIT_S = 0.2
+#: TCP keepalive of a ``tcp://`` source: silence before the first probe [s], interval of
+#: the probes [s], unanswered probes that end the connection (Linux and macOS; elsewhere
+#: the system's defaults).
+KEEPALIVE_IDLE_S = 10
+KEEPALIVE_INTERVAL_S = 5
+KEEPALIVE_COUNT = 3
 
 __all__ = [
     "FOLLOW_POLL_S",
@@ -160,31 +172,63 @@ class Block:
 
 class ByteSource(Protocol):
     """Where bytes come from: ``read()`` returns new bytes, ``b""`` when nothing is
-    pending yet, or None at the end of the stream."""
+    pending yet, or None at the end of the stream; ``stalled_s`` is how long the source
+    had been silent when its idle timeout ended it (None otherwise)."""
 
     name: str
+    stalled_s: float | None
 
     def read(self) -> bytes | None: ...
 
     def close(self) -> None: ...
 
 
-class _FdSource:
+class _Idle:
+    """The idle timeout of a source: how long it has been silent, and whether it has
+    been silent for too long (then ``stalled_s`` is set)."""
+
+    def __init__(self, idle_timeout_s: float | None) -> None:
+        self._idle = idle_timeout_s
+        self._last = time.monotonic()
+        self.stalled_s: float | None = None
+
+    def _heard(self) -> None:
+        self._last = time.monotonic()
+
+    def _wait_s(self, longest: float) -> float:
+        """How long the next wait for data may be: ``longest``, or less when the idle
+        timeout comes first."""
+        if self._idle is None:
+            return longest
+        return min(longest, max(0.0, self._idle - (time.monotonic() - self._last)) + 0.01)
+
+    def _stalled(self) -> bool:
+        quiet = time.monotonic() - self._last
+        if self._idle is not None and quiet >= self._idle:
+            self.stalled_s = quiet
+            return True
+        return False
+
+
+class _FdSource(_Idle):
     """Bytes of a file descriptor (stdin, a pipe, a socket), waiting at most
     :data:`READ_WAIT_S` per call."""
 
-    def __init__(self, fd: int, name: str, owner: Any = None) -> None:
+    def __init__(self, fd: int, name: str, owner: Any = None,
+                 idle_timeout_s: float | None = None) -> None:
+        super().__init__(idle_timeout_s)
         self.fd, self.name, self._owner = fd, name, owner
 
     def read(self) -> bytes | None:
-        ready, _, _ = select.select([self.fd], [], [], READ_WAIT_S)
+        ready, _, _ = select.select([self.fd], [], [], self._wait_s(READ_WAIT_S))
         if not ready:
-            return b""
+            return None if self._stalled() else b""
         try:
             data = os.read(self.fd, READ_BYTES)
         except OSError as exc:
             raise InputError(f"{self.name}: cannot read the stream ({exc.strerror or exc})") \
                 from None
+        self._heard()
         return data or None
 
     def close(self) -> None:
@@ -192,27 +236,26 @@ class _FdSource:
             self._owner.close()
 
 
-class _FollowSource:
+class _FollowSource(_Idle):
     """A file read from its start and then followed as it grows (``tail -f``)."""
 
     def __init__(self, path: Path, idle_timeout_s: float | None) -> None:
+        super().__init__(idle_timeout_s)
         self.name = str(path)
         try:
             self._fh = open(path, "rb")  # noqa: SIM115 - kept open while followed
         except OSError as exc:
             raise InputError(f"{path}: cannot open the stream ({exc.strerror or exc})") \
                 from None
-        self._idle = idle_timeout_s
-        self._last = time.monotonic()
 
     def read(self) -> bytes | None:
         data = self._fh.read(READ_BYTES)
         if data:
-            self._last = time.monotonic()
+            self._heard()
             return data
-        if self._idle is not None and time.monotonic() - self._last > self._idle:
+        if self._stalled():
             return None
-        time.sleep(FOLLOW_POLL_S)
+        time.sleep(self._wait_s(FOLLOW_POLL_S))
         return b""
 
     def close(self) -> None:
@@ -227,6 +270,18 @@ def _parse_tcp(source: str) -> tuple[str, int]:
     return host.strip("[]"), int(port)
 
 
+def _keepalive(sock: socket.socket) -> None:
+    """TCP keepalive on ``sock`` (:data:`KEEPALIVE_IDLE_S`, :data:`KEEPALIVE_INTERVAL_S`,
+    :data:`KEEPALIVE_COUNT` where the system lets them be set)."""
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
+    idle = "TCP_KEEPIDLE" if hasattr(socket, "TCP_KEEPIDLE") else "TCP_KEEPALIVE"  # macOS
+    for name, value in ((idle, KEEPALIVE_IDLE_S), ("TCP_KEEPINTVL", KEEPALIVE_INTERVAL_S),
+                        ("TCP_KEEPCNT", KEEPALIVE_COUNT)):
+        if hasattr(socket, name):
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.IPPROTO_TCP, getattr(socket, name), value)
+
+
 def open_source(source: str, idle_timeout_s: float | None = None,
                 connect_timeout_s: float = 10.0) -> ByteSource:
     """Open a stream (module docstring): ``"-"``, ``"tcp://HOST:PORT"`` or a file path.
@@ -236,7 +291,8 @@ def open_source(source: str, idle_timeout_s: float | None = None,
     source : str
         Where to read.
     idle_timeout_s : float, optional
-        A followed file ends after this long without new data [s] (default: never).
+        The source ends after this long without new data [s] (default: never), and its
+        ``stalled_s`` says so; for every kind of source.
     connect_timeout_s : float
         Longest wait for a TCP connection [s].
 
@@ -247,7 +303,7 @@ def open_source(source: str, idle_timeout_s: float | None = None,
         malformed or refuses the connection.
     """
     if source == "-":
-        return _FdSource(sys.stdin.fileno(), "stdin")
+        return _FdSource(sys.stdin.fileno(), "stdin", idle_timeout_s=idle_timeout_s)
     if source.startswith("tcp://"):
         host, port = _parse_tcp(source)
         try:
@@ -255,7 +311,8 @@ def open_source(source: str, idle_timeout_s: float | None = None,
         except OSError as exc:
             raise InputError(f"{source}: cannot connect ({exc.strerror or exc})") from None
         sock.settimeout(None)
-        return _FdSource(sock.fileno(), source, owner=sock)
+        _keepalive(sock)
+        return _FdSource(sock.fileno(), source, owner=sock, idle_timeout_s=idle_timeout_s)
     path = Path(source)
     if path.is_dir():
         raise InputError(f"{source}: is a directory; give a stream file, '-' or "
