@@ -755,6 +755,9 @@ def monitor(source: str, rpm: float | None, fs_hz: float | None, channel_map: Pa
         click.echo(f"stream {how}: {summary.updates} updates, {summary.events} events, "
                    f"{summary.malformed_lines} malformed lines, {summary.dropped_samples} "
                    "dropped samples", err=True)
+    if summary.not_judged:
+        name = "stdin" if source == "-" else source
+        raise click.ClickException(f"{name}: nothing was judged: {summary.not_judged}")
 
 
 @cli.command(context_settings=CONTEXT)

@@ -689,3 +689,44 @@ def test_a_tcp_source_has_keepalive_on():
     finally:
         src.close()
         release.set()
+
+
+# --------------------------------------------------------------------------------------
+# the sample rate of rounded time stamps; nothing judged (issue 25 item 10)
+# --------------------------------------------------------------------------------------
+
+def _rounded_stream(cycles: float, decimals: int = 8, fs: float = 25_600.0) -> bytes:
+    """A piston channel of engine orders at 1600 rpm, time_s printed with ``decimals``
+    decimals (8: 3.906e-5 or 3.907e-5 s for the 3.90625e-5 s step)."""
+    n = int(cycles * CYCLE_S * fs)
+    t = np.arange(n) / fs
+    f1 = RPM / 60.0
+    v = np.sin(2 * np.pi * 4 * f1 * t) + 0.4 * np.sin(2 * np.pi * 12 * f1 * t + 1.0)
+    v = v + 0.02 * np.random.default_rng(3).standard_normal(n)
+    rows = "\n".join(f"{a:.{decimals}f},{b:.6f}" for a, b in zip(t, v, strict=True))
+    return f"time_s,piston_velocity_mm_s\n{rows}\n".encode()
+
+
+def test_time_stamps_rounded_to_8_decimals_at_25_6_khz_are_on_the_grid():
+    """Before: 25601.6 Hz from the first lines' median step, every line after the
+    first ~4,000 samples off that grid, 0 updates, exit 0. assess takes the same
+    stamps; now the rate comes from the longest span (25600 Hz) and every line is used."""
+    res = run_cli(["-", "--rpm", "1600"], _rounded_stream(24), timeout=120)
+    assert res.returncode == 0, res.stderr.decode()
+    lines = _events(res.stdout)
+    start = next(x for x in lines if x.get("kind") == "start")
+    assert "at 25600 Hz" in start["reason"]
+    ups = [x for x in lines if x["type"] == "update"]
+    assert len(ups) == 2 and ups[-1]["malformed_lines"] == 0
+    assert ups[-1]["dropped_samples"] == 0
+
+
+def test_a_stream_with_nothing_judged_exits_1_and_says_why():
+    """0.8 s of stream, less than one 12-cycle window at 1600 rpm (0.9 s): exit 1 with
+    the reason, also in the stop event (before: exit 0)."""
+    res = run_cli(["-", "--rpm", "1600"], _rounded_stream(10.5), timeout=120)
+    err = res.stderr.decode()
+    assert res.returncode == 1, err
+    assert "stdin: nothing was judged" in err and "a window needs" in err
+    stop = _events(res.stdout)[-1]
+    assert stop["kind"] == "stop" and "nothing was judged" in stop["reason"]

@@ -117,3 +117,24 @@ def test_a_clock_that_goes_back_starts_a_new_time_base():
     np.testing.assert_array_equal(idx, np.arange(150))
     np.testing.assert_allclose(vals[:, 0], np.arange(150) * 9.80665)
     assert [b[0] for b in bad] == [122] and "does not increase" in bad[0][1]
+
+
+@pytest.mark.parametrize(("fs", "decimals"), [(25_600.0, 8), (25_600.0, 6), (51_200.0, 7),
+                                              (44_100.0, 8), (44_100.0, 6)])
+@pytest.mark.parametrize("read", [4096, 1 << 20])
+def test_rounded_time_stamps_stay_on_the_grid_of_the_rate_over_the_longest_span(fs, decimals,
+                                                                                read):
+    """Time stamps printed with few decimals (their rounding is 0.01-1.3 % of a step,
+    which the record reader accepts step by step): every line is on the grid and the
+    rate comes out exact, in small reads and in one large one (issue 25 item 10: from
+    the first 64 steps' median 25.6 kHz at 8 decimals was 25601.6 Hz, and every line
+    after the first ~4,000 was off its grid)."""
+    n = 120_000
+    t = np.arange(n) / fs
+    data = b"time_s,piston_accel_g\n" + "".join(
+        f"{x:.{decimals}f},{k % 7}\n" for k, x in enumerate(t)).encode()
+    dec = CsvDecoder("s")
+    vals, idx, bad = _joined(_feed(dec, data, list(range(read, len(data), read))))
+    assert bad == []
+    np.testing.assert_array_equal(idx, np.arange(n))
+    assert abs(dec.fs_hz / fs - 1.0) < 1e-6

@@ -380,6 +380,8 @@ class MonitorSummary:
     samples: int = 0
     stopped: str = ""
     stalled_s: float | None = None
+    #: Why no window was judged, when none was (set when the run ends); empty otherwise.
+    not_judged: str = ""
     latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=MAX_LATENCIES),
                                       repr=False)
     busy_s: float = 0.0
@@ -445,6 +447,9 @@ class StreamMonitor:
         self.states: dict[str, dict[str, Debounced]] = {}
         self.seq = 0
         self.reported_malformed = 0
+        self.first_malformed: Any = None   # the first Malformed line, for the end
+        self.windows_refused = 0
+        self.last_refusal = ""
 
     # -- lines -------------------------------------------------------------------------
     def _line(self, line_type: str, **fields: Any) -> dict[str, Any]:
@@ -466,6 +471,8 @@ class StreamMonitor:
         """Take one decoded block; run every update it completes."""
         for m in block.malformed:
             self.summary.malformed_lines += 1
+            if self.first_malformed is None:
+                self.first_malformed = m
             if self.reported_malformed < MAX_REPORTED_MALFORMED:
                 self.reported_malformed += 1
                 more = (" (further malformed lines are only counted)"
@@ -694,10 +701,13 @@ class StreamMonitor:
                 c: v for c, v in base.velocity_mm_s.items() if c in r.components})
             d = diagnose([r], {"window": base}, self.project.inference, self.knowledge)
         except InputError as exc:
+            self.windows_refused, self.last_refusal = self.windows_refused + 1, str(exc)
             self.event("window", f"window ending at {t_end:.3f} s not judged: {exc}",
                        time_s=t_end)
             return
         except (ValueError, ArithmeticError, IndexError) as exc:  # keep watching: say so
+            self.windows_refused += 1
+            self.last_refusal = f"internal error {type(exc).__name__}: {exc}"
             self.event("window", f"window ending at {t_end:.3f} s not judged: internal "
                        f"error {type(exc).__name__}: {exc} (please report it)", time_s=t_end)
             return
@@ -792,12 +802,47 @@ class StreamMonitor:
         except InputError as exc:  # e.g. outside the model's range: the window says so
             self.event("baseline", f"no baseline yet: {exc}")
 
+    def why_nothing_judged(self) -> str:
+        """Why no window has been judged ("" once one has): every window refused (the
+        last reason), malformed lines (the first), too few continuous samples for a
+        window, or no engine speed."""
+        s = self.summary
+        if s.updates:
+            return ""
+        if self.windows_refused:
+            return (f"all {self.windows_refused} windows were refused (the last: "
+                    f"{self.last_refusal})")
+        parts = []
+        if self.first_malformed is not None:
+            m = self.first_malformed
+            parts.append(f"{s.malformed_lines} malformed lines were dropped (the first, line "
+                         f"{m.line}: {m.reason})")
+        try:
+            rpm = self._speed_guess()
+        except InputError:
+            rpm = None
+        usable = f"{s.samples} samples ({s.samples / self.fs_hz:.3g} s) were usable"
+        if s.gaps:
+            usable += f" and {s.gaps} gaps started the window again"
+        if rpm is None:
+            parts.append(f"{usable} and no engine speed was found in them (give --rpm, or "
+                         "add an rpm or tdc_pulse / rev_pulse column)")
+        else:
+            n_win = self._sizes(rpm)[0]
+            parts.append(f"{usable}; a window needs {n_win} continuous samples "
+                         f"({n_win / self.fs_hz:.3g} s: {self.settings.window_cycles} cycles "
+                         f"at {rpm:.0f} rpm)")
+        return "; ".join(parts)
+
     def close(self, reason: str) -> None:
-        """Emit the stop event."""
+        """Emit the stop event (saying why, when no window was judged)."""
         self.summary.stopped = reason
+        self.summary.not_judged = self.why_nothing_judged()
+        why = f"; nothing was judged: {self.summary.not_judged}" if self.summary.not_judged \
+            else ""
         self.event("stop", f"{self.name}: {reason} after {self.summary.updates} updates, "
                    f"{self.summary.samples} samples, {self.summary.malformed_lines} malformed "
-                   f"lines, {self.summary.dropped_samples} dropped samples")
+                   f"lines, {self.summary.dropped_samples} dropped samples{why}")
 
 
 def live_table(update: Mapping[str, Any] | None,
@@ -866,7 +911,8 @@ def monitor(source: str, *, project: Project | None = None, rpm: float | None = 
     -------
     MonitorSummary
         Counts; the run ends at the end of the stream, or by an exception (SIGINT,
-        SIGTERM raise in the caller's thread) after the stop event is written.
+        SIGTERM raise in the caller's thread) after the stop event is written. When no
+        window was judged, ``not_judged`` says why (the command line then exits 1).
 
     Raises
     ------

@@ -38,12 +38,17 @@ the map are skipped. The sample rate must be given (``--fs``).
 
 Gaps
 ----
-With a ``time_s`` column every line's sample index is ``round((t - t_first) fs)``; a jump
-of more than one index is a gap of ``jump - 1`` dropped samples, which the monitor fills
-(short) or restarts its window after (long). A time stamp more than :data:`RESTART_S`
-before the previous one, or the header line again, is a *restart* (the logger started
-over): a new time base, and the monitor starts its window again. Raw frames carry no
-time: a lost frame cannot be seen, only a stream that stops.
+With a ``time_s`` column every line's sample index is ``round((t - t_first) fs)``, and a
+line more than :data:`STEP_TOLERANCE` of a sample interval off it is malformed. Without
+``--fs`` the rate ``fs`` is estimated from the first lines and then refined over the
+longest span of the time base read so far (lines are taken in chunks of at most that
+span), so that the rounding of printed time stamps averages out instead of drifting
+lines off the grid. A jump of more than one index is a gap of ``jump - 1`` dropped
+samples, which the monitor fills (short) or restarts its window after (long). A time
+stamp more than :data:`RESTART_S` before the previous one, or the header line again, is
+a *restart* (the logger started over): a new time base, and the monitor starts its
+window again. Raw frames carry no time: a lost frame cannot be seen, only a stream that
+stops.
 """
 
 from __future__ import annotations
@@ -76,7 +81,8 @@ from enginehealth.measurement.validate import MAX_ABS_VALUE, MAX_SAMPLE_RATE_HZ
 READ_BYTES = 1 << 20
 #: How often a followed file is checked for new data [s].
 FOLLOW_POLL_S = 0.05
-#: Rows of time stamps the sample rate of a CSV stream without ``--fs`` is estimated from.
+#: Rows of time stamps the sample rate of a CSV stream without ``--fs`` is first estimated
+#: from (then refined as the stream goes on, module docstring "Gaps").
 RATE_ROWS = 64
 #: Largest relative error of a time step before it is a gap or a malformed line [-]:
 #: the record reader's uniformity tolerance (``validate.TIME_TOLERANCE``).
@@ -371,6 +377,9 @@ class CsvDecoder:
         self._held: list[tuple[np.ndarray, np.ndarray, bool]] = []  # rows until fs known
         self._base = 0          # sample index of the current time base's t0
         self._restart_pending = False
+        # samples the rate was estimated over: 0 for the first lines' median step, never
+        # refined when the rate is given
+        self._rate_span = math.inf if fs_hz is not None else 0.0
         self._head = b""
         self._n = 0
         self._time_col = -1
@@ -444,13 +453,22 @@ class CsvDecoder:
         return numbers[keep], cells
 
     def _settle_rate(self, cells: np.ndarray) -> None:
+        """The first estimate of the rate: the median step of the held lines, then the
+        mean step over the run of lines from the first whose steps are each within
+        :data:`STEP_TOLERANCE` of it (a median of time stamps rounded to 1 us at 44.1 kHz
+        is 1.4 % off, which moves a line off its grid within 20 samples)."""
         t = cells[:, self._time_col]
-        steps = np.diff(t[np.isfinite(t)])
-        steps = steps[steps > 0]
-        if steps.size == 0:
+        t = t[np.isfinite(t)]
+        steps = np.diff(t)
+        if not (steps > 0).any():
             raise InputError(f"{self.where}: the first lines' time stamps do not increase, "
                              "so the sample rate is unknown; fix the stream or give --fs")
-        fs = 1.0 / float(np.median(steps))
+        dt = float(np.median(steps[steps > 0]))
+        good = np.abs(steps / dt - 1.0) <= STEP_TOLERANCE
+        run = int(good.size if good.all() else np.argmin(good))
+        if run:
+            dt = float(t[run] - t[0]) / run
+        fs = 1.0 / dt
         if not 1.0 <= fs <= MAX_SAMPLE_RATE_HZ:
             raise InputError(f"{self.where}: sample rate {fs:.6g} Hz from the time stamps is "
                              f"outside 1 Hz..{MAX_SAMPLE_RATE_HZ:g} Hz")
@@ -547,15 +565,41 @@ class CsvDecoder:
                 starts.append(0)
                 self._base = self._last_index + 1
             self._t0, self._last_t = float(t[0]), -math.inf
-        k = (t[:cut] - self._t0) * self.fs_hz
+        # rows in chunks of at most the time base's span so far, the rate refined after
+        # each from that span: a rate off by e moves row k off its grid by k e samples,
+        # so the error the rate may have shrinks as the span grows (issue 25 item 10)
+        kept_c, kept_i = [], []
+        lo = 0
+        while lo < cut:
+            span = self._last_index - self._base if self._last_index >= self._base else 0
+            hi = min(cut, lo + max(RATE_ROWS, span))
+            c, i = self._on_grid(numbers[lo:hi], cells[lo:hi], t[lo:hi], malformed)
+            kept_c.append(c)
+            kept_i.append(i)
+            lo = hi
+        cc = np.concatenate(kept_c) if kept_c else cells[:0]
+        idx = np.concatenate(kept_i) if kept_i else np.empty(0, dtype=np.int64)
+        if cut == t.size:
+            return cc, idx, starts
+        more_c, more_i, more_s = self._rows(numbers[cut:], cells[cut:], malformed,
+                                            restart=True)
+        return (np.concatenate([cc, more_c]), np.concatenate([idx, more_i]),
+                starts + [idx.size + r for r in more_s])
+
+    def _on_grid(self, numbers: np.ndarray, cells: np.ndarray, t: np.ndarray,
+                 malformed: list[Malformed]) -> tuple[np.ndarray, np.ndarray]:
+        """(cells, sample index) of the rows of one time base whose time stamp lies on
+        the sample grid within :data:`STEP_TOLERANCE` of a sample interval (the record
+        reader's tolerance) and increases; then the rate is refined (:meth:`_refine`)."""
+        assert self.fs_hz is not None and self._t0 is not None
+        k = (t - self._t0) * self.fs_hz
         idx = np.rint(k)
         off = np.abs(k - idx) > STEP_TOLERANCE
-        nums, tt, cc = numbers[:cut], t[:cut], cells[:cut]
-        for line, x in zip(nums[off], tt[off], strict=True):
+        for line, x in zip(numbers[off], t[off], strict=True):
             malformed.append(Malformed(int(line), f"time {x:.9g} s is off the sample "
                                        f"grid of {self.fs_hz:.6g} Hz"))
         idx = idx[~off].astype(np.int64) + self._base
-        nums, tt, cc = nums[~off], tt[~off], cc[~off]
+        nums, tt, cc = numbers[~off], t[~off], cells[~off]
         run = np.maximum.accumulate(np.concatenate(([self._last_index], idx)))[:-1]
         back = idx <= run
         for line, x in zip(nums[back], tt[back], strict=True):
@@ -563,12 +607,22 @@ class CsvDecoder:
         idx, cc, tt = idx[~back], cc[~back], tt[~back]
         if idx.size:
             self._last_index, self._last_t = int(idx[-1]), float(tt[-1])
-        if cut == t.size:
-            return cc, idx, starts
-        more_c, more_i, more_s = self._rows(numbers[cut:], cells[cut:], malformed,
-                                            restart=True)
-        return (np.concatenate([cc, more_c]), np.concatenate([idx, more_i]),
-                starts + [idx.size + r for r in more_s])
+            self._refine(idx - self._base, tt)
+        return cc, idx
+
+    def _refine(self, k: np.ndarray, t: np.ndarray) -> None:
+        """The sample rate from the time base's start to the centroid of rows ``k`` (sample
+        indices since it) at times ``t``, when that span is longer than the one the rate
+        came from: the rounding of the time stamps then averages out over the longest
+        span seen (time stamps rounded to 8 decimals at 25.6 kHz: 6e-5 off from the first
+        64 rows, a row off the grid every 4,000 samples; issue 25 item 10)."""
+        assert self._t0 is not None
+        span = float(np.mean(k))
+        if span <= self._rate_span:
+            return
+        elapsed = float(np.mean(t)) - self._t0
+        if elapsed > 0.0 and 1.0 <= span / elapsed <= MAX_SAMPLE_RATE_HZ:
+            self.fs_hz, self._rate_span = span / elapsed, span
 
     def _block(self, parts: list[tuple[np.ndarray, np.ndarray, bool]],
                malformed: list[Malformed], arrival_s: float) -> Block:
