@@ -649,11 +649,15 @@ def test_a_stdin_that_stops_is_a_stall_then_the_end(tmp_path):
 
 def test_a_tcp_peer_that_sends_part_of_a_stream_and_holds_is_judged_then_a_stall(sims,
                                                                                  runtime):
-    """80 % of a 24-cycle stream, cut inside a line, then silence on an open
-    connection: the windows in it are judged, then a stall event and the stop."""
+    """80 % of a 24-cycle stream, cut inside a line (after its time stamp and one
+    digit more), then silence on an open connection: the windows in it are judged, the
+    cut line is dropped (its last number may be cut short), then a stall event and the
+    stop."""
     names, data = stream_columns([sims["medium-rpm"]] * 2)
     text = csv_bytes(names, data)
-    port, release = _hold(text[:int(len(text) * 0.8)])
+    start = text.index(b"\n", int(len(text) * 0.8)) + 1
+    part = text[:text.index(b",", start) + 2]
+    port, release = _hold(part)
     lines: list[dict] = []
     done: dict = {}
 
@@ -671,6 +675,9 @@ def test_a_tcp_peer_that_sends_part_of_a_stream_and_holds_is_judged_then_a_stall
     assert [x for x in lines if x["type"] == "update"] and kinds[-2:] == ["stall", "stop"]
     stall = next(x for x in lines if x.get("kind") == "stall")
     assert stall["to"] >= 0.5 and "no data for" in stall["reason"]
+    cut = [x for x in lines if x.get("kind") == "malformed"]
+    assert [x["to"] for x in cut] == [part.count(b"\n") + 1]
+    assert "stopped inside this line" in cut[0]["reason"]
     assert done["summary"].stalled_s >= 0.5 and "stalled" in lines[-1]["reason"]
 
 

@@ -138,3 +138,19 @@ def test_rounded_time_stamps_stay_on_the_grid_of_the_rate_over_the_longest_span(
     assert bad == []
     np.testing.assert_array_equal(idx, np.arange(n))
     assert abs(dec.fs_hz / fs - 1.0) < 1e-6
+
+
+def test_a_stream_that_stalls_inside_a_line_drops_that_line(tmp_path):
+    """A followed file that stops being written in the middle of its last number (a
+    logger that hung): with the idle timeout the stream ends there, and the cut line is
+    dropped as malformed, not read as a shorter number (it was: 3.25 for 3.2567)."""
+    from enginehealth.measurement.stream import blocks
+    rows = "".join(f"{k / 1000:.3f},{k}.5\n" for k in range(100))
+    path = tmp_path / "live.csv"
+    path.write_bytes(b"time_s,piston_accel_m_s2\n" + rows.encode() + b"0.100,3.25")
+    src = open_source(str(path), idle_timeout_s=0.2)
+    vals, idx, bad = _joined(list(blocks(src, CsvDecoder(src.name))))
+    src.close()
+    assert src.stalled_s is not None and src.stalled_s >= 0.2
+    assert idx.tolist() == list(range(100)) and vals[-1, 0] == 99.5
+    assert len(bad) == 1 and bad[0][0] == 102 and "stopped inside this line" in bad[0][1]

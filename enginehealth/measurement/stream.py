@@ -476,8 +476,11 @@ class CsvDecoder:
         assert self.layout is not None
         self.layout = Layout(self.layout.specs, self.layout.full_scale, fs, True)
 
-    def feed(self, data: bytes, arrival_s: float, final: bool = False) -> Block | None:
-        """Decode ``data`` (``final``: the stream ended, so the last line is whole).
+    def feed(self, data: bytes, arrival_s: float, final: bool = False,
+             cut: bool = False) -> Block | None:
+        """Decode ``data`` (``final``: the stream ended, so the last line is whole;
+        ``final`` and ``cut``: it stopped where it was, so a last line without its end is
+        cut and dropped, reported as malformed: its last number may be cut short).
 
         Returns None until the header is known.
 
@@ -493,6 +496,11 @@ class CsvDecoder:
         lines = buf.split(b"\n")
         self._rest = b"" if final else lines.pop()
         malformed: list[Malformed] = []
+        if final and cut and lines[-1].strip():
+            part = lines.pop()
+            malformed.append(Malformed(self._line + len(lines) + 1,
+                                       f"the stream stopped inside this line ({len(part)} "
+                                       "bytes without its end): dropped"))
         if len(self._rest) > MAX_LINE_BYTES:  # a line without end: drop what is there
             malformed.append(Malformed(self._line + len(lines) + 1,
                                        f"longer than {MAX_LINE_BYTES} bytes"))
@@ -671,9 +679,10 @@ class FrameDecoder:
         self._rest = b""
         self._next = 0
 
-    def feed(self, data: bytes, arrival_s: float, final: bool = False) -> Block:
+    def feed(self, data: bytes, arrival_s: float, final: bool = False,
+             cut: bool = False) -> Block:
         """Decode whole frames of ``data``; a partial frame waits for the next read (and
-        is dropped, reported as malformed, at the end of the stream)."""
+        is dropped, reported as malformed, at the end of the stream, ``cut`` or not)."""
         buf = self._rest + data
         frame = self.width * FRAME_VALUE_BYTES
         n = len(buf) // frame
@@ -713,8 +722,9 @@ def blocks(source: ByteSource, decoder: CsvDecoder | FrameDecoder) -> Iterator[B
     while True:
         data = source.read()
         now = time.monotonic()
-        if data is None:
-            last = decoder.feed(b"", now, final=True)
+        if data is None:  # a stall cuts the last line where it stopped
+            last = decoder.feed(b"", now, final=True,
+                                cut=getattr(source, "stalled_s", None) is not None)
             if last is not None:
                 yield last
             return
