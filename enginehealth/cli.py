@@ -760,7 +760,8 @@ def modes(rpm: tuple[float, ...], config_path: Path | None, out: Path, quiet: bo
 @click.option("--hop", "hop", type=click.IntRange(1, 10_000), default=None,
               help="Cycles between updates  [default: half the window].")
 @click.option("--idle-timeout", type=FiniteFloat(0.0, 1e6, "s"), default=None,
-              help="Stop following a file after this many seconds without new data.")
+              help="End the stream after this many seconds without new data (any "
+                   "source: a file, stdin, TCP): a stall event, then the stop.")
 @_config_option
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path),
               help="Directory for the rolling record (updates-*.jsonl) and events.jsonl.")
@@ -779,7 +780,8 @@ def monitor(source: str, rpm: float | None, fs_hz: float | None, channel_map: Pa
     (header first), or raw interleaved float32 frames described by --channel-map.
     Every update is one JSON line on stdout (schema in the README); a change of zone,
     risk level, anomaly or sensor state is an event line with its reason. On a
-    terminal a compact live table is shown instead (--json for the lines).
+    terminal a compact live table is shown instead (--json for the lines). A run that
+    ends without judging a single window exits 1 and says why.
 
     \b
     Examples:
@@ -822,9 +824,13 @@ def monitor(source: str, rpm: float | None, fs_hz: float | None, channel_map: Pa
                    err=True)
         sys.exit(128 + exc.signum)
     if not quiet:
-        click.echo(f"stream ended: {summary.updates} updates, {summary.events} events, "
+        how = "stalled" if summary.stalled_s is not None else "ended"
+        click.echo(f"stream {how}: {summary.updates} updates, {summary.events} events, "
                    f"{summary.malformed_lines} malformed lines, {summary.dropped_samples} "
                    "dropped samples", err=True)
+    if summary.not_judged:
+        name = "stdin" if source == "-" else source
+        raise click.ClickException(f"{name}: nothing was judged: {summary.not_judged}")
 
 
 @cli.command(context_settings=CONTEXT)
@@ -961,6 +967,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             click.echo("Aborted!", err=True)
             sys.exit(1)
         except click.ClickException as exc:
+            if received:  # an error on the way out of an interrupted run is not the news
+                _exit_interrupted(received[0])
             exc.show()
             sys.exit(exc.exit_code)
         except Exception as exc:  # a bug, not bad input: still no traceback for the crew

@@ -473,7 +473,7 @@ def test_a_dead_pulse_is_reported_per_window_and_the_monitor_keeps_going(sims, r
     validate(lines)
     windows = [x for x in lines if x["type"] == "event" and x["kind"] == "window"]
     assert windows and all("tdc_pulse is constant" in w["reason"] for w in windows)
-    assert summary.stopped == "stream ended"
+    assert summary.stopped.startswith("stalled: no data for")   # the idle timeout ends it
 
 
 def test_the_engines_own_fingerprint_as_baseline(sims, runtime, tmp_path):
@@ -583,3 +583,157 @@ def test_a_logger_that_restarts_is_a_gap_not_a_stall(sims, runtime, tmp_path):
     n = data.shape[0] / sims["medium-rpm"].fs_hz
     assert [u for u in ups if u["window"]["start_s"] >= n - 1e-9]   # judged after it
     assert not [x for x in lines if x["type"] == "event" and x["kind"] in STATE_KINDS]
+
+
+# --------------------------------------------------------------------------------------
+# stalled sources (issue 26 item 2)
+# --------------------------------------------------------------------------------------
+
+def _hold(data: bytes) -> tuple[int, threading.Event]:
+    """A loopback TCP peer that accepts, sends ``data`` and then holds the connection,
+    silent, until the returned event is set."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    release = threading.Event()
+
+    def serve() -> None:
+        conn, _ = srv.accept()
+        with conn:
+            conn.sendall(data)
+            release.wait(60)
+        srv.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    return srv.getsockname()[1], release
+
+
+def _events(stdout: bytes) -> list[dict]:
+    lines = [json.loads(t) for t in stdout.decode().splitlines()]
+    validate(lines)
+    return lines
+
+
+def test_a_silent_tcp_peer_is_a_stall_then_the_end_not_a_freeze():
+    """The peer accepts and never sends: before, no line for as long as it lived and
+    --idle-timeout ignored; now a stall event, the stop, exit 1 within seconds."""
+    port, release = _hold(b"")
+    t0 = time.monotonic()
+    try:
+        res = run_cli([f"tcp://127.0.0.1:{port}", "--idle-timeout", "0.5"], b"", timeout=20)
+    finally:
+        release.set()
+    err = res.stderr.decode()
+    assert res.returncode == 1 and "no data for" in err and "Traceback" not in err, err
+    assert [x["kind"] for x in _events(res.stdout)] == ["stall", "stop"]
+    assert time.monotonic() - t0 < 15
+
+
+def test_a_stdin_that_stops_is_a_stall_then_the_end(tmp_path):
+    """stdin stays open and sends nothing (a logger that hangs): the same as a silent
+    peer."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    out, err = tmp_path / "out", tmp_path / "err"
+    with out.open("wb") as o, err.open("wb") as e:
+        proc = subprocess.Popen([sys.executable, "-m", "enginehealth", "monitor", "-",
+                                 "--idle-timeout", "0.5"], stdin=subprocess.PIPE, stdout=o,
+                                stderr=e, env=env)
+        try:
+            proc.wait(timeout=20)      # stdin is still open: only the timeout ends it
+        finally:
+            proc.kill()
+            proc.stdin.close()
+    assert proc.returncode == 1 and b"stdin: no data for" in err.read_bytes()
+    assert [x["kind"] for x in _events(out.read_bytes())] == ["stall", "stop"]
+
+
+def test_a_tcp_peer_that_sends_part_of_a_stream_and_holds_is_judged_then_a_stall(sims,
+                                                                                 runtime):
+    """80 % of a 24-cycle stream, cut inside a line (after its time stamp and one
+    digit more), then silence on an open connection: the windows in it are judged, the
+    cut line is dropped (its last number may be cut short), then a stall event and the
+    stop."""
+    names, data = stream_columns([sims["medium-rpm"]] * 2)
+    text = csv_bytes(names, data)
+    start = text.index(b"\n", int(len(text) * 0.8)) + 1
+    part = text[:text.index(b",", start) + 2]
+    port, release = _hold(part)
+    lines: list[dict] = []
+    done: dict = {}
+
+    def run() -> None:
+        done["summary"] = monitor(f"tcp://127.0.0.1:{port}", runtime=runtime,
+                                  idle_timeout_s=0.5, emit=lines.append)
+
+    worker = threading.Thread(target=run, daemon=True)
+    worker.start()
+    worker.join(20)
+    release.set()
+    assert not worker.is_alive(), "the monitor froze on the stalled peer"
+    validate(lines)
+    kinds = [x["kind"] for x in lines if x["type"] == "event"]
+    assert [x for x in lines if x["type"] == "update"] and kinds[-2:] == ["stall", "stop"]
+    stall = next(x for x in lines if x.get("kind") == "stall")
+    assert stall["to"] >= 0.5 and "no data for" in stall["reason"]
+    cut = [x for x in lines if x.get("kind") == "malformed"]
+    assert [x["to"] for x in cut] == [part.count(b"\n") + 1]
+    assert "stopped inside this line" in cut[0]["reason"]
+    assert done["summary"].stalled_s >= 0.5 and "stalled" in lines[-1]["reason"]
+
+
+def test_a_tcp_source_has_keepalive_on():
+    import socket as sockets
+
+    from enginehealth.measurement.stream import open_source
+    port, release = _hold(b"")
+    src = open_source(f"tcp://127.0.0.1:{port}")
+    try:
+        sock = sockets.socket(fileno=os.dup(src.fd))
+        with sock:
+            assert sock.getsockopt(sockets.SOL_SOCKET, sockets.SO_KEEPALIVE) == 1
+            if hasattr(sockets, "TCP_KEEPIDLE"):
+                assert sock.getsockopt(sockets.IPPROTO_TCP, sockets.TCP_KEEPIDLE) == 10
+    finally:
+        src.close()
+        release.set()
+
+
+# --------------------------------------------------------------------------------------
+# the sample rate of rounded time stamps; nothing judged (issue 25 item 10)
+# --------------------------------------------------------------------------------------
+
+def _rounded_stream(cycles: float, decimals: int = 8, fs: float = 25_600.0) -> bytes:
+    """A piston channel of engine orders at 1600 rpm, time_s printed with ``decimals``
+    decimals (8: 3.906e-5 or 3.907e-5 s for the 3.90625e-5 s step)."""
+    n = int(cycles * CYCLE_S * fs)
+    t = np.arange(n) / fs
+    f1 = RPM / 60.0
+    v = np.sin(2 * np.pi * 4 * f1 * t) + 0.4 * np.sin(2 * np.pi * 12 * f1 * t + 1.0)
+    v = v + 0.02 * np.random.default_rng(3).standard_normal(n)
+    rows = "\n".join(f"{a:.{decimals}f},{b:.6f}" for a, b in zip(t, v, strict=True))
+    return f"time_s,piston_velocity_mm_s\n{rows}\n".encode()
+
+
+def test_time_stamps_rounded_to_8_decimals_at_25_6_khz_are_on_the_grid():
+    """Before: 25601.6 Hz from the first lines' median step, every line after the
+    first ~4,000 samples off that grid, 0 updates, exit 0. assess takes the same
+    stamps; now the rate comes from the longest span (25600 Hz) and every line is used."""
+    res = run_cli(["-", "--rpm", "1600"], _rounded_stream(24), timeout=120)
+    assert res.returncode == 0, res.stderr.decode()
+    lines = _events(res.stdout)
+    start = next(x for x in lines if x.get("kind") == "start")
+    assert "at 25600 Hz" in start["reason"]
+    ups = [x for x in lines if x["type"] == "update"]
+    assert len(ups) == 2 and ups[-1]["malformed_lines"] == 0
+    assert ups[-1]["dropped_samples"] == 0
+
+
+def test_a_stream_with_nothing_judged_exits_1_and_says_why():
+    """0.8 s of stream, less than one 12-cycle window at 1600 rpm (0.9 s): exit 1 with
+    the reason, also in the stop event (before: exit 0)."""
+    res = run_cli(["-", "--rpm", "1600"], _rounded_stream(10.5), timeout=120)
+    err = res.stderr.decode()
+    assert res.returncode == 1, err
+    assert "stdin: nothing was judged" in err and "a window needs" in err
+    stop = _events(res.stdout)[-1]
+    assert stop["kind"] == "stop" and "nothing was judged" in stop["reason"]

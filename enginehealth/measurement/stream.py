@@ -6,11 +6,16 @@ Sources (:func:`open_source`)
     standard input.
 ``tcp://HOST:PORT``
     a TCP server the monitor connects to (a logger's data port); the stream ends when the
-    server closes the connection.
+    server closes the connection. The socket has TCP keepalive on (probes after
+    :data:`KEEPALIVE_IDLE_S` of silence, :data:`KEEPALIVE_COUNT` unanswered ones end it
+    with an error), so a peer whose host is gone does not hold it for ever.
 ``PATH``
     a file that may still be written: read from its start, then followed like
-    ``tail -f`` (polled every :data:`FOLLOW_POLL_S`) until the process is stopped or, with
-    ``idle_timeout_s``, until nothing new has arrived for that long.
+    ``tail -f`` (polled every :data:`FOLLOW_POLL_S`) until the process is stopped.
+
+With ``idle_timeout_s`` every source ends when nothing new has arrived for that long (a
+silent peer, a stopped pipe, a file no longer written); its ``stalled_s`` then says how
+long it had been silent (None when it ended otherwise).
 
 Formats
 -------
@@ -33,16 +38,22 @@ the map are skipped. The sample rate must be given (``--fs``).
 
 Gaps
 ----
-With a ``time_s`` column every line's sample index is ``round((t - t_first) fs)``; a jump
-of more than one index is a gap of ``jump - 1`` dropped samples, which the monitor fills
-(short) or restarts its window after (long). A time stamp more than :data:`RESTART_S`
-before the previous one, or the header line again, is a *restart* (the logger started
-over): a new time base, and the monitor starts its window again. Raw frames carry no
-time: a lost frame cannot be seen, only a stream that stops.
+With a ``time_s`` column every line's sample index is ``round((t - t_first) fs)``, and a
+line more than :data:`STEP_TOLERANCE` of a sample interval off it is malformed. Without
+``--fs`` the rate ``fs`` is estimated from the first lines and then refined over the
+longest span of the time base read so far (lines are taken in chunks of at most that
+span), so that the rounding of printed time stamps averages out instead of drifting
+lines off the grid. A jump of more than one index is a gap of ``jump - 1`` dropped
+samples, which the monitor fills (short) or restarts its window after (long). A time
+stamp more than :data:`RESTART_S` before the previous one, or the header line again, is
+a *restart* (the logger started over): a new time base, and the monitor starts its
+window again. Raw frames carry no time: a lost frame cannot be seen, only a stream that
+stops.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import select
@@ -70,7 +81,8 @@ from enginehealth.measurement.validate import MAX_ABS_VALUE, MAX_SAMPLE_RATE_HZ
 READ_BYTES = 1 << 20
 #: How often a followed file is checked for new data [s].
 FOLLOW_POLL_S = 0.05
-#: Rows of time stamps the sample rate of a CSV stream without ``--fs`` is estimated from.
+#: Rows of time stamps the sample rate of a CSV stream without ``--fs`` is first estimated
+#: from (then refined as the stream goes on, module docstring "Gaps").
 RATE_ROWS = 64
 #: Largest relative error of a time step before it is a gap or a malformed line [-]:
 #: the record reader's uniformity tolerance (``validate.TIME_TOLERANCE``).
@@ -83,6 +95,12 @@ FRAME_VALUE_BYTES = 4
 #: Longest wait of one read when no data is pending [s] (so that a stopped stream and a
 #: signal are noticed).
 READ_WAIT_S = 0.2
+#: TCP keepalive of a ``tcp://`` source: silence before the first probe [s], interval of
+#: the probes [s], unanswered probes that end the connection (Linux and macOS; elsewhere
+#: the system's defaults).
+KEEPALIVE_IDLE_S = 10
+KEEPALIVE_INTERVAL_S = 5
+KEEPALIVE_COUNT = 3
 
 __all__ = [
     "FOLLOW_POLL_S",
@@ -160,31 +178,63 @@ class Block:
 
 class ByteSource(Protocol):
     """Where bytes come from: ``read()`` returns new bytes, ``b""`` when nothing is
-    pending yet, or None at the end of the stream."""
+    pending yet, or None at the end of the stream; ``stalled_s`` is how long the source
+    had been silent when its idle timeout ended it (None otherwise)."""
 
     name: str
+    stalled_s: float | None
 
     def read(self) -> bytes | None: ...
 
     def close(self) -> None: ...
 
 
-class _FdSource:
+class _Idle:
+    """The idle timeout of a source: how long it has been silent, and whether it has
+    been silent for too long (then ``stalled_s`` is set)."""
+
+    def __init__(self, idle_timeout_s: float | None) -> None:
+        self._idle = idle_timeout_s
+        self._last = time.monotonic()
+        self.stalled_s: float | None = None
+
+    def _heard(self) -> None:
+        self._last = time.monotonic()
+
+    def _wait_s(self, longest: float) -> float:
+        """How long the next wait for data may be: ``longest``, or less when the idle
+        timeout comes first."""
+        if self._idle is None:
+            return longest
+        return min(longest, max(0.0, self._idle - (time.monotonic() - self._last)) + 0.01)
+
+    def _stalled(self) -> bool:
+        quiet = time.monotonic() - self._last
+        if self._idle is not None and quiet >= self._idle:
+            self.stalled_s = quiet
+            return True
+        return False
+
+
+class _FdSource(_Idle):
     """Bytes of a file descriptor (stdin, a pipe, a socket), waiting at most
     :data:`READ_WAIT_S` per call."""
 
-    def __init__(self, fd: int, name: str, owner: Any = None) -> None:
+    def __init__(self, fd: int, name: str, owner: Any = None,
+                 idle_timeout_s: float | None = None) -> None:
+        super().__init__(idle_timeout_s)
         self.fd, self.name, self._owner = fd, name, owner
 
     def read(self) -> bytes | None:
-        ready, _, _ = select.select([self.fd], [], [], READ_WAIT_S)
+        ready, _, _ = select.select([self.fd], [], [], self._wait_s(READ_WAIT_S))
         if not ready:
-            return b""
+            return None if self._stalled() else b""
         try:
             data = os.read(self.fd, READ_BYTES)
         except OSError as exc:
             raise InputError(f"{self.name}: cannot read the stream ({exc.strerror or exc})") \
                 from None
+        self._heard()
         return data or None
 
     def close(self) -> None:
@@ -192,27 +242,26 @@ class _FdSource:
             self._owner.close()
 
 
-class _FollowSource:
+class _FollowSource(_Idle):
     """A file read from its start and then followed as it grows (``tail -f``)."""
 
     def __init__(self, path: Path, idle_timeout_s: float | None) -> None:
+        super().__init__(idle_timeout_s)
         self.name = str(path)
         try:
             self._fh = open(path, "rb")  # noqa: SIM115 - kept open while followed
         except OSError as exc:
             raise InputError(f"{path}: cannot open the stream ({exc.strerror or exc})") \
                 from None
-        self._idle = idle_timeout_s
-        self._last = time.monotonic()
 
     def read(self) -> bytes | None:
         data = self._fh.read(READ_BYTES)
         if data:
-            self._last = time.monotonic()
+            self._heard()
             return data
-        if self._idle is not None and time.monotonic() - self._last > self._idle:
+        if self._stalled():
             return None
-        time.sleep(FOLLOW_POLL_S)
+        time.sleep(self._wait_s(FOLLOW_POLL_S))
         return b""
 
     def close(self) -> None:
@@ -227,6 +276,18 @@ def _parse_tcp(source: str) -> tuple[str, int]:
     return host.strip("[]"), int(port)
 
 
+def _keepalive(sock: socket.socket) -> None:
+    """TCP keepalive on ``sock`` (:data:`KEEPALIVE_IDLE_S`, :data:`KEEPALIVE_INTERVAL_S`,
+    :data:`KEEPALIVE_COUNT` where the system lets them be set)."""
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
+    idle = "TCP_KEEPIDLE" if hasattr(socket, "TCP_KEEPIDLE") else "TCP_KEEPALIVE"  # macOS
+    for name, value in ((idle, KEEPALIVE_IDLE_S), ("TCP_KEEPINTVL", KEEPALIVE_INTERVAL_S),
+                        ("TCP_KEEPCNT", KEEPALIVE_COUNT)):
+        if hasattr(socket, name):
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.IPPROTO_TCP, getattr(socket, name), value)
+
+
 def open_source(source: str, idle_timeout_s: float | None = None,
                 connect_timeout_s: float = 10.0) -> ByteSource:
     """Open a stream (module docstring): ``"-"``, ``"tcp://HOST:PORT"`` or a file path.
@@ -236,7 +297,8 @@ def open_source(source: str, idle_timeout_s: float | None = None,
     source : str
         Where to read.
     idle_timeout_s : float, optional
-        A followed file ends after this long without new data [s] (default: never).
+        The source ends after this long without new data [s] (default: never), and its
+        ``stalled_s`` says so; for every kind of source.
     connect_timeout_s : float
         Longest wait for a TCP connection [s].
 
@@ -247,7 +309,7 @@ def open_source(source: str, idle_timeout_s: float | None = None,
         malformed or refuses the connection.
     """
     if source == "-":
-        return _FdSource(sys.stdin.fileno(), "stdin")
+        return _FdSource(sys.stdin.fileno(), "stdin", idle_timeout_s=idle_timeout_s)
     if source.startswith("tcp://"):
         host, port = _parse_tcp(source)
         try:
@@ -255,7 +317,8 @@ def open_source(source: str, idle_timeout_s: float | None = None,
         except OSError as exc:
             raise InputError(f"{source}: cannot connect ({exc.strerror or exc})") from None
         sock.settimeout(None)
-        return _FdSource(sock.fileno(), source, owner=sock)
+        _keepalive(sock)
+        return _FdSource(sock.fileno(), source, owner=sock, idle_timeout_s=idle_timeout_s)
     path = Path(source)
     if path.is_dir():
         raise InputError(f"{source}: is a directory; give a stream file, '-' or "
@@ -314,6 +377,9 @@ class CsvDecoder:
         self._held: list[tuple[np.ndarray, np.ndarray, bool]] = []  # rows until fs known
         self._base = 0          # sample index of the current time base's t0
         self._restart_pending = False
+        # samples the rate was estimated over: 0 for the first lines' median step, never
+        # refined when the rate is given
+        self._rate_span = math.inf if fs_hz is not None else 0.0
         self._head = b""
         self._n = 0
         self._time_col = -1
@@ -387,13 +453,22 @@ class CsvDecoder:
         return numbers[keep], cells
 
     def _settle_rate(self, cells: np.ndarray) -> None:
+        """The first estimate of the rate: the median step of the held lines, then the
+        mean step over the run of lines from the first whose steps are each within
+        :data:`STEP_TOLERANCE` of it (a median of time stamps rounded to 1 us at 44.1 kHz
+        is 1.4 % off, which moves a line off its grid within 20 samples)."""
         t = cells[:, self._time_col]
-        steps = np.diff(t[np.isfinite(t)])
-        steps = steps[steps > 0]
-        if steps.size == 0:
+        t = t[np.isfinite(t)]
+        steps = np.diff(t)
+        if not (steps > 0).any():
             raise InputError(f"{self.where}: the first lines' time stamps do not increase, "
                              "so the sample rate is unknown; fix the stream or give --fs")
-        fs = 1.0 / float(np.median(steps))
+        dt = float(np.median(steps[steps > 0]))
+        good = np.abs(steps / dt - 1.0) <= STEP_TOLERANCE
+        run = int(good.size if good.all() else np.argmin(good))
+        if run:
+            dt = float(t[run] - t[0]) / run
+        fs = 1.0 / dt
         if not 1.0 <= fs <= MAX_SAMPLE_RATE_HZ:
             raise InputError(f"{self.where}: sample rate {fs:.6g} Hz from the time stamps is "
                              f"outside 1 Hz..{MAX_SAMPLE_RATE_HZ:g} Hz")
@@ -401,8 +476,11 @@ class CsvDecoder:
         assert self.layout is not None
         self.layout = Layout(self.layout.specs, self.layout.full_scale, fs, True)
 
-    def feed(self, data: bytes, arrival_s: float, final: bool = False) -> Block | None:
-        """Decode ``data`` (``final``: the stream ended, so the last line is whole).
+    def feed(self, data: bytes, arrival_s: float, final: bool = False,
+             cut: bool = False) -> Block | None:
+        """Decode ``data`` (``final``: the stream ended, so the last line is whole;
+        ``final`` and ``cut``: it stopped where it was, so a last line without its end is
+        cut and dropped, reported as malformed: its last number may be cut short).
 
         Returns None until the header is known.
 
@@ -418,6 +496,11 @@ class CsvDecoder:
         lines = buf.split(b"\n")
         self._rest = b"" if final else lines.pop()
         malformed: list[Malformed] = []
+        if final and cut and lines[-1].strip():
+            part = lines.pop()
+            malformed.append(Malformed(self._line + len(lines) + 1,
+                                       f"the stream stopped inside this line ({len(part)} "
+                                       "bytes without its end): dropped"))
         if len(self._rest) > MAX_LINE_BYTES:  # a line without end: drop what is there
             malformed.append(Malformed(self._line + len(lines) + 1,
                                        f"longer than {MAX_LINE_BYTES} bytes"))
@@ -490,15 +573,41 @@ class CsvDecoder:
                 starts.append(0)
                 self._base = self._last_index + 1
             self._t0, self._last_t = float(t[0]), -math.inf
-        k = (t[:cut] - self._t0) * self.fs_hz
+        # rows in chunks of at most the time base's span so far, the rate refined after
+        # each from that span: a rate off by e moves row k off its grid by k e samples,
+        # so the error the rate may have shrinks as the span grows (issue 25 item 10)
+        kept_c, kept_i = [], []
+        lo = 0
+        while lo < cut:
+            span = self._last_index - self._base if self._last_index >= self._base else 0
+            hi = min(cut, lo + max(RATE_ROWS, span))
+            c, i = self._on_grid(numbers[lo:hi], cells[lo:hi], t[lo:hi], malformed)
+            kept_c.append(c)
+            kept_i.append(i)
+            lo = hi
+        cc = np.concatenate(kept_c) if kept_c else cells[:0]
+        idx = np.concatenate(kept_i) if kept_i else np.empty(0, dtype=np.int64)
+        if cut == t.size:
+            return cc, idx, starts
+        more_c, more_i, more_s = self._rows(numbers[cut:], cells[cut:], malformed,
+                                            restart=True)
+        return (np.concatenate([cc, more_c]), np.concatenate([idx, more_i]),
+                starts + [idx.size + r for r in more_s])
+
+    def _on_grid(self, numbers: np.ndarray, cells: np.ndarray, t: np.ndarray,
+                 malformed: list[Malformed]) -> tuple[np.ndarray, np.ndarray]:
+        """(cells, sample index) of the rows of one time base whose time stamp lies on
+        the sample grid within :data:`STEP_TOLERANCE` of a sample interval (the record
+        reader's tolerance) and increases; then the rate is refined (:meth:`_refine`)."""
+        assert self.fs_hz is not None and self._t0 is not None
+        k = (t - self._t0) * self.fs_hz
         idx = np.rint(k)
         off = np.abs(k - idx) > STEP_TOLERANCE
-        nums, tt, cc = numbers[:cut], t[:cut], cells[:cut]
-        for line, x in zip(nums[off], tt[off], strict=True):
+        for line, x in zip(numbers[off], t[off], strict=True):
             malformed.append(Malformed(int(line), f"time {x:.9g} s is off the sample "
                                        f"grid of {self.fs_hz:.6g} Hz"))
         idx = idx[~off].astype(np.int64) + self._base
-        nums, tt, cc = nums[~off], tt[~off], cc[~off]
+        nums, tt, cc = numbers[~off], t[~off], cells[~off]
         run = np.maximum.accumulate(np.concatenate(([self._last_index], idx)))[:-1]
         back = idx <= run
         for line, x in zip(nums[back], tt[back], strict=True):
@@ -506,12 +615,22 @@ class CsvDecoder:
         idx, cc, tt = idx[~back], cc[~back], tt[~back]
         if idx.size:
             self._last_index, self._last_t = int(idx[-1]), float(tt[-1])
-        if cut == t.size:
-            return cc, idx, starts
-        more_c, more_i, more_s = self._rows(numbers[cut:], cells[cut:], malformed,
-                                            restart=True)
-        return (np.concatenate([cc, more_c]), np.concatenate([idx, more_i]),
-                starts + [idx.size + r for r in more_s])
+            self._refine(idx - self._base, tt)
+        return cc, idx
+
+    def _refine(self, k: np.ndarray, t: np.ndarray) -> None:
+        """The sample rate from the time base's start to the centroid of rows ``k`` (sample
+        indices since it) at times ``t``, when that span is longer than the one the rate
+        came from: the rounding of the time stamps then averages out over the longest
+        span seen (time stamps rounded to 8 decimals at 25.6 kHz: 6e-5 off from the first
+        64 rows, a row off the grid every 4,000 samples; issue 25 item 10)."""
+        assert self._t0 is not None
+        span = float(np.mean(k))
+        if span <= self._rate_span:
+            return
+        elapsed = float(np.mean(t)) - self._t0
+        if elapsed > 0.0 and 1.0 <= span / elapsed <= MAX_SAMPLE_RATE_HZ:
+            self.fs_hz, self._rate_span = span / elapsed, span
 
     def _block(self, parts: list[tuple[np.ndarray, np.ndarray, bool]],
                malformed: list[Malformed], arrival_s: float) -> Block:
@@ -560,9 +679,10 @@ class FrameDecoder:
         self._rest = b""
         self._next = 0
 
-    def feed(self, data: bytes, arrival_s: float, final: bool = False) -> Block:
+    def feed(self, data: bytes, arrival_s: float, final: bool = False,
+             cut: bool = False) -> Block:
         """Decode whole frames of ``data``; a partial frame waits for the next read (and
-        is dropped, reported as malformed, at the end of the stream)."""
+        is dropped, reported as malformed, at the end of the stream, ``cut`` or not)."""
         buf = self._rest + data
         frame = self.width * FRAME_VALUE_BYTES
         n = len(buf) // frame
@@ -602,8 +722,9 @@ def blocks(source: ByteSource, decoder: CsvDecoder | FrameDecoder) -> Iterator[B
     while True:
         data = source.read()
         now = time.monotonic()
-        if data is None:
-            last = decoder.feed(b"", now, final=True)
+        if data is None:  # a stall cuts the last line where it stopped
+            last = decoder.feed(b"", now, final=True,
+                                cut=getattr(source, "stalled_s", None) is not None)
             if last is not None:
                 yield last
             return
