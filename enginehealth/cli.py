@@ -451,6 +451,8 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
         from enginehealth.reports.tables import console_summary
         for text in assessed.notes:
             click.echo(f"note: {text}", err=True)
+        if baseline is None:
+            click.echo(f"judged against {project.judged_against}", err=True)
         from enginehealth.reports.tables import likelihood_section
         click.echo(console_summary(assessed.assessment))
         click.echo(likelihood_section(assessed.assessment, console=True), nl=False)

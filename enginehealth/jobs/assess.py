@@ -735,10 +735,14 @@ def _calibration(diagnosis: Any) -> dict[str, tuple[float, str]]:
             for name, (factor, uniform, text) in diagnosis.gain.items() if uniform}
 
 
-def save_baseline(assessed: AssessedRecords, path: str | Path) -> Path:
+def save_baseline(assessed: AssessedRecords, path: str | Path,
+                  calibrated: bool = False) -> Path:
     """Store the fingerprint of a known-healthy engine from the one record ``assessed``
     judged (``assess RECORD --save-baseline FILE``): refused unless every channel passed
     its sensor checks, the crank phase is known and nothing departs from the baseline.
+    ``calibrated``: the record was judged against the model calibrated to this engine
+    (``--config DIR/engine.toml``); without it a departure is refused with a message
+    that names ``enginehealth calibrate``: a real engine is never the nominal model.
 
     Raises
     ------
@@ -766,9 +770,17 @@ def save_baseline(assessed: AssessedRecords, path: str | Path) -> Path:
         raise InputError(f"--save-baseline: {name}: the crank phase is not known "
                          f"({phase.explanation}); record with a TDC pulse")
     flagged = [c for c, j in judged.items() if j.anomaly.flag]
+    if flagged and not calibrated:
+        raise InputError(
+            f"--save-baseline: {name}: {', '.join(flagged)} depart(s) from the nominal TF85 "
+            "model, to which this engine is not calibrated; if the engine is healthy, "
+            "calibrate the model to it first (enginehealth calibrate RECORD..., then "
+            "assess RECORD --config enginehealth-calibration/engine.toml --save-baseline "
+            "FILE)")
     if flagged:
         raise InputError(f"--save-baseline: {name}: {', '.join(flagged)} depart(s) from the "
-                         "healthy model; a baseline must be a healthy engine")
+                         "model calibrated to this engine; a baseline must be a healthy "
+                         "engine")
     rec = assessed.aligned[name]
     fp = fingerprint_from_record(
         rec, sensors=sensors_from_columns(dict(rec.provenance.get("columns", {}))),
@@ -821,9 +833,12 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
         progress=progress, life=life, severity=severity, scheduler=scheduler,
         baseline_cache=baseline_cache, signatures=signatures)
     if save_baseline_to is not None:
-        save_baseline(assessed, save_baseline_to)
+        save_baseline(assessed, save_baseline_to, calibrated=project.calibration is not None)
     if out is not None:
-        write_assessment(out, assessed, project.meta(assessed.scenarios))
+        meta = project.meta(assessed.scenarios)
+        if baseline is None:
+            meta["judged_against"] = project.judged_against
+        write_assessment(out, assessed, meta)
     return assessed
 
 

@@ -521,6 +521,7 @@ def version_lines(meta: Mapping[str, Any]) -> list[str]:
 #: ``meta`` keys printed in their own place; any other key is printed as ``- key: value``.
 #: ``zone_table`` and ``likelihood`` are shown from the assessment's settings instead.
 _KNOWN_META = ("version", "package_versions", "seeds", "parameter_sources", "parameters",
+               "judged_against",
                "scenarios", "zone_table", "likelihood", "crossings")
 
 
@@ -701,8 +702,10 @@ def fmea_markdown(assessment: Assessment, results: Sequence[SimulationResult],
            wrap("Vibration zone, fuzzy impact and risk of each component, its anomaly "
                 "against the healthy engine at the same speed, the failure mode that fits, "
                 "and what to do. Details per scenario follow the worksheet; parameters, "
-                "fired rules and assumptions are in the appendix."), "",
-           "## Findings at a glance", "", findings_table(assessment), "",
+                "fired rules and assumptions are in the appendix."), ""]
+    if meta.get("judged_against"):
+        out += [wrap(f"**Judged against {meta['judged_against']}.**"), ""]
+    out += ["## Findings at a glance", "", findings_table(assessment), "",
            "## FMEA worksheet", "",
            wrap("Severity and detection on the 1..10 FMEA scales (detection 10 = vibration "
                 "monitoring will almost surely miss it); likelihood 1..5 as in the risk "
