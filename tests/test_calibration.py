@@ -64,8 +64,11 @@ def test_sensitivities_match_central_differences_of_whole_runs(runtime):
              ps["crank_stiffness_n_m_rad"], "injection_timing_deg": 1.0}
     c = cycle_sensitivities(sc, ps, names, SETTINGS, runtime)
     f = model_features(c.velocity_mm_s, c.sensitivity_mm_s, 768, 1600.0, COMPONENTS)
-    h = 0.005  # small against the curvature, large against the integrator's noise
+    # steps small against the curvature, large against the integrator's noise (the
+    # features move 0.3 per degree of injection timing, 50 per unit log backlash)
+    steps = {"backlash_m": 0.005, "crank_stiffness_n_m_rad": 0.005, "injection_timing_deg": 0.25}
     for j, (name, seed) in enumerate(names.items()):
+        h = steps[name]
         group = next(g for g, t in ps.groups.items() if name in t)
         up = ps.with_overrides({group: {name: ps[name] + h * seed}})
         dn = ps.with_overrides({group: {name: ps[name] - h * seed}})

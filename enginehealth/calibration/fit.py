@@ -467,12 +467,45 @@ class _Problem:
         r = self.residuals(x)[:-self.size]
         return 0.5 * float(r @ r)
 
+    def with_best_gains(self, x: np.ndarray) -> np.ndarray:
+        """``x`` with its gains replaced by their optimum for its model parameters: the
+        features are linear in the log gains, so this is one linear least-squares solve
+        (with their priors) on one model evaluation."""
+        n = len(self.names)
+        J = self.jacobian_of_gains()
+        x = np.array(x, dtype=float)
+        for _ in range(2):  # the second pass only removes round-off
+            r = self.residuals(x)
+            step = np.linalg.lstsq(J, -r, rcond=None)[0]
+            x[n:] += step
+        return x
+
+    def jacobian_of_gains(self) -> np.ndarray:
+        """The residuals' Jacobian along the gains alone (it does not depend on ``x``)."""
+        n, m = len(self.names), len(self.components)
+        k = len(feature_kinds())
+        rows = []
+        for p, s in zip(self.points, self.sigmas, strict=True):
+            J = np.zeros((p.features.values.size, 2 * m))
+            for i, c in enumerate(self.components):
+                if c in p.components:
+                    sl = slice(p.components.index(c) * k, (p.components.index(c) + 1) * k)
+                    J[sl, i] = self.path_sd[i]
+                    J[sl, m + i] = self.settings.sensor_gain_sd
+            rows.append(J / s[:, None])
+        prior = np.zeros((self.size, 2 * m))
+        prior[n:, :] = np.eye(2 * m)
+        return np.vstack(rows + [prior])
+
 
 def calibrate_model(points: Sequence[OperatingPoint], params: ParameterSet,
                     settings: CalibrationSettings | None = None,
                     runtime: Runtime | None = None,
-                    progress: Callable[[str], None] | None = None) -> CalibrationResult:
-    """Fit ``params`` to the healthy records ``points`` (module docstring).
+                    progress: Callable[[str], None] | None = None,
+                    names: Sequence[str] | None = None) -> CalibrationResult:
+    """Fit ``params`` to the healthy records ``points`` (module docstring); ``names``
+    fixes the fitted parameters instead of choosing them (:func:`select_parameters`),
+    as the held-out check does with the full calibration's choice.
 
     Raises
     ------
@@ -491,17 +524,26 @@ def calibrate_model(points: Sequence[OperatingPoint], params: ParameterSet,
             raise InputError(f"calibration: {p.source} has no channel that passed its sensor "
                              "checks")
     say = progress or (lambda text: None)
-    say("screening the parameters the records identify")
-    names, information = select_parameters(points, params, settings, runtime)
+    if names is None:
+        say("screening the parameters the records identify")
+        names, information = select_parameters(points, params, settings, runtime)
+    else:
+        names, information = list(names), {}
     problem = _Problem(points, params, names, settings, runtime)
     x0 = np.zeros(problem.size)
     bounds = np.array([_z_bounds(params, n) for n in names] + [(-4.0, 4.0)] * (
         problem.size - len(names))).T
-    say(f"fitting {len(names)} parameter(s) and {2 * len(problem.components)} gain(s)")
     before = problem.data_cost(x0)
+    if names:
+        say(f"scanning {names[0]}, the most informative parameter, over its prior")
+        x0 = _best_start(problem)
+    say(f"fitting {len(names)} parameter(s) and {2 * len(problem.components)} gain(s)")
     sol = scipy.optimize.least_squares(problem.residuals, x0, jac=problem.jacobian,
                                        bounds=(bounds[0], bounds[1]), method="trf",
-                                       x_scale=1.0, max_nfev=settings.max_iterations)
+                                       x_scale=1.0, max_nfev=settings.max_iterations,
+                                       # a 0.01 % change of the misfit, a step of 0.001
+                                       # prior sd: nothing a judgement would notice
+                                       ftol=1e-4, xtol=1e-3)
     if not np.all(np.isfinite(sol.x)):
         raise SolverError("calibration: the least-squares solver returned no finite estimate")
     x = sol.x
@@ -511,6 +553,32 @@ def calibrate_model(points: Sequence[OperatingPoint], params: ParameterSet,
     return _result(problem, x, sd, cov, information, before, sol)
 
 
+
+
+#: Starting values of the most informative parameter scanned before the fit [prior sd].
+START_GRID = tuple(np.arange(-2.0, 2.01, 0.5))
+
+
+def _best_start(problem: _Problem) -> np.ndarray:
+    """Where the least squares starts: the best of :data:`START_GRID` for the first
+    (most informative) parameter, the others at their prior and the gains at their
+    optimum for each. Why: the gear's rattle makes the misfit of the backlash
+    multi-modal; started at the prior on an engine with 0.78 x the backlash, the
+    solver settled at a misfit of 189 (105 features) with the backlash at 0.94 x,
+    while the engine's own values give 0.7 (measured, ``tests/test_calibration.py``'s
+    engine)."""
+    best, best_cost = np.zeros(problem.size), math.inf
+    lo, hi = _z_bounds(problem.params, problem.names[0])
+    for z in START_GRID:
+        if not lo <= z <= hi:
+            continue
+        x = np.zeros(problem.size)
+        x[0] = z
+        x = problem.with_best_gains(x)
+        cost = problem.data_cost(x) + 0.5 * float(x @ x)
+        if cost < best_cost:
+            best, best_cost = x, cost
+    return best
 
 
 def _result(problem: _Problem, x: np.ndarray, sd: np.ndarray, cov: np.ndarray,

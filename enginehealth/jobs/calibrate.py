@@ -152,11 +152,14 @@ def operating_point(source: str | Path, *, rpm: float | None, load: float,
 
 
 def _held_out(points: Sequence[OperatingPoint], project: Project,
-              settings: CalibrationSettings, runtime: Runtime) -> tuple[HeldOut, ...]:
+              settings: CalibrationSettings, runtime: Runtime,
+              names: Sequence[str]) -> tuple[HeldOut, ...]:
+    """Each record predicted by the model calibrated on the others (the same fitted
+    parameters as the full calibration: the check is of the fit, not of the choice)."""
     out = []
     for i, left in enumerate(points):
         rest = [p for j, p in enumerate(points) if j != i]
-        fit = calibrate_model(rest, project.params, settings, runtime)
+        fit = calibrate_model(rest, project.params, settings, runtime, names=names)
         f = predict(fit.params, left, runtime, settings, fit.sensor_gains)
         sigma = np.sqrt(left.features.se ** 2 + settings.discrepancy(left.components) ** 2)
         r = (f.values - left.features.values) / sigma
@@ -284,7 +287,8 @@ def calibrate(paths: Sequence[str | Path], *, project: Project | None = None,
     checks: tuple[HeldOut, ...] = ()
     if held_out and len(distinct) > 1:
         say("held-out check: calibrating without each record in turn")
-        checks = _held_out(points, project, settings, runtime)
+        checks = _held_out(points, project, settings, runtime,
+                           [p.name for p in result.fitted()])
     text = engine_toml(result, engine, date, project.config)
     outcome = CalibrationOutcome(result, checks, engine, date, tuple(dict.fromkeys(notes)),
                                  text)
