@@ -364,3 +364,63 @@ def test_gap_interpolation_only_when_asked_and_reported(runner, tmp_path):
                               "--out", str(tmp_path / "b"), "-q"])
     assert res.exit_code == 0, res.output
     assert "interpolat" in (tmp_path / "b" / "fmea.md").read_text().lower()
+
+
+# ---------------------------------------------------------------------------------------
+# the engine's own records: a speed or a baseline the record does not confirm (issue 25)
+# ---------------------------------------------------------------------------------------
+
+def logger_record(result, path: Path, cycles: int = 20, fs: float = 25_600.0,
+                  noise: float = 0.02, start_s: float = 0.0123, seed: int = 4) -> Path:
+    """A simulated result as a logger in g writes it (issue 25's records): its periodic
+    cycles repeated to ``cycles``, resampled exactly to ``fs``, ``noise`` of each
+    channel's RMS, starting ``start_s`` into a cycle, no pulse."""
+    from enginehealth.measurement.processing import resample_periodic
+
+    rng = np.random.default_rng(seed)
+    reps = -(-(cycles + 1) // int(round(result.n_cycles)))   # one cycle more: the start
+    n_cycle = int(round(fs * 120.0 / result.rpm))
+    skip = int(round(start_s * fs))
+    cols: dict[str, np.ndarray] = {}
+    for c in COMPONENTS:
+        x = np.tile(result.acceleration_m_s2[c], reps)
+        x = resample_periodic(x, reps * int(round(result.n_cycles)) * n_cycle,
+                              result.fs_hz)[skip:skip + cycles * n_cycle] / 9.80665
+        cols[f"{c}_accel_g"] = x + noise * np.sqrt(np.mean(x ** 2)) * rng.standard_normal(
+            x.size)
+    return write_csv(path, {"time_s": np.arange(cycles * n_cycle) / fs, **cols})
+
+
+@pytest.fixture(scope="module")
+def logged(sims, tmp_path_factory):
+    d = tmp_path_factory.mktemp("logged")
+    return {n: logger_record(r, d / f"{n}-logged.csv") for n, r in sims.items()}
+
+
+def test_a_speed_the_record_does_not_show_is_not_confirmed_and_not_judged(runner, logged,
+                                                                          tmp_path):
+    """Issue 25 item 2: --rpm 1200 on a 1600 rpm record without a pulse gave a note and
+    an all-clear. Now a warning says the speed is not confirmed (and which speed the
+    vibration shows), and every part's verdict is withheld: no anomaly, state 'not
+    judged: speed not confirmed'. The right speed still judges the record."""
+    for name in ("piston-fault", "medium-rpm"):
+        got = assess_records([logged[name]], rpm=1200.0, settings=SETTINGS,
+                             signatures=False, severity=False)
+        text = " ".join(got.warnings)
+        assert "speed not confirmed" in text and "1200 rpm given" in text, got.warnings
+        assert "1600 rpm" in text or "1601 rpm" in text, text
+        s = got.assessment.summary
+        assert (s["failure_mode"] == "not judged: speed not confirmed").all(), s
+        assert not s["anomaly"].any()
+        assert s["vrms_mm_s"].gt(0).all() and s["zone"].isin(["Good", "Satisfactory"]).all()
+    right = assess_records([logged["piston-fault"]], rpm=1600.0, settings=SETTINGS,
+                           signatures=False, severity=False)
+    assert not right.warnings
+    assert bool(right.assessment.summary.set_index("component").loc["piston", "anomaly"])
+    out = tmp_path / "out"
+    res = runner.invoke(cli, ["assess", str(logged["medium-rpm"]), "--rpm", "1200",
+                              "--no-severity", "--out", str(out)])
+    _no_traceback(res)
+    assert "warning:" in res.output and "speed not confirmed" in res.output
+    assert "not judged against the baseline (speed not confirmed)" in (
+        out / "fmea.md").read_text()

@@ -45,6 +45,7 @@ from enginehealth.inference.evidence import (
     KNOWN_PHASE,
     SECTOR_MIN_SNR,
     SECTOR_NOISE_ALPHA,
+    SPEED_NOT_CONFIRMED,
     PhaseInfo,
     ShapeTest,
     align_phase,
@@ -579,6 +580,32 @@ def _phase_withheld(component: str, anomaly: Anomaly, level: int) -> tuple[str, 
             "well enough to tell the failure mode: record with a once-per-cycle TDC pulse.")
 
 
+#: The failure-mode state of a component whose record does not show its told speed.
+SPEED_WITHHELD = "not judged: speed not confirmed"
+
+
+def _speed_withheld_anomaly(anomaly: Anomaly) -> Anomaly:
+    """An anomaly verdict withheld because the record's speed is not confirmed: no flag,
+    the measured levels kept, the explanation saying why."""
+    return replace(anomaly, flag=False, kind="none", sectors=(), amplitude=False,
+                   spread=False, explanation=(
+                       f"{anomaly.component}: not judged against the baseline — the record "
+                       "does not show the speed it was given, so its cycles, crank angles "
+                       "and baseline are in doubt (whole-band RMS "
+                       f"{anomaly.vrms_mm_s:.3f} mm/s, {anomaly.deviation_ratio:.2f} x the "
+                       "baseline's at the speed given)."))
+
+
+def _speed_withheld(component: str, level: int) -> tuple[str, str]:
+    from enginehealth.inference.risk import RISK_LEVELS
+
+    return (SPEED_WITHHELD,
+            f"{RISK_LEVELS[level].action} The {component.replace('_', ' ')} is not judged "
+            "against its baseline: the record does not show the engine speed it was given; "
+            "give the speed the engine ran at (--rpm), or record with a once-per-cycle TDC "
+            "pulse.")
+
+
 def _sensor_fault(record: VibrationRecord, component: str, f: Features, fb: Features,
                   ev: _MeasuredEvidence | None, extra: dict[str, Any]) -> Judgement:
     """The judgement of a channel that failed its sensor checks: none."""
@@ -682,6 +709,8 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
                 if phase[r.name].reliable else {}
             found = {c: _measured_anomaly(c, found[c], ev, phase[r.name], local.get(c))
                      for c in ok}
+            if phase[r.name] == SPEED_NOT_CONFIRMED:
+                found = {c: _speed_withheld_anomaly(a) for c, a in found.items()}
         else:
             local = {}
         changes = _sync_changes(found, ev, local) if ev is not None else None
@@ -721,6 +750,8 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
             if an.flag and not source and not phase[r.name].reliable:
                 match = None
                 mode, action = _phase_withheld(c, an, level)
+            if phase[r.name] == SPEED_NOT_CONFIRMED:
+                mode, action = _speed_withheld(c, level)
             fired = [("impact", name, s)
                      for name, s in _fired(fuzzy_impact.rule_strengths(np.array([vrms])))]
             fired += [("risk", name, s) for name, s in
@@ -749,6 +780,7 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
 
 __all__ = [
     "MAX_TRACE_POINTS",
+    "SPEED_WITHHELD",
     "TRACE_WINDOW_DEG",
     "Diagnosis",
     "Judgement",

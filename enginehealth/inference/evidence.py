@@ -109,7 +109,8 @@ class PhaseInfo:
         ``"model"`` (simulated), ``"pulse"`` (once-per-cycle TDC pulse), ``"pulse +
         correlation"`` (once-per-revolution pulse, firing TDC found by correlation),
         ``"estimated"`` (no pulse: correlation with the baseline), ``"assumed"`` (no
-        pulse and no usable correlation: firing TDC at the first sample).
+        pulse and no usable correlation: firing TDC at the first sample), ``"speed not
+        confirmed"`` (:data:`SPEED_NOT_CONFIRMED`).
     offset_deg : float
         Crank angle of the record's first sample found by correlation [deg] (0 when not
         estimated); the record was trimmed to start at firing TDC.
@@ -129,6 +130,14 @@ class PhaseInfo:
 
 
 KNOWN_PHASE = PhaseInfo("model", 0.0, 1.0, True, "crank angle exact (simulation)")
+#: A record whose told speed its vibration does not show (``provenance["speed_confirmed"]``
+#: False, :func:`enginehealth.measurement.processing.track_speed`): its crank-angle grid
+#: may be at a speed the engine did not run at, so the crank angle is unknown and, beyond
+#: what an unknown phase withholds, so is every verdict against the baseline.
+SPEED_NOT_CONFIRMED = PhaseInfo(
+    "speed not confirmed", 0.0, 0.0, False,
+    "the record does not show the speed it was given, so its cycles and crank angles are "
+    "unknown: every verdict against the baseline is withheld")
 
 
 def is_measured(record: VibrationRecord) -> bool:
@@ -199,6 +208,8 @@ def align_phase(record: VibrationRecord, baseline: VibrationRecord,
         how the phase is known.
     """
     source = record.provenance.get("phase_source", "assumed")
+    if not record.provenance.get("speed_confirmed", True):
+        return 0, SPEED_NOT_CONFIRMED
     if source == "tdc_pulse":
         return 0, PhaseInfo("pulse", 0.0, 1.0, True,
                             "crank angle from the once-per-cycle TDC pulse")
@@ -639,6 +650,7 @@ def level_verdicts(record: Mapping[str, SynchronousAverage],
 __all__ = [
     "FALSE_ALARM_RATE",
     "KNOWN_PHASE",
+    "SPEED_NOT_CONFIRMED",
     "PHASE_SOURCES",
     "REPEATABILITY_MARGINS",
     "PhaseInfo",

@@ -629,7 +629,7 @@ def _rescored_action(j: Judgement, level: int) -> str:
 
     if level == j.risk_level:
         return j.action
-    if j.failure_mode.startswith("not matched"):  # the phase-withheld text
+    if j.failure_mode.startswith(("not matched", "not judged")):  # a withheld verdict
         old = RISK_LEVELS[j.risk_level].action
         tail = j.action[len(old):] if j.action.startswith(old) else " " + j.action
         return RISK_LEVELS[level].action + tail

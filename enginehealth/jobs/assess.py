@@ -62,6 +62,7 @@ from enginehealth import COMPONENTS, cycle
 from enginehealth.errors import InputError
 from enginehealth.fileio import check_output_dir, check_output_file
 from enginehealth.inference.diagnosis import diagnose
+from enginehealth.inference.evidence import SPEED_NOT_CONFIRMED
 from enginehealth.inference.fingerprint import is_fingerprint, load_fingerprint
 from enginehealth.inference.signatures import SignatureLibrary
 from enginehealth.jobs.project import Project
@@ -173,6 +174,7 @@ def record_of(name: str, analysed: Analysed,
                     "cycles": analysed.n_cycles, "speed_source": analysed.speed.source,
                     "start_s": analysed.start_s, "columns": dict(analysed.columns),
                     "phase_source": phase_source(analysed),
+                    "speed_confirmed": bool(analysed.speed.confirmed),
                     "sensor_checks": dict(sensor_checks or {})},
     )
 
@@ -716,7 +718,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                            for n in names if baseline is not None or n in calibrated})
     for n in names:
         ph = diagnosis.phase[n]
-        if ph.source not in ("pulse", "model"):
+        if ph.source not in ("pulse", "model", SPEED_NOT_CONFIRMED.source):  # that: a warning
             notes.append(f"{analysed[n].path}: crank phase {ph.source}: {ph.explanation}")
     lines = {n: _describe(n, analysed[n], base_label[n]) for n in names}
     return AssessedRecords(assessment, views, base_views, scenarios, lines,

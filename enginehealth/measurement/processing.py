@@ -157,6 +157,14 @@ class Speed:
         The edges are cycle starts found by order tracking
         (:mod:`enginehealth.measurement.tracking`), not pulses: they time the cycles but
         do not say where firing TDC is.
+    told : bool
+        The speed was only told (``--rpm``), not measured (a pulse, an ``rpm`` column: a
+        tachometer's reading): without a pulse, order tracking must then find the
+        engine's comb of cycle harmonics at it (:func:`track_speed`).
+    confirmed : bool
+        False when a told speed is not what the record's vibration shows
+        (:func:`track_speed`): the grid is then at a speed the engine may not have run
+        at, and the diagnosis withholds its verdicts.
     """
 
     rpm: float
@@ -166,6 +174,17 @@ class Speed:
     notes: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
     tracked: bool = False
+    told: bool = False
+    confirmed: bool = True
+
+
+#: The told speed is also checked against the strongest comb within this fraction of it
+#: [-]: a comb of lines at another speed (1600 rpm under a --rpm 1200) outranks a few
+#: chance coincidences near the told one (37 % of the harmonics of a 1230 rpm comb fell
+#: on a 1600 rpm record's dense lines, and order tracking "timed" it at 1082-1327 rpm).
+#: Within 0.6-1.4x: the combs at half and twice the speed lie outside (their gaps fall
+#: on the engine's lines anyway, :mod:`enginehealth.measurement.tracking`).
+SPEED_CHECK_SEARCH = 0.4
 
 
 def pulse_edges(values: np.ndarray, fs_hz: float, where: str = "record",
@@ -280,7 +299,7 @@ def measure_speed(record: Record, rpm: float | None = None) -> Speed:
                 warns.append(f"{where}: --rpm {rpm:g} differs from the mean of the rpm column, "
                              f"{col_mean:.1f} rpm, by {abs(rpm / col_mean - 1.0):.1%}; --rpm "
                              "is used")
-        return Speed(float(rpm), "--rpm", None, 0, tuple(notes), tuple(warns))
+        return Speed(float(rpm), "--rpm", None, 0, tuple(notes), tuple(warns), told=True)
     if rpm_col is not None and col_mean is not None:
         v = rpm_col.values
         mean = col_mean
@@ -705,7 +724,11 @@ def track_speed(record: Record, speed: Speed, samples_per_cycle: int,
     they replace ``speed`` when they move some cycle start by more than
     :data:`~enginehealth.measurement.tracking.ADOPT_SAMPLES` analysis samples from the
     constant given speed. Otherwise, and when the vibration shows no cycle-periodic
-    content, ``speed`` is returned unchanged (with a note saying why).
+    content, ``speed`` is returned unchanged (with a note saying why). A speed only told
+    (``Speed.told``, e.g. ``--rpm``) that the record does not show - no comb
+    within ``tracking.SEARCH`` of it, or a stronger comb at another speed
+    (:data:`SPEED_CHECK_SEARCH`) - is returned unchanged with ``confirmed=False`` and a
+    warning naming the speed the vibration shows, if any.
     """
     return _tracked(record, speed, samples_per_cycle, block, margin)[0]
 
@@ -729,6 +752,13 @@ def _tracked(record: Record, speed: Speed, samples_per_cycle: int, block: int, m
     band = taper_band_hz(speed.rpm)
     found = tracking.track_cycles(signals, fs_w, speed.rpm, S, TRACKING_MIN_CYCLES,
                                   band_top_hz=band[3], band_low_hz=band[0])
+    if speed.told:
+        doubt = _speed_doubt(signals, fs_w, speed, found, band[3])
+        if doubt:
+            return dataclasses.replace(speed, confirmed=False, warnings=speed.warnings + (
+                f"{where}: speed not confirmed: {doubt}; the verdicts against the baseline "
+                f"are withheld (not judged: speed not confirmed); give the speed the engine "
+                "ran at, or record with a tdc_pulse",)), signals
     if found is None:
         return dataclasses.replace(speed, notes=speed.notes + (
             f"{where}: order tracking found no cycle-periodic vibration within "
@@ -758,6 +788,28 @@ def _tracked(record: Record, speed: Speed, samples_per_cycle: int, block: int, m
                      f"{speed.rpm:g} rpm given ({speed.source}); the measured speed is used")
     return Speed(used, f"order tracking ({speed.source} {speed.rpm:g} rpm as first guess)",
                  found.starts_s, 1, tuple(notes), tuple(warns), tracked=True), None
+
+
+def _speed_doubt(signals: Sequence[np.ndarray], fs_hz: float, speed: Speed,
+                 found: tracking.Tracking | None, band_top_hz: float) -> str:
+    """Why a told speed is not what the record shows ('' when it is): order tracking
+    found no comb within ``tracking.SEARCH`` of it, or the strongest comb within
+    :data:`SPEED_CHECK_SEARCH` lies outside that window and has more lines than the one
+    tracking found."""
+    rpm = speed.rpm
+    wide, lines = tracking.comb_speed(signals, fs_hz, rpm, SPEED_CHECK_SEARCH, band_top_hz)
+    elsewhere = (abs(wide / rpm - 1.0) > tracking.SEARCH
+                 and lines >= tracking.MIN_LINE_FRACTION)
+    shows = (f"its vibration shows a comb of cycle harmonics at {wide:.0f} rpm "
+             f"({lines:.0%} of them lines)")
+    if found is None:
+        return (f"the record shows no cycle-periodic vibration within {tracking.SEARCH:.0%} "
+                f"of the {rpm:g} rpm given ({speed.source})"
+                + (f"; {shows}" if elsewhere else ""))
+    if elsewhere and lines > found.line_fraction:
+        return (f"{shows}, not the {rpm:g} rpm given ({speed.source}), near which only "
+                f"{found.line_fraction:.0%} of the harmonics are lines")
+    return ""
 
 
 def _check_rate(record: Record) -> None:

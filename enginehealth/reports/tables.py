@@ -211,6 +211,13 @@ def split_table(rows: Sequence[Sequence[Any]], headers: Sequence[str], key: int 
     return "\n\n".join(out)
 
 
+def _anomaly_cell(row: pd.Series) -> str:
+    """"yes" / "no", or MISSING where the verdict was withheld ("not judged: ...")."""
+    if str(row["failure_mode"]).startswith("not judged"):
+        return MISSING
+    return "yes" if row["anomaly"] else "no"
+
+
 def _level_text(row: pd.Series) -> str:
     if int(row["risk_level"]) == 0:
         return "not judged"
@@ -260,7 +267,7 @@ def scenario_table(assessment: Assessment, scenario: str) -> str:
             number(r["likelihood"], 1), number(r["risk_score"], 2), _level_text(r),
             "reference" if reference else number(r["baseline_vrms_mm_s"], 3),
             MISSING if reference or not judged else number(r["deviation_ratio"], 2),
-            ("yes" if r["anomaly"] else "no") if judged else MISSING,
+            _anomaly_cell(r) if judged else MISSING,
             r["failure_mode"], r["action"],
         ])
     return split_table(rows, ["component", "v_rms [mm/s]", "zone", "impact", "likelihood",
@@ -657,7 +664,11 @@ def findings_table(assessment: Assessment) -> str:
             if follow:
                 what += "; following it through the couplings: " + ", ".join(follow)
         else:
-            what = "nothing flagged against the baseline"
+            withheld = sorted({str(m) for m in part["failure_mode"]
+                               if str(m).startswith("not judged:")})
+            what = ("not judged against the baseline (" + "; ".join(
+                m.removeprefix("not judged: ") for m in withheld) + ")" if withheld
+                else "nothing flagged against the baseline")
         if faulty:
             what += "; sensor fault, not judged: " + ", ".join(faulty)
         comp, action = top_action(part)
@@ -798,6 +809,6 @@ def console_summary(assessment: Assessment) -> str:
         rows.append([r["scenario"], r["component"], number(r["vrms_mm_s"], 3), r["zone"],
                      number(r["impact"], 2), _level_text(r),
                      "reference" if reference else number(r["deviation_ratio"], 2),
-                     "yes" if r["anomaly"] else "no", r["failure_mode"]])
+                     _anomaly_cell(r), r["failure_mode"]])
     return md_table(rows, ["scenario", "component", "v_rms [mm/s]", "zone", "impact",
                            "risk level", "ratio to baseline", "anomaly", "failure mode"])
