@@ -424,3 +424,37 @@ def test_a_speed_the_record_does_not_show_is_not_confirmed_and_not_judged(runner
     assert "warning:" in res.output and "speed not confirmed" in res.output
     assert "not judged against the baseline (speed not confirmed)" in (
         out / "fmea.md").read_text()
+
+
+@pytest.fixture(scope="module")
+def logged_speeds(tmp_path_factory):
+    """Healthy engines at 1500 and 1800 rpm as a logger records them without a pulse."""
+    import dataclasses
+
+    d = tmp_path_factory.mktemp("speeds")
+    return {rpm: logger_record(simulate(dataclasses.replace(PRESETS["medium-rpm"], rpm=rpm,
+                                                            name=f"at-{rpm:g}"),
+                                        settings=SETTINGS), d / f"at-{rpm:g}.csv")
+            for rpm in (1500.0, 1800.0)}
+
+
+def test_a_baseline_record_at_another_speed_is_refused_without_a_pulse(logged_speeds):
+    """Issue 25 item 3: without a pulse, the typed --rpm was taken as the baseline
+    record's speed when order tracking did not confirm it, so a 1500 rpm baseline was
+    accepted for an 1800 rpm record. The baseline's speed is now its own (order tracking
+    finds its comb at 1500 rpm), and the documented refusal beyond 5 % follows."""
+    with pytest.raises(InputError, match=r"at-1500\.csv: baseline record runs at 1500 rpm, "
+                                         r".*at-1800\.csv at 1799\.6 rpm.*more than 5%"):
+        assess_records([logged_speeds[1800.0]], rpm=1800.0, baseline=logged_speeds[1500.0],
+                       signatures=False, severity=False)
+    # a baseline whose vibration shows no speed at all: refused, naming it, not judged
+    # at the typed speed
+    frame = pd.read_csv(logged_speeds[1800.0])
+    rng = np.random.default_rng(5)
+    for col in frame.columns[1:]:
+        frame[col] = rng.standard_normal(len(frame))
+    noise = write_csv(logged_speeds[1800.0].with_name("noise.csv"), dict(frame.items()))
+    with pytest.raises(InputError, match=r"noise\.csv: the baseline record's own speed "
+                                         r"cannot be confirmed.*no common speed"):
+        assess_records([logged_speeds[1800.0]], rpm=1800.0, baseline=noise,
+                       signatures=False, severity=False)

@@ -67,7 +67,9 @@ from enginehealth.inference.fingerprint import is_fingerprint, load_fingerprint
 from enginehealth.inference.signatures import SignatureLibrary
 from enginehealth.jobs.project import Project
 from enginehealth.measurement.processing import (
+    RPM_STEP,
     Analysed,
+    Speed,
     analyse_record,
     band_transform,
     measure_speed,
@@ -392,6 +394,42 @@ class BaselineCache:
         return value
 
 
+def _baseline_speed(rec: Any, rpm: float | None, records_rpm: float) -> Speed:
+    """The first guess at a baseline record's speed: its own pulse; else its ``rpm``
+    column, the typed ``--rpm`` or the records' speed, each only *told* (order tracking
+    must find it in the baseline's vibration, :func:`_analyse_baseline`): the typed speed
+    is the records', not necessarily the baseline's."""
+    if rec.find("pulse") is not None:
+        return measure_speed(rec, None)
+    if rec.find("rpm") is not None:
+        return dataclasses.replace(measure_speed(rec, None), told=True)
+    if rpm is not None:
+        return Speed(float(rpm), "--rpm", told=True)
+    return Speed(float(records_rpm), "the records' speed", told=True)
+
+
+def _analyse_baseline(rec: Any, samples_per_cycle: int, speed: Speed,
+                      records: Any) -> Analysed:
+    """A baseline record analysed at its own speed: from its pulse, or found by order
+    tracking from ``speed``; when the vibration shows a comb at another speed, tracked
+    from that one. Refused when its vibration confirms no speed (module docstring)."""
+    b = analyse_record(rec, samples_per_cycle=samples_per_cycle, speed=speed)
+    if not b.speed.confirmed and b.speed.shown_rpm is not None:
+        again = Speed(round(b.speed.shown_rpm / RPM_STEP) * RPM_STEP,
+                      "the comb of its vibration", told=True)
+        retry = analyse_record(rec, samples_per_cycle=samples_per_cycle, speed=again)
+        if retry.speed.confirmed:
+            return retry
+    if not b.speed.confirmed:
+        paths = ", ".join(dict.fromkeys(a.path for a in records))
+        raise InputError(
+            f"{rec.path}: the baseline record's own speed cannot be confirmed "
+            f"({b.speed.doubt}), so it has no common speed with {paths} to compare on; a "
+            "baseline record needs a tdc_pulse or rev_pulse column, or vibration whose "
+            "engine cycles order tracking finds near the speed given (--rpm)")
+    return b
+
+
 def _record_baseline(name: str, analysed: Analysed, target: Analysed) -> VibrationRecord:
     """An earlier record, on the target's grid, re-timed to the target's speed."""
     ratio = analysed.rpm / target.rpm
@@ -653,7 +691,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                                 f"{fp.n_cycles} cycles at {fp.rpm:g} rpm)")
     else:
         rec = read_record(baseline, **read_kw)
-        speed = measure_speed(rec, rpm)
+        speed = _baseline_speed(rec, rpm, next(iter(analysed.values())).rpm)
         base_checks: dict[str, str] | None = None
         stem = _safe_name(Path(baseline).stem)
         by_grid: dict[tuple[float, int], VibrationRecord] = {}
@@ -661,7 +699,8 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         for name, a in analysed.items():
             key = (a.rpm, a.samples_per_cycle)
             if key not in by_grid:
-                b = analyse_record(rec, samples_per_cycle=a.samples_per_cycle, speed=speed)
+                b = _analyse_baseline(rec, a.samples_per_cycle, speed, analysed.values())
+                speed = b.speed   # the speed found: the next grid re-times the same cycles
                 if base_checks is None:
                     base_checks = raw_sensor_checks(rec, b)
                     failed = {c: v for c, v in base_checks.items() if v != "ok"}

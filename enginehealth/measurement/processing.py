@@ -165,6 +165,12 @@ class Speed:
         False when a told speed is not what the record's vibration shows
         (:func:`track_speed`): the grid is then at a speed the engine may not have run
         at, and the diagnosis withholds its verdicts.
+    shown_rpm : float or None
+        With ``confirmed`` False: the speed of the comb of cycle harmonics the vibration
+        shows instead [rev/min], when it shows one.
+    doubt : str
+        With ``confirmed`` False: why (the record shows no comb near the told speed, or
+        a stronger one at another speed).
     """
 
     rpm: float
@@ -176,6 +182,8 @@ class Speed:
     tracked: bool = False
     told: bool = False
     confirmed: bool = True
+    shown_rpm: float | None = None
+    doubt: str = ""
 
 
 #: The told speed is also checked against the strongest comb within this fraction of it
@@ -753,9 +761,10 @@ def _tracked(record: Record, speed: Speed, samples_per_cycle: int, block: int, m
     found = tracking.track_cycles(signals, fs_w, speed.rpm, S, TRACKING_MIN_CYCLES,
                                   band_top_hz=band[3], band_low_hz=band[0])
     if speed.told:
-        doubt = _speed_doubt(signals, fs_w, speed, found, band[3])
+        doubt, shown = _speed_doubt(signals, fs_w, speed, found, band[3])
         if doubt:
-            return dataclasses.replace(speed, confirmed=False, warnings=speed.warnings + (
+            return dataclasses.replace(speed, confirmed=False, shown_rpm=shown, doubt=doubt,
+                                       warnings=speed.warnings + (
                 f"{where}: speed not confirmed: {doubt}; the verdicts against the baseline "
                 f"are withheld (not judged: speed not confirmed); give the speed the engine "
                 "ran at, or record with a tdc_pulse",)), signals
@@ -791,25 +800,27 @@ def _tracked(record: Record, speed: Speed, samples_per_cycle: int, block: int, m
 
 
 def _speed_doubt(signals: Sequence[np.ndarray], fs_hz: float, speed: Speed,
-                 found: tracking.Tracking | None, band_top_hz: float) -> str:
+                 found: tracking.Tracking | None, band_top_hz: float
+                 ) -> tuple[str, float | None]:
     """Why a told speed is not what the record shows ('' when it is): order tracking
     found no comb within ``tracking.SEARCH`` of it, or the strongest comb within
     :data:`SPEED_CHECK_SEARCH` lies outside that window and has more lines than the one
-    tracking found."""
+    tracking found; and the speed of that comb [rev/min] (None when there is none)."""
     rpm = speed.rpm
     wide, lines = tracking.comb_speed(signals, fs_hz, rpm, SPEED_CHECK_SEARCH, band_top_hz)
     elsewhere = (abs(wide / rpm - 1.0) > tracking.SEARCH
                  and lines >= tracking.MIN_LINE_FRACTION)
     shows = (f"its vibration shows a comb of cycle harmonics at {wide:.0f} rpm "
              f"({lines:.0%} of them lines)")
+    shown = wide if elsewhere else None
     if found is None:
         return (f"the record shows no cycle-periodic vibration within {tracking.SEARCH:.0%} "
                 f"of the {rpm:g} rpm given ({speed.source})"
-                + (f"; {shows}" if elsewhere else ""))
+                + (f"; {shows}" if elsewhere else "")), shown
     if elsewhere and lines > found.line_fraction:
         return (f"{shows}, not the {rpm:g} rpm given ({speed.source}), near which only "
-                f"{found.line_fraction:.0%} of the harmonics are lines")
-    return ""
+                f"{found.line_fraction:.0%} of the harmonics are lines"), shown
+    return "", None
 
 
 def _check_rate(record: Record) -> None:
