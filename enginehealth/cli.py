@@ -447,6 +447,8 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
             hours=hours, history=history, severity=severity, scheduler=scheduler)
     for text in assessed.warnings:
         click.echo(f"warning: {text}", err=True)
+    for text in assessed.failed.values():
+        click.echo(f"error: not judged: {text}", err=True)
     if not quiet:
         from enginehealth.reports.tables import console_summary
         for text in assessed.notes:
@@ -455,6 +457,11 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
         click.echo(console_summary(assessed.assessment))
         click.echo(likelihood_section(assessed.assessment, console=True), nl=False)
     _status(f"report written to {out}/ (summary.csv, fmea.md, one folder per record)", quiet)
+    if assessed.failed:  # a partial result is not a success: exit 1, saying which and why
+        total = len(assessed.records) + len(assessed.failed)
+        raise click.ClickException(
+            f"{len(assessed.failed)} of {total} record(s) could not be judged "
+            f"({', '.join(assessed.failed)}); the others are in the report")
 
 
 @cli.command(context_settings=CONTEXT)

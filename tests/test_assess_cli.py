@@ -422,6 +422,7 @@ def test_a_speed_the_record_does_not_show_is_not_confirmed_and_not_judged(runner
                               "--no-severity", "--out", str(out)])
     _no_traceback(res)
     assert "warning:" in res.output and "speed not confirmed" in res.output
+    assert res.exit_code == 0   # judged in part, as for an unknown crank phase; warned
     assert "not judged against the baseline (speed not confirmed)" in (
         out / "fmea.md").read_text()
 
@@ -458,3 +459,60 @@ def test_a_baseline_record_at_another_speed_is_refused_without_a_pulse(logged_sp
                                          r"cannot be confirmed.*no common speed"):
         assess_records([logged_speeds[1800.0]], rpm=1800.0, baseline=noise,
                        signatures=False, severity=False)
+
+
+def test_a_baseline_without_engine_cycles_is_named_not_called_silent(logged_speeds):
+    """Issue 25 item 4: a baseline whose synchronous part collapses at the record's speed
+    (here one of noise, analysed at it as the typed speed once made it) was "the baseline
+    is silent (0 mm/s)" though it reads mm/s: now the message names its file and says
+    what is wrong, no common speed."""
+    from enginehealth.inference.diagnosis import diagnose
+    from enginehealth.jobs.assess import record_of
+    from enginehealth.measurement.processing import analyse_record
+    from enginehealth.measurement.records import read_record
+
+    rec = analyse_record(read_record(logged_speeds[1800.0]), rpm=1800.0)
+    frame = pd.read_csv(logged_speeds[1800.0])
+    rng = np.random.default_rng(6)
+    for col in frame.columns[1:]:
+        frame[col] = rng.standard_normal(len(frame))
+    noise = write_csv(logged_speeds[1800.0].with_name("silent.csv"), dict(frame.items()))
+    base = analyse_record(read_record(noise), rpm=rec.rpm,
+                          samples_per_cycle=rec.samples_per_cycle, tracking_on=False)
+    with pytest.raises(InputError, match=r"silent\.csv: the baseline's piston shows no "
+                                         r"engine-synchronous vibration.*reads [0-9.]+ mm/s"
+                                         r".*no common speed"):
+        diagnose([record_of("now", rec)], {"now": record_of("then", base)},
+                 InferenceSettings.default())
+
+
+def test_one_record_its_baseline_refuses_fails_alone_and_the_exit_code_says_so(
+        runner, tmp_path):
+    """Issue 25 item 4: one record at another speed than the baseline ended the whole
+    batch. Now the others are judged and written, the refused one is named with its
+    reason (console and fmea.md), and the exit code is 1: not everything was judged."""
+    cols = ["piston_velocity_mm_s", "crankshaft_velocity_mm_s"]
+    earlier = synthetic(tmp_path / "earlier.csv", cols, rpm=1590.0, pulse=True, seed=1)
+    d = tmp_path / "logs"
+    d.mkdir()
+    for k in range(3):
+        synthetic(d / f"same-{k}.csv", cols, rpm=1610.0, pulse=True, seed=2 + k)
+    synthetic(d / "other.csv", cols, rpm=1400.0, pulse=True, seed=9)
+    got = assess_records(sorted(d.glob("*.csv")), baseline=earlier, signatures=False,
+                         severity=False)
+    assert list(dict.fromkeys(got.assessment.summary["scenario"])) == [
+        "same-0", "same-1", "same-2"]
+    assert list(got.failed) == ["other"]
+    assert "runs at 1590.1 rpm" in got.failed["other"] and "other.csv" in got.failed["other"]
+    out = tmp_path / "out"
+    res = runner.invoke(cli, ["assess", str(d), "--baseline", str(earlier), "--no-severity",
+                              "--out", str(out)])
+    _no_traceback(res)
+    assert res.exit_code == 1, res.output
+    assert "error: not judged:" in res.output and "other.csv" in res.output
+    assert "1 of 4 record(s) could not be judged (other)" in res.output
+    assert set(pd.read_csv(out / "summary.csv")["scenario"]) == {"same-0", "same-1",
+                                                                  "same-2"}
+    fmea = (out / "fmea.md").read_text()
+    assert "record other not judged:" in fmea and "more than 5%" in fmea
+

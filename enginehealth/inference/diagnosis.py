@@ -68,7 +68,7 @@ from enginehealth.inference.signatures import (
     SignatureLibrary,
     explain,
 )
-from enginehealth.inference.statistics import LevelVerdict
+from enginehealth.inference.statistics import SILENT_MM_S, LevelVerdict
 from enginehealth.inference.synchronous import SynchronousAverage, synchronous_average
 from enginehealth.signals.record import VibrationRecord
 
@@ -388,6 +388,15 @@ def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
     s = record.samples_per_cycle
     sync = {c: synchronous_average(band[c], s, f"{record.name}: {c}") for c in ok}
     base_sync = {c: synchronous_average(base_band[c], s, f"{baseline.name}: {c}") for c in ok}
+    known = baseline.provenance.get("sync_levels") or {}
+    for c in ok:
+        if is_measured(baseline) and c not in known and not base_sync[c].sync_rms > SILENT_MM_S:
+            raise InputError(
+                f"{baseline.provenance.get('path') or baseline.name}: the baseline's {c} "
+                f"shows no engine-synchronous vibration on the cycles of {record.name} "
+                f"({record.rpm:g} rpm) although it reads {base_features[c].vrms_mm_s:.3g} "
+                "mm/s over the whole band: not a silent sensor, the record and its baseline "
+                "have no common speed; compare records taken at the same speed")
     verdicts = level_verdicts(sync, base_sync,
                               baseline.provenance.get("source") == "simulation",
                               baseline.provenance.get("sync_levels"))

@@ -432,6 +432,14 @@ def _analyse_baseline(rec: Any, samples_per_cycle: int, speed: Speed,
 
 def _record_baseline(name: str, analysed: Analysed, target: Analysed) -> VibrationRecord:
     """An earlier record, on the target's grid, re-timed to the target's speed."""
+    _check_record_baseline(analysed, target)
+    retimed = dataclasses.replace(analysed, rpm=target.rpm, fs_hz=target.fs_hz)
+    return record_of(name, retimed)
+
+
+def _check_record_baseline(analysed: Analysed, target: Analysed) -> None:
+    """Refuse an earlier record as the target's baseline at another speed (beyond
+    :data:`BASELINE_SPEED_TOLERANCE`) or without a component the target measures."""
     ratio = analysed.rpm / target.rpm
     if abs(ratio - 1.0) > BASELINE_SPEED_TOLERANCE:
         raise InputError(
@@ -443,8 +451,6 @@ def _record_baseline(name: str, analysed: Analysed, target: Analysed) -> Vibrati
         raise InputError(f"{analysed.path}: baseline record has no column for "
                          f"{', '.join(missing)}, which {target.path} measures; a baseline "
                          "record must measure the same components")
-    retimed = dataclasses.replace(analysed, rpm=target.rpm, fs_hz=target.fs_hz)
-    return record_of(name, retimed)
 
 
 # --------------------------------------------------------------------------------------
@@ -500,6 +506,10 @@ class AssessedRecords:
         What was assumed or done, and doubts about the data.
     aligned : dict[str, VibrationRecord]
         Record name -> the record as judged (trimmed to start at firing TDC).
+    failed : dict[str, str]
+        Record name -> why it could not be judged (its baseline refused it: another
+        speed, another sensor set, no common speed); it has no rows, the others are
+        judged.
     """
 
     assessment: Assessment
@@ -510,6 +520,7 @@ class AssessedRecords:
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     aligned: dict[str, VibrationRecord] = field(default_factory=dict, repr=False)
+    failed: dict[str, str] = field(default_factory=dict)
 
     def meta(self) -> dict[str, Any]:
         """Entries for the report's ``meta`` (seeds, and one line per record)."""
@@ -518,6 +529,8 @@ class AssessedRecords:
         out: dict[str, Any] = {"seeds": seeds}
         for name, text in self.records.items():
             out[f"record {name}"] = text
+        for name, text in self.failed.items():
+            out[f"record {name} not judged"] = text
         for k, text in enumerate(self.notes, 1):
             out[f"note {k}"] = text
         for k, text in enumerate(self.warnings, 1):
@@ -639,6 +652,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                 progress(str(path))
 
     records = {n: record_of(n, a, checks[n]) for n, a in analysed.items()}
+    unjudged: dict[str, str] = {}  # record -> why it has no judgement (its baseline)
     baselines: dict[str, VibrationRecord] = {}
     base_views: dict[str, SimulationResult] = {}
     base_label: dict[str, str] = {}
@@ -673,13 +687,18 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         for name, a in analysed.items():
             comps = tuple(records[name].components)
             missing = [c for c in comps if c not in fp.components]
-            if missing:
-                raise InputError(f"{baseline}: the fingerprint has no {', '.join(missing)}, "
-                                 f"which {a.path} measures; make one with the same sensors")
+            if missing:  # this record only: the others are judged (issue 25 item 4)
+                unjudged[name] = (f"{baseline}: the fingerprint has no {', '.join(missing)}, "
+                                  f"which {a.path} measures; make one with the same sensors")
+                continue
             key = (a.rpm, a.fs_hz, a.n_cycles, comps)
             if key not in made:
-                b = fp.to_record(a.rpm, a.fs_hz, a.n_cycles,
-                                 name=_unique(f"baseline-{stem}", taken))
+                try:
+                    b = fp.to_record(a.rpm, a.fs_hz, a.n_cycles, name=f"baseline-{stem}")
+                except InputError as exc:
+                    unjudged[name] = f"{a.path}: {exc}"
+                    continue
+                b = dataclasses.replace(b, name=_unique(b.name, taken))
                 made[key] = dataclasses.replace(
                     b, velocity_mm_s={c: b.velocity_mm_s[c] for c in comps},
                     provenance={**b.provenance,
@@ -696,28 +715,40 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         stem = _safe_name(Path(baseline).stem)
         by_grid: dict[tuple[float, int], VibrationRecord] = {}
         several = len({(a.rpm, a.samples_per_cycle) for a in analysed.values()}) > 1
+        on_grid: dict[int, Analysed] = {}
         for name, a in analysed.items():
             key = (a.rpm, a.samples_per_cycle)
             if key not in by_grid:
-                b = _analyse_baseline(rec, a.samples_per_cycle, speed, analysed.values())
-                speed = b.speed   # the speed found: the next grid re-times the same cycles
-                if base_checks is None:
-                    base_checks = raw_sensor_checks(rec, b)
-                    failed = {c: v for c, v in base_checks.items() if v != "ok"}
-                    if failed:
-                        raise InputError(
-                            f"{rec.path}: the baseline record fails its sensor checks, so "
-                            "nothing can be compared with it: " + "; ".join(failed.values()))
+                if a.samples_per_cycle not in on_grid:
+                    b = _analyse_baseline(rec, a.samples_per_cycle, speed, analysed.values())
+                    speed = b.speed  # the speed found: the next grid re-times the same cycles
+                    if base_checks is None:
+                        base_checks = raw_sensor_checks(rec, b)
+                        failed = {c: v for c, v in base_checks.items() if v != "ok"}
+                        if failed:
+                            raise InputError(
+                                f"{rec.path}: the baseline record fails its sensor checks, "
+                                "so nothing can be compared with it: "
+                                + "; ".join(failed.values()))
+                        notes += list(b.notes)
+                        warns += list(b.warnings)
+                    on_grid[a.samples_per_cycle] = b
+                b = on_grid[a.samples_per_cycle]
+                try:  # another speed or sensor set: this record only (issue 25 item 4)
+                    _check_record_baseline(b, a)
+                except InputError as exc:
+                    unjudged[name] = str(exc)
+                    continue
                 bname = f"baseline-{stem}" + (f"-at-{a.rpm:g}rpm" if several else "")
                 by_grid[key] = _record_baseline(_unique(bname, taken), b, a)
-                if len(by_grid) == 1:
-                    notes += list(b.notes)
-                    warns += list(b.warnings)
             baselines[name] = by_grid[key]
             base_label[name] = (f"{baselines[name].name} (record {rec.path}, re-timed to "
                                 f"{a.rpm:g} rpm)")
         del rec
 
+    names = [n for n in names if n not in unjudged]
+    if not names:  # nothing left to judge: the reasons are the error
+        raise InputError("; ".join(dict.fromkeys(unjudged.values())))
     if isinstance(signatures, SignatureLibrary):
         library: SignatureLibrary | None = signatures
     else:
@@ -762,7 +793,9 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     lines = {n: _describe(n, analysed[n], base_label[n]) for n in names}
     return AssessedRecords(assessment, views, base_views, scenarios, lines,
                            list(dict.fromkeys(notes)), list(dict.fromkeys(warns)),
-                           dict(diagnosis.aligned))
+                           dict(diagnosis.aligned),
+                           {n: unjudged[n] for n in unjudged})
+
 
 
 def _calibration(diagnosis: Any) -> dict[str, tuple[float, str]]:

@@ -350,6 +350,8 @@ def trend(manifest: str | Path, *, project: Project | None = None,
                           "settings": settings, "runtime": runtime, "load": load}
     base_path = Path(baseline) if baseline is not None else _first_healthy(rows, kw)
     assessed = assess_records([r.path for r in rows], baseline=base_path, severity=False, **kw)
+    if assessed.failed:  # a trend needs every record of the manifest
+        raise InputError("; ".join(assessed.failed.values()))
     names = list(assessed.aligned)
     libraries = Libraries(params=project.params, settings=settings, runtime=runtime)
     summary = assessed.assessment.summary
