@@ -516,3 +516,31 @@ def test_one_record_its_baseline_refuses_fails_alone_and_the_exit_code_says_so(
     fmea = (out / "fmea.md").read_text()
     assert "record other not judged:" in fmea and "more than 5%" in fmea
 
+
+def test_a_fingerprint_gives_its_speed_to_a_record_without_one(runner, logged, logged_speeds,
+                                                               tmp_path):
+    """Issue 25 item 8: the --help example `assess today.csv --baseline engine1.json`
+    failed with "no engine speed" though the fingerprint holds it. Its speed is now the
+    told speed of a record without a pulse or rpm column, which the record must show: a
+    healthy record is judged and a piston fault flagged, a record at 1800 rpm against
+    the 1600 rpm fingerprint is not confirmed."""
+    fp = tmp_path / "engine1.json"
+    res = runner.invoke(cli, ["assess", str(logged["medium-rpm"]), "--rpm", "1600",
+                              "--save-baseline", str(fp), "--no-severity", "--out",
+                              str(tmp_path / "o1"), "-q"])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(cli, ["assess", str(logged["medium-rpm"]), "--baseline", str(fp),
+                              "--no-severity", "--out", str(tmp_path / "o2")])
+    assert res.exit_code == 0, res.output
+    assert "order tracking confirms a constant 1600 rpm (the speed of the fingerprint" in \
+        res.output and "engine1.json" in res.output
+    got = assess_records([logged["piston-fault"]], baseline=fp, signatures=False,
+                         severity=False)
+    assert bool(got.assessment.summary.set_index("component").loc["piston", "anomaly"])
+    other = assess_records([logged_speeds[1800.0]], baseline=fp, signatures=False,
+                           severity=False)
+    assert "speed not confirmed" in " ".join(other.warnings)
+    assert "fingerprint" in " ".join(other.warnings)
+    assert (other.assessment.summary["failure_mode"]
+            == "not judged: speed not confirmed").all()
+

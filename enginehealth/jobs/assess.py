@@ -214,18 +214,23 @@ def read_task(runtime: Any, item: tuple[str | Path, float | None, dict[str, Any]
               ) -> tuple[Analysed, dict[str, str]]:
     """Read, process and check one record: the task ``assess`` runs per record, here or
     on a Dask worker (``item``: the record's path or URL, ``--rpm``, the reader's keyword
-    arguments; ``runtime`` is not used). A URL is fetched with fsspec by the process that
-    reads it and reported under its URL."""
+    arguments, with ``"rpm_told_by"`` when the speed is not ``--rpm`` but another
+    source's, :func:`_told_speed`; ``runtime`` is not used). A URL is fetched with
+    fsspec by the process that reads it and reported under its URL."""
     from enginehealth.distributed import fetch_url, is_url
 
     source, rpm, read_kw = item
+    read_kw = dict(read_kw)
+    told_by = read_kw.pop("rpm_told_by", None)
     if not is_url(source):
         rec = read_record(source, **read_kw)
-        a = analyse_record(rec, rpm=rpm)
+        a = analyse_record(rec, rpm=None if told_by else rpm,
+                           speed=_told_speed(rec, rpm, told_by))
         return a, raw_sensor_checks(rec, a)
     with fetch_url(str(source)) as local:
         rec = read_record(local, **read_kw)
-        a = analyse_record(rec, rpm=rpm)
+        a = analyse_record(rec, rpm=None if told_by else rpm,
+                           speed=_told_speed(rec, rpm, told_by))
         checks = raw_sensor_checks(rec, a)
 
     def named(text: str) -> str:
@@ -234,6 +239,16 @@ def read_task(runtime: Any, item: tuple[str | Path, float | None, dict[str, Any]
     a = dataclasses.replace(a, path=str(source), notes=tuple(map(named, a.notes)),
                             warnings=tuple(map(named, a.warnings)))
     return a, {c: named(v) for c, v in checks.items()}
+
+
+def _told_speed(rec: Any, rpm: float | None, told_by: str | None) -> Speed | None:
+    """The speed of a record without a pulse or an ``rpm`` column of its own, ``told_by``
+    another source than ``--rpm`` (a fingerprint's speed): only told, so order tracking
+    must find it in the record. None otherwise (``--rpm``, or the record's own)."""
+    if told_by is None or rpm is None or rec.find("pulse") is not None \
+            or rec.find("rpm") is not None:
+        return None
+    return Speed(float(rpm), told_by, told=True)
 
 
 def _view_of(record: VibrationRecord) -> SimulationResult:
@@ -633,13 +648,18 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     inference = inference or InferenceSettings.default()
     runtime = runtime if runtime is not None else Runtime()
     read_kw = {"fs_hz": fs_hz, "channel_map": channel_map, "interpolate_gaps": interpolate_gaps}
+    fingerprint = load_fingerprint(baseline) if baseline is not None \
+        and is_fingerprint(baseline) else None
+    told: dict[str, Any] = {}
+    if rpm is None and fingerprint is not None:  # the speed the fingerprint was made at
+        told = {"rpm_told_by": f"the speed of the fingerprint {baseline}"}
     taken: set[str] = set(RESERVED_NAMES)  # the report's own files are not record names
     names = [_unique(_safe_name(source_stem(p)), taken) for p in paths]
     analysed: dict[str, Analysed] = {}
     notes: list[str] = []
     warns: list[str] = []
     checks: dict[str, dict[str, str]] = {}
-    items = [(p, rpm, read_kw) for p in paths]
+    items = [(p, fingerprint.rpm if told else rpm, {**read_kw, **told}) for p in paths]
     with session(scheduler) as client:  # the raw records stay where they are read
         done = map_with_runtime(read_task, items, runtime, jobs=max(1, jobs),
                                 scheduler=client)
@@ -677,8 +697,8 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
             scen, res = simulated[key]
             baselines[name], base_views[name] = res.record, res
             base_label[name] = f"{res.scenario} (the model's healthy engine at this speed)"
-    elif is_fingerprint(baseline):
-        fp = load_fingerprint(baseline)
+    elif fingerprint is not None:
+        fp = fingerprint
         stem = _safe_name(Path(baseline).stem)
         # the fingerprint resampled to each record's grid, length and sensor set: each
         # distinct one its own name (the diagnosis keeps bands by baseline name: two of

@@ -775,7 +775,8 @@ def _tracked(record: Record, speed: Speed, samples_per_cycle: int, block: int, m
             f"{speed.rpm:g} rpm ({speed.source}) is used",)), signals
     if found.max_shift_samples <= tracking.ADOPT_SAMPLES:
         return dataclasses.replace(speed, notes=speed.notes + (
-            f"{where}: order tracking confirms a constant {speed.rpm:g} rpm (cycle starts "
+            f"{where}: order tracking confirms a constant {speed.rpm:g} rpm "
+            f"({speed.source}; cycle starts "
             f"within {found.max_shift_samples:.2f} samples of it)",)), signals
     # the edges are times at the working rate's clock: the same seconds as the record's
     used = round(found.rpm / RPM_STEP) * RPM_STEP
