@@ -539,8 +539,15 @@ def _assess_fleet(records: tuple[str, ...], manifest: Path, *options: Any) -> No
             state = (f"risk {row['risk_score']} ({row['risk_label']}), {row['worst_component']}"
                      if row["status"] == "ok" else f"error: {row['error']}")
             click.echo(f"{row['rank'] or '-':>3} {row['engine_id']}: {state}")
+    n, failed = len(result.table), len(result.errors)
+    if failed:
+        click.echo(f"warning: {failed} of {n} engine(s) could not be assessed: "
+                   f"{', '.join(result.errors)} (the reasons are in {out}/fleet.md)", err=True)
     _status(f"fleet report written to {out}/ (fleet.md, fleet.csv, summary.csv, one folder "
             "per engine)", quiet)
+    if failed == n:  # nothing was judged: not a success
+        raise click.ClickException(f"no engine was assessed: all {n} engine(s) failed "
+                                   f"(see {out}/fleet.md)")
 
 
 #: Defaults and help of the sweep's axes (the axes themselves are the scenario fields

@@ -544,3 +544,35 @@ def test_a_fingerprint_gives_its_speed_to_a_record_without_one(runner, logged, l
     assert (other.assessment.summary["failure_mode"]
             == "not judged: speed not confirmed").all()
 
+
+def test_a_fleet_manifest_gives_the_speed_and_a_fleet_judged_nowhere_exits_1(
+        runner, logged, tmp_path):
+    """Issue 25 item 9: records without a pulse failed every engine with "give --rpm",
+    while --rpm is refused with --manifest, and a fleet of only failed engines exited 0.
+    Now an ``rpm`` column gives a record's speed (told: the record must show it), the
+    console says how many engines failed, and a fleet with none assessed exits 1."""
+    missing = tmp_path / "nowhere.csv"
+    manifest = tmp_path / "fleet.csv"
+    manifest.write_text("engine_id,record,date,running_hours,rpm\n"
+                        f"aux-1,{logged['medium-rpm']},2026-12-14,4100,1600\n"
+                        f"aux-2,{missing},2026-12-14,880,\n")
+    res = runner.invoke(cli, ["assess", "--manifest", str(manifest), "--out",
+                              str(tmp_path / "fleet")])
+    _no_traceback(res)
+    assert res.exit_code == 0, res.output
+    table = pd.read_csv(tmp_path / "fleet" / "fleet.csv", keep_default_na=False)
+    assert list(table["status"]) == ["ok", "error"], table["error"].tolist()
+    assert "1 of 2 engine(s) could not be assessed: aux-2" in res.output
+    manifest.write_text("engine_id,record,date,running_hours,rpm\n"
+                        f"aux-2,{missing},2026-12-14,880,\n"
+                        f"aux-3,{missing.with_name('gone.csv')},2026-12-14,10,1600\n")
+    res = runner.invoke(cli, ["assess", "--manifest", str(manifest), "--out",
+                              str(tmp_path / "none")])
+    _no_traceback(res)
+    assert res.exit_code == 1, res.output
+    assert "no engine was assessed: all 2 engine(s) failed" in res.output
+    manifest.write_text("engine_id,record,date,running_hours,rpm\n"
+                        f"aux-1,{logged['medium-rpm']},2026-12-14,4100,fast\n")
+    res = runner.invoke(cli, ["assess", "--manifest", str(manifest), "--out",
+                              str(tmp_path / "bad")])
+    assert res.exit_code == 1 and "line 2: column rpm: 'fast'" in res.output

@@ -563,7 +563,8 @@ def _describe(name: str, a: Analysed, baseline: str) -> str:
             f"cycles; measured: {comps}; baseline: {baseline}")
 
 
-def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
+def assess_records(paths: Sequence[str | Path], *,
+                   rpm: float | Mapping[str | Path, float] | None = None,
                    fs_hz: float | None = None, baseline: str | Path | None = None,
                    channel_map: str | Path | None = None, interpolate_gaps: bool = False,
                    params: Any = None, inference: Any = None, settings: Any = None,
@@ -584,8 +585,10 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     ----------
     paths : sequence of path
         Record files (see :func:`~enginehealth.measurement.records.expand_record_paths`).
-    rpm : float, optional
-        Engine speed [rev/min] for records without a pulse (and cross-check with one).
+    rpm : float or mapping of path to float, optional
+        Engine speed [rev/min] for records without a pulse (and cross-check with one);
+        a mapping gives it per record (keyed by the paths as given; a record it leaves
+        out has none), as a fleet manifest's ``rpm`` column does.
     fs_hz : float, optional
         Sample rate [Hz] of CSV records without ``time_s``.
     baseline : path, optional
@@ -659,7 +662,11 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     notes: list[str] = []
     warns: list[str] = []
     checks: dict[str, dict[str, str]] = {}
-    items = [(p, fingerprint.rpm if told else rpm, {**read_kw, **told}) for p in paths]
+    speeds = rpm if isinstance(rpm, Mapping) else None   # per record (a fleet manifest)
+    if speeds is not None:
+        rpm = None
+    items = [(p, fingerprint.rpm if told else speeds.get(p) if speeds is not None else rpm,
+              {**read_kw, **told}) for p in paths]
     with session(scheduler) as client:  # the raw records stay where they are read
         done = map_with_runtime(read_task, items, runtime, jobs=max(1, jobs),
                                 scheduler=client)

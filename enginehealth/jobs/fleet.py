@@ -9,7 +9,10 @@ any order; other columns are ignored) and one row per record:
 * ``record``: the record file (relative to the manifest's folder) or an fsspec URL
   (``s3://bucket/ship1/2026-12-14.csv``);
 * ``date``: the day the record was taken, ISO 8601 (``2026-12-14``);
-* ``running_hours``: the engine's hour meter then [h], 0 .. 1e6.
+* ``running_hours``: the engine's hour meter then [h], 0 .. 1e6;
+* ``rpm`` (optional column; a cell may be empty): the engine speed [rev/min] of a record
+  without a pulse or ``rpm`` column of its own, as ``--rpm`` is for ``assess`` (told,
+  so the record's vibration must show it).
 
 Each engine is one task, run in local processes by default or on a Dask cluster
 (``scheduler``): its records (in date order) are assessed together by
@@ -76,6 +79,7 @@ class FleetEntry:
     date: dt.date
     running_hours: float
     line: int
+    rpm: float | None = None
 
 
 @dataclass(frozen=True)
@@ -120,6 +124,26 @@ def _check_id(value: str, where: str) -> str:
     return value
 
 
+#: Range of the optional ``rpm`` column [rev/min] (the range ``--rpm`` accepts).
+RPM_RANGE = (1.0, 20_000.0)
+
+
+def _rpm_cell(text: str, at: str) -> float | None:
+    """The ``rpm`` cell of a manifest row: empty (None) or a speed in :data:`RPM_RANGE`."""
+    if not text:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    lo, hi = RPM_RANGE
+    if not lo <= value <= hi:
+        raise InputError(f"{at}: column rpm: {text!r} is not an engine speed in "
+                         f"[{lo:g}, {hi:g}] rpm (leave it empty for a record with a pulse "
+                         "or an rpm column)")
+    return value
+
+
 def parse_manifest(text: str, where: str = "manifest",
                    base: Path | None = None) -> list[FleetEntry]:
     """The rows of a manifest's text (module docstring), in file order.
@@ -155,6 +179,7 @@ def parse_manifest(text: str, where: str = "manifest",
         raise InputError(f"{where}: line 1: no column {', '.join(missing)}; the header must "
                          f"name {', '.join(MANIFEST_COLUMNS)}")
     col = {c: header.index(c) for c in MANIFEST_COLUMNS}
+    rpm_col = header.index("rpm") if "rpm" in header else None
     out: list[FleetEntry] = []
     try:
         for row in reader:
@@ -183,10 +208,11 @@ def parse_manifest(text: str, where: str = "manifest",
             if not lo <= hours <= hi:
                 raise InputError(f"{at}: column running_hours: {text_hours!r} is not a "
                                  f"number of hours in [{lo:g}, {hi:g}]")
+            rpm = _rpm_cell(row[rpm_col].strip(), at) if rpm_col is not None else None
             source: str | Path = record if is_url(record) else (
                 Path(record) if base is None or Path(record).is_absolute()
                 else base / record)
-            out.append(FleetEntry(engine, source, date, hours, line))
+            out.append(FleetEntry(engine, source, date, hours, line, rpm))
     except csv.Error as exc:
         raise InputError(f"{where}: line {reader.line_num}: not CSV ({exc})") from None
     if not out:
@@ -233,7 +259,9 @@ def engine_task(runtime: Runtime, job: EngineJob) -> EngineOutcome:
     """Assess one engine (a task: here, in a local process or on a Dask worker). A
     package error (a bad record) becomes the engine's error, naming the record."""
     try:
-        assessed = assess_records([e.record for e in job.entries], params=job.params,
+        speeds = {e.record: e.rpm for e in job.entries if e.rpm is not None}
+        assessed = assess_records([e.record for e in job.entries], rpm=speeds or None,
+                                  params=job.params,
                                   inference=job.inference, settings=job.settings,
                                   runtime=runtime, load=job.load, life=job.life)
     except EngineHealthError as exc:
