@@ -375,11 +375,14 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
                    "later --baseline FILE.")
 @click.option("--channel-map", "channel_map",
               type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="TOML channel map of WAV, TDMS, UFF, MAT or HDF5 records (default: "
-                   "RECORD.toml beside each).")
+              help="TOML channel map of CSV (header names), WAV, TDMS, UFF, MAT or HDF5 "
+                   "records (default for all but CSV: RECORD.toml beside each).")
 @click.option("--interpolate-gaps", is_flag=True,
               help="Fill short gaps (missing samples, empty cells) by linear interpolation "
                    "instead of refusing the record.")
+@click.option("--ignore-unknown-columns", is_flag=True,
+              help="CSV: leave out (with a note naming them) header columns that are not "
+                   "record columns, instead of refusing the file.")
 @_config_option
 @click.option("--out", "out", type=click.Path(path_type=Path),
               default=Path("enginehealth-assessment"), show_default=True,
@@ -399,7 +402,7 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
 def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
            baseline: Path | None, load: float | None, save_baseline: Path | None,
            channel_map: Path | None,
-           interpolate_gaps: bool,
+           interpolate_gaps: bool, ignore_unknown_columns: bool,
            config_path: Path | None, out: Path, hours: float | None, history: Path | None,
            severity: bool, manifest: Path | None, scheduler: str | None,
            quiet: bool) -> None:
@@ -443,7 +446,8 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
         assessed = run_assess(
             paths, project=project, out=out, rpm=rpm, fs_hz=fs_hz, baseline=baseline,
             channel_map=channel_map, interpolate_gaps=interpolate_gaps,
-            save_baseline_to=save_baseline, load=load, progress=lambda _p: bar.update(1),
+            ignore_unknown_columns=ignore_unknown_columns, save_baseline_to=save_baseline,
+            load=load, progress=lambda _p: bar.update(1),
             hours=hours, history=history, severity=severity, scheduler=scheduler)
     for text in assessed.warnings:
         click.echo(f"warning: {text}", err=True)

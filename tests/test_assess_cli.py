@@ -576,3 +576,53 @@ def test_a_fleet_manifest_gives_the_speed_and_a_fleet_judged_nowhere_exits_1(
     res = runner.invoke(cli, ["assess", "--manifest", str(manifest), "--out",
                               str(tmp_path / "bad")])
     assert res.exit_code == 1 and "line 2: column rpm: 'fast'" in res.output
+
+
+def test_a_logger_csv_through_a_channel_map_with_time_in_ms_and_extra_columns(runner,
+                                                                                tmp_path):
+    """Issue 25 item 11: --channel-map was silently ignored for CSV, a time column in ms
+    refused, any extra column refused. A channel map now reads a logger's header names
+    as columns in their units (g, m/s², mm/s; time in s or ms), the columns it leaves
+    out are named in a note, and --ignore-unknown-columns leaves out what is not a
+    column instead of refusing the file; the record reads as the same record written in
+    the column grammar."""
+    from enginehealth.measurement.records import read_record
+
+    cols = ["piston_accel_g", "crankshaft_accel_m_s2", "valve_train_velocity_mm_s"]
+    plain = synthetic(tmp_path / "plain.csv", cols)
+    frame = pd.read_csv(plain)
+    logger = pd.DataFrame({"Time [ms]": frame["time_s"] * 1000.0,
+                           "Ch1 (g)": frame["piston_accel_g"],
+                           "Ch2 (m/s2)": frame["crankshaft_accel_m_s2"],
+                           "Ch3 (mm/s)": frame["valve_train_velocity_mm_s"],
+                           "Status": np.ones(len(frame))})
+    log_csv = write_csv(tmp_path / "logger.csv", dict(logger.items()))
+    cmap = tmp_path / "logger.toml"
+    cmap.write_text('[channels."Time [ms]"]\ncolumn = "time_ms"\n'
+                    '[channels."Ch1 (g)"]\ncolumn = "piston_accel_g"\nfull_scale = 50.0\n'
+                    '[channels."Ch2 (m/s2)"]\ncolumn = "crankshaft_accel_m_s2"\n'
+                    '[channels."Ch3 (mm/s)"]\ncolumn = "valve_train_velocity_mm_s"\n')
+    a, b = read_record(plain), read_record(log_csv, channel_map=cmap)
+    assert b.fs_hz == pytest.approx(a.fs_hz, rel=1e-9)
+    assert [c.spec.column for c in b.channels] == cols
+    for x, y in zip(a.channels, b.channels, strict=True):
+        assert np.allclose(x.values, y.values, rtol=1e-9, atol=0.0)
+    assert b.channels[0].full_scale == pytest.approx(50.0 * 9.80665)
+    assert any("'Status'" in n and "ignored" in n for n in b.notes), b.notes
+    # without a map: the grammar's own time_ms; an extra column refused unless ignored
+    frame.insert(0, "time_ms", frame.pop("time_s") * 1000.0)
+    frame["temperature_c"] = 40.0
+    extra = write_csv(tmp_path / "extra.csv", dict(frame.items()))
+    res = runner.invoke(cli, ["assess", str(extra), "--rpm", "1600", "--out",
+                              str(tmp_path / "o1"), "-q"])
+    assert res.exit_code == 1 and "temperature_c" in res.output
+    assert "--ignore-unknown-columns" in res.output
+    c = read_record(extra, ignore_unknown_columns=True)
+    assert c.fs_hz == pytest.approx(a.fs_hz, rel=1e-9)
+    assert any("'temperature_c'" in n for n in c.notes)
+    res = runner.invoke(cli, ["assess", str(log_csv), "--channel-map", str(cmap), "--rpm",
+                              "1600", "--no-severity", "--out", str(tmp_path / "o2")])
+    assert res.exit_code == 0, res.output
+    assert "'Status'" in res.output
+    s = pd.read_csv(tmp_path / "o2" / "summary.csv")
+    assert list(s["component"]) == ["piston", "crankshaft", "valve_train"]

@@ -567,7 +567,8 @@ def assess_records(paths: Sequence[str | Path], *,
                    rpm: float | Mapping[str | Path, float] | None = None,
                    fs_hz: float | None = None, baseline: str | Path | None = None,
                    channel_map: str | Path | None = None, interpolate_gaps: bool = False,
-                   params: Any = None, inference: Any = None, settings: Any = None,
+                   ignore_unknown_columns: bool = False, params: Any = None,
+                   inference: Any = None, settings: Any = None,
                    knowledge: Any = None, runtime: Runtime | None = None,
                    load: float | None = None,
                    progress: Callable[[str], None] | None = None,
@@ -594,7 +595,11 @@ def assess_records(paths: Sequence[str | Path], *,
     baseline : path, optional
         An earlier record of the same engine to compare with instead of the model.
     channel_map : path, optional
-        WAV channel map for every WAV record (default: the ``.toml`` beside each).
+        Channel map for every record (WAV and the named formats: by default the
+        ``.toml`` beside each; CSV: header names -> columns, only when given).
+    ignore_unknown_columns : bool
+        CSV: leave out header names that are not columns (with a note) instead of
+        refusing the file.
     interpolate_gaps : bool
         Fill short gaps by linear interpolation instead of refusing the record.
     params : ParameterSet, optional
@@ -650,7 +655,8 @@ def assess_records(paths: Sequence[str | Path], *,
         raise InputError("no record to assess")
     inference = inference or InferenceSettings.default()
     runtime = runtime if runtime is not None else Runtime()
-    read_kw = {"fs_hz": fs_hz, "channel_map": channel_map, "interpolate_gaps": interpolate_gaps}
+    read_kw = {"fs_hz": fs_hz, "channel_map": channel_map, "interpolate_gaps": interpolate_gaps,
+               "ignore_unknown_columns": ignore_unknown_columns}
     fingerprint = load_fingerprint(baseline) if baseline is not None \
         and is_fingerprint(baseline) else None
     told: dict[str, Any] = {}
@@ -882,7 +888,8 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
            out: str | Path | None = "enginehealth-assessment", rpm: float | None = None,
            fs_hz: float | None = None, baseline: str | Path | None = None,
            channel_map: str | Path | None = None, interpolate_gaps: bool = False,
-           settings: Any = None, runtime: Runtime | None = None,
+           ignore_unknown_columns: bool = False, settings: Any = None,
+           runtime: Runtime | None = None,
            save_baseline_to: str | Path | None = None, load: float | None = None,
            progress: Callable[[str], None] | None = None, hours: float | None = None,
            history: str | Path | None = None, severity: bool = True,
@@ -917,7 +924,8 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
         check_output_file(save_baseline_to, "--save-baseline")
     assessed = assess_records(
         record_sources(paths), rpm=rpm, fs_hz=fs_hz, baseline=baseline,
-        channel_map=channel_map, interpolate_gaps=interpolate_gaps, params=project.params,
+        channel_map=channel_map, interpolate_gaps=interpolate_gaps,
+        ignore_unknown_columns=ignore_unknown_columns, params=project.params,
         inference=project.inference, settings=settings, runtime=runtime, load=load,
         progress=progress, life=life, severity=severity, scheduler=scheduler,
         baseline_cache=baseline_cache, signatures=signatures)

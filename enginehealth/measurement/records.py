@@ -70,7 +70,8 @@ __all__ = [
 
 def read_record(path: str | Path, fs_hz: float | None = None,
                 channel_map: str | Path | None = None,
-                interpolate_gaps: bool = False) -> Record:
+                interpolate_gaps: bool = False,
+                ignore_unknown_columns: bool = False) -> Record:
     """Read a record by its ending (:mod:`enginehealth.measurement.formats`).
 
     Parameters
@@ -86,6 +87,9 @@ def read_record(path: str | Path, fs_hz: float | None = None,
         Channel map (``--channel-map``); by default ``RECORD.toml`` beside the file.
     interpolate_gaps : bool
         Fill short gaps by linear interpolation (``--interpolate-gaps``).
+    ignore_unknown_columns : bool
+        CSV: leave out header names that are not columns, with a note
+        (``--ignore-unknown-columns``), instead of refusing the file.
 
     Raises
     ------
@@ -103,7 +107,7 @@ def read_record(path: str | Path, fs_hz: float | None = None,
     if format_of(path) == "wav" and fs_hz is not None:
         raise InputError(f"{path}: --fs applies to records without a sample rate, or "
                          "overrides a time column; a WAV file carries its own sample rate")
-    return read_by_format(path, fs_hz, channel_map, interpolate_gaps)
+    return read_by_format(path, fs_hz, channel_map, interpolate_gaps, ignore_unknown_columns)
 
 
 def _has_magic(text: str) -> bool:

@@ -38,11 +38,12 @@ def format_of(path: str | Path) -> str:
 
 
 def read_by_format(path: Path, fs_hz: float | None, channel_map: str | Path | None,
-                   interpolate_gaps: bool) -> Record:
+                   interpolate_gaps: bool, ignore_unknown_columns: bool = False) -> Record:
     """Read ``path`` with the reader of its format (see the module table).
 
     The readers are imported here, when a file of their format is read, so that the
-    optional libraries are needed only for their formats.
+    optional libraries are needed only for their formats. ``ignore_unknown_columns``
+    applies to CSV files (the named formats ignore unmapped channels anyway).
     """
     fmt = format_of(path)
     if fmt == "wav":
@@ -67,4 +68,5 @@ def read_by_format(path: Path, fs_hz: float | None, channel_map: str | Path | No
         return read_hdf5_record(path, channel_map, fs_hz, interpolate_gaps)
     from enginehealth.measurement.formats.csvfile import read_csv_record
 
-    return read_csv_record(path, fs_hz, interpolate_gaps)
+    return read_csv_record(path, fs_hz, interpolate_gaps, channel_map=channel_map,
+                           ignore_unknown_columns=ignore_unknown_columns)

@@ -189,6 +189,7 @@ def assemble(where: str, source_format: str, raw: Sequence[RawChannel],
     notes: list[str] = []
     warns: list[str] = []
     time = next((r for r, s, _ in used if s.kind == "time"), None)
+    time_scale = 1e-3 if any(s.kind == "time" and s.unit == "ms" for _, s, _ in used) else 1.0
     index = None
     missing = 0
     if fs_hz is not None:
@@ -199,10 +200,11 @@ def assemble(where: str, source_format: str, raw: Sequence[RawChannel],
                 "interval"
             warns.append(f"{where}: --fs {fs_hz:g} Hz overrides the time base of {source}")
             if time is not None:
-                t0 = float(time.values[0]) if np.isfinite(time.values[0]) else 0.0
+                t0 = float(time.values[0]) * time_scale if np.isfinite(time.values[0]) \
+                    else 0.0
     elif time is not None:
         base = TimeBase(where, time.name, interpolate_gaps)
-        index = base.feed(np.asarray(time.values, dtype=np.float64))
+        index = base.feed(np.asarray(time.values, dtype=np.float64) * time_scale)
         fs = base.finish()
         require_sample_rate(fs, where, f"from channel {time.name!r}")
         t0, missing = base.t0_s, base.missing

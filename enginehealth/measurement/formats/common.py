@@ -57,6 +57,8 @@ from enginehealth.errors import ConfigError, InputError
 
 #: Name of the time column [s].
 TIME_COLUMN = "time_s"
+#: Name of a time column in milliseconds (a logger's; converted to seconds on reading).
+TIME_MS_COLUMN = "time_ms"
 #: Name of the optional speed column [rev/min].
 RPM_COLUMN = "rpm"
 #: Reference-pulse columns and their pulses per 720-degree cycle.
@@ -72,6 +74,7 @@ UNIT_SPELLINGS: dict[str, tuple[str, ...]] = {
     "mm_s": ("mm/s", "mm*s^-1", "mms^-1", "mm_s"),
     "rpm": ("rpm", "rev/min", "1/min", "r/min", "min^-1"),
     "s": ("s", "sec", "second", "seconds"),
+    "ms": ("ms", "msec", "millisecond", "milliseconds"),
 }
 
 # --------------------------------------------------------------------------------------
@@ -93,7 +96,8 @@ class ColumnSpec:
     quantity : str or None
         ``"accel"`` or ``"velocity"`` for vibration columns.
     unit : str or None
-        ``"m_s2"``, ``"g"`` or ``"mm_s"`` as written in the name.
+        ``"m_s2"``, ``"g"`` or ``"mm_s"`` as written in the name; ``"ms"`` for a time
+        column in milliseconds (:data:`TIME_MS_COLUMN`).
     pulses_per_cycle : int
         For pulse columns: pulses per 720-degree cycle (1 or 2).
     """
@@ -108,7 +112,7 @@ class ColumnSpec:
 
 def valid_column_names() -> list[str]:
     """Every allowed column name (for messages and suggestions)."""
-    names = [TIME_COLUMN, RPM_COLUMN, *PULSE_COLUMNS]
+    names = [TIME_COLUMN, TIME_MS_COLUMN, RPM_COLUMN, *PULSE_COLUMNS]
     for c in COMPONENTS:
         for q, units in QUANTITY_UNITS.items():
             names += [f"{c}_{q}_{u}" for u in units]
@@ -117,7 +121,8 @@ def valid_column_names() -> list[str]:
 
 def allowed_text() -> str:
     endings = ", ".join(f"_{q}_{u}" for q, units in QUANTITY_UNITS.items() for u in units)
-    return (f"columns are {TIME_COLUMN}, {RPM_COLUMN}, {', '.join(PULSE_COLUMNS)} or "
+    return (f"columns are {TIME_COLUMN} (or {TIME_MS_COLUMN}), {RPM_COLUMN}, "
+            f"{', '.join(PULSE_COLUMNS)} or "
             f"<component>_<quantity>_<unit> with component one of {', '.join(COMPONENTS)} "
             f"and ending {endings}")
 
@@ -132,6 +137,8 @@ def parse_column(name: str, where: str) -> ColumnSpec:
     """
     if name == TIME_COLUMN:
         return ColumnSpec(name, "time")
+    if name == TIME_MS_COLUMN:
+        return ColumnSpec(name, "time", unit="ms")
     if name == RPM_COLUMN:
         return ColumnSpec(name, "rpm")
     if name in PULSE_COLUMNS:
@@ -170,7 +177,10 @@ def check_specs(specs: Sequence[ColumnSpec], where: str, has_fs: bool) -> None:
     pulses = [s.column for s in specs if s.kind == "pulse"]
     if len(pulses) > 1:
         raise InputError(f"{where}: give one reference pulse column, not {', '.join(pulses)}")
-    if TIME_COLUMN not in names and not has_fs:
+    times = [s.column for s in specs if s.kind == "time"]
+    if len(times) > 1:
+        raise InputError(f"{where}: give one time column, not {', '.join(times)}")
+    if not times and not has_fs:
         raise InputError(f"{where}: missing column {TIME_COLUMN!r} (time [s]); add it, or "
                          "give the sample rate with --fs")
 
@@ -294,7 +304,7 @@ def unit_key(spec: ColumnSpec) -> str | None:
     if spec.kind == "rpm":
         return "rpm"
     if spec.kind == "time":
-        return "s"
+        return "ms" if spec.unit == "ms" else "s"
     return None
 
 

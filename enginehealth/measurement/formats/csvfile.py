@@ -26,7 +26,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -37,12 +37,12 @@ from enginehealth.errors import InputError
 from enginehealth.fileio import open_regular
 from enginehealth.measurement.formats.common import (
     STANDARD_GRAVITY_M_S2,
-    TIME_COLUMN,
     Channel,
     ColumnSpec,
     Record,
     check_specs,
     first_line,
+    parse_channel_map,
     parse_column,
 )
 from enginehealth.measurement.validate import (
@@ -256,8 +256,39 @@ def _read_header(path: Path) -> list[str]:
         raise InputError(f"{path}: line 1: cannot read the header row ({exc})") from None
 
 
-def _locate_bad_cell(path: Path, names: list[str], chunk_rows: int) -> InputError:
-    """Find the first cell that is not a number (the slow path, only after a failure)."""
+def _header_specs(names: list[str], where: str, channel_map: str | Path | None,
+                  ignore_unknown: bool) -> tuple[dict[str, tuple[ColumnSpec, float | None]],
+                                                 list[str]]:
+    """Header name -> (column it is read as, full scale from the channel map or None),
+    and the header names left out. A name the channel map keys is read as its entry's
+    column; any other must be a column name; an unknown one is refused, unless a channel
+    map is given or ``ignore_unknown``: then it is left out (and named in a note)."""
+    mapped = parse_channel_map(channel_map, numbered=False) if channel_map is not None else {}
+    absent = [k for k in mapped if k not in names]
+    if absent:
+        raise InputError(f"{channel_map}: channels.{absent[0]!r}: {where} has no column "
+                         f"{absent[0]!r} (its header: {', '.join(map(repr, names))})")
+    out: dict[str, tuple[ColumnSpec, float | None]] = {}
+    ignored: list[str] = []
+    for name in names:
+        if name in mapped:
+            out[name] = (mapped[name].spec, mapped[name].full_scale)
+            continue
+        try:
+            out[name] = (parse_column(name, where), None)
+        except InputError as exc:
+            if channel_map is None and not ignore_unknown:
+                raise InputError(f"{exc} (or map the file's columns with --channel-map, or "
+                                 "leave unknown columns out with --ignore-unknown-columns)"
+                                 ) from None
+            ignored.append(name)
+    return out, ignored
+
+
+def _locate_bad_cell(path: Path, names: list[str], chunk_rows: int,
+                     check: list[str] | None = None) -> InputError:
+    """Find the first cell that is not a number (the slow path, only after a failure)
+    among the columns ``check`` (default: all)."""
     row0 = 1
     try:
         with _guarded(path, chunk_rows) as (fh, guard), \
@@ -265,7 +296,7 @@ def _locate_bad_cell(path: Path, names: list[str], chunk_rows: int) -> InputErro
                             encoding="utf-8-sig", header=0, names=names) as reader:
             for frame in reader:
                 guard.start_block()
-                for name in names:
+                for name in names if check is None else check:
                     s = frame[name]
                     num = pd.to_numeric(s.str.strip(), errors="coerce")
                     bad = np.flatnonzero(num.isna().to_numpy() & s.notna().to_numpy())
@@ -280,7 +311,9 @@ def _locate_bad_cell(path: Path, names: list[str], chunk_rows: int) -> InputErro
 
 
 def read_csv_record(path: str | Path, fs_hz: float | None = None,
-                    interpolate_gaps: bool = False, chunk_rows: int = CHUNK_ROWS) -> Record:
+                    interpolate_gaps: bool = False, chunk_rows: int = CHUNK_ROWS,
+                    channel_map: str | Path | None = None,
+                    ignore_unknown_columns: bool = False) -> Record:
     """Read and validate a CSV record.
 
     Parameters
@@ -297,6 +330,16 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
         (:mod:`enginehealth.measurement.validate`); otherwise they are refused.
     chunk_rows : int
         Rows parsed per block.
+    channel_map : path, optional
+        Channel map keyed by header names (``[channels."Ch1 (g)"] column =
+        "piston_accel_g"``, optional ``full_scale`` in the column's unit): a logger's
+        columns read as the column grammar's, in its units (``_accel_g``,
+        ``_accel_m_s2``, ``_velocity_mm_s``; ``time_s`` or ``time_ms``); header names
+        the map leaves out are read by their own name when they are columns, else left
+        out and named in a note.
+    ignore_unknown_columns : bool
+        Leave out (with a note naming them) header names that are not columns, instead
+        of refusing the file.
 
     Returns
     -------
@@ -314,31 +357,37 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
     if fs_hz is not None:
         require_sample_rate(float(fs_hz), where, "--fs")
     names = _read_header(path)
-    specs = [parse_column(n, where) for n in names]
+    columns, ignored = _header_specs(names, where, channel_map, ignore_unknown_columns)
+    specs = [spec for spec, _ in columns.values()]
     check_specs(specs, where, fs_hz is not None)
-    has_time = TIME_COLUMN in names
-    data_names = [n for n in names if n != TIME_COLUMN]
+    time_name = next((n for n, (sp, _) in columns.items() if sp.kind == "time"), None)
+    time_scale = 1e-3 if time_name is not None and columns[time_name][0].unit == "ms" else 1.0
+    has_time = time_name is not None
+    data_names = [n for n in columns if n != time_name]
+    kept = list(columns)
     capacity = _estimate_rows(path)
     ends = [np.nan, np.nan]  # first and last time stamp when --fs overrides time_s
 
     def read(na_filter: bool) -> tuple[_Columns, TimeBase | None, int]:
-        timebase = TimeBase(where, TIME_COLUMN, interpolate_gaps) \
-            if has_time and fs_hz is None else None
+        timebase = TimeBase(where, time_name, interpolate_gaps) \
+            if time_name is not None and fs_hz is None else None
         cols = _Columns(data_names, capacity)
         rows = 0
         ends[:] = [np.nan, np.nan]
         with _guarded(path, chunk_rows) as (fh, guard), \
                 pd.read_csv(fh, chunksize=chunk_rows, dtype=np.float64, engine="c",
                             encoding="utf-8-sig", header=0, names=names,
+                            usecols=kept if ignored else None,
                             na_filter=na_filter) as reader:
             for frame in reader:
                 guard.start_block()
                 values = {n: frame[n].to_numpy(dtype=np.float64) for n in data_names}
                 index = None
                 if timebase is not None:
-                    index = timebase.feed(frame[TIME_COLUMN].to_numpy(dtype=np.float64))
+                    index = timebase.feed(frame[time_name].to_numpy(dtype=np.float64)
+                                          * time_scale)
                 elif has_time and len(frame):
-                    stamps = frame[TIME_COLUMN].to_numpy(dtype=np.float64)
+                    stamps = frame[time_name].to_numpy(dtype=np.float64) * time_scale
                     ends[0] = stamps[0] if rows == 0 else ends[0]
                     ends[1] = stamps[-1]
                 rows += len(frame)
@@ -364,7 +413,7 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
     except OSError as exc:
         raise InputError(f"{where}: cannot read record ({exc.strerror or exc})") from None
     except (ValueError, OverflowError):
-        raise _locate_bad_cell(path, names, chunk_rows) from None
+        raise _locate_bad_cell(path, names, chunk_rows, kept) from None
     if rows == 0:
         raise InputError(f"{where}: no data rows after the header")
     notes: list[str] = []
@@ -372,7 +421,7 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
     override = None
     if timebase is not None:
         fs = timebase.finish()
-        require_sample_rate(fs, where, f"from column {TIME_COLUMN}")
+        require_sample_rate(fs, where, f"from column {time_name}")
         t0 = timebase.t0_s
         missing = timebase.missing
     else:
@@ -384,10 +433,14 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
             span = (last - first) / (rows - 1) if rows > 1 else np.nan
             mean = (f"; they give {1.0 / span:.7g} Hz on average" if np.isfinite(span)
                     and span > 0 else "")
-            override = (f"{where}: --fs {fs_hz:g} Hz overrides column {TIME_COLUMN} (its "
+            override = (f"{where}: --fs {fs_hz:g} Hz overrides column {time_name} (its "
                         f"time stamps are not used{mean})")
-    channels, warns, filled = _channels(cols, specs, where, fs, interpolate_gaps,
+    channels, warns, filled = _channels(cols, columns, where, fs, interpolate_gaps,
                                         lines=missing == 0)
+    if ignored:
+        notes.append(f"{where}: column(s) {', '.join(map(repr, ignored))} are not columns "
+                     + ("of the channel map or " if channel_map is not None else "")
+                     + "of the column grammar: ignored")
     if override is not None:
         warns.insert(0, override)
     total = missing + filled
@@ -401,26 +454,29 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
     return Record(where, fs, t0, tuple(channels), tuple(notes), tuple(warns), lines=True)
 
 
-def _channels(cols: _Columns, specs: Sequence[ColumnSpec], where: str, fs: float,
-              interpolate: bool, lines: bool) -> tuple[list[Channel], list[str], int]:
-    """Concatenate, check and convert each data column."""
+def _channels(cols: _Columns, columns: dict[str, tuple[ColumnSpec, float | None]],
+              where: str, fs: float, interpolate: bool, lines: bool
+              ) -> tuple[list[Channel], list[str], int]:
+    """Concatenate, check and convert each data column (header name -> column read as,
+    full scale in the column's unit or None)."""
     channels, warns, filled = [], [], 0
     word = "row" if lines else "sample"
-    for spec in specs:
+    for name, (spec, full_scale) in columns.items():
         if spec.kind == "time":
             continue
-        v = cols.column(spec.column)
+        v = cols.column(name)
+        label = name if name == spec.column else f"{name} (read as {spec.column})"
         if interpolate:
-            filled = max(filled, fill_nonfinite(v, where, spec.column, fs, lines=lines,
-                                                word=word))
+            filled = max(filled, fill_nonfinite(v, where, label, fs, lines=lines, word=word))
         else:
-            require_finite(v, where, spec.column, lines=lines)
-        require_bounded(v, where, spec.column, lines=lines, word=word)
+            require_finite(v, where, label, lines=lines)
+        require_bounded(v, where, label, lines=lines, word=word)
         if spec.kind == "vibration":
-            w = clipping_warning(v, where, spec.column, lines=lines)
+            w = clipping_warning(v, where, label, lines=lines)
             if w:
                 warns.append(w)
             if spec.unit == "g":
                 v *= STANDARD_GRAVITY_M_S2
-        channels.append(Channel(spec, v))
+                full_scale = None if full_scale is None else full_scale * STANDARD_GRAVITY_M_S2
+        channels.append(Channel(spec, v, full_scale=full_scale))
     return channels, warns, filled
