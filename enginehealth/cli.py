@@ -375,11 +375,14 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
                    "later --baseline FILE.")
 @click.option("--channel-map", "channel_map",
               type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="TOML channel map of WAV, TDMS, UFF, MAT or HDF5 records (default: "
-                   "RECORD.toml beside each).")
+              help="TOML channel map of CSV (header names), WAV, TDMS, UFF, MAT or HDF5 "
+                   "records (default for all but CSV: RECORD.toml beside each).")
 @click.option("--interpolate-gaps", is_flag=True,
               help="Fill short gaps (missing samples, empty cells) by linear interpolation "
                    "instead of refusing the record.")
+@click.option("--ignore-unknown-columns", is_flag=True,
+              help="CSV: leave out (with a note naming them) header columns that are not "
+                   "record columns, instead of refusing the file.")
 @_config_option
 @click.option("--out", "out", type=click.Path(path_type=Path),
               default=Path("enginehealth-assessment"), show_default=True,
@@ -399,7 +402,7 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
 def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
            baseline: Path | None, load: float | None, save_baseline: Path | None,
            channel_map: Path | None,
-           interpolate_gaps: bool,
+           interpolate_gaps: bool, ignore_unknown_columns: bool,
            config_path: Path | None, out: Path, hours: float | None, history: Path | None,
            severity: bool, manifest: Path | None, scheduler: str | None,
            quiet: bool) -> None:
@@ -443,10 +446,13 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
         assessed = run_assess(
             paths, project=project, out=out, rpm=rpm, fs_hz=fs_hz, baseline=baseline,
             channel_map=channel_map, interpolate_gaps=interpolate_gaps,
-            save_baseline_to=save_baseline, load=load, progress=lambda _p: bar.update(1),
+            ignore_unknown_columns=ignore_unknown_columns, save_baseline_to=save_baseline,
+            load=load, progress=lambda _p: bar.update(1),
             hours=hours, history=history, severity=severity, scheduler=scheduler)
     for text in assessed.warnings:
         click.echo(f"warning: {text}", err=True)
+    for text in assessed.failed.values():
+        click.echo(f"error: not judged: {text}", err=True)
     if not quiet:
         from enginehealth.reports.tables import console_summary
         for text in assessed.notes:
@@ -457,6 +463,11 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
         click.echo(console_summary(assessed.assessment))
         click.echo(likelihood_section(assessed.assessment, console=True), nl=False)
     _status(f"report written to {out}/ (summary.csv, fmea.md, one folder per record)", quiet)
+    if assessed.failed:  # a partial result is not a success: exit 1, saying which and why
+        total = len(assessed.records) + len(assessed.failed)
+        raise click.ClickException(
+            f"{len(assessed.failed)} of {total} record(s) could not be judged "
+            f"({', '.join(assessed.failed)}); the others are in the report")
 
 
 @cli.command(context_settings=CONTEXT)
@@ -606,8 +617,15 @@ def _assess_fleet(records: tuple[str, ...], manifest: Path, *options: Any) -> No
             state = (f"risk {row['risk_score']} ({row['risk_label']}), {row['worst_component']}"
                      if row["status"] == "ok" else f"error: {row['error']}")
             click.echo(f"{row['rank'] or '-':>3} {row['engine_id']}: {state}")
+    n, failed = len(result.table), len(result.errors)
+    if failed:
+        click.echo(f"warning: {failed} of {n} engine(s) could not be assessed: "
+                   f"{', '.join(result.errors)} (the reasons are in {out}/fleet.md)", err=True)
     _status(f"fleet report written to {out}/ (fleet.md, fleet.csv, summary.csv, one folder "
             "per engine)", quiet)
+    if failed == n:  # nothing was judged: not a success
+        raise click.ClickException(f"no engine was assessed: all {n} engine(s) failed "
+                                   f"(see {out}/fleet.md)")
 
 
 #: Defaults and help of the sweep's axes (the axes themselves are the scenario fields

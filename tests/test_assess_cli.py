@@ -364,3 +364,265 @@ def test_gap_interpolation_only_when_asked_and_reported(runner, tmp_path):
                               "--out", str(tmp_path / "b"), "-q"])
     assert res.exit_code == 0, res.output
     assert "interpolat" in (tmp_path / "b" / "fmea.md").read_text().lower()
+
+
+# ---------------------------------------------------------------------------------------
+# the engine's own records: a speed or a baseline the record does not confirm (issue 25)
+# ---------------------------------------------------------------------------------------
+
+def logger_record(result, path: Path, cycles: int = 20, fs: float = 25_600.0,
+                  noise: float = 0.02, start_s: float = 0.0123, seed: int = 4) -> Path:
+    """A simulated result as a logger in g writes it (issue 25's records): its periodic
+    cycles repeated to ``cycles``, resampled exactly to ``fs``, ``noise`` of each
+    channel's RMS, starting ``start_s`` into a cycle, no pulse."""
+    from enginehealth.measurement.processing import resample_periodic
+
+    rng = np.random.default_rng(seed)
+    reps = -(-(cycles + 1) // int(round(result.n_cycles)))   # one cycle more: the start
+    n_cycle = int(round(fs * 120.0 / result.rpm))
+    skip = int(round(start_s * fs))
+    cols: dict[str, np.ndarray] = {}
+    for c in COMPONENTS:
+        x = np.tile(result.acceleration_m_s2[c], reps)
+        x = resample_periodic(x, reps * int(round(result.n_cycles)) * n_cycle,
+                              result.fs_hz)[skip:skip + cycles * n_cycle] / 9.80665
+        cols[f"{c}_accel_g"] = x + noise * np.sqrt(np.mean(x ** 2)) * rng.standard_normal(
+            x.size)
+    return write_csv(path, {"time_s": np.arange(cycles * n_cycle) / fs, **cols})
+
+
+@pytest.fixture(scope="module")
+def logged(sims, tmp_path_factory):
+    d = tmp_path_factory.mktemp("logged")
+    return {n: logger_record(r, d / f"{n}-logged.csv") for n, r in sims.items()}
+
+
+def test_a_speed_the_record_does_not_show_is_not_confirmed_and_not_judged(runner, logged,
+                                                                          tmp_path):
+    """Issue 25 item 2: --rpm 1200 on a 1600 rpm record without a pulse gave a note and
+    an all-clear. Now a warning says the speed is not confirmed (and which speed the
+    vibration shows), and every part's verdict is withheld: no anomaly, state 'not
+    judged: speed not confirmed'. The right speed still judges the record."""
+    for name in ("piston-fault", "medium-rpm"):
+        got = assess_records([logged[name]], rpm=1200.0, settings=SETTINGS,
+                             signatures=False, severity=False)
+        text = " ".join(got.warnings)
+        assert "speed not confirmed" in text and "1200 rpm given" in text, got.warnings
+        assert "1600 rpm" in text or "1601 rpm" in text, text
+        s = got.assessment.summary
+        assert (s["failure_mode"] == "not judged: speed not confirmed").all(), s
+        assert not s["anomaly"].any()
+        assert s["vrms_mm_s"].gt(0).all() and s["zone"].isin(["Good", "Satisfactory"]).all()
+    right = assess_records([logged["piston-fault"]], rpm=1600.0, settings=SETTINGS,
+                           signatures=False, severity=False)
+    assert not right.warnings
+    assert bool(right.assessment.summary.set_index("component").loc["piston", "anomaly"])
+    out = tmp_path / "out"
+    res = runner.invoke(cli, ["assess", str(logged["medium-rpm"]), "--rpm", "1200",
+                              "--no-severity", "--out", str(out)])
+    _no_traceback(res)
+    assert "warning:" in res.output and "speed not confirmed" in res.output
+    assert res.exit_code == 0   # judged in part, as for an unknown crank phase; warned
+    assert "not judged against the baseline (speed not confirmed)" in (
+        out / "fmea.md").read_text()
+
+
+@pytest.fixture(scope="module")
+def logged_speeds(tmp_path_factory):
+    """Healthy engines at 1500 and 1800 rpm as a logger records them without a pulse."""
+    import dataclasses
+
+    d = tmp_path_factory.mktemp("speeds")
+    return {rpm: logger_record(simulate(dataclasses.replace(PRESETS["medium-rpm"], rpm=rpm,
+                                                            name=f"at-{rpm:g}"),
+                                        settings=SETTINGS), d / f"at-{rpm:g}.csv")
+            for rpm in (1500.0, 1800.0)}
+
+
+def test_a_baseline_record_at_another_speed_is_refused_without_a_pulse(logged_speeds):
+    """Issue 25 item 3: without a pulse, the typed --rpm was taken as the baseline
+    record's speed when order tracking did not confirm it, so a 1500 rpm baseline was
+    accepted for an 1800 rpm record. The baseline's speed is now its own (order tracking
+    finds its comb at 1500 rpm), and the documented refusal beyond 5 % follows."""
+    with pytest.raises(InputError, match=r"at-1500\.csv: baseline record runs at 1500 rpm, "
+                                         r".*at-1800\.csv at 1799\.6 rpm.*more than 5%"):
+        assess_records([logged_speeds[1800.0]], rpm=1800.0, baseline=logged_speeds[1500.0],
+                       signatures=False, severity=False)
+    # a baseline whose vibration shows no speed at all: refused, naming it, not judged
+    # at the typed speed
+    frame = pd.read_csv(logged_speeds[1800.0])
+    rng = np.random.default_rng(5)
+    for col in frame.columns[1:]:
+        frame[col] = rng.standard_normal(len(frame))
+    noise = write_csv(logged_speeds[1800.0].with_name("noise.csv"), dict(frame.items()))
+    with pytest.raises(InputError, match=r"noise\.csv: the baseline record's own speed "
+                                         r"cannot be confirmed.*no common speed"):
+        assess_records([logged_speeds[1800.0]], rpm=1800.0, baseline=noise,
+                       signatures=False, severity=False)
+
+
+def test_a_baseline_without_engine_cycles_is_named_not_called_silent(logged_speeds):
+    """Issue 25 item 4: a baseline whose synchronous part collapses at the record's speed
+    (here one of noise, analysed at it as the typed speed once made it) was "the baseline
+    is silent (0 mm/s)" though it reads mm/s: now the message names its file and says
+    what is wrong, no common speed."""
+    from enginehealth.inference.diagnosis import diagnose
+    from enginehealth.jobs.assess import record_of
+    from enginehealth.measurement.processing import analyse_record
+    from enginehealth.measurement.records import read_record
+
+    rec = analyse_record(read_record(logged_speeds[1800.0]), rpm=1800.0)
+    frame = pd.read_csv(logged_speeds[1800.0])
+    rng = np.random.default_rng(6)
+    for col in frame.columns[1:]:
+        frame[col] = rng.standard_normal(len(frame))
+    noise = write_csv(logged_speeds[1800.0].with_name("silent.csv"), dict(frame.items()))
+    base = analyse_record(read_record(noise), rpm=rec.rpm,
+                          samples_per_cycle=rec.samples_per_cycle, tracking_on=False)
+    with pytest.raises(InputError, match=r"silent\.csv: the baseline's piston shows no "
+                                         r"engine-synchronous vibration.*reads [0-9.]+ mm/s"
+                                         r".*no common speed"):
+        diagnose([record_of("now", rec)], {"now": record_of("then", base)},
+                 InferenceSettings.default())
+
+
+def test_one_record_its_baseline_refuses_fails_alone_and_the_exit_code_says_so(
+        runner, tmp_path):
+    """Issue 25 item 4: one record at another speed than the baseline ended the whole
+    batch. Now the others are judged and written, the refused one is named with its
+    reason (console and fmea.md), and the exit code is 1: not everything was judged."""
+    cols = ["piston_velocity_mm_s", "crankshaft_velocity_mm_s"]
+    earlier = synthetic(tmp_path / "earlier.csv", cols, rpm=1590.0, pulse=True, seed=1)
+    d = tmp_path / "logs"
+    d.mkdir()
+    for k in range(3):
+        synthetic(d / f"same-{k}.csv", cols, rpm=1610.0, pulse=True, seed=2 + k)
+    synthetic(d / "other.csv", cols, rpm=1400.0, pulse=True, seed=9)
+    got = assess_records(sorted(d.glob("*.csv")), baseline=earlier, signatures=False,
+                         severity=False)
+    assert list(dict.fromkeys(got.assessment.summary["scenario"])) == [
+        "same-0", "same-1", "same-2"]
+    assert list(got.failed) == ["other"]
+    assert "runs at 1590.1 rpm" in got.failed["other"] and "other.csv" in got.failed["other"]
+    out = tmp_path / "out"
+    res = runner.invoke(cli, ["assess", str(d), "--baseline", str(earlier), "--no-severity",
+                              "--out", str(out)])
+    _no_traceback(res)
+    assert res.exit_code == 1, res.output
+    assert "error: not judged:" in res.output and "other.csv" in res.output
+    assert "1 of 4 record(s) could not be judged (other)" in res.output
+    assert set(pd.read_csv(out / "summary.csv")["scenario"]) == {"same-0", "same-1",
+                                                                  "same-2"}
+    fmea = (out / "fmea.md").read_text()
+    assert "record other not judged:" in fmea and "more than 5%" in fmea
+
+
+def test_a_fingerprint_gives_its_speed_to_a_record_without_one(runner, logged, logged_speeds,
+                                                               tmp_path):
+    """Issue 25 item 8: the --help example `assess today.csv --baseline engine1.json`
+    failed with "no engine speed" though the fingerprint holds it. Its speed is now the
+    told speed of a record without a pulse or rpm column, which the record must show: a
+    healthy record is judged and a piston fault flagged, a record at 1800 rpm against
+    the 1600 rpm fingerprint is not confirmed."""
+    fp = tmp_path / "engine1.json"
+    res = runner.invoke(cli, ["assess", str(logged["medium-rpm"]), "--rpm", "1600",
+                              "--save-baseline", str(fp), "--no-severity", "--out",
+                              str(tmp_path / "o1"), "-q"])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(cli, ["assess", str(logged["medium-rpm"]), "--baseline", str(fp),
+                              "--no-severity", "--out", str(tmp_path / "o2")])
+    assert res.exit_code == 0, res.output
+    assert "order tracking confirms a constant 1600 rpm (the speed of the fingerprint" in \
+        res.output and "engine1.json" in res.output
+    got = assess_records([logged["piston-fault"]], baseline=fp, signatures=False,
+                         severity=False)
+    assert bool(got.assessment.summary.set_index("component").loc["piston", "anomaly"])
+    other = assess_records([logged_speeds[1800.0]], baseline=fp, signatures=False,
+                           severity=False)
+    assert "speed not confirmed" in " ".join(other.warnings)
+    assert "fingerprint" in " ".join(other.warnings)
+    assert (other.assessment.summary["failure_mode"]
+            == "not judged: speed not confirmed").all()
+
+
+def test_a_fleet_manifest_gives_the_speed_and_a_fleet_judged_nowhere_exits_1(
+        runner, logged, tmp_path):
+    """Issue 25 item 9: records without a pulse failed every engine with "give --rpm",
+    while --rpm is refused with --manifest, and a fleet of only failed engines exited 0.
+    Now an ``rpm`` column gives a record's speed (told: the record must show it), the
+    console says how many engines failed, and a fleet with none assessed exits 1."""
+    missing = tmp_path / "nowhere.csv"
+    manifest = tmp_path / "fleet.csv"
+    manifest.write_text("engine_id,record,date,running_hours,rpm\n"
+                        f"aux-1,{logged['medium-rpm']},2026-12-14,4100,1600\n"
+                        f"aux-2,{missing},2026-12-14,880,\n")
+    res = runner.invoke(cli, ["assess", "--manifest", str(manifest), "--out",
+                              str(tmp_path / "fleet")])
+    _no_traceback(res)
+    assert res.exit_code == 0, res.output
+    table = pd.read_csv(tmp_path / "fleet" / "fleet.csv", keep_default_na=False)
+    assert list(table["status"]) == ["ok", "error"], table["error"].tolist()
+    assert "1 of 2 engine(s) could not be assessed: aux-2" in res.output
+    manifest.write_text("engine_id,record,date,running_hours,rpm\n"
+                        f"aux-2,{missing},2026-12-14,880,\n"
+                        f"aux-3,{missing.with_name('gone.csv')},2026-12-14,10,1600\n")
+    res = runner.invoke(cli, ["assess", "--manifest", str(manifest), "--out",
+                              str(tmp_path / "none")])
+    _no_traceback(res)
+    assert res.exit_code == 1, res.output
+    assert "no engine was assessed: all 2 engine(s) failed" in res.output
+    manifest.write_text("engine_id,record,date,running_hours,rpm\n"
+                        f"aux-1,{logged['medium-rpm']},2026-12-14,4100,fast\n")
+    res = runner.invoke(cli, ["assess", "--manifest", str(manifest), "--out",
+                              str(tmp_path / "bad")])
+    assert res.exit_code == 1 and "line 2: column rpm: 'fast'" in res.output
+
+
+def test_a_logger_csv_through_a_channel_map_with_time_in_ms_and_extra_columns(runner,
+                                                                                tmp_path):
+    """Issue 25 item 11: --channel-map was silently ignored for CSV, a time column in ms
+    refused, any extra column refused. A channel map now reads a logger's header names
+    as columns in their units (g, m/s², mm/s; time in s or ms), the columns it leaves
+    out are named in a note, and --ignore-unknown-columns leaves out what is not a
+    column instead of refusing the file; the record reads as the same record written in
+    the column grammar."""
+    from enginehealth.measurement.records import read_record
+
+    cols = ["piston_accel_g", "crankshaft_accel_m_s2", "valve_train_velocity_mm_s"]
+    plain = synthetic(tmp_path / "plain.csv", cols)
+    frame = pd.read_csv(plain)
+    logger = pd.DataFrame({"Time [ms]": frame["time_s"] * 1000.0,
+                           "Ch1 (g)": frame["piston_accel_g"],
+                           "Ch2 (m/s2)": frame["crankshaft_accel_m_s2"],
+                           "Ch3 (mm/s)": frame["valve_train_velocity_mm_s"],
+                           "Status": np.ones(len(frame))})
+    log_csv = write_csv(tmp_path / "logger.csv", dict(logger.items()))
+    cmap = tmp_path / "logger.toml"
+    cmap.write_text('[channels."Time [ms]"]\ncolumn = "time_ms"\n'
+                    '[channels."Ch1 (g)"]\ncolumn = "piston_accel_g"\nfull_scale = 50.0\n'
+                    '[channels."Ch2 (m/s2)"]\ncolumn = "crankshaft_accel_m_s2"\n'
+                    '[channels."Ch3 (mm/s)"]\ncolumn = "valve_train_velocity_mm_s"\n')
+    a, b = read_record(plain), read_record(log_csv, channel_map=cmap)
+    assert b.fs_hz == pytest.approx(a.fs_hz, rel=1e-9)
+    assert [c.spec.column for c in b.channels] == cols
+    for x, y in zip(a.channels, b.channels, strict=True):
+        assert np.allclose(x.values, y.values, rtol=1e-9, atol=0.0)
+    assert b.channels[0].full_scale == pytest.approx(50.0 * 9.80665)
+    assert any("'Status'" in n and "ignored" in n for n in b.notes), b.notes
+    # without a map: the grammar's own time_ms; an extra column refused unless ignored
+    frame.insert(0, "time_ms", frame.pop("time_s") * 1000.0)
+    frame["temperature_c"] = 40.0
+    extra = write_csv(tmp_path / "extra.csv", dict(frame.items()))
+    res = runner.invoke(cli, ["assess", str(extra), "--rpm", "1600", "--out",
+                              str(tmp_path / "o1"), "-q"])
+    assert res.exit_code == 1 and "temperature_c" in res.output
+    assert "--ignore-unknown-columns" in res.output
+    c = read_record(extra, ignore_unknown_columns=True)
+    assert c.fs_hz == pytest.approx(a.fs_hz, rel=1e-9)
+    assert any("'temperature_c'" in n for n in c.notes)
+    res = runner.invoke(cli, ["assess", str(log_csv), "--channel-map", str(cmap), "--rpm",
+                              "1600", "--no-severity", "--out", str(tmp_path / "o2")])
+    assert res.exit_code == 0, res.output
+    assert "'Status'" in res.output
+    s = pd.read_csv(tmp_path / "o2" / "summary.csv")
+    assert list(s["component"]) == ["piston", "crankshaft", "valve_train"]

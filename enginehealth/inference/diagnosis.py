@@ -45,6 +45,7 @@ from enginehealth.inference.evidence import (
     KNOWN_PHASE,
     SECTOR_MIN_SNR,
     SECTOR_NOISE_ALPHA,
+    SPEED_NOT_CONFIRMED,
     PhaseInfo,
     ShapeTest,
     align_phase,
@@ -67,7 +68,7 @@ from enginehealth.inference.signatures import (
     SignatureLibrary,
     explain,
 )
-from enginehealth.inference.statistics import LevelVerdict
+from enginehealth.inference.statistics import SILENT_MM_S, LevelVerdict
 from enginehealth.inference.synchronous import SynchronousAverage, synchronous_average
 from enginehealth.signals.record import VibrationRecord
 
@@ -387,6 +388,15 @@ def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
     s = record.samples_per_cycle
     sync = {c: synchronous_average(band[c], s, f"{record.name}: {c}") for c in ok}
     base_sync = {c: synchronous_average(base_band[c], s, f"{baseline.name}: {c}") for c in ok}
+    known = baseline.provenance.get("sync_levels") or {}
+    for c in ok:
+        if is_measured(baseline) and c not in known and not base_sync[c].sync_rms > SILENT_MM_S:
+            raise InputError(
+                f"{baseline.provenance.get('path') or baseline.name}: the baseline's {c} "
+                f"shows no engine-synchronous vibration on the cycles of {record.name} "
+                f"({record.rpm:g} rpm) although it reads {base_features[c].vrms_mm_s:.3g} "
+                "mm/s over the whole band: not a silent sensor, the record and its baseline "
+                "have no common speed; compare records taken at the same speed")
     verdicts = level_verdicts(sync, base_sync,
                               baseline.provenance.get("source") == "simulation",
                               baseline.provenance.get("sync_levels"))
@@ -579,6 +589,32 @@ def _phase_withheld(component: str, anomaly: Anomaly, level: int) -> tuple[str, 
             "well enough to tell the failure mode: record with a once-per-cycle TDC pulse.")
 
 
+#: The failure-mode state of a component whose record does not show its told speed.
+SPEED_WITHHELD = "not judged: speed not confirmed"
+
+
+def _speed_withheld_anomaly(anomaly: Anomaly) -> Anomaly:
+    """An anomaly verdict withheld because the record's speed is not confirmed: no flag,
+    the measured levels kept, the explanation saying why."""
+    return replace(anomaly, flag=False, kind="none", sectors=(), amplitude=False,
+                   spread=False, explanation=(
+                       f"{anomaly.component}: not judged against the baseline — the record "
+                       "does not show the speed it was given, so its cycles, crank angles "
+                       "and baseline are in doubt (whole-band RMS "
+                       f"{anomaly.vrms_mm_s:.3f} mm/s, {anomaly.deviation_ratio:.2f} x the "
+                       "baseline's at the speed given)."))
+
+
+def _speed_withheld(component: str, level: int) -> tuple[str, str]:
+    from enginehealth.inference.risk import RISK_LEVELS
+
+    return (SPEED_WITHHELD,
+            f"{RISK_LEVELS[level].action} The {component.replace('_', ' ')} is not judged "
+            "against its baseline: the record does not show the engine speed it was given; "
+            "give the speed the engine ran at (--rpm), or record with a once-per-cycle TDC "
+            "pulse.")
+
+
 def _sensor_fault(record: VibrationRecord, component: str, f: Features, fb: Features,
                   ev: _MeasuredEvidence | None, extra: dict[str, Any]) -> Judgement:
     """The judgement of a channel that failed its sensor checks: none."""
@@ -682,6 +718,8 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
                 if phase[r.name].reliable else {}
             found = {c: _measured_anomaly(c, found[c], ev, phase[r.name], local.get(c))
                      for c in ok}
+            if phase[r.name] == SPEED_NOT_CONFIRMED:
+                found = {c: _speed_withheld_anomaly(a) for c, a in found.items()}
         else:
             local = {}
         changes = _sync_changes(found, ev, local) if ev is not None else None
@@ -721,6 +759,8 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
             if an.flag and not source and not phase[r.name].reliable:
                 match = None
                 mode, action = _phase_withheld(c, an, level)
+            if phase[r.name] == SPEED_NOT_CONFIRMED:
+                mode, action = _speed_withheld(c, level)
             fired = [("impact", name, s)
                      for name, s in _fired(fuzzy_impact.rule_strengths(np.array([vrms])))]
             fired += [("risk", name, s) for name, s in
@@ -749,6 +789,7 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
 
 __all__ = [
     "MAX_TRACE_POINTS",
+    "SPEED_WITHHELD",
     "TRACE_WINDOW_DEG",
     "Diagnosis",
     "Judgement",

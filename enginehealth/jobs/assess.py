@@ -62,11 +62,14 @@ from enginehealth import COMPONENTS, cycle
 from enginehealth.errors import InputError
 from enginehealth.fileio import check_output_dir, check_output_file
 from enginehealth.inference.diagnosis import diagnose
+from enginehealth.inference.evidence import SPEED_NOT_CONFIRMED
 from enginehealth.inference.fingerprint import is_fingerprint, load_fingerprint
 from enginehealth.inference.signatures import SignatureLibrary
 from enginehealth.jobs.project import Project
 from enginehealth.measurement.processing import (
+    RPM_STEP,
     Analysed,
+    Speed,
     analyse_record,
     band_transform,
     measure_speed,
@@ -173,6 +176,7 @@ def record_of(name: str, analysed: Analysed,
                     "cycles": analysed.n_cycles, "speed_source": analysed.speed.source,
                     "start_s": analysed.start_s, "columns": dict(analysed.columns),
                     "phase_source": phase_source(analysed),
+                    "speed_confirmed": bool(analysed.speed.confirmed),
                     "sensor_checks": dict(sensor_checks or {})},
     )
 
@@ -210,18 +214,23 @@ def read_task(runtime: Any, item: tuple[str | Path, float | None, dict[str, Any]
               ) -> tuple[Analysed, dict[str, str]]:
     """Read, process and check one record: the task ``assess`` runs per record, here or
     on a Dask worker (``item``: the record's path or URL, ``--rpm``, the reader's keyword
-    arguments; ``runtime`` is not used). A URL is fetched with fsspec by the process that
-    reads it and reported under its URL."""
+    arguments, with ``"rpm_told_by"`` when the speed is not ``--rpm`` but another
+    source's, :func:`_told_speed`; ``runtime`` is not used). A URL is fetched with
+    fsspec by the process that reads it and reported under its URL."""
     from enginehealth.distributed import fetch_url, is_url
 
     source, rpm, read_kw = item
+    read_kw = dict(read_kw)
+    told_by = read_kw.pop("rpm_told_by", None)
     if not is_url(source):
         rec = read_record(source, **read_kw)
-        a = analyse_record(rec, rpm=rpm)
+        a = analyse_record(rec, rpm=None if told_by else rpm,
+                           speed=_told_speed(rec, rpm, told_by))
         return a, raw_sensor_checks(rec, a)
     with fetch_url(str(source)) as local:
         rec = read_record(local, **read_kw)
-        a = analyse_record(rec, rpm=rpm)
+        a = analyse_record(rec, rpm=None if told_by else rpm,
+                           speed=_told_speed(rec, rpm, told_by))
         checks = raw_sensor_checks(rec, a)
 
     def named(text: str) -> str:
@@ -230,6 +239,16 @@ def read_task(runtime: Any, item: tuple[str | Path, float | None, dict[str, Any]
     a = dataclasses.replace(a, path=str(source), notes=tuple(map(named, a.notes)),
                             warnings=tuple(map(named, a.warnings)))
     return a, {c: named(v) for c, v in checks.items()}
+
+
+def _told_speed(rec: Any, rpm: float | None, told_by: str | None) -> Speed | None:
+    """The speed of a record without a pulse or an ``rpm`` column of its own, ``told_by``
+    another source than ``--rpm`` (a fingerprint's speed): only told, so order tracking
+    must find it in the record. None otherwise (``--rpm``, or the record's own)."""
+    if told_by is None or rpm is None or rec.find("pulse") is not None \
+            or rec.find("rpm") is not None:
+        return None
+    return Speed(float(rpm), told_by, told=True)
 
 
 def _view_of(record: VibrationRecord) -> SimulationResult:
@@ -390,8 +409,52 @@ class BaselineCache:
         return value
 
 
+def _baseline_speed(rec: Any, rpm: float | None, records_rpm: float) -> Speed:
+    """The first guess at a baseline record's speed: its own pulse; else its ``rpm``
+    column, the typed ``--rpm`` or the records' speed, each only *told* (order tracking
+    must find it in the baseline's vibration, :func:`_analyse_baseline`): the typed speed
+    is the records', not necessarily the baseline's."""
+    if rec.find("pulse") is not None:
+        return measure_speed(rec, None)
+    if rec.find("rpm") is not None:
+        return dataclasses.replace(measure_speed(rec, None), told=True)
+    if rpm is not None:
+        return Speed(float(rpm), "--rpm", told=True)
+    return Speed(float(records_rpm), "the records' speed", told=True)
+
+
+def _analyse_baseline(rec: Any, samples_per_cycle: int, speed: Speed,
+                      records: Any) -> Analysed:
+    """A baseline record analysed at its own speed: from its pulse, or found by order
+    tracking from ``speed``; when the vibration shows a comb at another speed, tracked
+    from that one. Refused when its vibration confirms no speed (module docstring)."""
+    b = analyse_record(rec, samples_per_cycle=samples_per_cycle, speed=speed)
+    if not b.speed.confirmed and b.speed.shown_rpm is not None:
+        again = Speed(round(b.speed.shown_rpm / RPM_STEP) * RPM_STEP,
+                      "the comb of its vibration", told=True)
+        retry = analyse_record(rec, samples_per_cycle=samples_per_cycle, speed=again)
+        if retry.speed.confirmed:
+            return retry
+    if not b.speed.confirmed:
+        paths = ", ".join(dict.fromkeys(a.path for a in records))
+        raise InputError(
+            f"{rec.path}: the baseline record's own speed cannot be confirmed "
+            f"({b.speed.doubt}), so it has no common speed with {paths} to compare on; a "
+            "baseline record needs a tdc_pulse or rev_pulse column, or vibration whose "
+            "engine cycles order tracking finds near the speed given (--rpm)")
+    return b
+
+
 def _record_baseline(name: str, analysed: Analysed, target: Analysed) -> VibrationRecord:
     """An earlier record, on the target's grid, re-timed to the target's speed."""
+    _check_record_baseline(analysed, target)
+    retimed = dataclasses.replace(analysed, rpm=target.rpm, fs_hz=target.fs_hz)
+    return record_of(name, retimed)
+
+
+def _check_record_baseline(analysed: Analysed, target: Analysed) -> None:
+    """Refuse an earlier record as the target's baseline at another speed (beyond
+    :data:`BASELINE_SPEED_TOLERANCE`) or without a component the target measures."""
     ratio = analysed.rpm / target.rpm
     if abs(ratio - 1.0) > BASELINE_SPEED_TOLERANCE:
         raise InputError(
@@ -403,8 +466,6 @@ def _record_baseline(name: str, analysed: Analysed, target: Analysed) -> Vibrati
         raise InputError(f"{analysed.path}: baseline record has no column for "
                          f"{', '.join(missing)}, which {target.path} measures; a baseline "
                          "record must measure the same components")
-    retimed = dataclasses.replace(analysed, rpm=target.rpm, fs_hz=target.fs_hz)
-    return record_of(name, retimed)
 
 
 # --------------------------------------------------------------------------------------
@@ -460,6 +521,10 @@ class AssessedRecords:
         What was assumed or done, and doubts about the data.
     aligned : dict[str, VibrationRecord]
         Record name -> the record as judged (trimmed to start at firing TDC).
+    failed : dict[str, str]
+        Record name -> why it could not be judged (its baseline refused it: another
+        speed, another sensor set, no common speed); it has no rows, the others are
+        judged.
     """
 
     assessment: Assessment
@@ -470,6 +535,7 @@ class AssessedRecords:
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     aligned: dict[str, VibrationRecord] = field(default_factory=dict, repr=False)
+    failed: dict[str, str] = field(default_factory=dict)
 
     def meta(self) -> dict[str, Any]:
         """Entries for the report's ``meta`` (seeds, and one line per record)."""
@@ -478,6 +544,8 @@ class AssessedRecords:
         out: dict[str, Any] = {"seeds": seeds}
         for name, text in self.records.items():
             out[f"record {name}"] = text
+        for name, text in self.failed.items():
+            out[f"record {name} not judged"] = text
         for k, text in enumerate(self.notes, 1):
             out[f"note {k}"] = text
         for k, text in enumerate(self.warnings, 1):
@@ -495,10 +563,12 @@ def _describe(name: str, a: Analysed, baseline: str) -> str:
             f"cycles; measured: {comps}; baseline: {baseline}")
 
 
-def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
+def assess_records(paths: Sequence[str | Path], *,
+                   rpm: float | Mapping[str | Path, float] | None = None,
                    fs_hz: float | None = None, baseline: str | Path | None = None,
                    channel_map: str | Path | None = None, interpolate_gaps: bool = False,
-                   params: Any = None, inference: Any = None, settings: Any = None,
+                   ignore_unknown_columns: bool = False, params: Any = None,
+                   inference: Any = None, settings: Any = None,
                    knowledge: Any = None, runtime: Runtime | None = None,
                    load: float | None = None,
                    progress: Callable[[str], None] | None = None,
@@ -516,14 +586,20 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
     ----------
     paths : sequence of path
         Record files (see :func:`~enginehealth.measurement.records.expand_record_paths`).
-    rpm : float, optional
-        Engine speed [rev/min] for records without a pulse (and cross-check with one).
+    rpm : float or mapping of path to float, optional
+        Engine speed [rev/min] for records without a pulse (and cross-check with one);
+        a mapping gives it per record (keyed by the paths as given; a record it leaves
+        out has none), as a fleet manifest's ``rpm`` column does.
     fs_hz : float, optional
         Sample rate [Hz] of CSV records without ``time_s``.
     baseline : path, optional
         An earlier record of the same engine to compare with instead of the model.
     channel_map : path, optional
-        WAV channel map for every WAV record (default: the ``.toml`` beside each).
+        Channel map for every record (WAV and the named formats: by default the
+        ``.toml`` beside each; CSV: header names -> columns, only when given).
+    ignore_unknown_columns : bool
+        CSV: leave out header names that are not columns (with a note) instead of
+        refusing the file.
     interpolate_gaps : bool
         Fill short gaps by linear interpolation instead of refusing the record.
     params : ParameterSet, optional
@@ -579,14 +655,24 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         raise InputError("no record to assess")
     inference = inference or InferenceSettings.default()
     runtime = runtime if runtime is not None else Runtime()
-    read_kw = {"fs_hz": fs_hz, "channel_map": channel_map, "interpolate_gaps": interpolate_gaps}
+    read_kw = {"fs_hz": fs_hz, "channel_map": channel_map, "interpolate_gaps": interpolate_gaps,
+               "ignore_unknown_columns": ignore_unknown_columns}
+    fingerprint = load_fingerprint(baseline) if baseline is not None \
+        and is_fingerprint(baseline) else None
+    told: dict[str, Any] = {}
+    if rpm is None and fingerprint is not None:  # the speed the fingerprint was made at
+        told = {"rpm_told_by": f"the speed of the fingerprint {baseline}"}
     taken: set[str] = set(RESERVED_NAMES)  # the report's own files are not record names
     names = [_unique(_safe_name(source_stem(p)), taken) for p in paths]
     analysed: dict[str, Analysed] = {}
     notes: list[str] = []
     warns: list[str] = []
     checks: dict[str, dict[str, str]] = {}
-    items = [(p, rpm, read_kw) for p in paths]
+    speeds = rpm if isinstance(rpm, Mapping) else None   # per record (a fleet manifest)
+    if speeds is not None:
+        rpm = None
+    items = [(p, fingerprint.rpm if told else speeds.get(p) if speeds is not None else rpm,
+              {**read_kw, **told}) for p in paths]
     with session(scheduler) as client:  # the raw records stay where they are read
         done = map_with_runtime(read_task, items, runtime, jobs=max(1, jobs),
                                 scheduler=client)
@@ -599,6 +685,7 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                 progress(str(path))
 
     records = {n: record_of(n, a, checks[n]) for n, a in analysed.items()}
+    unjudged: dict[str, str] = {}  # record -> why it has no judgement (its baseline)
     baselines: dict[str, VibrationRecord] = {}
     base_views: dict[str, SimulationResult] = {}
     base_label: dict[str, str] = {}
@@ -623,8 +710,8 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
             scen, res = simulated[key]
             baselines[name], base_views[name] = res.record, res
             base_label[name] = f"{res.scenario} (the model's healthy engine at this speed)"
-    elif is_fingerprint(baseline):
-        fp = load_fingerprint(baseline)
+    elif fingerprint is not None:
+        fp = fingerprint
         stem = _safe_name(Path(baseline).stem)
         # the fingerprint resampled to each record's grid, length and sensor set: each
         # distinct one its own name (the diagnosis keeps bands by baseline name: two of
@@ -633,13 +720,18 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
         for name, a in analysed.items():
             comps = tuple(records[name].components)
             missing = [c for c in comps if c not in fp.components]
-            if missing:
-                raise InputError(f"{baseline}: the fingerprint has no {', '.join(missing)}, "
-                                 f"which {a.path} measures; make one with the same sensors")
+            if missing:  # this record only: the others are judged (issue 25 item 4)
+                unjudged[name] = (f"{baseline}: the fingerprint has no {', '.join(missing)}, "
+                                  f"which {a.path} measures; make one with the same sensors")
+                continue
             key = (a.rpm, a.fs_hz, a.n_cycles, comps)
             if key not in made:
-                b = fp.to_record(a.rpm, a.fs_hz, a.n_cycles,
-                                 name=_unique(f"baseline-{stem}", taken))
+                try:
+                    b = fp.to_record(a.rpm, a.fs_hz, a.n_cycles, name=f"baseline-{stem}")
+                except InputError as exc:
+                    unjudged[name] = f"{a.path}: {exc}"
+                    continue
+                b = dataclasses.replace(b, name=_unique(b.name, taken))
                 made[key] = dataclasses.replace(
                     b, velocity_mm_s={c: b.velocity_mm_s[c] for c in comps},
                     provenance={**b.provenance,
@@ -651,32 +743,45 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                                 f"{fp.n_cycles} cycles at {fp.rpm:g} rpm)")
     else:
         rec = read_record(baseline, **read_kw)
-        speed = measure_speed(rec, rpm)
+        speed = _baseline_speed(rec, rpm, next(iter(analysed.values())).rpm)
         base_checks: dict[str, str] | None = None
         stem = _safe_name(Path(baseline).stem)
         by_grid: dict[tuple[float, int], VibrationRecord] = {}
         several = len({(a.rpm, a.samples_per_cycle) for a in analysed.values()}) > 1
+        on_grid: dict[int, Analysed] = {}
         for name, a in analysed.items():
             key = (a.rpm, a.samples_per_cycle)
             if key not in by_grid:
-                b = analyse_record(rec, samples_per_cycle=a.samples_per_cycle, speed=speed)
-                if base_checks is None:
-                    base_checks = raw_sensor_checks(rec, b)
-                    failed = {c: v for c, v in base_checks.items() if v != "ok"}
-                    if failed:
-                        raise InputError(
-                            f"{rec.path}: the baseline record fails its sensor checks, so "
-                            "nothing can be compared with it: " + "; ".join(failed.values()))
+                if a.samples_per_cycle not in on_grid:
+                    b = _analyse_baseline(rec, a.samples_per_cycle, speed, analysed.values())
+                    speed = b.speed  # the speed found: the next grid re-times the same cycles
+                    if base_checks is None:
+                        base_checks = raw_sensor_checks(rec, b)
+                        failed = {c: v for c, v in base_checks.items() if v != "ok"}
+                        if failed:
+                            raise InputError(
+                                f"{rec.path}: the baseline record fails its sensor checks, "
+                                "so nothing can be compared with it: "
+                                + "; ".join(failed.values()))
+                        notes += list(b.notes)
+                        warns += list(b.warnings)
+                    on_grid[a.samples_per_cycle] = b
+                b = on_grid[a.samples_per_cycle]
+                try:  # another speed or sensor set: this record only (issue 25 item 4)
+                    _check_record_baseline(b, a)
+                except InputError as exc:
+                    unjudged[name] = str(exc)
+                    continue
                 bname = f"baseline-{stem}" + (f"-at-{a.rpm:g}rpm" if several else "")
                 by_grid[key] = _record_baseline(_unique(bname, taken), b, a)
-                if len(by_grid) == 1:
-                    notes += list(b.notes)
-                    warns += list(b.warnings)
             baselines[name] = by_grid[key]
             base_label[name] = (f"{baselines[name].name} (record {rec.path}, re-timed to "
                                 f"{a.rpm:g} rpm)")
         del rec
 
+    names = [n for n in names if n not in unjudged]
+    if not names:  # nothing left to judge: the reasons are the error
+        raise InputError("; ".join(dict.fromkeys(unjudged.values())))
     if isinstance(signatures, SignatureLibrary):
         library: SignatureLibrary | None = signatures
     else:
@@ -716,12 +821,14 @@ def assess_records(paths: Sequence[str | Path], *, rpm: float | None = None,
                            for n in names if baseline is not None or n in calibrated})
     for n in names:
         ph = diagnosis.phase[n]
-        if ph.source not in ("pulse", "model"):
+        if ph.source not in ("pulse", "model", SPEED_NOT_CONFIRMED.source):  # that: a warning
             notes.append(f"{analysed[n].path}: crank phase {ph.source}: {ph.explanation}")
     lines = {n: _describe(n, analysed[n], base_label[n]) for n in names}
     return AssessedRecords(assessment, views, base_views, scenarios, lines,
                            list(dict.fromkeys(notes)), list(dict.fromkeys(warns)),
-                           dict(diagnosis.aligned))
+                           dict(diagnosis.aligned),
+                           {n: unjudged[n] for n in unjudged})
+
 
 
 def _calibration(diagnosis: Any) -> dict[str, tuple[float, str]]:
@@ -793,7 +900,8 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
            out: str | Path | None = "enginehealth-assessment", rpm: float | None = None,
            fs_hz: float | None = None, baseline: str | Path | None = None,
            channel_map: str | Path | None = None, interpolate_gaps: bool = False,
-           settings: Any = None, runtime: Runtime | None = None,
+           ignore_unknown_columns: bool = False, settings: Any = None,
+           runtime: Runtime | None = None,
            save_baseline_to: str | Path | None = None, load: float | None = None,
            progress: Callable[[str], None] | None = None, hours: float | None = None,
            history: str | Path | None = None, severity: bool = True,
@@ -828,7 +936,8 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
         check_output_file(save_baseline_to, "--save-baseline")
     assessed = assess_records(
         record_sources(paths), rpm=rpm, fs_hz=fs_hz, baseline=baseline,
-        channel_map=channel_map, interpolate_gaps=interpolate_gaps, params=project.measured_params,
+        channel_map=channel_map, interpolate_gaps=interpolate_gaps,
+        ignore_unknown_columns=ignore_unknown_columns, params=project.measured_params,
         inference=project.inference, settings=settings, runtime=runtime, load=load,
         progress=progress, life=life, severity=severity, scheduler=scheduler,
         baseline_cache=baseline_cache, signatures=signatures)
