@@ -28,7 +28,8 @@ PACKAGE = Path(enginehealth.__file__).resolve().parent
 LAYERS: dict[str, int] = {
     "__init__": 0, "errors": 0, "config": 0, "cycle": 0, "fileio": 0, "parallel": 0,
     "distributed": 0,
-    "signals": 1, "model": 2, "measurement": 2, "inference": 3, "reports": 4, "jobs": 5,
+    "signals": 1, "model": 2, "measurement": 2, "inference": 3, "calibration": 3, "reports": 4,
+    "jobs": 5,
     "cli": 6, "__main__": 7,
 }
 
