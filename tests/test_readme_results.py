@@ -1,5 +1,6 @@
-"""README's results table says what the golden report says (it is copied by hand, so a
-regenerated golden file must not leave the README behind)."""
+"""The results table ("What the report finds") says what the golden report says, in the
+README and on the documentation site's home page, docs/index.md (it is copied by hand, so
+a regenerated golden file must not leave either behind)."""
 
 from __future__ import annotations
 
@@ -7,13 +8,14 @@ import re
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 COMPONENTS = ("piston", "crankshaft", "camshaft", "timing_gear", "valve_train")
 
 
-def _readme_rows() -> dict[str, list[str]]:
-    text = (ROOT / "README.md").read_text()
+def _readme_rows(page: str = "README.md") -> dict[str, list[str]]:
+    text = (ROOT / page).read_text()
     section = text.split("## What the report finds", 1)[1].split("\n## ", 1)[0]
     rows = {}
     for line in section.splitlines():
@@ -23,9 +25,10 @@ def _readme_rows() -> dict[str, list[str]]:
     return rows
 
 
-def test_readme_table_matches_the_golden_summary():
+@pytest.mark.parametrize("page", ["README.md", "docs/index.md"])
+def test_readme_table_matches_the_golden_summary(page):
     golden = pd.read_csv(ROOT / "tests" / "golden" / "summary.csv")
-    rows = _readme_rows()
+    rows = _readme_rows(page)
     assert set(rows) == set(golden["scenario"])
     for scenario, group in golden.groupby("scenario"):
         by_component = group.set_index("component")
