@@ -5,7 +5,7 @@
 valve-train contacts) at the default and halved once and twice, and prints per preset
 and component the ISO-band velocity RMS [mm/s], the relative change per halving and the
 CVODES step count. ``python -m benchmarks.contacts tolerance`` compares the default
-tolerances with reltol 1e-11 / abstol 1e-8 (README, "How it is integrated").
+tolerances with reltol 1e-11 / abstol 1e-8 (docs/integration.md).
 """
 
 from __future__ import annotations

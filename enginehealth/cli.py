@@ -780,7 +780,7 @@ def monitor(source: str, rpm: float | None, fs_hz: float | None, channel_map: Pa
     SOURCE is - (stdin), a file still being written (followed like tail -f) or
     tcp://HOST:PORT. The stream is CSV lines with the column grammar of `assess`
     (header first), or raw interleaved float32 frames described by --channel-map.
-    Every update is one JSON line on stdout (schema in the README); a change of zone,
+    Every update is one JSON line on stdout (schema: docs/outputs.md); a change of zone,
     risk level, anomaly or sensor state is an event line with its reason. On a
     terminal a compact live table is shown instead (--json for the lines). A run that
     ends without judging a single window exits 1 and says why.

@@ -1,7 +1,7 @@
-"""The layout the README's "Architecture" paragraph describes, checked on the imports.
+"""The layout docs/development.md, "Architecture", describes, checked on the imports.
 
 Data flows one way; a module may import only from its own layer or the layers below
-(README, Architecture)::
+(docs/development.md, Architecture)::
 
     base (errors, config, cycle, fileio, parallel, distributed)
       < signals (the record type, the ISO band)

@@ -248,7 +248,7 @@ def test_user_fault_without_baseline_is_compared_with_its_healthy_twin(runner, t
 
 
 def test_progress_bar_on_a_terminal_only(monkeypatch):
-    """README: a progress bar on a terminal; --quiet silences it; never in a pipe."""
+    """docs/guarantees.md: a progress bar on a terminal; --quiet silences it; never in a pipe."""
     import io
     import sys
 

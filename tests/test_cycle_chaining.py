@@ -11,7 +11,7 @@ right:
   the cycle index left at 0 (time restarting each cycle) the second cycle is far off,
   so the check can fail;
 * at the default tolerance the ISO RMS of both agree within the tolerance target 1e-3
-  (README "How it is integrated");
+  (docs/integration.md);
 * a run is the same run continued: one warm-up cycle + one kept cycle is, bit for bit,
   the second cycle of two kept cycles (same calls, same bits); and a cache hit, a
   cold compile and the interpreter give equal bits.

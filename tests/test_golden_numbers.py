@@ -30,7 +30,7 @@ from enginehealth.reports.assessment import sector_columns
 
 GOLDEN = Path(__file__).parent / "golden"
 PRESETS = ("high-rpm", "medium-rpm", "low-rpm", "piston-fault", "crankshaft-fault")
-#: Baseline of each preset (README "Scenarios": healthy presets are their own reference,
+#: Baseline of each preset (docs/scenarios.md: healthy presets are their own reference,
 #: the faults run at 1600 rpm against medium-rpm).
 BASELINE = {"high-rpm": "high-rpm", "medium-rpm": "medium-rpm", "low-rpm": "low-rpm",
             "piston-fault": "medium-rpm", "crankshaft-fault": "medium-rpm"}

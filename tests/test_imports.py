@@ -1,5 +1,5 @@
 """Start-up: the command line and the report path leave the heavy plotting imports to
-the functions that plot (README, Performance). Checked in a fresh interpreter."""
+the functions that plot (docs/performance.md). Checked in a fresh interpreter."""
 
 from __future__ import annotations
 

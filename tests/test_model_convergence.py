@@ -2,10 +2,10 @@
 
 * The rounded edges of the contact laws: halving every edge half-width (the clearance
   laws' ``backlash_smoothing`` and the valve train's ``contact_smoothing_m`` together)
-  moves no component's ISO RMS by 2 % (README, "Contact laws": the full runs move by
+  moves no component's ISO RMS by 2 % (docs/contacts.md: the full runs move by
   0.12 % at most).
-* The tolerances: the default run is within 1e-3 of a run at reltol 1e-10 (README, "How
-  it is integrated": 3.2e-4 at most over the presets' 11 cycles).
+* The tolerances: the default run is within 1e-3 of a run at reltol 1e-10
+  (docs/integration.md: 3.2e-4 at most over the presets' 11 cycles).
 
 Short runs (2 warm-up + 2 kept cycles) of the presets where the contacts work hardest:
 the crankshaft fault (journal knock, largest tolerance deviation) and the piston fault

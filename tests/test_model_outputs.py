@@ -1,6 +1,6 @@
 """The sensor-equivalent outputs are the documented combinations of the states.
 
-README "Where each vibration is measured" and "Calibration" give the formulas and the
+docs/model.md ("Where each vibration is measured") and docs/parameters.md give the formulas and the
 five path gains; here they are checked on a random state against the states themselves
 (scaled by the documented STATE_SCALES), independently of the output expressions.
 """
@@ -15,8 +15,8 @@ import pytest
 from enginehealth.model.engine import STATE_NAMES, STATE_SCALES, EngineModel
 from enginehealth.model.parameters import ParameterSet
 
-#: README, Calibration: the transmission-path gains (camshaft, timing gear and valve
-#: train re-set at 1600 rpm with the contact laws of issue 13).
+#: docs/parameters.md, Calibration: the transmission-path gains (camshaft, timing gear and
+#: valve train re-set at 1600 rpm with the contact laws of issue 13, CHANGELOG.md).
 GAINS = {"piston": 0.04, "crankshaft": 0.055, "camshaft": 0.17, "timing_gear": 0.065,
          "valve_train": 0.11}
 

@@ -3,7 +3,7 @@
 Streams are the model's own accelerations with 2 % white sensor noise and a TDC pulse, as
 a logger would send them. Independent expectations: a fault spliced in at a known cycle
 boundary is where the piston fault starts (by construction), and the piston preset is the
-piston's fault (README: x1.98 its healthy level); the healthy part is the model's healthy
+piston's fault (x1.98 its healthy level); the healthy part is the model's healthy
 engine, so nothing about it may raise an event; a channel that reads exactly zero is a
 dead sensor (``sensor_check.check_dead``); the hysteresis rules are stated in
 ``enginehealth.jobs.monitor`` and checked on values placed around a limit.

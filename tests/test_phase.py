@@ -18,7 +18,8 @@ from enginehealth.inference.synchronous import synchronous_average
 S = 240
 STEP = 720.0 / S
 #: (crank angle [deg], relative amplitude) of the impulsive events: combustion near firing
-#: TDC, exhaust opening, intake opening, exhaust closing, intake closing (README valve timing).
+#: TDC, exhaust opening, intake opening, exhaust closing, intake closing (docs/model.md,
+#: valve trains).
 EVENTS = ((8.0, 3.0), (135.0, 1.0), (345.0, 0.8), (372.0, 1.2), (580.0, 0.9))
 
 

@@ -306,7 +306,7 @@ def test_pulse_amplitude_without_angles_is_rejected(force_key, angles_key):
 
 
 def test_fault_presets_are_the_documented_degradation():
-    """README Scenarios table: piston damping x0.3 and skirt clearance x2 (rough contact
+    """docs/scenarios.md table: piston damping x0.3 and skirt clearance x2 (rough contact
     135-360 deg); crankshaft damping x0.3 and bearing clearance x2.5; both at 1600 rpm
     against medium-rpm."""
     base = ParameterSet.default()

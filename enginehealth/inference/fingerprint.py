@@ -3,7 +3,7 @@
 A :class:`Fingerprint` is made once from a record of the engine when it is known to be
 healthy (commissioning, after an overhaul) and kept in a small JSON file; later records
 are then compared with the engine's *own* baseline rather than with the model, whose
-levels are calibrated at one point only (README, *Calibration*).
+levels are calibrated at one point only (docs/parameters.md, *Calibration*).
 
 What it holds
 -------------

@@ -131,7 +131,7 @@ __all__ = [
 
 def line_schema() -> dict[str, Any]:
     """JSON Schema (draft 2020-12) of every line ``monitor`` prints: an ``update`` or an
-    ``event`` (README "Live monitoring" documents the fields)."""
+    ``event`` (docs/outputs.md, "Monitor lines", documents the fields)."""
     num = {"type": ["number", "null"]}
     comp = {
         "type": "object",

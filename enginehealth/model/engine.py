@@ -76,7 +76,7 @@ the production numbers bit for bit (multiplying by 1.0 and adding 0.0 are exact)
 Outputs: sensor-equivalent vibration
 ------------------------------------
 Each component's vibration is the deviation from kinematic motion, times a calibrated
-transmission-path gain to the point a casing accelerometer would sit (README,
+transmission-path gain to the point a casing accelerometer would sit (docs/parameters.md,
 "Calibration"):
 
 * ``piston``: ``(u' + y') / sqrt 2`` -- cylinder block, sensor axis at 45 deg between the

@@ -9,7 +9,7 @@ the key (``"crank_radius_m"``), SI throughout. Sources follow ``shared/domain.md
 * ``literature``-- a published correlation, named in the note (Chen-Flynn friction),
 * ``estimate``  -- engineering judgement (domain.md §2), to be replaced by better data,
 * ``calibrated``-- chosen so that the model reproduces the source study's qualitative
-  results (README, "Calibration").
+  results (docs/parameters.md, "Calibration").
 
 A :class:`ParameterSet` is immutable; :meth:`ParameterSet.with_overrides` returns a new,
 validated set, and :meth:`ParameterSet.from_toml_table` reads ``[parameters.<group>]``.

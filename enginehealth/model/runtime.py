@@ -94,8 +94,7 @@ def build_cycle_integrator(model: EngineModel, settings: SimulationSettings) -> 
     Measured against the whole-grid call (``python -m benchmarks.integrators cycles``):
     with the CVODES restart at each cycle start the step count stays within 1 % (either
     way), CPU time is 1.01x (median, report grid) and 1.08x (sweep grid), and results
-    agree with the whole-grid integrator to the integrator's tolerance (README "How it
-    is integrated").
+    agree with the whole-grid integrator to the integrator's tolerance (docs/integration.md).
     """
     t, x, p = model.rhs.sx_in()
     s = ca.SX.sym("s")

@@ -13,8 +13,7 @@ in. The compiled integrator therefore does not depend on the run's length: one
 cache entry serves every ``cycles`` / ``warmup_cycles`` (issue 14). Chaining instead of
 one whole-grid call restarts CVODES at each cycle start; measured
 (``python -m benchmarks.integrators cycles``), that changes the step count by under
-1 % and the results at the integrator-tolerance level only (README "How it is
-integrated").
+1 % and the results at the integrator-tolerance level only (docs/integration.md).
 
 The integrator and the output function are compiled to C and cached on disk when a C
 compiler is available (:mod:`enginehealth.model.compiled`: same bits as CasADi's
@@ -73,7 +72,7 @@ class SimulationSettings:
         CVODES linear multistep method, ``"adams"`` (default) or ``"bdf"``, both with
         Newton iteration. Measured at the default tolerances (reltol 1e-6, abstol 1e-3)
         against reltol 1e-11 / abstol 1e-8 with Adams (``python -m benchmarks.contacts
-        tolerance``, README "How it is integrated"): every preset's ISO RMS within
+        tolerance``, docs/integration.md): every preset's ISO RMS within
         3.2e-4 (spring-fatigue; the five report presets 3.5e-5 to 7.4e-5; one cycle
         per call, see :func:`integrate_cycles`). Every preset converges; none is
         chaotic at these tolerances.

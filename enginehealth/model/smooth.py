@@ -10,7 +10,7 @@ them a quartic blend whose slope rises 0 -> 1 as the cubic smoothstep ``3 s^2 - 
 (``s = (z + eps) / (2 eps)``), so the force is C2 (continuous force, stiffness and
 stiffness rate). Nothing acts across the gap but the stated oil-film damping; the
 smoothing is a rounding of the edge only, and the results converge as ``eps`` -> 0
-(README, "Contact laws"). Every law has a closed-form potential, so the energy of the
+(docs/contacts.md). Every law has a closed-form potential, so the energy of the
 undamped system can be checked.
 
 :func:`ramp` (the square-root smooth max, an algebraic tail ``eps^2 / (4 |z|)`` below
@@ -156,7 +156,7 @@ def clearance_contact(z: Any, z_dot: Any, gap: Any, stiffness: Any, contact_damp
         Damping ``c_oil`` of the oil in the gap, everywhere [N s/m].
     smoothing : float or casadi.SX
         Half-width of the rounded edge as a fraction of ``gap`` [-], below 1/2 (a small
-        fraction: halving it must not move the results, README "Contact laws").
+        fraction: halving it must not move the results, docs/contacts.md).
 
     Returns
     -------
