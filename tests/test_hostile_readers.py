@@ -377,3 +377,140 @@ def test_fuzz_channel_map_values(scratch, scale, column, channel):
         return
     (spec, full_scale), = mapping.values()
     assert math.isfinite(full_scale) and full_scale > 0 and spec.column == column
+
+
+# ---------------------------------------------------------------------------------------
+# issue 26 item 3: small binary files that declare gigabytes
+# ---------------------------------------------------------------------------------------
+
+def _peak_while(fn) -> tuple[BaseException | None, int]:
+    """What ``fn()`` raised (None if nothing) and the peak of memory numpy and Python
+    allocated meanwhile [bytes]."""
+    tracemalloc.start()
+    try:
+        try:
+            fn()
+            raised = None
+        except Exception as exc:  # noqa: BLE001 - the test inspects it
+            raised = exc
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    return raised, peak
+
+
+def test_an_hdf5_dataset_declared_and_never_written_is_refused_unallocated(tmp_path):
+    """A 2 kB HDF5 file declaring 2e7 float32 samples that were never written used to be
+    read as 160 MB of fill values (2e8: 1.9 GB); it is refused before any is allocated."""
+    h5py = pytest.importorskip("h5py")
+    path = tmp_path / "declared.h5"
+    with h5py.File(path, "w") as h5:
+        h5.attrs["fs_hz"] = FS
+        h5.create_dataset("piston_accel_g", shape=(20_000_000,), dtype="f4")
+    assert path.stat().st_size < 4096
+    err, peak = _peak_while(lambda: read_record(path))
+    assert isinstance(err, InputError), err
+    msg = str(err)
+    assert str(path) in msg and "'piston_accel_g' declares 20000000 samples" in msg
+    assert "never written" in msg and "\n" not in msg
+    assert peak < 8 << 20
+
+
+def test_hdf5_declared_gigasample_datasets_are_refused(tmp_path):
+    """Two chunked, compressed datasets of 1e9 samples each, nothing stored: they asked for
+    7.45 GiB; refused naming the first."""
+    h5py = pytest.importorskip("h5py")
+    path = tmp_path / "giga.h5"
+    with h5py.File(path, "w") as h5:
+        h5.attrs["fs_hz"] = FS
+        for name in ("piston_accel_g", "crankshaft_accel_g"):
+            h5.create_dataset(name, shape=(10**9,), dtype="f4", chunks=(1 << 16,),
+                              compression="gzip")
+    err, peak = _peak_while(lambda: read_record(path))
+    assert isinstance(err, InputError), err
+    assert "declares 1000000000 samples" in str(err) and str(path) in str(err)
+    assert peak < 8 << 20
+
+
+def test_a_compressed_hdf5_run_of_zeros_is_refused_by_its_expansion(tmp_path):
+    """1.2e7 gzip-compressed zeros are stored in about 50 kB and would be 96 MB as float64:
+    more than 64 times the file (and 64 MiB); refused before reading."""
+    h5py = pytest.importorskip("h5py")
+    path = tmp_path / "zeros.h5"
+    with h5py.File(path, "w") as h5:
+        h5.attrs["fs_hz"] = FS
+        h5.create_dataset("piston_accel_g", data=np.zeros(12_000_000, dtype=np.uint8),
+                          chunks=(1 << 20,), compression="gzip", compression_opts=9)
+    assert path.stat().st_size < 200_000
+    err, peak = _peak_while(lambda: read_record(path))
+    assert isinstance(err, InputError), err
+    msg = str(err)
+    assert str(path) in msg and "dataset 'piston_accel_g' declares 12000000 samples" in msg
+    assert "is this a record?" in msg
+    assert peak < 16 << 20
+
+
+def test_a_compressed_mat_file_of_zeros_is_refused_before_scipy_expands_it(tmp_path):
+    """The MAT-file form (v5, zlib per variable): 1.2e7 zeros in about 20 kB; 1e8 took
+    3 GB and 54 s. whosmat reads the headers only; refused naming the variable."""
+    import scipy.io
+
+    path = tmp_path / "zeros.mat"
+    scipy.io.savemat(path, {"piston_accel_g": np.zeros(12_000_000, dtype=np.uint8),
+                            "fs_hz": FS}, do_compression=True)
+    assert path.stat().st_size < 200_000
+    err, peak = _peak_while(lambda: read_record(path))
+    assert isinstance(err, InputError), err
+    msg = str(err)
+    assert str(path) in msg and "variable 'piston_accel_g' declares 12000000 samples" in msg
+    assert peak < 16 << 20
+
+
+def test_mat_v73_shares_the_declared_size_check(tmp_path):
+    """A MATLAB v7.3 file is HDF5 with a 512-byte header: the same refusal."""
+    h5py = pytest.importorskip("h5py")
+    path = tmp_path / "declared73.mat"
+    with h5py.File(path, "w", userblock_size=512) as h5:
+        h5.create_dataset("piston_accel_g", shape=(1, 20_000_000), dtype="f8")
+        h5.create_dataset("fs_hz", data=np.array([[FS]]))
+    with pytest.raises(InputError, match=r"declared73\.mat: dataset 'piston_accel_g' "
+                                         r"declares 20000000 samples"):
+        read_record(path)
+
+
+_H5_FUZZ = settings(max_examples=40, deadline=None, derandomize=True, database=None,
+                    suppress_health_check=[HealthCheck.too_slow,
+                                           HealthCheck.function_scoped_fixture])
+
+
+@_H5_FUZZ
+@given(declared=st.integers(2, 10**10), written=st.integers(0, 20_000),
+       dtype=st.sampled_from(["u1", "i2", "f4", "f8"]),
+       layout=st.sampled_from(["contiguous", "chunked", "gzip"]))
+def test_fuzz_hdf5_declared_sizes(scratch, declared, written, dtype, layout):
+    """Any declared length, any part of it written, any layout: the record is read (only
+    when every sample is stored, at 8 bytes a sample) or refused cleanly, and memory
+    never exceeds what the samples written could justify."""
+    h5py = pytest.importorskip("h5py")
+    from enginehealth.measurement.formats.common import MIN_DECODED_BYTES
+
+    path = scratch / "declared-fuzz.h5"  # no declared-fuzz.toml beside it
+    written = min(written, declared)
+    chunks = None if layout == "contiguous" else (min(declared, 4096),)
+    if layout == "contiguous" and declared * np.dtype(dtype).itemsize > 1 << 24:
+        declared = (1 << 24) // np.dtype(dtype).itemsize  # HDF5 would allocate it whole
+        written = min(written, declared)
+    with h5py.File(path, "w") as h5:
+        h5.attrs["fs_hz"] = FS
+        ds = h5.create_dataset("piston_accel_g", shape=(declared,), dtype=dtype,
+                               chunks=chunks,
+                               compression="gzip" if layout == "gzip" else None)
+        if written:
+            ds[:written] = (np.arange(written) % 7).astype(dtype)
+    err, peak = _peak_while(lambda: read_record(path))
+    if err is None:
+        assert 8 * declared <= max(64 * path.stat().st_size, MIN_DECODED_BYTES)
+    else:
+        assert isinstance(err, EngineHealthError), repr(err)
+        assert str(path) in str(err) and "\n" not in str(err)
+    assert peak < 3 * max(64 * path.stat().st_size, MIN_DECODED_BYTES) + (8 << 20)

@@ -265,6 +265,65 @@ class Record:
         return next((c for c in self.channels if c.spec.kind == kind), None)
 
 
+#: Most bytes of float64 samples a binary record (HDF5, MATLAB) may decode to per byte
+#: of its file: an uncompressed int16 channel decodes to 4 bytes per byte, compressed
+#: vibration records to 10-20; a file of zeros or of declared but never written samples
+#: to thousands or millions.
+MAX_EXPANSION = 64
+#: Decoded size [bytes] a binary record may always reach, whatever its file's size.
+MIN_DECODED_BYTES = 64 << 20
+
+
+def size_text(n: float) -> str:
+    """A byte count for messages (``1.5 GiB``)."""
+    for unit, shift in (("GiB", 30), ("MiB", 20), ("kiB", 10)):
+        if n >= 1 << shift:
+            return f"{n / (1 << shift):.3g} {unit}"
+    return f"{int(n)} bytes"
+
+
+class DecodedBudget:
+    """How many samples a binary record may declare, checked *before* any is allocated.
+
+    A record costs 8 bytes per sample as float64; the samples all channels of a file
+    declare together may cost at most :data:`MAX_EXPANSION` times the file's size (at
+    least :data:`MIN_DECODED_BYTES`), so that a small file never expands to gigabytes
+    (a compressed run of zeros, a dataset declared with 1e9 samples and never written).
+
+    Parameters
+    ----------
+    where : str
+        The file, for messages.
+    file_bytes : int
+        Its size [bytes].
+    """
+
+    def __init__(self, where: str, file_bytes: int) -> None:
+        self.where = where
+        self.file_bytes = int(file_bytes)
+        self.limit = max(MAX_EXPANSION * self.file_bytes, MIN_DECODED_BYTES)
+        self.samples = 0
+        #: Bytes inflated so far (compressed formats), bounded by ``limit`` too.
+        self.inflated = 0
+
+    def take(self, n: int, what: str) -> None:
+        """Count ``n`` samples of ``what`` (``"dataset 'vib/ch1'"``).
+
+        Raises
+        ------
+        InputError
+            The declared samples so far would take more than the limit as float64.
+        """
+        self.samples += int(n)
+        if 8 * self.samples > self.limit:
+            raise InputError(
+                f"{self.where}: {what} declares {int(n)} samples; with the others that is "
+                f"{self.samples} samples ({size_text(8.0 * self.samples)} as float64), more "
+                f"than a file of {size_text(self.file_bytes)} may expand to (at most "
+                f"{MAX_EXPANSION}x its size or {size_text(MIN_DECODED_BYTES)}); is this a "
+                "record?")
+
+
 def first_line(exc: BaseException) -> str:
     """First line of an exception's message (its type name when it has none)."""
     text = str(exc).strip().splitlines()

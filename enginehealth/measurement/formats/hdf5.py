@@ -21,7 +21,11 @@ engine. :func:`write_hdf5_record` writes this layout (e.g. to convert a large CS
 Hostile files: anything h5py cannot open is refused as "not a readable HDF5 file";
 datasets that are not one row of real numbers (strings, compound, 2-D) are refused by
 :mod:`~enginehealth.measurement.formats.arrays` when they are mapped or named like a
-column, ignored with a note otherwise (metadata).
+column, ignored with a note otherwise (metadata). Sizes are checked before anything is
+allocated: an unfiltered dataset must store every sample it declares (never-written
+samples are fill values, not a record), a compressed one something, and all of them
+together may take at most :data:`~enginehealth.measurement.formats.common.MAX_EXPANSION`
+times the file's size as float64 (:class:`~.common.DecodedBudget`).
 """
 
 from __future__ import annotations
@@ -38,11 +42,13 @@ from enginehealth.errors import InputError
 from enginehealth.fileio import open_regular
 from enginehealth.measurement.formats.arrays import RawChannel, assemble
 from enginehealth.measurement.formats.common import (
+    DecodedBudget,
     Record,
     check_unit,
     first_line,
     optional_module,
     parse_column,
+    size_text,
 )
 
 #: Largest number of datasets read from one file.
@@ -73,6 +79,31 @@ def _number(value: Any, where: str, name: str) -> float | None:  # noqa: ANN401
     return x
 
 
+def check_stored(ds: Any, name: str, n: int, where: str) -> None:  # noqa: ANN401
+    """Refuse a dataset that declares more samples than the file stores.
+
+    An unfiltered dataset stores each sample: fewer stored bytes than its samples need
+    mean samples that were never written (HDF5 returns its fill value for them, so a
+    1.5 kB file can declare 2e8 samples). A compressed dataset must store something;
+    how far it may expand is :class:`~.common.DecodedBudget`'s to bound.
+
+    Raises
+    ------
+    InputError
+        Names the file, the dataset, what it declares and what is stored.
+    """
+    if n == 0:
+        return
+    stored = int(ds.id.get_storage_size())
+    filtered = ds.id.get_create_plist().get_nfilters() > 0
+    need = n * ds.dtype.itemsize
+    if stored == 0 or (not filtered and stored < need):
+        raise InputError(f"{where}: dataset {name!r} declares {n} samples "
+                         f"({size_text(need)}) but the file stores "
+                         f"{size_text(stored)} of them; samples that were never written "
+                         "are not a record")
+
+
 def hdf5_channels(h5: Any, where: str, skip: tuple[str, ...] = ()  # noqa: ANN401
                   ) -> tuple[list[RawChannel], list[str]]:
     """The one-dimensional numeric datasets of an open h5py file, and what was skipped.
@@ -97,6 +128,7 @@ def hdf5_channels(h5: Any, where: str, skip: tuple[str, ...] = ()  # noqa: ANN40
                                  "record?")
 
     h5.visititems(visit)
+    budget = DecodedBudget(where, h5.id.get_filesize())
     fs_root = _number(h5.attrs.get("fs_hz"), where, "fs_hz")
     t0 = _number(h5.attrs.get("t0_s"), where, "t0_s") or 0.0
     raw: list[RawChannel] = []
@@ -110,6 +142,8 @@ def hdf5_channels(h5: Any, where: str, skip: tuple[str, ...] = ()  # noqa: ANN40
             skipped.append(name)
             continue
         n = int(np.prod(shape))
+        check_stored(ds, name, n, where)
+        budget.take(n, f"dataset {name!r}")
         values = np.empty(n, dtype=np.float64)
         if n:
             if ds.dtype.kind in "iuf":  # HDF5 converts while it reads: one copy
