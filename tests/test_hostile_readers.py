@@ -514,3 +514,71 @@ def test_fuzz_hdf5_declared_sizes(scratch, declared, written, dtype, layout):
         assert isinstance(err, EngineHealthError), repr(err)
         assert str(path) in str(err) and "\n" not in str(err)
     assert peak < 3 * max(64 * path.stat().st_size, MIN_DECODED_BYTES) + (8 << 20)
+
+
+# ---------------------------------------------------------------------------------------
+# issue 26 item 4: samples that live in another file
+# ---------------------------------------------------------------------------------------
+
+def _external_h5(path: Path, target: Path, userblock: int = 0) -> Path:
+    h5py = pytest.importorskip("h5py")
+    with h5py.File(path, "w", userblock_size=userblock) as h5:
+        h5.attrs["fs_hz"] = FS
+        if userblock:  # MATLAB v7.3: the rate is a variable
+            h5.create_dataset("fs_hz", data=np.array([[FS]]))
+        h5.create_dataset("piston_accel_g", shape=(512,), dtype="u1",
+                          external=[(str(target), 0, 512)])
+    return path
+
+
+@pytest.mark.parametrize("suffix", [".h5", ".mat"])
+def test_hdf5_external_storage_is_refused_not_read(tmp_path, suffix):
+    """A dataset whose raw data were the bytes of /etc/passwd was read and judged; the
+    same for MAT v7.3 (HDF5 read by the same code)."""
+    secret = tmp_path / "secret.txt"
+    secret.write_bytes(b"root:x:0:0:root:/root:/bin/bash\n" * 16)
+    path = _external_h5(tmp_path / f"ext{suffix}", secret, 512 if suffix == ".mat" else 0)
+    with pytest.raises(InputError) as err:
+        read_record(path)
+    msg = str(err.value)
+    assert str(path) in msg and "'piston_accel_g'" in msg and "external storage" in msg
+    assert "root:" not in msg
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs")
+def test_hdf5_external_storage_on_a_fifo_is_refused_without_blocking(tmp_path):
+    """External storage on a FIFO hung the reader (HDF5 opens it blocking); in a child
+    process so that a hang fails the test instead of stopping it."""
+    import subprocess
+    import sys
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    path = _external_h5(tmp_path / "fifo.h5", fifo)
+    code = ("import sys\nfrom enginehealth.errors import InputError\n"
+            "from enginehealth.measurement.records import read_record\n"
+            f"try:\n    read_record({str(path)!r})\nexcept InputError as e:\n"
+            "    print(e)\n    sys.exit(3)\n")
+    try:
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=60, env={**os.environ, "PYTHONPATH": os.getcwd()})
+    except subprocess.TimeoutExpired:
+        pytest.fail("reading an HDF5 file with external storage on a FIFO blocked")
+    assert proc.returncode == 3, proc.stderr
+    assert "external storage" in proc.stdout
+
+
+def test_hdf5_virtual_datasets_are_refused(tmp_path):
+    h5py = pytest.importorskip("h5py")
+    src = tmp_path / "src.h5"
+    with h5py.File(src, "w") as h5:
+        h5.create_dataset("data", data=np.arange(512, dtype="f8"))
+    path = tmp_path / "vds.h5"
+    layout = h5py.VirtualLayout(shape=(512,), dtype="f8")
+    layout[:] = h5py.VirtualSource(str(src), "data", shape=(512,))
+    with h5py.File(path, "w") as h5:
+        h5.attrs["fs_hz"] = FS
+        h5.create_virtual_dataset("piston_accel_g", layout)
+    with pytest.raises(InputError, match=r"vds\.h5: dataset 'piston_accel_g' is a virtual "
+                                         r"dataset"):
+        read_record(path)

@@ -19,6 +19,9 @@ do; and it is what MATLAB, LabVIEW and Python DAQ tools write without a columnar
 engine. :func:`write_hdf5_record` writes this layout (e.g. to convert a large CSV once).
 
 Hostile files: anything h5py cannot open is refused as "not a readable HDF5 file";
+a dataset whose samples live in another file (external raw storage, a virtual dataset)
+is refused before anything is read (a record is one file: external storage was followed
+to any file, and blocked on a FIFO); links to other files are not followed;
 datasets that are not one row of real numbers (strings, compound, 2-D) are refused by
 :mod:`~enginehealth.measurement.formats.arrays` when they are mapped or named like a
 column, ignored with a note otherwise (metadata). Sizes are checked before anything is
@@ -79,6 +82,29 @@ def _number(value: Any, where: str, name: str) -> float | None:  # noqa: ANN401
     return x
 
 
+def refuse_foreign_storage(ds: Any, name: str, where: str) -> None:  # noqa: ANN401
+    """Refuse a dataset whose samples live outside the file.
+
+    HDF5 lets a dataset's raw data be *external* (bytes of any other file, such as
+    ``/etc/passwd`` or a FIFO that blocks for ever) or *virtual* (a view of datasets of
+    other files). A record is one file: such datasets are refused before they are read.
+
+    Raises
+    ------
+    InputError
+        Names the file and the dataset.
+    """
+    external = ds.external
+    if external:
+        raise InputError(f"{where}: dataset {name!r} keeps its samples in another file "
+                         "(HDF5 external storage); a record must hold its own samples: "
+                         "copy them into the file")
+    if ds.is_virtual:
+        raise InputError(f"{where}: dataset {name!r} is a virtual dataset (a view of other "
+                         "files); a record must hold its own samples: copy them into the "
+                         "file")
+
+
 def check_stored(ds: Any, name: str, n: int, where: str) -> None:  # noqa: ANN401
     """Refuse a dataset that declares more samples than the file stores.
 
@@ -128,6 +154,8 @@ def hdf5_channels(h5: Any, where: str, skip: tuple[str, ...] = ()  # noqa: ANN40
                                  "record?")
 
     h5.visititems(visit)
+    for name, ds in datasets:
+        refuse_foreign_storage(ds, name, where)
     budget = DecodedBudget(where, h5.id.get_filesize())
     fs_root = _number(h5.attrs.get("fs_hz"), where, "fs_hz")
     t0 = _number(h5.attrs.get("t0_s"), where, "t0_s") or 0.0
