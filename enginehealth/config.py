@@ -15,6 +15,7 @@ validated by the module that owns it:
 from __future__ import annotations
 
 import difflib
+import re
 import tomllib
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -58,12 +59,38 @@ def parse_toml_file(path: str | Path, what: str = "config file") -> dict[str, An
         raise ConfigError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}, "
                           f"line {line})") from None
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     except RecursionError:
         raise ConfigError(f"{path}: invalid TOML: arrays or tables nested too deeply") \
             from None
+    except ValueError:  # int(): more digits than Python converts (4300)
+        match = re.search(r"[0-9][0-9_]{4000,}", text)
+        line = f" (line {text.count(chr(10), 0, match.start()) + 1})" if match else ""
+        raise ConfigError(f"{path}: invalid TOML: an integer of thousands of digits{line}; "
+                          f"TOML integers are 64-bit, from {_INT64[0]} to {_INT64[1]}") \
+            from None
+    _check_integers(data, path, "")
+    return data
+
+
+#: The integers TOML allows (the spec: 64-bit signed, others are an error).
+_INT64 = (-(1 << 63), (1 << 63) - 1)
+
+
+def _check_integers(value: Any, path: Path, key: str) -> None:  # noqa: ANN401
+    """Refuse an integer outside 64 bits (TOML's range; beyond it no float either)."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_integers(v, path, f"{key}.{k}" if key else str(k))
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _check_integers(v, path, f"{key}[{i}]")
+    elif isinstance(value, int) and not isinstance(value, bool) \
+            and not _INT64[0] <= value <= _INT64[1]:
+        raise ConfigError(f"{path}: {key}: an integer of {value.bit_length()} bits is "
+                          f"outside TOML's 64-bit range ({_INT64[0]} to {_INT64[1]})")
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:

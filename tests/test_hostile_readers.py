@@ -24,6 +24,7 @@ from enginehealth.errors import ConfigError, EngineHealthError, InputError
 from enginehealth.measurement.records import (
     MAX_LINE_BYTES,
     load_channel_map,
+    parse_channel_map,
     read_csv_record,
     read_record,
     read_wav_record,
@@ -582,3 +583,60 @@ def test_hdf5_virtual_datasets_are_refused(tmp_path):
     with pytest.raises(InputError, match=r"vds\.h5: dataset 'piston_accel_g' is a virtual "
                                          r"dataset"):
         read_record(path)
+
+
+# ---------------------------------------------------------------------------------------
+# issue 26 item 12: TOML integers beyond 64 bits
+# ---------------------------------------------------------------------------------------
+
+_DIGITS = {"dec": "0123456789", "hex": "0123456789abcdef", "oct": "01234567", "bin": "01"}
+_PREFIX = {"dec": "", "hex": "0x", "oct": "0o", "bin": "0b"}
+
+
+@FUZZ
+@given(n=st.integers(1, 9000), base=st.sampled_from(sorted(_DIGITS)), data=st.data(),
+       negative=st.booleans(), underscore=st.booleans(),
+       place=st.sampled_from(["engine", "array", "channel map"]))
+def test_fuzz_toml_integers_of_any_size(scratch, n, base, data, negative, underscore,
+                                        place):
+    """An integer of any number of digits (1 to 9000), in any base, anywhere: a value
+    within TOML's 64 bits, or a ConfigError naming the file (5000 digits were 'internal
+    error ... Please report this' from int(), 400 an OverflowError when made a float)."""
+    alphabet = _DIGITS[base]
+    head = data.draw(st.sampled_from(alphabet[1:]))
+    tail = data.draw(st.sampled_from(["0", "1", alphabet[-1]])) * (n - 1)
+    digits = head + tail
+    if underscore and n > 2:
+        digits = digits[0] + "_" + digits[1:]
+    text = ("-" if negative and base == "dec" else "") + _PREFIX[base] + digits
+    path = scratch / "ints.toml"
+    body = {"engine": f"[engine]\nrunning_hours = {text}\n",
+            "array": f"[scenarios.x]\nfactors = [1, {text}]\n",
+            "channel map": f'[channels.a]\ncolumn = "piston_accel_g"\nfull_scale = {text}\n'}
+    path.write_text(body[place])
+    try:
+        if place == "channel map":
+            parse_channel_map(path, numbered=False)
+        else:
+            got = parse_toml_file(path)
+            leaf = got["engine"]["running_hours"] if place == "engine" \
+                else got["scenarios"]["x"]["factors"][1]
+            assert -(1 << 63) <= leaf < 1 << 63
+    except ConfigError as exc:
+        _clean(exc, path)
+
+
+@pytest.mark.parametrize("digits", [5000, 400])
+def test_a_huge_toml_integer_is_a_one_line_config_error(tmp_path, digits):
+    from click.testing import CliRunner
+
+    from enginehealth.cli import cli
+
+    path = tmp_path / "big.toml"
+    path.write_text(f"[engine]\nrunning_hours = {'1' * digits}\n")
+    with pytest.raises(ConfigError, match=r"big\.toml: .*(line 2|engine\.running_hours).*"
+                                          r"64-bit"):
+        load_toml(path)
+    res = CliRunner().invoke(cli, ["scenarios", "--config", str(path)])
+    assert res.exit_code == 1 and isinstance(res.exception, SystemExit), res.exception
+    assert f"Error: {path}" in res.output and "internal error" not in res.output
