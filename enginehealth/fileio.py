@@ -206,10 +206,17 @@ def _umask() -> int:
 # output files
 # --------------------------------------------------------------------------------------
 
-def check_output_file(path: str | Path, option: str = "--out") -> Path:
+def check_output_file(path: str | Path, option: str = "--out",
+                      follow_links: bool = True) -> Path:
     """Refuse an output file path that :func:`atomic_file` could not replace safely.
 
     Call it before a long run so that a bad path fails at once.
+
+    Parameters
+    ----------
+    follow_links : bool
+        False for a file the tool names itself: a symbolic link there is not followed
+        (it is replaced by the file), so what it points to does not matter.
 
     Raises
     ------
@@ -219,7 +226,9 @@ def check_output_file(path: str | Path, option: str = "--out") -> Path:
     """
     path = Path(path)
     try:
-        st = path.stat()
+        st = path.stat() if follow_links else os.lstat(path)
+        if stat.S_ISLNK(st.st_mode):
+            st = None  # replaced, never followed
     except FileNotFoundError:
         st = None
     except OSError as exc:
@@ -230,7 +239,8 @@ def check_output_file(path: str | Path, option: str = "--out") -> Path:
     if st is not None and not stat.S_ISREG(st.st_mode):
         raise ConfigError(f"{option} {path}: is {_kind_text(st.st_mode)}; enginehealth "
                           "replaces only regular files, so give a file name")
-    parent = Path(os.path.realpath(path)).parent
+    parent = Path(os.path.realpath(path if follow_links else path.parent))
+    parent = parent.parent if follow_links else parent
     if not parent.is_dir():
         raise ConfigError(f"{option} {path}: directory {parent} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK):
@@ -239,12 +249,16 @@ def check_output_file(path: str | Path, option: str = "--out") -> Path:
 
 
 @contextlib.contextmanager
-def atomic_file(path: str | Path) -> Iterator[TextIO]:
+def atomic_file(path: str | Path, follow_links: bool = True) -> Iterator[TextIO]:
     """A text file handle on a temporary file beside ``path``, renamed onto ``path`` when
     the block ends without error and removed otherwise (rows may be streamed into it).
 
-    A symbolic link is followed (the file it points to is replaced, the link kept). The
-    new file has the mode of the file it replaces, or ``0o666`` less the umask.
+    A symbolic link is followed (the file it points to is replaced, the link kept), as
+    for a ``--out FILE`` the user names; with ``follow_links=False`` (files the tool
+    names itself inside an output folder, where anyone who can write the folder may
+    plant a link) the link itself is replaced and what it points to is never opened,
+    written or inspected. The new file has the mode of the file it replaces, or
+    ``0o666`` less the umask.
 
     Raises
     ------
@@ -252,10 +266,12 @@ def atomic_file(path: str | Path) -> Iterator[TextIO]:
         As :func:`check_output_file`; or the file cannot be created, written or renamed
         (disk full, permissions), naming the path.
     """
-    path = check_output_file(path)
-    real = Path(os.path.realpath(path))
+    path = check_output_file(path, follow_links=follow_links)
+    real = Path(os.path.realpath(path)) if follow_links \
+        else Path(os.path.realpath(path.parent)) / path.name
     try:
-        mode = stat.S_IMODE(real.stat().st_mode)
+        st = real.stat() if follow_links else os.lstat(real)
+        mode = stat.S_IMODE(st.st_mode) if stat.S_ISREG(st.st_mode) else 0o666 & ~_umask()
     except OSError:
         mode = 0o666 & ~_umask()
     try:

@@ -427,6 +427,39 @@ def test_the_rolling_record_keeps_the_last_hours_and_the_whole_event_log(tmp_pat
     assert not list(tmp_path.glob(".*tmp"))  # nothing half-written left behind
 
 
+@pytest.mark.parametrize("target", ["file", "dangling", "fifo"])
+def test_the_rolling_record_replaces_planted_links_never_follows_them(tmp_path, target):
+    """Issue 26 item 6: a symbolic link planted as events.jsonl (or as the next segment,
+    whose name is the UTC start) made the monitor write its log into the file it points
+    to, outside --out, and keep the link; the tool names these files itself, so the
+    links are replaced and what they point to is never opened."""
+    from enginehealth.jobs.monitor import RollingLog
+
+    out, outside = tmp_path / "out", tmp_path / "outside"
+    out.mkdir()
+    outside.mkdir()
+    victim = outside / "victim"
+    if target == "file":
+        victim.write_text("precious\n")
+        victim.chmod(0o600)
+    elif target == "fifo":
+        os.mkfifo(victim)
+    now = [1_800_000_000.0]
+    segment = out / f"updates-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime(now[0]))}.jsonl"
+    for name in (out / "events.jsonl", segment):
+        name.symlink_to(victim)
+    log = RollingLog(out, MonitorSettings(), clock=lambda: now[0])
+    log.add({"type": "event"}, json.dumps({"type": "event", "k": 1}))
+    log.flush()
+    for name in (out / "events.jsonl", segment):
+        assert not name.is_symlink() and name.is_file()
+        assert json.loads(name.read_text())["k"] == 1
+    if target == "file":
+        assert victim.read_text() == "precious\n" and not victim.is_symlink()
+    assert sorted(p.name for p in outside.iterdir()) == ([] if target == "dangling"
+                                                          else ["victim"])
+
+
 def test_live_table_shows_the_debounced_states():
     from enginehealth.jobs.monitor import live_table
 

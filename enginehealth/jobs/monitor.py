@@ -49,7 +49,8 @@ Output
 keeps ``DIR/updates-<UTC start>.jsonl`` segments of :data:`SEGMENT_MINUTES` (the last
 :data:`KEEP_HOURS` hours; older segments are removed) and ``DIR/events.jsonl`` (the run's
 events, the last :data:`MAX_LOGGED_EVENTS`), each replaced atomically
-(:func:`enginehealth.fileio.atomic_file`) on an event (at most every
+(:func:`enginehealth.fileio.atomic_file`; a symbolic link planted under one of these
+names is replaced, never followed) on an event (at most every
 :data:`EVENT_FLUSH_S`) and at least every :data:`FLUSH_S` seconds, and once more when the
 run ends, however it ends (stream closed, SIGINT, SIGTERM): the event log is then complete.
 """
@@ -352,9 +353,9 @@ class RollingLog:
         """Write the current segment and the event log (atomically)."""
         self.last_flush = self.clock()
         if self.segment is not None:
-            with atomic_file(self.segment) as fh:
+            with atomic_file(self.segment, follow_links=False) as fh:
                 fh.write("".join(t + "\n" for t in self.lines))
-        with atomic_file(self.out / "events.jsonl") as fh:
+        with atomic_file(self.out / "events.jsonl", follow_links=False) as fh:
             fh.write("".join(t + "\n" for t in self.events))
 
     def _prune(self) -> None:
