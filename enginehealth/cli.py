@@ -393,6 +393,10 @@ def report(scenario_names: tuple[str, ...], all_: bool, config_path: Path | None
               help="Fleet manifest CSV (engine_id, record, date, running_hours): assess "
                    "every engine; OUT gets fleet.md / fleet.csv ranked by risk, one "
                    "summary.csv and one folder per engine.")
+@click.option("--records-anywhere", is_flag=True, default=False,
+              help="With --manifest: allow records outside the manifest's folder "
+                   "(absolute paths, '..', symbolic links out of it); by default a "
+                   "record must be in that folder or below it.")
 @_scheduler_option
 @_quiet_option
 @_errors
@@ -401,8 +405,8 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
            channel_map: Path | None,
            interpolate_gaps: bool,
            config_path: Path | None, out: Path, hours: float | None, history: Path | None,
-           severity: bool, manifest: Path | None, scheduler: str | None,
-           quiet: bool) -> None:
+           severity: bool, manifest: Path | None, records_anywhere: bool,
+           scheduler: str | None, quiet: bool) -> None:
     """Score measured vibration records and write the same report as `report`.
 
     RECORD is a CSV, WAV, TDMS, UFF 58, MAT or HDF5 file, a directory of them, or a
@@ -433,8 +437,10 @@ def assess(records: tuple[str, ...], rpm: float | None, fs_hz: float | None,
     if manifest is not None:
         _assess_fleet(records, manifest, rpm, fs_hz, baseline, save_baseline, channel_map,
                       interpolate_gaps, hours, history, load, config_path, out, scheduler,
-                      quiet)
+                      quiet, records_anywhere)
         return
+    if records_anywhere:
+        raise click.UsageError("--records-anywhere is for --manifest")
     if not records:
         raise click.UsageError("give the records to assess (RECORD...) or --manifest")
     project = _project(config_path)
@@ -585,7 +591,7 @@ def _assess_fleet(records: tuple[str, ...], manifest: Path, *options: Any) -> No
     from enginehealth.jobs.fleet import assess_fleet
 
     (rpm, fs_hz, baseline, save_baseline, channel_map, interpolate_gaps, hours, history,
-     load, config_path, out, scheduler, quiet) = options
+     load, config_path, out, scheduler, quiet, records_anywhere) = options
     given = [name for name, value in (("RECORD", records), ("--rpm", rpm), ("--fs", fs_hz),
                                       ("--baseline", baseline),
                                       ("--save-baseline", save_baseline),
@@ -598,7 +604,8 @@ def _assess_fleet(records: tuple[str, ...], manifest: Path, *options: Any) -> No
                                f"{', '.join(given)} with it")
     project = _project(config_path)
     with _notices(quiet):
-        result = assess_fleet(manifest, out, project=project, load=load, scheduler=scheduler)
+        result = assess_fleet(manifest, out, project=project, load=load, scheduler=scheduler,
+                              records_anywhere=records_anywhere)
     if not quiet:
         for row in result.table:
             state = (f"risk {row['risk_score']} ({row['risk_label']}), {row['worst_component']}"

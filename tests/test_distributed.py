@@ -10,6 +10,7 @@ re-runs its tasks, each result is taken once). A bad record fails its engine onl
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import sys
 from pathlib import Path
@@ -167,6 +168,8 @@ def test_a_missing_url_is_an_input_error_naming_it():
 # ---------------------------------------------------------------------------------------
 
 def _manifest(tmp_path: Path, records: dict[str, Path]) -> Path:
+    """Records inside the manifest's folder (issue 26 item 9: nothing outside it)."""
+    records = {n: Path(shutil.copy(p, tmp_path / p.name)) for n, p in records.items()}
     bad = tmp_path / "garbled.csv"
     bad.write_text("time_s,piston_accel_m_s2\n0.0,1.0\nnot,a number\n")
     rows = ["engine_id,record,date,running_hours",

@@ -7,7 +7,8 @@ any order; other columns are ignored) and one row per record:
   ``_``, ``-``; at most :data:`~enginehealth.model.scenarios.MAX_NAME_LENGTH`
   characters);
 * ``record``: the record file (relative to the manifest's folder) or an fsspec URL
-  (``s3://bucket/ship1/2026-12-14.csv``);
+  (``s3://bucket/ship1/2026-12-14.csv``); a file must lie in the manifest's folder or
+  below it, symbolic links resolved, unless ``--records-anywhere`` allows any path;
 * ``date``: the day the record was taken, ISO 8601 (``2026-12-14``);
 * ``running_hours``: the engine's hour meter then [h], 0 .. 1e6.
 
@@ -37,6 +38,7 @@ import dataclasses
 import datetime as dt
 import io
 import math
+import os
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -120,8 +122,8 @@ def _check_id(value: str, where: str) -> str:
     return value
 
 
-def parse_manifest(text: str, where: str = "manifest",
-                   base: Path | None = None) -> list[FleetEntry]:
+def parse_manifest(text: str, where: str = "manifest", base: Path | None = None,
+                   anywhere: bool = False) -> list[FleetEntry]:
     """The rows of a manifest's text (module docstring), in file order.
 
     Parameters
@@ -131,7 +133,11 @@ def parse_manifest(text: str, where: str = "manifest",
     where : str
         The file, for messages.
     base : Path, optional
-        Folder relative record paths are taken from (the manifest's).
+        Folder relative record paths are taken from (the manifest's). A local record
+        must lie in it or below it, its symbolic links resolved (no ``..`` out of it, no
+        absolute path elsewhere, no link to ``/etc/shadow``), unless ``anywhere``.
+    anywhere : bool
+        Allow local records outside ``base`` (``--records-anywhere``).
 
     Raises
     ------
@@ -186,6 +192,8 @@ def parse_manifest(text: str, where: str = "manifest",
             source: str | Path = record if is_url(record) else (
                 Path(record) if base is None or Path(record).is_absolute()
                 else base / record)
+            if base is not None and not anywhere and isinstance(source, Path):
+                _check_inside(source, base, f"{at}: column record")
             out.append(FleetEntry(engine, source, date, hours, line))
     except csv.Error as exc:
         raise InputError(f"{where}: line {reader.line_num}: not CSV ({exc})") from None
@@ -194,7 +202,18 @@ def parse_manifest(text: str, where: str = "manifest",
     return out
 
 
-def read_manifest(path: str | Path) -> list[FleetEntry]:
+def _check_inside(source: Path, base: Path, at: str) -> None:
+    """Refuse a record path that leads out of the manifest's folder ``base``."""
+    folder = os.path.realpath(base)
+    real = os.path.realpath(source)
+    if os.path.commonpath([folder, real]) != folder:
+        raise InputError(f"{at}: {str(source)!r} lies outside the manifest's folder "
+                         f"{base} (an absolute path, '..' or a symbolic link out of it); "
+                         "records must be in that folder or below it, or pass "
+                         "--records-anywhere")
+
+
+def read_manifest(path: str | Path, anywhere: bool = False) -> list[FleetEntry]:
     """The rows of the manifest file ``path`` (:func:`parse_manifest`; record paths
     relative to its folder).
 
@@ -210,7 +229,7 @@ def read_manifest(path: str | Path) -> list[FleetEntry]:
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: the fleet manifest is not UTF-8 text (byte "
                          f"{exc.start})") from None
-    return parse_manifest(text, str(path), Path(path).parent)
+    return parse_manifest(text, str(path), Path(path).parent, anywhere)
 
 
 def engine_jobs(entries: list[FleetEntry], project: Project, settings: Any = None,
@@ -296,7 +315,8 @@ def assess_fleet(manifest: str | Path, out: str | Path = "enginehealth-fleet", *
                  project: Project | None = None, settings: Any = None,
                  runtime: Runtime | None = None, load: float | None = None,
                  scheduler: Any = None, jobs: int | None = None,
-                 progress: Callable[[str], None] | None = None) -> FleetResult:
+                 progress: Callable[[str], None] | None = None,
+                 records_anywhere: bool = False) -> FleetResult:
     """The fleet job (module docstring): assess every engine of ``manifest``, write
     ``out``; return the fleet table.
 
@@ -320,6 +340,8 @@ def assess_fleet(manifest: str | Path, out: str | Path = "enginehealth-fleet", *
         Local worker processes without ``scheduler`` (one per core by default).
     progress : callable, optional
         Called with each engine id once it is written.
+    records_anywhere : bool
+        Allow local records outside the manifest's folder (:func:`parse_manifest`).
 
     Raises
     ------
@@ -331,7 +353,7 @@ def assess_fleet(manifest: str | Path, out: str | Path = "enginehealth-fleet", *
     from enginehealth.reports.tables import csv_text
 
     project = project or Project.load()
-    entries = read_manifest(manifest)
+    entries = read_manifest(manifest, records_anywhere)
     todo = engine_jobs(entries, project, settings, load)
     runtime = runtime if runtime is not None else Runtime()
     rows: list[dict[str, Any]] = []

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from enginehealth.config import closest
 from enginehealth.errors import InputError
 from enginehealth.fileio import open_regular
 from enginehealth.measurement.formats.common import (
@@ -41,9 +42,11 @@ from enginehealth.measurement.formats.common import (
     Channel,
     ColumnSpec,
     Record,
+    allowed_text,
     check_specs,
     first_line,
     parse_column,
+    valid_column_names,
 )
 from enginehealth.measurement.validate import (
     MAX_FILL_FRACTION,
@@ -256,6 +259,26 @@ def _read_header(path: Path) -> list[str]:
         raise InputError(f"{path}: line 1: cannot read the header row ({exc})") from None
 
 
+def _refuse_foreign_header(names: list[str], where: str) -> None:
+    """Refuse a first line without one column name, without quoting it.
+
+    Such a file is not a record (a password file, a manifest named by mistake): its
+    text could be anyone's, and the message lands in reports (the fleet table's
+    ``error`` column), so it names the field's position and the allowed names only.
+    A header with at least one column name is a record's: a misspelt name in it is
+    quoted, with the closest valid one.
+    """
+    for name in names:
+        try:
+            parse_column(name, where)
+            return
+        except InputError:
+            continue
+    raise InputError(f"{where}: line 1 is not a record's header: none of its {len(names)} "
+                     f"field(s) is a column name (field 1{closest(names[0], valid_column_names())}"
+                     f" is not); is this a CSV record? {allowed_text()}")
+
+
 def _locate_bad_cell(path: Path, names: list[str], chunk_rows: int) -> InputError:
     """Find the first cell that is not a number (the slow path, only after a failure)."""
     row0 = 1
@@ -314,6 +337,7 @@ def read_csv_record(path: str | Path, fs_hz: float | None = None,
     if fs_hz is not None:
         require_sample_rate(float(fs_hz), where, "--fs")
     names = _read_header(path)
+    _refuse_foreign_header(names, where)
     specs = [parse_column(n, where) for n in names]
     check_specs(specs, where, fs_hz is not None)
     has_time = TIME_COLUMN in names
