@@ -39,6 +39,7 @@ import contextlib
 import itertools
 import re
 import shutil
+import socket
 import tempfile
 import uuid
 from collections.abc import Callable, Iterable, Iterator
@@ -128,6 +129,7 @@ def connect(scheduler: Any, workers: int | None = None) -> Iterator[Any]:
             yield client
         return
     try:
+        _await_handshake(text, CONNECT_TIMEOUT_S)
         client = Client(text, timeout=CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError, ValueError) as exc:
         raise ConfigError(f"--scheduler {text}: cannot reach the Dask scheduler ({exc}); "
@@ -135,6 +137,49 @@ def connect(scheduler: Any, workers: int | None = None) -> Iterator[Any]:
                           f"`dask worker {text}`") from None
     with client:
         yield client
+
+
+def _await_handshake(address: str, timeout: float) -> None:
+    """Wait at most ``timeout`` s for a TCP scheduler to send the first bytes of its
+    handshake.
+
+    ``distributed.Client(timeout=...)`` bounds the connection, not the handshake that
+    follows: a peer that accepts and never answers held it until the peer closed
+    (103 s). A Dask scheduler writes its handshake as soon as it accepts, so a probe
+    connection that reads nothing in ``timeout`` is no scheduler; the probe is closed
+    then (the scheduler logs "closed before handshake completed" at INFO level). A
+    refused or unreachable address is left to the client, which retries it for the
+    same ``timeout`` (a scheduler still starting); other schemes (TLS: the client
+    speaks first) are not probed.
+
+    Raises
+    ------
+    TimeoutError
+        Nothing arrived in ``timeout``; OSError: the peer closed without a word.
+    """
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, loc = parse_address(address)
+        host, port = parse_host_port(loc)
+    except ValueError:
+        return  # the client's message says what is wrong
+    if scheme != "tcp":
+        return
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except OSError:
+        return  # refused, unreachable: the client retries and says so
+    with sock:
+        sock.settimeout(timeout)
+        try:
+            first = sock.recv(1)
+        except TimeoutError:
+            raise TimeoutError(f"connected, but no handshake came in {timeout:g} s: is it "
+                               "a Dask scheduler?") from None
+    if not first:
+        raise OSError("connected, but the peer closed the connection before its "
+                      "handshake: is it a Dask scheduler?")
 
 
 def run_batch(func: Callable[[Any, Any], Any], runtime: Any, batch: list[Any]) -> list[Any]:

@@ -12,7 +12,10 @@ from __future__ import annotations
 import os
 import shutil
 import signal
+import socket
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -246,6 +249,58 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, monkeypatch):
     assert res.exit_code == 1, res.output
     assert "cannot reach the Dask scheduler" in res.output
     assert not (tmp_path / "s.csv").exists()
+
+
+@pytest.fixture
+def silent_peer():
+    """A loopback server that accepts connections and never says a word."""
+    server = socket.create_server(("127.0.0.1", 0))
+    held: list[socket.socket] = []
+    stop = threading.Event()
+
+    def serve() -> None:
+        server.settimeout(0.1)
+        while not stop.is_set():
+            try:
+                held.append(server.accept()[0])
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    yield f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    stop.set()
+    thread.join(5)
+    for conn in held:
+        conn.close()
+    server.close()
+
+
+def test_a_scheduler_that_accepts_and_never_answers_is_the_same_clear_error(
+        tmp_path, monkeypatch, silent_peer):
+    """Issue 26 item 5: the handshake was unbounded (103 s, until the peer closed, then
+    ConnectionResetError); it now takes CONNECT_TIMEOUT_S, like a refused port."""
+    monkeypatch.setattr("enginehealth.distributed.CONNECT_TIMEOUT_S", 1.0)
+    start = time.monotonic()
+    done: list[object] = []
+
+    def run() -> None:
+        done.append(CliRunner().invoke(cli, ["sweep", "--rpm", "1600", "--cycles", "1",
+                                             "--out", str(tmp_path / "s.csv"),
+                                             "--scheduler", silent_peer]))
+
+    worker = threading.Thread(target=run, daemon=True)
+    worker.start()
+    worker.join(30)
+    assert done, "--scheduler at a silent peer still hangs after 30 s"
+    res = done[0]
+    assert time.monotonic() - start < 10
+    assert res.exit_code == 1, res.output
+    assert f"--scheduler {silent_peer}: cannot reach the Dask scheduler" in res.output
+    assert "no handshake came in 1 s" in res.output
+    assert "Traceback" not in res.output and not (tmp_path / "s.csv").exists()
 
 
 # ---------------------------------------------------------------------------------------
