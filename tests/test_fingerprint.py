@@ -670,3 +670,24 @@ def test_the_models_faults_are_not_calibration_differences_and_a_gain_is():
     assert not piston.uniform and "level change of the piston" in piston.explanation
     assert not crank.uniform and "level change of the crankshaft" in crank.explanation
     assert gain.uniform and gain.factor == pytest.approx(0.7, rel=1e-6)
+
+
+def test_a_json_array_is_judged_as_a_fingerprint_not_as_a_csv_header(tmp_path):
+    """Issue 26 item 18: a baseline '[1,2,3]' was read as a CSV record ("unknown column
+    '[1'"); JSON (or a *.json name) is a fingerprint, and the loader says what is wrong."""
+    for name, text in (("arr.txt", "[1,2,3]"), ("arr.json", " \n[1,2,3]"),
+                       ("notjson.json", "time_s,piston_accel_m_s2\n")):
+        path = tmp_path / name
+        path.write_text(text)
+        assert is_fingerprint(path)
+        with pytest.raises(InputError, match=re.escape(str(path))) as err:
+            load_fingerprint(path)
+        assert "unknown column" not in str(err.value)
+
+
+def test_a_byte_order_mark_before_a_fingerprint_is_read(fp, tmp_path):
+    """Item 18: a BOM (Notepad's UTF-8) made a valid fingerprint 'not valid JSON'."""
+    plain = save_fingerprint(fp, tmp_path / "base.json")
+    bom = tmp_path / "bom.json"
+    bom.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    assert load_fingerprint(bom) == load_fingerprint(plain)

@@ -833,8 +833,9 @@ def save_fingerprint(fp: Fingerprint, path: str | Path) -> Path:
 
 def is_fingerprint(path: str | Path) -> bool:
     """Whether ``path`` is meant as a fingerprint rather than a record: a regular file
-    whose first non-blank character is ``{`` (a CSV record starts with its header, a WAV
-    file with ``RIFF``). Cheap: reads at most :data:`SNIFF_BYTES`; never raises.
+    named ``*.json`` or whose first non-blank character (after a UTF-8 byte-order mark)
+    is ``{`` or ``[`` (JSON; a CSV record starts with its header, a WAV file with
+    ``RIFF``). Cheap: reads at most :data:`SNIFF_BYTES`; never raises.
 
     Returns
     -------
@@ -849,7 +850,7 @@ def is_fingerprint(path: str | Path) -> bool:
     except (InputError, OSError):
         return False
     head = head.removeprefix(b"\xef\xbb\xbf").lstrip(b" \t\r\n")
-    return head.startswith(b"{")
+    return head.startswith((b"{", b"[")) or Path(path).suffix.lower() == ".json"
 
 
 class _FieldError(Exception):
@@ -1093,7 +1094,7 @@ def load_fingerprint(path: str | Path) -> Fingerprint:
     where = str(path)
     raw = read_limited(path, MAX_FINGERPRINT_BYTES, "fingerprint", InputError)
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")  # an editor's byte-order mark is no error
     except UnicodeDecodeError as exc:
         raise InputError(f"{where}: not a fingerprint: not UTF-8 text (byte {exc.start})") \
             from None
