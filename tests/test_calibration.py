@@ -201,7 +201,8 @@ def test_commissioning_needs_the_calibration_and_works_with_it(calibrated, chang
                               str(tmp_path / "fp-nominal.json")])
     assert res.exit_code == 1
     assert "enginehealth calibrate" in res.output
-    assert "judged against the nominal TF85 model" in res.output
+    assert "depart(s) from the nominal TF85 model" in res.output
+    assert not (tmp_path / "fp-nominal.json").exists()
     # against its calibrated twin: nothing flagged, and commissioning accepted
     res = runner.invoke(cli, ["assess", str(again), "--no-severity", "--config",
                               str(out / "engine.toml"), "--out", str(tmp_path / "twin"),

@@ -24,6 +24,7 @@ from enginehealth.errors import ConfigError, EngineHealthError, InputError
 from enginehealth.measurement.records import (
     MAX_LINE_BYTES,
     load_channel_map,
+    parse_channel_map,
     read_csv_record,
     read_record,
     read_wav_record,
@@ -377,3 +378,265 @@ def test_fuzz_channel_map_values(scratch, scale, column, channel):
         return
     (spec, full_scale), = mapping.values()
     assert math.isfinite(full_scale) and full_scale > 0 and spec.column == column
+
+
+# ---------------------------------------------------------------------------------------
+# issue 26 item 3: small binary files that declare gigabytes
+# ---------------------------------------------------------------------------------------
+
+def _peak_while(fn) -> tuple[BaseException | None, int]:
+    """What ``fn()`` raised (None if nothing) and the peak of memory numpy and Python
+    allocated meanwhile [bytes]."""
+    tracemalloc.start()
+    try:
+        try:
+            fn()
+            raised = None
+        except Exception as exc:  # noqa: BLE001 - the test inspects it
+            raised = exc
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    return raised, peak
+
+
+def test_an_hdf5_dataset_declared_and_never_written_is_refused_unallocated(tmp_path):
+    """A 2 kB HDF5 file declaring 2e7 float32 samples that were never written used to be
+    read as 160 MB of fill values (2e8: 1.9 GB); it is refused before any is allocated."""
+    h5py = pytest.importorskip("h5py")
+    path = tmp_path / "declared.h5"
+    with h5py.File(path, "w") as h5:
+        h5.attrs["fs_hz"] = FS
+        h5.create_dataset("piston_accel_g", shape=(20_000_000,), dtype="f4")
+    assert path.stat().st_size < 4096
+    err, peak = _peak_while(lambda: read_record(path))
+    assert isinstance(err, InputError), err
+    msg = str(err)
+    assert str(path) in msg and "'piston_accel_g' declares 20000000 samples" in msg
+    assert "never written" in msg and "\n" not in msg
+    assert peak < 8 << 20
+
+
+def test_hdf5_declared_gigasample_datasets_are_refused(tmp_path):
+    """Two chunked, compressed datasets of 1e9 samples each, nothing stored: they asked for
+    7.45 GiB; refused naming the first."""
+    h5py = pytest.importorskip("h5py")
+    path = tmp_path / "giga.h5"
+    with h5py.File(path, "w") as h5:
+        h5.attrs["fs_hz"] = FS
+        for name in ("piston_accel_g", "crankshaft_accel_g"):
+            h5.create_dataset(name, shape=(10**9,), dtype="f4", chunks=(1 << 16,),
+                              compression="gzip")
+    err, peak = _peak_while(lambda: read_record(path))
+    assert isinstance(err, InputError), err
+    assert "declares 1000000000 samples" in str(err) and str(path) in str(err)
+    assert peak < 8 << 20
+
+
+def test_a_compressed_hdf5_run_of_zeros_is_refused_by_its_expansion(tmp_path):
+    """1.2e7 gzip-compressed zeros are stored in about 50 kB and would be 96 MB as float64:
+    more than 64 times the file (and 64 MiB); refused before reading."""
+    h5py = pytest.importorskip("h5py")
+    path = tmp_path / "zeros.h5"
+    with h5py.File(path, "w") as h5:
+        h5.attrs["fs_hz"] = FS
+        h5.create_dataset("piston_accel_g", data=np.zeros(12_000_000, dtype=np.uint8),
+                          chunks=(1 << 20,), compression="gzip", compression_opts=9)
+    assert path.stat().st_size < 200_000
+    err, peak = _peak_while(lambda: read_record(path))
+    assert isinstance(err, InputError), err
+    msg = str(err)
+    assert str(path) in msg and "dataset 'piston_accel_g' declares 12000000 samples" in msg
+    assert "is this a record?" in msg
+    assert peak < 16 << 20
+
+
+def test_a_compressed_mat_file_of_zeros_is_refused_before_scipy_expands_it(tmp_path):
+    """The MAT-file form (v5, zlib per variable): 1.2e7 zeros in about 20 kB; 1e8 took
+    3 GB and 54 s. whosmat reads the headers only; refused naming the variable."""
+    import scipy.io
+
+    path = tmp_path / "zeros.mat"
+    scipy.io.savemat(path, {"piston_accel_g": np.zeros(12_000_000, dtype=np.uint8),
+                            "fs_hz": FS}, do_compression=True)
+    assert path.stat().st_size < 200_000
+    err, peak = _peak_while(lambda: read_record(path))
+    assert isinstance(err, InputError), err
+    msg = str(err)
+    assert str(path) in msg and "variable 'piston_accel_g' declares 12000000 samples" in msg
+    assert peak < 16 << 20
+
+
+def test_mat_v73_shares_the_declared_size_check(tmp_path):
+    """A MATLAB v7.3 file is HDF5 with a 512-byte header: the same refusal."""
+    h5py = pytest.importorskip("h5py")
+    path = tmp_path / "declared73.mat"
+    with h5py.File(path, "w", userblock_size=512) as h5:
+        h5.create_dataset("piston_accel_g", shape=(1, 20_000_000), dtype="f8")
+        h5.create_dataset("fs_hz", data=np.array([[FS]]))
+    with pytest.raises(InputError, match=r"declared73\.mat: dataset 'piston_accel_g' "
+                                         r"declares 20000000 samples"):
+        read_record(path)
+
+
+_H5_FUZZ = settings(max_examples=40, deadline=None, derandomize=True, database=None,
+                    suppress_health_check=[HealthCheck.too_slow,
+                                           HealthCheck.function_scoped_fixture])
+
+
+@_H5_FUZZ
+@given(declared=st.integers(2, 10**10), written=st.integers(0, 20_000),
+       dtype=st.sampled_from(["u1", "i2", "f4", "f8"]),
+       layout=st.sampled_from(["contiguous", "chunked", "gzip"]))
+def test_fuzz_hdf5_declared_sizes(scratch, declared, written, dtype, layout):
+    """Any declared length, any part of it written, any layout: the record is read (only
+    when every sample is stored, at 8 bytes a sample) or refused cleanly, and memory
+    never exceeds what the samples written could justify."""
+    h5py = pytest.importorskip("h5py")
+    from enginehealth.measurement.formats.common import MIN_DECODED_BYTES
+
+    path = scratch / "declared-fuzz.h5"  # no declared-fuzz.toml beside it
+    written = min(written, declared)
+    chunks = None if layout == "contiguous" else (min(declared, 4096),)
+    if layout == "contiguous" and declared * np.dtype(dtype).itemsize > 1 << 24:
+        declared = (1 << 24) // np.dtype(dtype).itemsize  # HDF5 would allocate it whole
+        written = min(written, declared)
+    with h5py.File(path, "w") as h5:
+        h5.attrs["fs_hz"] = FS
+        ds = h5.create_dataset("piston_accel_g", shape=(declared,), dtype=dtype,
+                               chunks=chunks,
+                               compression="gzip" if layout == "gzip" else None)
+        if written:
+            ds[:written] = (np.arange(written) % 7).astype(dtype)
+    err, peak = _peak_while(lambda: read_record(path))
+    if err is None:
+        assert 8 * declared <= max(64 * path.stat().st_size, MIN_DECODED_BYTES)
+    else:
+        assert isinstance(err, EngineHealthError), repr(err)
+        assert str(path) in str(err) and "\n" not in str(err)
+    assert peak < 3 * max(64 * path.stat().st_size, MIN_DECODED_BYTES) + (8 << 20)
+
+
+# ---------------------------------------------------------------------------------------
+# issue 26 item 4: samples that live in another file
+# ---------------------------------------------------------------------------------------
+
+def _external_h5(path: Path, target: Path, userblock: int = 0) -> Path:
+    h5py = pytest.importorskip("h5py")
+    with h5py.File(path, "w", userblock_size=userblock) as h5:
+        h5.attrs["fs_hz"] = FS
+        if userblock:  # MATLAB v7.3: the rate is a variable
+            h5.create_dataset("fs_hz", data=np.array([[FS]]))
+        h5.create_dataset("piston_accel_g", shape=(512,), dtype="u1",
+                          external=[(str(target), 0, 512)])
+    return path
+
+
+@pytest.mark.parametrize("suffix", [".h5", ".mat"])
+def test_hdf5_external_storage_is_refused_not_read(tmp_path, suffix):
+    """A dataset whose raw data were the bytes of /etc/passwd was read and judged; the
+    same for MAT v7.3 (HDF5 read by the same code)."""
+    secret = tmp_path / "secret.txt"
+    secret.write_bytes(b"root:x:0:0:root:/root:/bin/bash\n" * 16)
+    path = _external_h5(tmp_path / f"ext{suffix}", secret, 512 if suffix == ".mat" else 0)
+    with pytest.raises(InputError) as err:
+        read_record(path)
+    msg = str(err.value)
+    assert str(path) in msg and "'piston_accel_g'" in msg and "external storage" in msg
+    assert "root:" not in msg
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs")
+def test_hdf5_external_storage_on_a_fifo_is_refused_without_blocking(tmp_path):
+    """External storage on a FIFO hung the reader (HDF5 opens it blocking); in a child
+    process so that a hang fails the test instead of stopping it."""
+    import subprocess
+    import sys
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    path = _external_h5(tmp_path / "fifo.h5", fifo)
+    code = ("import sys\nfrom enginehealth.errors import InputError\n"
+            "from enginehealth.measurement.records import read_record\n"
+            f"try:\n    read_record({str(path)!r})\nexcept InputError as e:\n"
+            "    print(e)\n    sys.exit(3)\n")
+    try:
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=60, env={**os.environ, "PYTHONPATH": os.getcwd()})
+    except subprocess.TimeoutExpired:
+        pytest.fail("reading an HDF5 file with external storage on a FIFO blocked")
+    assert proc.returncode == 3, proc.stderr
+    assert "external storage" in proc.stdout
+
+
+def test_hdf5_virtual_datasets_are_refused(tmp_path):
+    h5py = pytest.importorskip("h5py")
+    src = tmp_path / "src.h5"
+    with h5py.File(src, "w") as h5:
+        h5.create_dataset("data", data=np.arange(512, dtype="f8"))
+    path = tmp_path / "vds.h5"
+    layout = h5py.VirtualLayout(shape=(512,), dtype="f8")
+    layout[:] = h5py.VirtualSource(str(src), "data", shape=(512,))
+    with h5py.File(path, "w") as h5:
+        h5.attrs["fs_hz"] = FS
+        h5.create_virtual_dataset("piston_accel_g", layout)
+    with pytest.raises(InputError, match=r"vds\.h5: dataset 'piston_accel_g' is a virtual "
+                                         r"dataset"):
+        read_record(path)
+
+
+# ---------------------------------------------------------------------------------------
+# issue 26 item 12: TOML integers beyond 64 bits
+# ---------------------------------------------------------------------------------------
+
+_DIGITS = {"dec": "0123456789", "hex": "0123456789abcdef", "oct": "01234567", "bin": "01"}
+_PREFIX = {"dec": "", "hex": "0x", "oct": "0o", "bin": "0b"}
+
+
+@FUZZ
+@given(n=st.integers(1, 9000), base=st.sampled_from(sorted(_DIGITS)), data=st.data(),
+       negative=st.booleans(), underscore=st.booleans(),
+       place=st.sampled_from(["engine", "array", "channel map"]))
+def test_fuzz_toml_integers_of_any_size(scratch, n, base, data, negative, underscore,
+                                        place):
+    """An integer of any number of digits (1 to 9000), in any base, anywhere: a value
+    within TOML's 64 bits, or a ConfigError naming the file (5000 digits were 'internal
+    error ... Please report this' from int(), 400 an OverflowError when made a float)."""
+    alphabet = _DIGITS[base]
+    head = data.draw(st.sampled_from(alphabet[1:]))
+    tail = data.draw(st.sampled_from(["0", "1", alphabet[-1]])) * (n - 1)
+    digits = head + tail
+    if underscore and n > 2:
+        digits = digits[0] + "_" + digits[1:]
+    text = ("-" if negative and base == "dec" else "") + _PREFIX[base] + digits
+    path = scratch / "ints.toml"
+    body = {"engine": f"[engine]\nrunning_hours = {text}\n",
+            "array": f"[scenarios.x]\nfactors = [1, {text}]\n",
+            "channel map": f'[channels.a]\ncolumn = "piston_accel_g"\nfull_scale = {text}\n'}
+    path.write_text(body[place])
+    try:
+        if place == "channel map":
+            parse_channel_map(path, numbered=False)
+        else:
+            got = parse_toml_file(path)
+            leaf = got["engine"]["running_hours"] if place == "engine" \
+                else got["scenarios"]["x"]["factors"][1]
+            assert -(1 << 63) <= leaf < 1 << 63
+    except ConfigError as exc:
+        _clean(exc, path)
+
+
+@pytest.mark.parametrize("digits", [5000, 400])
+def test_a_huge_toml_integer_is_a_one_line_config_error(tmp_path, digits):
+    from click.testing import CliRunner
+
+    from enginehealth.cli import cli
+
+    path = tmp_path / "big.toml"
+    path.write_text(f"[engine]\nrunning_hours = {'1' * digits}\n")
+    with pytest.raises(ConfigError, match=r"big\.toml: .*(line 2|engine\.running_hours).*"
+                                          r"64-bit"):
+        load_toml(path)
+    res = CliRunner().invoke(cli, ["scenarios", "--config", str(path)])
+    assert res.exit_code == 1 and isinstance(res.exception, SystemExit), res.exception
+    assert f"Error: {path}" in res.output and "internal error" not in res.output

@@ -19,9 +19,16 @@ do; and it is what MATLAB, LabVIEW and Python DAQ tools write without a columnar
 engine. :func:`write_hdf5_record` writes this layout (e.g. to convert a large CSV once).
 
 Hostile files: anything h5py cannot open is refused as "not a readable HDF5 file";
+a dataset whose samples live in another file (external raw storage, a virtual dataset)
+is refused before anything is read (a record is one file: external storage was followed
+to any file, and blocked on a FIFO); links to other files are not followed;
 datasets that are not one row of real numbers (strings, compound, 2-D) are refused by
 :mod:`~enginehealth.measurement.formats.arrays` when they are mapped or named like a
-column, ignored with a note otherwise (metadata).
+column, ignored with a note otherwise (metadata). Sizes are checked before anything is
+allocated: an unfiltered dataset must store every sample it declares (never-written
+samples are fill values, not a record), a compressed one something, and all of them
+together may take at most :data:`~enginehealth.measurement.formats.common.MAX_EXPANSION`
+times the file's size as float64 (:class:`~.common.DecodedBudget`).
 """
 
 from __future__ import annotations
@@ -38,11 +45,13 @@ from enginehealth.errors import InputError
 from enginehealth.fileio import open_regular
 from enginehealth.measurement.formats.arrays import RawChannel, assemble
 from enginehealth.measurement.formats.common import (
+    DecodedBudget,
     Record,
     check_unit,
     first_line,
     optional_module,
     parse_column,
+    size_text,
 )
 
 #: Largest number of datasets read from one file.
@@ -73,6 +82,54 @@ def _number(value: Any, where: str, name: str) -> float | None:  # noqa: ANN401
     return x
 
 
+def refuse_foreign_storage(ds: Any, name: str, where: str) -> None:  # noqa: ANN401
+    """Refuse a dataset whose samples live outside the file.
+
+    HDF5 lets a dataset's raw data be *external* (bytes of any other file, such as
+    ``/etc/passwd`` or a FIFO that blocks for ever) or *virtual* (a view of datasets of
+    other files). A record is one file: such datasets are refused before they are read.
+
+    Raises
+    ------
+    InputError
+        Names the file and the dataset.
+    """
+    external = ds.external
+    if external:
+        raise InputError(f"{where}: dataset {name!r} keeps its samples in another file "
+                         "(HDF5 external storage); a record must hold its own samples: "
+                         "copy them into the file")
+    if ds.is_virtual:
+        raise InputError(f"{where}: dataset {name!r} is a virtual dataset (a view of other "
+                         "files); a record must hold its own samples: copy them into the "
+                         "file")
+
+
+def check_stored(ds: Any, name: str, n: int, where: str) -> None:  # noqa: ANN401
+    """Refuse a dataset that declares more samples than the file stores.
+
+    An unfiltered dataset stores each sample: fewer stored bytes than its samples need
+    mean samples that were never written (HDF5 returns its fill value for them, so a
+    1.5 kB file can declare 2e8 samples). A compressed dataset must store something;
+    how far it may expand is :class:`~.common.DecodedBudget`'s to bound.
+
+    Raises
+    ------
+    InputError
+        Names the file, the dataset, what it declares and what is stored.
+    """
+    if n == 0:
+        return
+    stored = int(ds.id.get_storage_size())
+    filtered = ds.id.get_create_plist().get_nfilters() > 0
+    need = n * ds.dtype.itemsize
+    if stored == 0 or (not filtered and stored < need):
+        raise InputError(f"{where}: dataset {name!r} declares {n} samples "
+                         f"({size_text(need)}) but the file stores "
+                         f"{size_text(stored)} of them; samples that were never written "
+                         "are not a record")
+
+
 def hdf5_channels(h5: Any, where: str, skip: tuple[str, ...] = ()  # noqa: ANN401
                   ) -> tuple[list[RawChannel], list[str]]:
     """The one-dimensional numeric datasets of an open h5py file, and what was skipped.
@@ -97,6 +154,9 @@ def hdf5_channels(h5: Any, where: str, skip: tuple[str, ...] = ()  # noqa: ANN40
                                  "record?")
 
     h5.visititems(visit)
+    for name, ds in datasets:
+        refuse_foreign_storage(ds, name, where)
+    budget = DecodedBudget(where, h5.id.get_filesize())
     fs_root = _number(h5.attrs.get("fs_hz"), where, "fs_hz")
     t0 = _number(h5.attrs.get("t0_s"), where, "t0_s") or 0.0
     raw: list[RawChannel] = []
@@ -110,6 +170,8 @@ def hdf5_channels(h5: Any, where: str, skip: tuple[str, ...] = ()  # noqa: ANN40
             skipped.append(name)
             continue
         n = int(np.prod(shape))
+        check_stored(ds, name, n, where)
+        budget.take(n, f"dataset {name!r}")
         values = np.empty(n, dtype=np.float64)
         if n:
             if ds.dtype.kind in "iuf":  # HDF5 converts while it reads: one copy
