@@ -162,28 +162,54 @@ def healthy_record(engine: Engine, rpm: float, seed: int, path: Path, runtime: A
 
 
 def _judge(arm: str, engine: Engine, records: Sequence[tuple[str, str, float, Path]],
-           runtime: Any, **kw: Any) -> list[Outcome]:
+           runtime: Any, params: Any = None, **kw: Any) -> list[Outcome]:
+    """Judge the records in one ``assess_records`` call (one at a time if the call
+    refuses one, so that each refusal is counted), sharing the model baselines and the
+    fault signatures of this arm's model between them, as a monitoring loop would."""
     from enginehealth.errors import InputError
-    from enginehealth.jobs.assess import assess_records
+    from enginehealth.inference.signatures import SignatureLibrary
+    from enginehealth.jobs.assess import BaselineCache, assess_records
 
-    out = []
-    for name, kind, severity, path in records:
+    load = kw.get("load")
+    hooks = {"baseline_cache": BaselineCache(),
+             "signatures": SignatureLibrary(params=params, runtime=runtime,
+                                            load=0.75 if load is None else load)}
+
+    def outcome(name: str, kind: str, severity: float, rows: Any) -> Outcome:
         fault = bd.FAULTS[kind]["component"] if kind in bd.FAULTS else None
         o = Outcome(engine.index, name, kind, severity, arm, fault_component=fault)
-        try:
-            summary = assess_records([path], runtime=runtime, severity=False,
-                                     **kw).assessment.summary
-        except InputError as exc:
-            o.refused = str(exc)
-            out.append(o)
-            continue
-        flagged = {r.component for r in summary.itertuples() if bool(r.anomaly)}
-        o.flagged = frozenset(flagged)
-        o.sources = frozenset(r.component for r in summary.itertuples()
+        o.flagged = frozenset(r.component for r in rows.itertuples() if bool(r.anomaly))
+        o.sources = frozenset(r.component for r in rows.itertuples()
                               if bool(r.anomaly)
                               and not str(r.failure_mode).startswith("transmitted"))
-        out.append(o)
-    return out
+        return o
+
+    def judged(batch: Sequence[tuple[str, str, float, Path]]) -> list[Outcome]:
+        assessed = assess_records([p for *_, p in batch], runtime=runtime, severity=False,
+                                  params=params, **hooks, **kw)
+        groups = dict(tuple(assessed.assessment.summary.groupby("scenario", sort=False)))
+        out = []
+        for n, k, s, p in batch:
+            if Path(p).stem in groups:
+                out.append(outcome(n, k, s, groups[Path(p).stem]))
+            else:  # its baseline refused it (another speed): not judged
+                fault = bd.FAULTS[k]["component"] if k in bd.FAULTS else None
+                out.append(Outcome(engine.index, n, k, s, arm, fault_component=fault,
+                                   refused=assessed.failed.get(Path(p).stem, "not judged")))
+        return out
+
+    try:
+        return judged(records)
+    except InputError:
+        out = []
+        for rec in records:
+            try:
+                out += judged([rec])
+            except InputError as exc:
+                fault = bd.FAULTS[rec[1]]["component"] if rec[1] in bd.FAULTS else None
+                out.append(Outcome(engine.index, rec[0], rec[1], rec[2], arm,
+                                   refused=str(exc), fault_component=fault))
+        return out
 
 
 @dataclass
@@ -240,8 +266,8 @@ def run_engine(index: int, work: Path, runtime: Any) -> EngineRun:
                                                          d / f"{name}.csv", runtime, kind, s)))
     project = Project.load(d / "calibration" / "engine.toml")
     run.outcomes += _judge(ARMS[0], engine, judged, runtime, load=load_read)
-    run.outcomes += _judge(ARMS[1], engine, judged, runtime, load=load_read,
-                           params=project.measured_params)
+    run.outcomes += _judge(ARMS[1], engine, judged, runtime, project.measured_params,
+                           load=load_read)
     run.outcomes += _judge(ARMS[2], engine, judged, runtime, baseline=cal[0])
     return run
 
@@ -340,7 +366,11 @@ def run(quick: bool = False, engines: int | None = None, jobs: int = 1) -> Secti
                     runs = []
                     for i in range(n):
                         say(f"engine {i + 1}/{n}")
-                        runs.append(run_engine(i, work, runtime))
+                        try:
+                            runs.append(run_engine(i, work, runtime))
+                        except Exception as exc:  # noqa: BLE001 - the engine's result
+                            runs.append(EngineRun(_engine(i), error=f"{type(exc).__name__}: "
+                                                                     f"{exc}"))
             tables(runs, section)
         finally:
             shutil.rmtree(work, ignore_errors=True)
@@ -353,7 +383,12 @@ def _run_one(item: tuple[int, str]) -> EngineRun:
 
     index, work = item
     say(f"engine {index}")
-    return run_engine(index, Path(work), Runtime())
+    try:
+        return run_engine(index, Path(work), Runtime())
+    except Exception as exc:  # noqa: BLE001 - one engine's failure is its result
+        run = EngineRun(_engine(index))
+        run.error = f"{type(exc).__name__}: {exc}"
+        return run
 
 
 def main(argv: Sequence[str] | None = None) -> None:

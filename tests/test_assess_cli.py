@@ -551,10 +551,14 @@ def test_a_fleet_manifest_gives_the_speed_and_a_fleet_judged_nowhere_exits_1(
     while --rpm is refused with --manifest, and a fleet of only failed engines exited 0.
     Now an ``rpm`` column gives a record's speed (told: the record must show it), the
     console says how many engines failed, and a fleet with none assessed exits 1."""
+    import shutil
+
     missing = tmp_path / "nowhere.csv"
     manifest = tmp_path / "fleet.csv"
+    # records lie in the manifest's folder (issue 26 item 9)
+    record = shutil.copy(logged["medium-rpm"], tmp_path / "medium-rpm-logged.csv")
     manifest.write_text("engine_id,record,date,running_hours,rpm\n"
-                        f"aux-1,{logged['medium-rpm']},2026-12-14,4100,1600\n"
+                        f"aux-1,{record},2026-12-14,4100,1600\n"
                         f"aux-2,{missing},2026-12-14,880,\n")
     res = runner.invoke(cli, ["assess", "--manifest", str(manifest), "--out",
                               str(tmp_path / "fleet")])
