@@ -267,7 +267,9 @@ def run_engine(index: int, work: Path, runtime: Any) -> EngineRun:
     project = Project.load(d / "calibration" / "engine.toml")
     run.outcomes += _judge(ARMS[0], engine, judged, runtime, load=load_read)
     run.outcomes += _judge(ARMS[1], engine, judged, runtime, project.measured_params,
-                           load=load_read)
+                           load=load_read,
+                           twin_spread=project.calibration.spread if project.calibration
+                           else None)
     run.outcomes += _judge(ARMS[2], engine, judged, runtime, baseline=cal[0])
     return run
 
@@ -346,31 +348,24 @@ def tables(runs: Sequence[EngineRun], section: Section) -> None:
                          "runs with --no-severity to keep the section within an hour)")
 
 
-def run(quick: bool = False, engines: int | None = None, jobs: int = 1) -> Section:
-    """The section: ``engines`` engines (20; 2 with ``quick``)."""
-    from enginehealth.model.runtime import Runtime
-
+def run(quick: bool = False, engines: int | None = None, jobs: int = 1,
+        keep: str | None = None) -> Section:
+    """The section: ``engines`` engines (20; 2 with ``quick``), ``jobs`` at a time;
+    ``keep``: a folder that receives each engine's result as it is done."""
     n = engines if engines is not None else (2 if quick else 20)
 
     def body(section: Section) -> None:
         work = Path(tempfile.mkdtemp(prefix="bench_engines_"))
+        items = [(i, str(work), keep) for i in range(n)]
         try:
             with private_compile_cache():
                 if jobs > 1:
                     from concurrent.futures import ProcessPoolExecutor
 
                     with ProcessPoolExecutor(jobs) as pool:
-                        runs = list(pool.map(_run_one, [(i, str(work)) for i in range(n)]))
+                        runs = list(pool.map(_run_one, items))
                 else:
-                    runtime = Runtime()
-                    runs = []
-                    for i in range(n):
-                        say(f"engine {i + 1}/{n}")
-                        try:
-                            runs.append(run_engine(i, work, runtime))
-                        except Exception as exc:  # noqa: BLE001 - the engine's result
-                            runs.append(EngineRun(_engine(i), error=f"{type(exc).__name__}: "
-                                                                     f"{exc}"))
+                    runs = [_run_one(item) for item in items]
             tables(runs, section)
         finally:
             shutil.rmtree(work, ignore_errors=True)
@@ -378,17 +373,32 @@ def run(quick: bool = False, engines: int | None = None, jobs: int = 1) -> Secti
     return run_section(TITLE, body)
 
 
-def _run_one(item: tuple[int, str]) -> EngineRun:
+def from_kept(keep: str) -> Section:
+    """The section's tables from the engine results a run kept so far."""
+    import pickle
+
+    runs = [pickle.loads(p.read_bytes()) for p in sorted(
+        Path(keep).glob("engine*.pickle"), key=lambda p: int(p.stem[6:]))]
+    return run_section(TITLE, lambda section: tables(runs, section))
+
+
+def _run_one(item: tuple[int, str, str | None]) -> EngineRun:
+    import pickle
+
     from enginehealth.model.runtime import Runtime
 
-    index, work = item
+    index, work, keep = item
     say(f"engine {index}")
     try:
-        return run_engine(index, Path(work), Runtime())
+        run = run_engine(index, Path(work), Runtime())
     except Exception as exc:  # noqa: BLE001 - one engine's failure is its result
         run = EngineRun(_engine(index))
         run.error = f"{type(exc).__name__}: {exc}"
-        return run
+    if keep:  # each engine's result as it comes: a long run can be read before its end
+        Path(keep).mkdir(parents=True, exist_ok=True)
+        (Path(keep) / f"engine{index}.pickle").write_bytes(pickle.dumps(run))
+    say(f"engine {index} done")
+    return run
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -397,8 +407,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--quick", action="store_true", help="2 engines")
     ap.add_argument("--engines", type=int, default=None, help="engines (20)")
     ap.add_argument("--jobs", type=int, default=1, help="engines in parallel processes")
+    ap.add_argument("--keep", metavar="DIR", default=None,
+                    help="write each engine's result to DIR as it is done")
+    ap.add_argument("--from-kept", metavar="DIR", default=None,
+                    help="only print the tables of the results kept in DIR so far")
     args = ap.parse_args(argv)
-    print(run(args.quick, args.engines, args.jobs).to_markdown())
+    if args.from_kept:
+        print(from_kept(args.from_kept).to_markdown())
+        return
+    print(run(args.quick, args.engines, args.jobs, args.keep).to_markdown())
 
 
 if __name__ == "__main__":

@@ -220,3 +220,35 @@ def test_calibrate_refuses_what_it_cannot_use(tmp_path):
     assert res.exit_code != 0 and "Traceback" not in res.output
     res = runner.invoke(cli, ["calibrate", "x.csv", "--date", "25/12/2026"])
     assert res.exit_code != 0 and "Traceback" not in res.output
+
+
+def test_the_twin_spread_leaves_out_what_the_channel_gain_takes(nominal_point):
+    """A parameter that moves every feature of a channel alike is a gain: the fitted gain
+    takes it at the calibration point, so it leaves no spread; one that moves one sector
+    leaves that sector its sensitivity."""
+    from enginehealth.calibration.fit import twin_spread
+
+    n = nominal_point.features.values.size
+    uniform = np.ones((n, 1)) * 0.3
+    one_sector = np.zeros((n, 1))
+    one_sector[3, 0] = 0.5  # first channel, sector 2
+    spread = twin_spread([nominal_point], [np.hstack([uniform, one_sector])])
+    first = nominal_point.components[0]
+    assert spread[first].shape == (17,)
+    assert spread[first][3] == pytest.approx(0.5 * (1 - 1 / K))
+    assert np.all(spread[nominal_point.components[1]] < 1e-12)
+
+
+def test_a_baseline_with_the_twin_spread_carries_it_as_the_levels_standard_error(runtime):
+    from enginehealth.inference.synchronous import sync_levels, synchronous_average
+    from enginehealth.jobs.assess import model_baseline, with_twin_spread
+
+    _, base = model_baseline(1600.0, 768, ParameterSet.default(), None, "x", runtime, 0.75)
+    spread = {c: [0.1] + [0.2] * 16 for c in COMPONENTS}
+    rec = with_twin_spread(base.record, spread)
+    from enginehealth.inference.diagnosis import band_limited
+    plain = sync_levels(synchronous_average(band_limited(base.record)["piston"], 768))
+    lv = rec.provenance["sync_levels"]["piston"]
+    assert lv.overall == pytest.approx(plain.overall)
+    assert lv.overall_se == pytest.approx(plain.overall * math.expm1(0.1))
+    assert np.allclose(lv.sectors_se, plain.sectors * math.expm1(0.2))

@@ -51,6 +51,7 @@ import scipy.optimize
 from enginehealth import COMPONENTS
 from enginehealth.calibration.features import Features, feature_kinds, model_features
 from enginehealth.errors import InputError, SolverError
+from enginehealth.inference.synchronous import N_SECTORS
 from enginehealth.model.parameters import ParameterSet, Prior
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario
@@ -248,6 +249,9 @@ class CalibrationResult:
         Half the sum of squared data residuals at the prior and at the estimate.
     message : str
         The solver's.
+    spread : dict[str, ndarray]
+        Component -> the twin's level spread [log units], overall and per sector
+        (:func:`twin_spread`; empty when the parameters were given).
     """
 
     params: ParameterSet
@@ -263,6 +267,7 @@ class CalibrationResult:
     cost_before: float
     cost_after: float
     message: str
+    spread: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     def fitted(self) -> list[FittedParameter]:
         """The fitted parameters."""
@@ -368,15 +373,16 @@ def _gain_columns(points: Sequence[OperatingPoint], sigmas: Sequence[np.ndarray]
 
 def select_parameters(points: Sequence[OperatingPoint], params: ParameterSet,
                       settings: CalibrationSettings, runtime: Runtime
-                      ) -> tuple[list[str], dict[str, float]]:
-    """The parameters the records identify (module docstring) and the information each
-    candidate adds (``|R_kk|`` of the pivoted QR, 0 for those after the cut)."""
+                      ) -> tuple[list[str], dict[str, float], dict[str, np.ndarray]]:
+    """The parameters the records identify (module docstring), the information each
+    candidate adds (``|R_kk|`` of the pivoted QR, 0 for those after the cut), and the
+    spread the parameters left at their prior leave in the twin's prediction
+    (:func:`twin_spread`)."""
     names = _candidates(params)
     sigmas = [_sigma(p, settings) for p in points]
-    blocks = []
-    for point, s in zip(points, sigmas, strict=True):
-        f = _model_at(point, params, names, settings, runtime, jacobian=True)
-        blocks.append(f.jacobian / s[:, None])
+    raw = [_model_at(point, params, names, settings, runtime, jacobian=True).jacobian
+           for point in points]
+    blocks = [J / s[:, None] for J, s in zip(raw, sigmas, strict=True)]
     A = np.vstack(blocks)
     G = _gain_columns(points, sigmas)
     Q, _ = np.linalg.qr(G)
@@ -389,7 +395,33 @@ def select_parameters(points: Sequence[OperatingPoint], params: ParameterSet,
         information[names[j]] = float(info[rank])
         if info[rank] >= settings.min_information and len(chosen) < settings.max_parameters:
             chosen.append(names[j])
-    return chosen, information
+    unfitted = [j for j, n in enumerate(names) if n not in chosen]
+    return chosen, information, twin_spread(points, [J[:, unfitted] for J in raw])
+
+
+#: Features of the level tests the twin's spread is given for: overall and 16 sectors.
+LEVEL_FEATURES = 1 + N_SECTORS
+
+
+def twin_spread(points: Sequence[OperatingPoint], columns: Sequence[np.ndarray]
+                ) -> dict[str, np.ndarray]:
+    """Component -> the standard deviation [log units] of the twin's overall and sector
+    levels (shape (17,)) that the parameters left at their prior leave: each such
+    parameter's sensitivity per prior sd (``columns``: one matrix per record, features x
+    parameters), less its part along the channel's gain (the fitted gain takes that
+    part), summed in quadrature; the largest over the records. A parameter the records
+    could not tell apart from the fitted ones still moves each sector by its own
+    amount on the real engine: this is what the level tests against the twin must allow
+    for, beside the record's own scatter."""
+    k = len(feature_kinds())
+    out: dict[str, np.ndarray] = {}
+    for point, J in zip(points, columns, strict=True):
+        for i, c in enumerate(point.components):
+            block = J[i * k:(i + 1) * k, :]
+            block = block - block.mean(axis=0, keepdims=True)  # the gain's part removed
+            sd = np.sqrt(np.sum(block ** 2, axis=1))[:LEVEL_FEATURES]
+            out[c] = np.maximum(out.get(c, sd), sd)
+    return out
 
 
 # --------------------------------------------------------------------------------------
@@ -524,9 +556,10 @@ def calibrate_model(points: Sequence[OperatingPoint], params: ParameterSet,
             raise InputError(f"calibration: {p.source} has no channel that passed its sensor "
                              "checks")
     say = progress or (lambda text: None)
+    spread: dict[str, np.ndarray] = {}
     if names is None:
         say("screening the parameters the records identify")
-        names, information = select_parameters(points, params, settings, runtime)
+        names, information, spread = select_parameters(points, params, settings, runtime)
     else:
         names, information = list(names), {}
     problem = _Problem(points, params, names, settings, runtime)
@@ -550,7 +583,7 @@ def calibrate_model(points: Sequence[OperatingPoint], params: ParameterSet,
     J = problem.jacobian(x)
     cov = np.linalg.pinv(J.T @ J)
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    return _result(problem, x, sd, cov, information, before, sol)
+    return _result(problem, x, sd, cov, information, before, sol, spread)
 
 
 
@@ -583,7 +616,8 @@ def _best_start(problem: _Problem) -> np.ndarray:
 
 def _result(problem: _Problem, x: np.ndarray, sd: np.ndarray, cov: np.ndarray,
             information: Mapping[str, float], before: float,
-            sol: scipy.optimize.OptimizeResult) -> CalibrationResult:
+            sol: scipy.optimize.OptimizeResult,
+            spread: Mapping[str, np.ndarray]) -> CalibrationResult:
     params, names = problem.params, problem.names
     z, path, sensor = problem.split(x)
     n, m = len(names), len(problem.components)
@@ -632,4 +666,4 @@ def _result(problem: _Problem, x: np.ndarray, sd: np.ndarray, cov: np.ndarray,
         points=problem.points, nominal=tuple(problem.features(x0)),
         calibrated=tuple(problem.features(x)), sigma=tuple(problem.sigmas),
         correlations=tuple(corr), evaluations=problem.evaluations, cost_before=before,
-        cost_after=problem.data_cost(x), message=str(sol.message))
+        cost_after=problem.data_cost(x), message=str(sol.message), spread=dict(spread))

@@ -344,6 +344,32 @@ def model_baseline(rpm: float, samples_per_cycle: int, params: Any = None,
     return scenario, result
 
 
+#: Cycles the twin's level spread is taken to rest on (its degrees of freedom in the
+#: level tests' Welch-Satterthwaite sum): many, a spread from sensitivities, not scatter.
+TWIN_SPREAD_CYCLES = 1000
+
+
+def with_twin_spread(record: VibrationRecord, spread: Mapping[str, Sequence[float]]
+                     ) -> VibrationRecord:
+    """A model baseline whose synchronous levels carry the calibrated twin's spread as
+    their standard errors (``provenance["sync_levels"]``, which the level tests read
+    instead of the scatter-free model's own), component by component: ``se = level x
+    (exp(spread) - 1)``, overall and per sector."""
+    from enginehealth.inference.diagnosis import band_limited
+    from enginehealth.inference.synchronous import sync_levels, synchronous_average
+
+    band = band_limited(record)
+    s = record.samples_per_cycle
+    levels = {}
+    for c in record.components:
+        lv = sync_levels(synchronous_average(band[c], s, f"{record.name}: {c}"))
+        sd = np.expm1(np.asarray(spread.get(c, np.zeros(17)), dtype=float))
+        levels[c] = dataclasses.replace(lv, overall_se=float(lv.overall * sd[0]),
+                                        sectors_se=lv.sectors * sd[1:],
+                                        n_cycles=TWIN_SPREAD_CYCLES)
+    return dataclasses.replace(record, provenance={**record.provenance, "sync_levels": levels})
+
+
 def _params_key(params: Any) -> tuple[Any, ...]:
     """Every value, bound and source of a parameter set (defaults when None), hashable."""
     from enginehealth.model.parameters import ParameterSet
@@ -574,7 +600,9 @@ def assess_records(paths: Sequence[str | Path], *,
                    progress: Callable[[str], None] | None = None,
                    life: Any = None, severity: bool = True, scheduler: Any = None,
                    jobs: int = 1, baseline_cache: BaselineCache | None = None,
-                   signatures: bool | SignatureLibrary = True) -> AssessedRecords:
+                   signatures: bool | SignatureLibrary = True,
+                   twin_spread: Mapping[str, Sequence[float]] | None = None
+                   ) -> AssessedRecords:
     """Read, process and score measured records against their baselines.
 
     ``life`` (a :class:`~enginehealth.inference.likelihood.LifeSettings`) re-scores the
@@ -639,6 +667,13 @@ def assess_records(paths: Sequence[str | Path], *,
         :class:`~enginehealth.inference.signatures.SignatureLibrary` (at the records'
         load) is used and filled instead of a new one, so that several calls share its
         runs.
+
+    twin_spread : mapping of str to sequence of float, optional
+        Component -> the calibrated twin's level spread [log units], overall then the
+        16 sectors (``[calibration.spread]`` of a calibrated config,
+        :func:`enginehealth.calibration.fit.twin_spread`): the model baseline's levels
+        carry it as their standard error, so that the level tests allow for what the
+        calibration could not pin down (:func:`with_twin_spread`).
 
     Returns
     -------
@@ -710,6 +745,10 @@ def assess_records(paths: Sequence[str | Path], *,
             scen, res = simulated[key]
             baselines[name], base_views[name] = res.record, res
             base_label[name] = f"{res.scenario} (the model's healthy engine at this speed)"
+            if twin_spread:
+                baselines[name] = with_twin_spread(res.record, twin_spread)
+                base_label[name] = (f"{res.scenario} (the model calibrated to this engine, "
+                                    "at this speed)")
     elif fingerprint is not None:
         fp = fingerprint
         stem = _safe_name(Path(baseline).stem)
@@ -798,6 +837,8 @@ def assess_records(paths: Sequence[str | Path], *,
             baselines[n] = dataclasses.replace(
                 b, name=scaled,
                 velocity_mm_s={c: v * factor for c, v in b.velocity_mm_s.items()})
+            if twin_spread and baseline is None:  # the twin's levels scale alike
+                baselines[n] = with_twin_spread(baselines[n], twin_spread)
             base_label[n] += f", scaled by the calibration factor {factor:.3f}"
         diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge,
                              signatures=library)
@@ -940,7 +981,8 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
         ignore_unknown_columns=ignore_unknown_columns, params=project.measured_params,
         inference=project.inference, settings=settings, runtime=runtime, load=load,
         progress=progress, life=life, severity=severity, scheduler=scheduler,
-        baseline_cache=baseline_cache, signatures=signatures)
+        baseline_cache=baseline_cache, signatures=signatures,
+        twin_spread=project.calibration.spread if project.calibration else None)
     if save_baseline_to is not None:
         save_baseline(assessed, save_baseline_to, calibrated=project.calibration is not None)
     if out is not None:

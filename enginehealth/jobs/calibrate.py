@@ -185,6 +185,13 @@ def engine_toml(result: CalibrationResult, engine: str, date: str,
                   for p in result.points) + "]",
               "parameters = [" + ", ".join(
                   _toml_str(p.name) for p in result.fitted()) + "]", ""]
+    if result.spread:
+        lines += ["# the twin's level spread [log units], overall then the 16 sectors: what the",
+                  "# parameters left at their prior may still move (level tests allow for it)",
+                  "[calibration.spread]"]
+        lines += [f"{c} = [" + ", ".join(f"{v:.4g}" for v in sd) + "]"
+                  for c, sd in result.spread.items()]
+        lines.append("")
     values: dict[str, dict[str, float]] = {}
     for p in result.fitted():
         values.setdefault(p.group, {})[p.name] = p.estimate

@@ -231,12 +231,16 @@ class Calibration:
         The records calibrated on (path, speed, load).
     parameters : tuple[str, ...]
         The parameters fitted (their source reads "calibrated from ...").
+    spread : dict[str, tuple[float, ...]]
+        Component -> the twin's level spread [log units], overall then the 16 sectors
+        (``calibration.fit.twin_spread``): the level tests against the twin allow for it.
     """
 
     engine: str
     date: str
     records: tuple[str, ...] = ()
     parameters: tuple[str, ...] = ()
+    spread: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
 
     @classmethod
     def from_table(cls, table: Any, where: str) -> Calibration:
@@ -249,7 +253,7 @@ class Calibration:
         """
         if not isinstance(table, Mapping):
             raise ConfigError(f"{where}: expected a table, got {type(table).__name__}")
-        check_keys(table, ("engine", "date", "records", "parameters"), where)
+        check_keys(table, ("engine", "date", "records", "parameters", "spread"), where)
         for key in ("engine", "date"):
             if not isinstance(table.get(key), str) or not table[key].strip():
                 raise ConfigError(f"{where}.{key}: expected a text, got {table.get(key)!r}")
@@ -259,7 +263,18 @@ class Calibration:
             if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
                 raise ConfigError(f"{where}.{key}: expected a list of texts")
             lists[key] = tuple(value)
-        return cls(table["engine"], table["date"], lists["records"], lists["parameters"])
+        spread = table.get("spread", {})
+        if not isinstance(spread, Mapping):
+            raise ConfigError(f"{where}.spread: expected a table of component = [17 numbers]")
+        check_keys(spread, COMPONENTS, f"{where}.spread")
+        levels = {}
+        for c, values in spread.items():
+            if not isinstance(values, list) or len(values) != 17:
+                raise ConfigError(f"{where}.spread.{c}: expected 17 numbers (overall, then "
+                                  "the 16 sectors)")
+            levels[c] = tuple(number(v, f"{where}.spread.{c}", 0.0, 10.0) for v in values)
+        return cls(table["engine"], table["date"], lists["records"], lists["parameters"],
+                   levels)
 
 
 def no_duplicates(names: Sequence[str], what: str) -> None:

@@ -191,17 +191,16 @@ def plot_levels(path: str | Path, outcome: Any) -> None:
                     label="calibrated")
             ax.set_yscale("log")
             ax.axvline(N_SECTORS + 0.5, color="0.7", lw=0.6)
-            ax.set_xticks([0, 4, 8, 12, 16, N_SECTORS + 1, k - 1])
-            ax.set_xticklabels(["all", "s3", "s7", "s11", "s15", "o1", f"o{k - N_SECTORS - 1}"],
-                               fontsize=7)
+            ax.set_xticks([0, 4, 8, 12, 16, (N_SECTORS + 1 + k - 1) / 2])
+            ax.set_xticklabels(["all", "s3", "s7", "s11", "s15", "orders"], fontsize=7)
             ax.tick_params(labelsize=7)
             ax.set_title(f"{p.components[col]}, {p.rpm:g} rpm", fontsize=8)
             if col == 0:
                 ax.set_ylabel("level + floor [mm/s]", fontsize=8)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=3, frameon=False, fontsize=8)
-    fig.suptitle(f"Engine {outcome.engine}: synchronous levels per sector (s0-s15) and "
-                 "order band (o1-o4)", fontsize=10)
+    fig.suptitle(f"Engine {outcome.engine}: synchronous level overall, per 45° sector "
+                 "(s0-s15) and per order band (right of the line)", fontsize=10)
     fig.tight_layout(rect=(0.0, 0.06, 1.0, 0.95))
     fig.savefig(Path(path), format="png", dpi=DPI, metadata={"Software": None},
                 facecolor="white")
