@@ -95,6 +95,7 @@ class EngineJob:
     life: Any
     settings: Any = None
     load: float | None = None
+    twin_spread: Any = None
 
 
 @dataclass(frozen=True)
@@ -269,8 +270,9 @@ def engine_jobs(entries: list[FleetEntry], project: Project, settings: Any = Non
     for engine, rows in by_engine.items():
         rows = sorted(rows, key=lambda e: (e.date, e.line))
         life = project.life.with_inputs(rows[-1].running_hours)
-        jobs.append(EngineJob(engine, tuple(rows), project.measured_params, project.inference, life,
-                              settings, load))
+        jobs.append(EngineJob(engine, tuple(rows), project.measured_params, project.inference,
+                              life, settings, load,
+                              project.calibration.spread if project.calibration else None))
     return jobs
 
 
@@ -282,7 +284,8 @@ def engine_task(runtime: Runtime, job: EngineJob) -> EngineOutcome:
         assessed = assess_records([e.record for e in job.entries], rpm=speeds or None,
                                   params=job.params,
                                   inference=job.inference, settings=job.settings,
-                                  runtime=runtime, load=job.load, life=job.life)
+                                  runtime=runtime, load=job.load, life=job.life,
+                                  twin_spread=job.twin_spread)
     except EngineHealthError as exc:
         return EngineOutcome(job.engine_id, job.entries, error=str(exc))
     # the judged records are not needed for the report: keep them off the network
