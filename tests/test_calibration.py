@@ -252,3 +252,31 @@ def test_a_baseline_with_the_twin_spread_carries_it_as_the_levels_standard_error
     assert lv.overall == pytest.approx(plain.overall)
     assert lv.overall_se == pytest.approx(plain.overall * math.expm1(0.1))
     assert np.allclose(lv.sectors_se, plain.sectors * math.expm1(0.2))
+
+
+def test_engine_toml_is_valid_toml_for_every_kind_of_fitted_value(tmp_path):
+    """A normal-prior estimate came out of the fit as numpy's float64 and was written as
+    ``ivo_deg = np.float64(345.26)``, which no TOML reader takes (found by the engines
+    benchmark); every number is written as a plain float."""
+    from types import SimpleNamespace
+
+    from enginehealth.jobs.calibrate import engine_toml
+    from enginehealth.jobs.project import Project
+
+    ps = ParameterSet.default()
+    fitted = [SimpleNamespace(group="valve_train", name="ivo_deg",
+                              estimate=np.float64(345.2574189343251)),
+              SimpleNamespace(group="timing_gear", name="backlash_m", estimate=np.float64(8e-5))]
+    result = SimpleNamespace(
+        points=[SimpleNamespace(source="r.csv", rpm=1600.0, load=0.75)],
+        fitted=lambda: fitted, params=ps,
+        gains=[SimpleNamespace(component="piston", path_estimate=np.float64(0.05))],
+        sensor_gains={"piston": np.float64(1.02)},
+        spread={"piston": np.full(17, np.float64(0.25))})
+    path = tmp_path / "engine.toml"
+    path.write_text(engine_toml(result, "e1", "2026-12-25"))
+    project = Project.load(path)
+    assert project.params["ivo_deg"] == pytest.approx(345.2574189343251)
+    assert project.sensor_gains == {"piston": pytest.approx(1.02)}
+    assert project.calibration.spread["piston"][0] == pytest.approx(0.25)
+    assert project.params.param("ivo_deg").source.startswith("calibrated from r.csv")

@@ -298,7 +298,7 @@ def _value(params: ParameterSet, name: str, z: float) -> float:
     p = params.param(name)
     v = p.value * math.exp(p.prior.sd * z) if p.prior.kind == "lognormal" \
         else p.value + p.prior.sd * z
-    return min(max(v, p.lo), p.hi)
+    return float(min(max(v, p.lo), p.hi))
 
 
 def _z_bounds(params: ParameterSet, name: str, limit: float = 4.0) -> tuple[float, float]:

@@ -189,7 +189,7 @@ def engine_toml(result: CalibrationResult, engine: str, date: str,
         lines += ["# the twin's level spread [log units], overall then the 16 sectors: what the",
                   "# parameters left at their prior may still move (level tests allow for it)",
                   "[calibration.spread]"]
-        lines += [f"{c} = [" + ", ".join(f"{v:.4g}" for v in sd) + "]"
+        lines += [f"{c} = [" + ", ".join(f"{float(v):.4g}" for v in sd) + "]"
                   for c, sd in result.spread.items()]
         lines.append("")
     values: dict[str, dict[str, float]] = {}
@@ -205,11 +205,11 @@ def engine_toml(result: CalibrationResult, engine: str, date: str,
     for group in result.params.groups:
         if group in values:
             lines.append(f"[parameters.{group}]")
-            lines += [f"{n} = {values[group][n]!r}" for n in result.params.groups[group]
+            lines += [f"{n} = {float(values[group][n])!r}" for n in result.params.groups[group]
                       if n in values[group]]
             lines.append("")
     lines.append("[sensors]")
-    lines += [f"{c} = {g!r}" for c, g in result.sensor_gains.items()]
+    lines += [f"{c} = {float(g)!r}" for c, g in result.sensor_gains.items()]
     return "\n".join(lines) + "\n"
 
 
