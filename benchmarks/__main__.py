@@ -3,7 +3,9 @@ in one process, a markdown table per section, headed by the machine.
 
 The speed and scale sections (:data:`benchmarks.SECTIONS`) run first, then the detection
 section :mod:`benchmarks.diagnosis` (detection rates of ``assess`` on a perturbed model
-corpus, about 10 minutes in full, 1 minute with ``--quick``)."""
+corpus, about 10 minutes in full, 1 minute with ``--quick``) and
+:mod:`benchmarks.engines` (engines drawn from the priors: nominal model, calibrated twin
+and earlier record, about an hour with ``--jobs 2`` alone, 8 minutes with ``--quick``)."""
 
 from __future__ import annotations
 
@@ -18,7 +20,8 @@ from benchmarks import SECTIONS
 from benchmarks.machine import machine_markdown, say
 
 #: Every section ``python -m benchmarks`` runs, in order: speed and scale, then detection.
-ALL_SECTIONS: tuple[str, ...] = (*SECTIONS, *(s for s in ("diagnosis",) if s not in SECTIONS))
+ALL_SECTIONS: tuple[str, ...] = (*SECTIONS, *(s for s in ("diagnosis", "engines")
+                                               if s not in SECTIONS))
 
 
 def build_parser() -> argparse.ArgumentParser:

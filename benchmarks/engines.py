@@ -1,4 +1,4 @@
-"""Section 6: engines that are not the model, judged against the nominal model, their
+"""Section 7: engines that are not the model, judged against the nominal model, their
 calibrated twin and an earlier record (issue 24).
 
 ``python -m benchmarks.engines [--engines N] [--quick] [--jobs J]``
@@ -50,7 +50,7 @@ import numpy as np
 from benchmarks import diagnosis as bd
 from benchmarks.machine import Section, Table, private_compile_cache, run_section, say
 
-TITLE = "6. Engines that are not the model: nominal model, calibrated twin, earlier record"
+TITLE = "7. Engines that are not the model: nominal model, calibrated twin, earlier record"
 
 SEED = 20261225
 #: Calibration speeds drawn from [rev/min]; the second record is this + SECOND_RPM_OFFSET.

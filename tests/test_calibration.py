@@ -280,3 +280,41 @@ def test_engine_toml_is_valid_toml_for_every_kind_of_fitted_value(tmp_path):
     assert project.sensor_gains == {"piston": pytest.approx(1.02)}
     assert project.calibration.spread["piston"][0] == pytest.approx(0.25)
     assert project.params.param("ivo_deg").source.startswith("calibrated from r.csv")
+
+
+def test_the_engines_benchmark_draws_engines_from_the_priors_and_counts_by_hand():
+    from benchmarks import engines as be
+
+    a, b = be._engine(3), be._engine(3)
+    assert a.params.table() == b.params.table()  # seeded per engine
+    base = ParameterSet.default()
+    moved = [n for n in base.names() if base.param(n).prior.kind != "none"
+             and a.params[n] != base[n]]
+    assert len(moved) > 50  # every parameter with a prior is drawn
+    assert all(base.param(n).lo <= a.params[n] <= base.param(n).hi for n in base.names())
+    assert a.rpm in be.CALIBRATION_RPMS and a.fs_hz in be.LOGGER_RATES_HZ
+
+    def out(arm, record, kind, sev, flagged, sources=None, refused=""):
+        fault = be.bd.FAULTS[kind]["component"] if kind in be.bd.FAULTS else None
+        return be.Outcome(0, record, kind, sev, arm, frozenset(flagged),
+                          frozenset(flagged if sources is None else sources), refused, fault)
+
+    run = be.EngineRun(a, outcomes=[
+        out("calibrated twin", "healthy-again", "healthy", 0.0, []),
+        out("calibrated twin", "healthy-away", "healthy", 0.0, ["camshaft"]),
+        out("calibrated twin", "piston-s1", "piston", 1.0, ["piston"]),
+        out("calibrated twin", "bearing-s1", "bearing", 1.0, ["crankshaft", "piston"]),
+        out("calibrated twin", "piston-s0.5", "piston", 0.5, []),
+        out("earlier record", "healthy-away", "healthy", 0.0, [], refused="speed")],
+        calibrate_s=30.0, intervals=(3, 4))
+    section = be.Section("t")
+    be.tables([run], section)
+    row = next(r for r in section.tables[0].rows if r[0] == "calibrated twin")
+    assert row[1:6] == ["0/1 (0 %)", "1/1 (100 %)", "2/2 (100 %)", "0/1 (0 %)", "1/2 (50 %)"]
+    earlier = next(r for r in section.tables[0].rows if r[0] == "earlier record")
+    assert earlier[-1] == 1  # the refused record is counted apart
+    verdicts = {t[0]: t[2] for t in section.targets}
+    assert verdicts["calibrated: false alarms 300+ rpm away <= 5 %"] == "MISSED"
+    assert verdicts["95 % intervals of identified parameters hold the truth >= 90 %"] == \
+        "MISSED"
+    assert verdicts["calibrate on two 20-cycle records within 60 s (median)"] == "met"
