@@ -480,20 +480,14 @@ class _Problem:
         return np.concatenate(parts + [x])
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
-        n, m = len(self.names), len(self.components)
-        k = len(feature_kinds())
-        rows = []
-        for p, f, s in zip(self.points, self.features(x, jacobian=True), self.sigmas,
-                           strict=True):
-            J = np.zeros((f.values.size, self.size))
-            J[:, :n] = f.jacobian
-            for i, c in enumerate(self.components):
-                if c in p.components:
-                    sl = slice(p.components.index(c) * k, (p.components.index(c) + 1) * k)
-                    J[sl, n + i] = self.path_sd[i]
-                    J[sl, n + m + i] = self.settings.sensor_gain_sd
-            rows.append(J / s[:, None])
-        return np.vstack(rows + [np.eye(self.size)])
+        n = len(self.names)
+        data = np.vstack([f.jacobian / s[:, None] for f, s in
+                          zip(self.features(x, jacobian=True), self.sigmas, strict=True)])
+        J = np.zeros((data.shape[0] + self.size, self.size))
+        J[:data.shape[0], :n] = data
+        J[:, n:] = self.jacobian_of_gains()
+        J[data.shape[0]:, :n] = np.eye(self.size)[:, :n]  # the parameters' prior rows
+        return J
 
     def data_cost(self, x: np.ndarray) -> float:
         r = self.residuals(x)[:-self.size]
