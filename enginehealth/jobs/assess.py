@@ -983,6 +983,15 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
         progress=progress, life=life, severity=severity, scheduler=scheduler,
         baseline_cache=baseline_cache, signatures=signatures,
         twin_spread=project.calibration.spread if project.calibration else None)
+    if baseline is None and project.calibration is None:
+        flagged = sorted({c for judged in assessed.assessment.judgements.values()
+                          for c, j in judged.items() if j.anomaly.flag})
+        if flagged:  # a real engine is never the nominal model
+            assessed = dataclasses.replace(assessed, warnings=[*assessed.warnings, (
+                f"{', '.join(flagged)} depart(s) from the nominal TF85 model, to which this "
+                "engine is not calibrated: a departure may be this engine's own build, not a "
+                "fault; calibrate the model to it from records known to be healthy "
+                "(enginehealth calibrate) and judge it with --config engine.toml")])
     if save_baseline_to is not None:
         save_baseline(assessed, save_baseline_to, calibrated=project.calibration is not None)
     if out is not None:
