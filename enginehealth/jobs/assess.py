@@ -102,19 +102,23 @@ __all__ = [
     "record_of",
     "record_sources",
     "report_excerpt",
+    "safe_name",
     "save_baseline",
+    "unique_name",
+    "with_twin_spread",
     "write_assessment",
 ]
 
 
-def _safe_name(stem: str) -> str:
+def safe_name(stem: str) -> str:
     """A file stem as a report folder name: safe characters, at most
     :data:`~enginehealth.model.scenarios.MAX_NAME_LENGTH` of them."""
     name = re.sub(r"[^A-Za-z0-9._-]+", "-", stem).strip("-.")[:MAX_NAME_LENGTH - 8]
     return name.strip("-.") or "record"
 
 
-def _unique(name: str, taken: set[str]) -> str:
+def unique_name(name: str, taken: set[str]) -> str:
+    """``name``, or ``name-2``, ``name-3``, ... the first not in ``taken`` (added to it)."""
     out, k = name, 2
     while out in taken:
         out, k = f"{name}-{k}", k + 1
@@ -698,7 +702,7 @@ def assess_records(paths: Sequence[str | Path], *,
     if rpm is None and fingerprint is not None:  # the speed the fingerprint was made at
         told = {"rpm_told_by": f"the speed of the fingerprint {baseline}"}
     taken: set[str] = set(RESERVED_NAMES)  # the report's own files are not record names
-    names = [_unique(_safe_name(source_stem(p)), taken) for p in paths]
+    names = [unique_name(safe_name(source_stem(p)), taken) for p in paths]
     analysed: dict[str, Analysed] = {}
     notes: list[str] = []
     warns: list[str] = []
@@ -736,7 +740,7 @@ def assess_records(paths: Sequence[str | Path], *,
                 # a record's name, or another grid's baseline at the same speed (a pulse
                 # record and a tracked one at 1020.2 rpm): each baseline its own name
                 if res.scenario in taken:
-                    res = dataclasses.replace(res, scenario=_unique(res.scenario + "-model",
+                    res = dataclasses.replace(res, scenario=unique_name(res.scenario + "-model",
                                                                     taken))
                     scen = dataclasses.replace(scen, name=res.scenario)
                 simulated[key] = scen, res
@@ -751,7 +755,7 @@ def assess_records(paths: Sequence[str | Path], *,
                                     "at this speed)")
     elif fingerprint is not None:
         fp = fingerprint
-        stem = _safe_name(Path(baseline).stem)
+        stem = safe_name(Path(baseline).stem)
         # the fingerprint resampled to each record's grid, length and sensor set: each
         # distinct one its own name (the diagnosis keeps bands by baseline name: two of
         # one name judged a tracked record on a pulse record's grid, every part anomalous)
@@ -770,7 +774,7 @@ def assess_records(paths: Sequence[str | Path], *,
                 except InputError as exc:
                     unjudged[name] = f"{a.path}: {exc}"
                     continue
-                b = dataclasses.replace(b, name=_unique(b.name, taken))
+                b = dataclasses.replace(b, name=unique_name(b.name, taken))
                 made[key] = dataclasses.replace(
                     b, velocity_mm_s={c: b.velocity_mm_s[c] for c in comps},
                     provenance={**b.provenance,
@@ -784,7 +788,7 @@ def assess_records(paths: Sequence[str | Path], *,
         rec = read_record(baseline, **read_kw)
         speed = _baseline_speed(rec, rpm, next(iter(analysed.values())).rpm)
         base_checks: dict[str, str] | None = None
-        stem = _safe_name(Path(baseline).stem)
+        stem = safe_name(Path(baseline).stem)
         by_grid: dict[tuple[float, int], VibrationRecord] = {}
         several = len({(a.rpm, a.samples_per_cycle) for a in analysed.values()}) > 1
         on_grid: dict[int, Analysed] = {}
@@ -812,7 +816,7 @@ def assess_records(paths: Sequence[str | Path], *,
                     unjudged[name] = str(exc)
                     continue
                 bname = f"baseline-{stem}" + (f"-at-{a.rpm:g}rpm" if several else "")
-                by_grid[key] = _record_baseline(_unique(bname, taken), b, a)
+                by_grid[key] = _record_baseline(unique_name(bname, taken), b, a)
             baselines[name] = by_grid[key]
             base_label[name] = (f"{baselines[name].name} (record {rec.path}, re-timed to "
                                 f"{a.rpm:g} rpm)")
@@ -833,7 +837,7 @@ def assess_records(paths: Sequence[str | Path], *,
         for n, (factor, text) in calibrated.items():
             notes.append(f"{analysed[n].path}: {text}")
             b = baselines[n]
-            scaled = _unique(f"{b.name}-x{factor:.2f}", taken)  # one name, one baseline
+            scaled = unique_name(f"{b.name}-x{factor:.2f}", taken)  # one name, one baseline
             baselines[n] = dataclasses.replace(
                 b, name=scaled,
                 velocity_mm_s={c: v * factor for c, v in b.velocity_mm_s.items()})

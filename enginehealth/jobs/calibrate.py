@@ -45,11 +45,12 @@ from enginehealth.errors import InputError
 from enginehealth.fileio import check_output_dir, staged_directory
 from enginehealth.jobs.assess import (
     BaselineCache,
-    _safe_name,
     read_task,
     record_of,
     record_sources,
+    safe_name,
     source_stem,
+    unique_name,
 )
 from enginehealth.jobs.project import Project
 from enginehealth.model.runtime import Runtime
@@ -119,7 +120,7 @@ def operating_point(source: str | Path, *, rpm: float | None, load: float,
     from enginehealth.inference.evidence import align_phase, trimmed
 
     analysed, checks = read_task(runtime, (source, rpm, dict(read_kw)))
-    record = record_of(name or _safe_name(source_stem(source)), analysed, checks)
+    record = record_of(name or safe_name(source_stem(source)), analysed, checks)
     notes = list(analysed.notes)
     failed = {c: v for c, v in checks.items() if v != "ok"}
     for c, why in failed.items():
@@ -278,11 +279,7 @@ def calibrate(paths: Sequence[str | Path], *, project: Project | None = None,
     points, notes = [], []
     taken: set[str] = set()
     for src in sources:
-        name = _safe_name(source_stem(src))
-        k = 2
-        while name in taken:
-            name, k = f"{_safe_name(source_stem(src))}-{k}", k + 1
-        taken.add(name)
+        name = unique_name(safe_name(source_stem(src)), taken)
         say(f"reading {src}")
         point, more = operating_point(src, rpm=rpm, load=load, read_kw=read_kw,
                                       params=project.params, runtime=runtime, cache=cache,
@@ -297,6 +294,10 @@ def calibrate(paths: Sequence[str | Path], *, project: Project | None = None,
         checks = _held_out(points, project, settings, runtime,
                            [p.name for p in result.fitted()])
     text = engine_toml(result, engine, date, project.config)
+    dropped = [t for t in project.config if t not in ("parameters", "sensors", "calibration")]
+    if dropped:  # engine.toml holds the engine; the rest of a config is the user's to keep
+        notes.append(f"{project.source}: its [{'], ['.join(dropped)}] table(s) are not copied "
+                     "to engine.toml; add them there by hand to use them with it")
     outcome = CalibrationOutcome(result, checks, engine, date, tuple(dict.fromkeys(notes)),
                                  text)
     if out is not None:
