@@ -401,6 +401,10 @@ def select_parameters(points: Sequence[OperatingPoint], params: ParameterSet,
 
 #: Features of the level tests the twin's spread is given for: overall and 16 sectors.
 LEVEL_FEATURES = 1 + N_SECTORS
+#: Largest spread kept [log units]: a factor 20; a sector the sensitivities say may move
+#: more (the gear's rattle, where the linearisation itself fails: 10.3 was computed) is
+#: untestable against the twin either way.
+MAX_TWIN_SPREAD = 3.0
 
 
 def twin_spread(points: Sequence[OperatingPoint], columns: Sequence[np.ndarray]
@@ -419,7 +423,8 @@ def twin_spread(points: Sequence[OperatingPoint], columns: Sequence[np.ndarray]
         for i, c in enumerate(point.components):
             block = J[i * k:(i + 1) * k, :]
             block = block - block.mean(axis=0, keepdims=True)  # the gain's part removed
-            sd = np.sqrt(np.sum(block ** 2, axis=1))[:LEVEL_FEATURES]
+            sd = np.minimum(np.sqrt(np.sum(block ** 2, axis=1))[:LEVEL_FEATURES],
+                            MAX_TWIN_SPREAD)
             out[c] = np.maximum(out.get(c, sd), sd)
     return out
 
@@ -563,7 +568,8 @@ def calibrate_model(points: Sequence[OperatingPoint], params: ParameterSet,
     before = problem.data_cost(x0)
     if names:
         say(f"scanning {names[0]}, the most informative parameter, over its prior")
-        x0 = _best_start(problem)
+        # the gains solved freely may lie beyond their bounds: start inside them
+        x0 = np.clip(_best_start(problem), bounds[0] + 1e-9, bounds[1] - 1e-9)
     say(f"fitting {len(names)} parameter(s) and {2 * len(problem.components)} gain(s)")
     sol = scipy.optimize.least_squares(problem.residuals, x0, jac=problem.jacobian,
                                        bounds=(bounds[0], bounds[1]), method="trf",
