@@ -268,7 +268,7 @@ def run_engine(index: int, work: Path, runtime: Any) -> EngineRun:
     run.outcomes += _judge(ARMS[0], engine, judged, runtime, load=load_read)
     run.outcomes += _judge(ARMS[1], engine, judged, runtime, project.measured_params,
                            load=load_read,
-                           twin_spread=project.calibration.spread if project.calibration
+                           twin_spread=project.calibration.spread_at if project.calibration
                            else None)
     run.outcomes += _judge(ARMS[2], engine, judged, runtime, baseline=cal[0])
     return run

@@ -272,13 +272,17 @@ def test_engine_toml_is_valid_toml_for_every_kind_of_fitted_value(tmp_path):
         fitted=lambda: fitted, params=ps,
         gains=[SimpleNamespace(component="piston", path_estimate=np.float64(0.05))],
         sensor_gains={"piston": np.float64(1.02)},
-        spread={"piston": np.full(17, np.float64(0.25))})
+        spread={"piston": np.full(17, np.float64(0.25))},
+        near_spread=((np.float64(1600.0), {"piston": np.full(17, np.float64(0.05))}),))
     path = tmp_path / "engine.toml"
     path.write_text(engine_toml(result, "e1", "2026-12-25"))
     project = Project.load(path)
     assert project.params["ivo_deg"] == pytest.approx(345.2574189343251)
     assert project.sensor_gains == {"piston": pytest.approx(1.02)}
     assert project.calibration.spread["piston"][0] == pytest.approx(0.25)
+    # within 5 % of the calibration speed the twin's spread is the one measured there
+    assert project.calibration.spread_at(1620.0)["piston"][0] == pytest.approx(0.05)
+    assert project.calibration.spread_at(1300.0)["piston"][0] == pytest.approx(0.25)
     assert project.params.param("ivo_deg").source.startswith("calibrated from r.csv")
 
 

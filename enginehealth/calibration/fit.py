@@ -74,6 +74,7 @@ __all__ = [
     "FittedParameter",
     "OperatingPoint",
     "calibrate_model",
+    "near_spread",
     "predict",
     "select_parameters",
 ]
@@ -252,6 +253,9 @@ class CalibrationResult:
     spread : dict[str, ndarray]
         Component -> the twin's level spread [log units], overall and per sector
         (:func:`twin_spread`; empty when the parameters were given).
+    near_spread : tuple[tuple[float, dict[str, ndarray]], ...]
+        Per record (its speed), component -> the twin's spread at that speed, from how
+        well it fits the record (:func:`near_spread`).
     """
 
     params: ParameterSet
@@ -268,6 +272,7 @@ class CalibrationResult:
     cost_after: float
     message: str
     spread: Mapping[str, np.ndarray] = field(default_factory=dict)
+    near_spread: tuple[tuple[float, Mapping[str, np.ndarray]], ...] = ()
 
     def fitted(self) -> list[FittedParameter]:
         """The fitted parameters."""
@@ -405,6 +410,23 @@ LEVEL_FEATURES = 1 + N_SECTORS
 #: more (the gear's rattle, where the linearisation itself fails: 10.3 was computed) is
 #: untestable against the twin either way.
 MAX_TWIN_SPREAD = 3.0
+
+
+def near_spread(point: OperatingPoint, twin: Features) -> dict[str, np.ndarray]:
+    """Component -> the twin's level spread [log units] at a record's own speed (shape
+    (17,): overall, then the 16 sectors alike): how far the calibrated twin misses the
+    record beyond the record's own error, ``sqrt(max(r^2 - se^2, 0))`` of the overall
+    level, and pooled over the sectors (their mean). Near a calibration point the records
+    have pinned the twin down: this is what remains of :func:`twin_spread` there."""
+    k = len(feature_kinds())
+    out = {}
+    r2 = (twin.values - point.features.values) ** 2 - point.features.se ** 2
+    for i, c in enumerate(point.components):
+        block = np.maximum(r2[i * k:i * k + LEVEL_FEATURES], 0.0)
+        sectors = float(np.sqrt(np.mean(block[1:])))
+        out[c] = np.minimum(np.concatenate([[np.sqrt(block[0])], np.full(N_SECTORS, sectors)]),
+                            MAX_TWIN_SPREAD)
+    return out
 
 
 def twin_spread(points: Sequence[OperatingPoint], columns: Sequence[np.ndarray]
@@ -666,4 +688,6 @@ def _result(problem: _Problem, x: np.ndarray, sd: np.ndarray, cov: np.ndarray,
         points=problem.points, nominal=tuple(problem.features(x0)),
         calibrated=tuple(problem.features(x)), sigma=tuple(problem.sigmas),
         correlations=tuple(corr), evaluations=problem.evaluations, cost_before=before,
-        cost_after=problem.data_cost(x), message=str(sol.message), spread=dict(spread))
+        cost_after=problem.data_cost(x), message=str(sol.message), spread=dict(spread),
+        near_spread=tuple((p.rpm, near_spread(p, f)) for p, f in
+                          zip(problem.points, problem.features(x), strict=True)))

@@ -605,7 +605,8 @@ def assess_records(paths: Sequence[str | Path], *,
                    life: Any = None, severity: bool = True, scheduler: Any = None,
                    jobs: int = 1, baseline_cache: BaselineCache | None = None,
                    signatures: bool | SignatureLibrary = True,
-                   twin_spread: Mapping[str, Sequence[float]] | None = None
+                   twin_spread: Mapping[str, Sequence[float]]
+                   | Callable[[float], Mapping[str, Sequence[float]]] | None = None
                    ) -> AssessedRecords:
     """Read, process and score measured records against their baselines.
 
@@ -672,12 +673,13 @@ def assess_records(paths: Sequence[str | Path], *,
         load) is used and filled instead of a new one, so that several calls share its
         runs.
 
-    twin_spread : mapping of str to sequence of float, optional
+    twin_spread : mapping of str to sequence of float, or callable, optional
         Component -> the calibrated twin's level spread [log units], overall then the
-        16 sectors (``[calibration.spread]`` of a calibrated config,
-        :func:`enginehealth.calibration.fit.twin_spread`): the model baseline's levels
-        carry it as their standard error, so that the level tests allow for what the
-        calibration could not pin down (:func:`with_twin_spread`).
+        16 sectors, or a function of the record's speed giving it
+        (``Calibration.spread_at`` of a calibrated config: measured near a calibration
+        speed, :func:`enginehealth.calibration.fit.twin_spread` elsewhere): the model
+        baseline's levels carry it as their standard error, so that the level tests
+        allow for what the calibration could not pin down (:func:`with_twin_spread`).
 
     Returns
     -------
@@ -749,8 +751,9 @@ def assess_records(paths: Sequence[str | Path], *,
             scen, res = simulated[key]
             baselines[name], base_views[name] = res.record, res
             base_label[name] = f"{res.scenario} (the model's healthy engine at this speed)"
-            if twin_spread:
-                baselines[name] = with_twin_spread(res.record, twin_spread)
+            spread = twin_spread(a.rpm) if callable(twin_spread) else twin_spread
+            if spread:
+                baselines[name] = with_twin_spread(res.record, spread)
                 base_label[name] = (f"{res.scenario} (the model calibrated to this engine, "
                                     "at this speed)")
     elif fingerprint is not None:
@@ -841,8 +844,9 @@ def assess_records(paths: Sequence[str | Path], *,
             baselines[n] = dataclasses.replace(
                 b, name=scaled,
                 velocity_mm_s={c: v * factor for c, v in b.velocity_mm_s.items()})
-            if twin_spread and baseline is None:  # the twin's levels scale alike
-                baselines[n] = with_twin_spread(baselines[n], twin_spread)
+            spread = twin_spread(b.rpm) if callable(twin_spread) else twin_spread
+            if spread and baseline is None:  # the twin's levels scale alike
+                baselines[n] = with_twin_spread(baselines[n], spread)
             base_label[n] += f", scaled by the calibration factor {factor:.3f}"
         diagnosis = diagnose([records[n] for n in names], baselines, inference, knowledge,
                              signatures=library)
@@ -986,7 +990,7 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
         inference=project.inference, settings=settings, runtime=runtime, load=load,
         progress=progress, life=life, severity=severity, scheduler=scheduler,
         baseline_cache=baseline_cache, signatures=signatures,
-        twin_spread=project.calibration.spread if project.calibration else None)
+        twin_spread=project.calibration.spread_at if project.calibration else None)
     if baseline is None and project.calibration is None:
         flagged = sorted({c for judged in assessed.assessment.judgements.values()
                           for c, j in judged.items() if j.anomaly.flag})

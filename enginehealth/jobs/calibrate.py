@@ -193,6 +193,18 @@ def engine_toml(result: CalibrationResult, engine: str, date: str,
         lines += [f"{c} = [" + ", ".join(f"{float(v):.4g}" for v in sd) + "]"
                   for c, sd in result.spread.items()]
         lines.append("")
+    if result.near_spread:
+        lines += ["# the same within 5 % of each calibration speed: how far the twin misses",
+                  "# its record there beyond the record's own error",
+                  "[calibration.near_spread]",
+                  "rpm = [" + ", ".join(f"{float(r):.6g}" for r, _ in result.near_spread)
+                  + "]"]
+        for c in (g.component for g in result.gains):
+            rows = [sd.get(c) for _, sd in result.near_spread]
+            if all(r is not None for r in rows):
+                lines.append(f"{c} = [" + ", ".join(
+                    "[" + ", ".join(f"{float(v):.4g}" for v in r) + "]" for r in rows) + "]")
+        lines.append("")
     values: dict[str, dict[str, float]] = {}
     for p in result.fitted():
         values.setdefault(p.group, {})[p.name] = p.estimate

@@ -272,7 +272,8 @@ def engine_jobs(entries: list[FleetEntry], project: Project, settings: Any = Non
         life = project.life.with_inputs(rows[-1].running_hours)
         jobs.append(EngineJob(engine, tuple(rows), project.measured_params, project.inference,
                               life, settings, load,
-                              project.calibration.spread if project.calibration else None))
+                              project.calibration.spread_at if project.calibration
+                              else None))
     return jobs
 
 

@@ -241,6 +241,14 @@ class Calibration:
     records: tuple[str, ...] = ()
     parameters: tuple[str, ...] = ()
     spread: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
+    near: tuple[tuple[float, Mapping[str, tuple[float, ...]]], ...] = ()
+
+    def spread_at(self, rpm: float) -> Mapping[str, tuple[float, ...]]:
+        """The twin's level spread for a record at ``rpm``: the one measured at a
+        calibration speed within :data:`NEAR_FRACTION` of it (the closest), else
+        :attr:`spread` (what the parameters left at their prior may move)."""
+        close = [(abs(r - rpm), sd) for r, sd in self.near if abs(r - rpm) <= NEAR_FRACTION * r]
+        return min(close, key=lambda t: t[0])[1] if close else self.spread
 
     @classmethod
     def from_table(cls, table: Any, where: str) -> Calibration:
@@ -253,7 +261,8 @@ class Calibration:
         """
         if not isinstance(table, Mapping):
             raise ConfigError(f"{where}: expected a table, got {type(table).__name__}")
-        check_keys(table, ("engine", "date", "records", "parameters", "spread"), where)
+        check_keys(table, ("engine", "date", "records", "parameters", "spread",
+                           "near_spread"), where)
         for key in ("engine", "date"):
             if not isinstance(table.get(key), str) or not table[key].strip():
                 raise ConfigError(f"{where}.{key}: expected a text, got {table.get(key)!r}")
@@ -274,7 +283,37 @@ class Calibration:
                                   "the 16 sectors)")
             levels[c] = tuple(number(v, f"{where}.spread.{c}", 0.0, 10.0) for v in values)
         return cls(table["engine"], table["date"], lists["records"], lists["parameters"],
-                   levels)
+                   levels, _near_spread(table.get("near_spread", {}), f"{where}.near_spread"))
+
+
+#: A record within this fraction of a calibration speed is judged with the twin's spread
+#: measured there (the speed tolerance of a record baseline, ``assess``).
+NEAR_FRACTION = 0.05
+
+
+def _near_spread(table: Any, where: str
+                 ) -> tuple[tuple[float, Mapping[str, tuple[float, ...]]], ...]:
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: expected a table with rpm = [...] and component = "
+                          "[[17 numbers], ...]")
+    check_keys(table, ("rpm", *COMPONENTS), where)
+    rpms = table.get("rpm", [])
+    if not isinstance(rpms, list):
+        raise ConfigError(f"{where}.rpm: expected a list of speeds")
+    speeds = [number(r, f"{where}.rpm", 1.0, 20_000.0) for r in rpms]
+    out = []
+    for k, rpm in enumerate(speeds):
+        levels = {}
+        for c in COMPONENTS:
+            rows = table.get(c)
+            if rows is None:
+                continue
+            if not isinstance(rows, list) or len(rows) != len(speeds) or not isinstance(
+                    rows[k], list) or len(rows[k]) != 17:
+                raise ConfigError(f"{where}.{c}: expected one list of 17 numbers per speed")
+            levels[c] = tuple(number(v, f"{where}.{c}", 0.0, 10.0) for v in rows[k])
+        out.append((rpm, levels))
+    return tuple(out)
 
 
 def no_duplicates(names: Sequence[str], what: str) -> None:
