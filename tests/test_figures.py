@@ -54,6 +54,9 @@ def measured(synthetic_result, tmp_path_factory):
         cols = {"time_s": r.t_s}
         for c in ("piston", "crankshaft", "valve_train"):
             cols[f"{c}_velocity_mm_s"] = r.velocity_mm_s[c]
+        # a baseline record's speed must be its own (issue 25 item 3): the synthetic
+        # signal has too few engine lines for order tracking, so both get a TDC pulse
+        cols["tdc_pulse"] = (np.asarray(r.crank_deg) % 720.0 < 10.0).astype(float)
         paths[name] = d / f"{name}.csv"
         pd.DataFrame(cols).to_csv(paths[name], index=False, float_format="%.10g")
     got = assess_records([paths["today"]], rpm=1600.0, baseline=paths["earlier"])
