@@ -414,19 +414,18 @@ MAX_TWIN_SPREAD = 3.0
 
 def near_spread(point: OperatingPoint, twin: Features) -> dict[str, np.ndarray]:
     """Component -> the twin's level spread [log units] at a record's own speed (shape
-    (17,): overall, then the 16 sectors): ``sqrt(r^2 + se^2)`` per level, ``r`` how far
-    the calibrated twin misses the record, ``se`` the record's own error. Why both: the
-    twin was fitted to that one record, so it carries the record's noise where it
-    followed it and misses by ``r`` where it could not; a new record of the healthy
-    engine differs from the twin by either, beside its own error (with ``r^2 - se^2``,
-    pooled over the sectors, 2 of 9 engines' second healthy record at the calibration
-    speed were flagged). Near a calibration point the records have pinned the twin
-    down: this replaces :func:`twin_spread` there."""
+    (17,): overall, then the 16 sectors alike): how far the calibrated twin misses the
+    record beyond the record's own error, ``sqrt(max(r^2 - se^2, 0))`` of the overall
+    level, and pooled over the sectors (their mean). Near a calibration point the records
+    have pinned the twin down: this is what remains of :func:`twin_spread` there."""
     k = len(feature_kinds())
     out = {}
-    v = (twin.values - point.features.values) ** 2 + point.features.se ** 2
+    r2 = (twin.values - point.features.values) ** 2 - point.features.se ** 2
     for i, c in enumerate(point.components):
-        out[c] = np.minimum(np.sqrt(v[i * k:i * k + LEVEL_FEATURES]), MAX_TWIN_SPREAD)
+        block = np.maximum(r2[i * k:i * k + LEVEL_FEATURES], 0.0)
+        sectors = float(np.sqrt(np.mean(block[1:])))
+        out[c] = np.minimum(np.concatenate([[np.sqrt(block[0])], np.full(N_SECTORS, sectors)]),
+                            MAX_TWIN_SPREAD)
     return out
 
 
