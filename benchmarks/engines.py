@@ -349,14 +349,15 @@ def tables(runs: Sequence[EngineRun], section: Section) -> None:
 
 
 def run(quick: bool = False, engines: int | None = None, jobs: int = 1,
-        keep: str | None = None) -> Section:
-    """The section: ``engines`` engines (20; 2 with ``quick``), ``jobs`` at a time;
-    ``keep``: a folder that receives each engine's result as it is done."""
+        keep: str | None = None, first: int = 0) -> Section:
+    """The section: engines ``first`` .. ``engines - 1`` (20; 2 with ``quick``), ``jobs``
+    at a time; ``keep``: a folder that receives each engine's result as it is done (the
+    engines are seeded one by one: a run of 10-19 completes one of 0-9)."""
     n = engines if engines is not None else (2 if quick else 20)
 
     def body(section: Section) -> None:
         work = Path(tempfile.mkdtemp(prefix="bench_engines_"))
-        items = [(i, str(work), keep) for i in range(n)]
+        items = [(i, str(work), keep) for i in range(first, n)]
         try:
             with private_compile_cache():
                 if jobs > 1:
@@ -409,13 +410,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--jobs", type=int, default=1, help="engines in parallel processes")
     ap.add_argument("--keep", metavar="DIR", default=None,
                     help="write each engine's result to DIR as it is done")
+    ap.add_argument("--first", type=int, default=0, help="first engine (0)")
     ap.add_argument("--from-kept", metavar="DIR", default=None,
                     help="only print the tables of the results kept in DIR so far")
     args = ap.parse_args(argv)
     if args.from_kept:
         print(from_kept(args.from_kept).to_markdown())
         return
-    print(run(args.quick, args.engines, args.jobs, args.keep).to_markdown())
+    print(run(args.quick, args.engines, args.jobs, args.keep, args.first).to_markdown())
 
 
 if __name__ == "__main__":
