@@ -93,18 +93,20 @@ def _md(df: pd.DataFrame, floatfmt: str = ".4g") -> str:
 
 
 def _summary_by_component(fit: pd.DataFrame) -> pd.DataFrame:
-    g = fit.groupby(["record", "component"], sort=False)
-    out = g.apply(lambda d: pd.Series({
-        "rms z nominal": float(np.sqrt(np.mean(d["z_nominal"] ** 2))),
-        "rms z calibrated": float(np.sqrt(np.mean(d["z_calibrated"] ** 2))),
-        "overall nominal / measured": float(np.exp(
-            d.loc[d["feature"] == "overall", "nominal_log"].iloc[0]
-            - d.loc[d["feature"] == "overall", "measured_log"].iloc[0])),
-        "overall calibrated / measured": float(np.exp(
-            d.loc[d["feature"] == "overall", "calibrated_log"].iloc[0]
-            - d.loc[d["feature"] == "overall", "measured_log"].iloc[0]))}),
-        include_groups=False)
-    return out.reset_index()
+    """Per record and component: the rms residual in sigma and the overall level's ratio,
+    nominal and calibrated (a loop over the groups: ``groupby.apply(include_groups=)``
+    needs pandas 2.2, the floor is 2.1)."""
+    rows = []
+    for (record, component), d in fit.groupby(["record", "component"], sort=False):
+        overall = d[d["feature"] == "overall"].iloc[0]
+        rows.append({"record": record, "component": component,
+                     "rms z nominal": float(np.sqrt(np.mean(d["z_nominal"] ** 2))),
+                     "rms z calibrated": float(np.sqrt(np.mean(d["z_calibrated"] ** 2))),
+                     "overall nominal / measured": float(np.exp(
+                         overall["nominal_log"] - overall["measured_log"])),
+                     "overall calibrated / measured": float(np.exp(
+                         overall["calibrated_log"] - overall["measured_log"]))})
+    return pd.DataFrame(rows)
 
 
 def calibration_markdown(outcome: Any, params: pd.DataFrame, fit: pd.DataFrame) -> str:
