@@ -195,20 +195,20 @@ def cycle_sensitivities(scenario: Scenario, params: ParameterSet,
     names = tuple(directions)
     p = scenario_vector(model, scenario, params)
     n = settings.samples_per_cycle
-    warm = replace(settings, cycles=1, warmup_cycles=max(settings.warmup_cycles, 1) - 1)
+    n_cycles = max(settings.warmup_cycles, 1)  # plain cycles before the sensitivity ones
+    kept = n_cycles + SENSITIVITY_CYCLES - 1   # the cycle kept
+    # without sensitivities the same cycles in one chain, with them the warm-up only
+    run = replace(settings, cycles=1, warmup_cycles=kept if not names else n_cycles - 1)
     try:
-        xw, stats = integrate_cycles(runtime, warm, p)
+        xw, stats = integrate_cycles(runtime, run, p)
     except RuntimeError as exc:
         raise SolverError(f"scenario {scenario.name!r}: CVODES failed in the warm-up of a "
                           f"sensitivity run ({str(exc).strip().splitlines()[-1]})") from None
-    x = xw[:, -1]
-    n_cycles = warm.warmup_cycles + warm.cycles
     stats = dict(stats)
-    if not names:
-        xs, more = _plain_cycles(runtime, settings, p, x, n_cycles)
-        stats = {k: stats[k] + int(more.get(k, 0)) for k in stats}
-        return _result(runtime, scenario, p, xs, None, names, n_cycles + SENSITIVITY_CYCLES - 1,
-                       settings, stats)
+    if not names:  # the kept cycle from its first sample: the last state of the one before
+        xs = np.hstack([xw[:, kept * n - 1:kept * n], xw[:, kept * n:(kept + 1) * n - 1]])
+        return _result(runtime, scenario, p, xs, None, names, kept, settings, stats)
+    x = xw[:, -1]
     velocities: dict[str, list[np.ndarray]] = {}
     sens: list[dict[str, np.ndarray]] = []
     for start in range(0, len(names), DIRECTIONS):
@@ -219,30 +219,14 @@ def cycle_sensitivities(scenario: Scenario, params: ParameterSet,
         xs, ss, more = _sensitivity_cycles(runtime, settings, p, x, seeds, n_cycles,
                                            scenario.name)
         stats = {k: stats[k] + int(more.get(k, 0)) for k in stats}
-        res = _result(runtime, scenario, p, xs, (ss, seeds, len(chunk)), chunk,
-                      n_cycles + SENSITIVITY_CYCLES - 1, settings, stats)
+        res = _result(runtime, scenario, p, xs, (ss, seeds, len(chunk)), chunk, kept,
+                      settings, stats)
         velocities = {c: res.velocity_mm_s[c] for c in COMPONENTS}
         sens.append(dict(res.sensitivity_mm_s))
     return CycleSensitivity(
         rpm=float(scenario.rpm), samples_per_cycle=n, velocity_mm_s=velocities,
         sensitivity_mm_s={c: np.hstack([s[c] for s in sens]) for c in COMPONENTS},
         directions=names, stats=stats)
-
-
-def _plain_cycles(runtime: Runtime, settings: SimulationSettings, p: np.ndarray,
-                  x: np.ndarray, first: int) -> tuple[np.ndarray, dict[str, int]]:
-    """States of the kept cycle without sensitivities, shape ``(nx, n)`` from firing TDC."""
-    integrator = runtime.integrator(settings)
-    pk = np.append(p, 0.0)
-    totals: dict[str, int] = {}
-    for k in range(first, first + SENSITIVITY_CYCLES):
-        pk[-1] = float(k)
-        block, st = evaluate(integrator, {"x0": x, "p": pk}, "xf")
-        if k < first + SENSITIVITY_CYCLES - 1:
-            x = block[:, -1]
-        for name in ("nsteps", "nfevals"):
-            totals[name] = totals.get(name, 0) + int(st.get(name, 0))
-    return np.hstack([x[:, None], block[:, :-1]]), totals
 
 
 def _sensitivity_cycles(runtime: Runtime, settings: SimulationSettings, p: np.ndarray,
