@@ -99,6 +99,16 @@ def _harmonic_bands(n_harmonics: int) -> list[np.ndarray]:
     return [np.flatnonzero((h / 2.0 > a) & (h / 2.0 <= b)) for a, b in ORDER_BANDS]
 
 
+def _one_sided(s: int) -> np.ndarray:
+    """Weights of the ``s // 2 + 1`` rfft bins of ``s`` real samples by which the mean
+    square is ``sum w |F|^2`` (``F = rfft / s``): 1 for DC and Nyquist, 2 between."""
+    w = np.full(s // 2 + 1, 2.0)
+    w[0] = 1.0
+    if s % 2 == 0:
+        w[-1] = 1.0
+    return w
+
+
 def _floored(levels: np.ndarray, overall: float) -> np.ndarray:
     floor = np.full(levels.shape, SECTOR_FLOOR * overall)
     floor[0] = OVERALL_FLOOR * overall
@@ -141,10 +151,7 @@ def record_features(band: Mapping[str, np.ndarray], samples_per_cycle: int,
         noise_h = np.zeros(s // 2 + 1)
         if avg.n_cycles >= 3:
             noise_h[1:] = harmonic_noise_variance(avg)
-        w = np.full(noise_h.size, 2.0)
-        w[0] = 1.0
-        if s % 2 == 0:
-            w[-1] = 1.0
+        w = _one_sided(s)
         noise_ms = float(np.sum(w * noise_h)) / s ** 2  # stationary: the same in every sector
         band_noise = np.array([np.sum((w * noise_h)[i]) / s ** 2
                                for i in _harmonic_bands(noise_h.size)])
@@ -168,10 +175,7 @@ def _order_levels(X: np.ndarray, corrected: bool = True) -> tuple[np.ndarray, np
     :func:`~enginehealth.inference.synchronous.sync_levels` does for sectors)."""
     n, s = X.shape
     F = np.fft.rfft(X, axis=1) / s
-    weight = np.full(F.shape[1], 2.0)  # one-sided spectrum: mean square = sum w |F|^2
-    weight[0] = 1.0
-    if s % 2 == 0:
-        weight[-1] = 1.0
+    weight = _one_sided(s)
     P = np.abs(F) ** 2 * weight
     idx = _harmonic_bands(F.shape[1])
 
@@ -235,10 +239,7 @@ def model_features(velocity: Mapping[str, np.ndarray],
         m = s_out // N_SECTORS
         zs = z.reshape(N_SECTORS, m)
         Z = np.fft.rfft(z) / s_out
-        weight = np.full(Z.size, 2.0)
-        weight[0] = 1.0
-        if s_out % 2 == 0:
-            weight[-1] = 1.0
+        weight = _one_sided(s_out)
         idx = _harmonic_bands(Z.size)
         overall = float(np.sqrt(np.mean(z * z)))
         sectors = np.sqrt(np.mean(zs * zs, axis=1))
