@@ -119,7 +119,7 @@ def connect(scheduler: Any, workers: int | None = None) -> Iterator[Any]:
 
     from distributed import Client, LocalCluster
 
-    from enginehealth.parallel import default_jobs
+    from enginehealth.batching import default_jobs
 
     if text == LOCAL:
         n = workers or default_jobs(1 << 30)
@@ -235,7 +235,7 @@ def map_with_runtime(client: Any, func: Callable[[Any, Any], Any], items: Iterab
     """``func(runtime, item)`` for each item on ``client``'s cluster, in input order,
     in batches as :func:`enginehealth.parallel.map_with_runtime` cuts them for the
     cluster's worker threads; two batches per worker in flight."""
-    from enginehealth.parallel import batch_size, stream_batches
+    from enginehealth.batching import batch_size, stream_batches
 
     workers = workers_of(client)
     n = total if total is not None else 1 << 30

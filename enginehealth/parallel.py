@@ -37,16 +37,13 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
+from enginehealth.batching import batch_size, default_jobs, stream_batches
+
 #: Interval [s] at which a worker without ``PR_SET_PDEATHSIG`` checks that its parent
 #: is alive.
 PARENT_POLL_S = 0.5
 #: ``PR_SET_PDEATHSIG`` of ``<linux/prctl.h>``.
 _PR_SET_PDEATHSIG = 1
-
-
-def default_jobs(n_items: int) -> int:
-    """One worker per core, never more than there are items."""
-    return max(1, min(n_items, os.cpu_count() or 1))
 
 
 #: Signals held back while this process forks (:func:`signals_deferred`).
@@ -206,38 +203,6 @@ def fork_map(func: Callable[[Any], Any], items: Iterable[Any],
         _stop(pool, workers)
         raise
     pool.shutdown(wait=True)
-
-
-#: Batches per worker in :func:`map_with_runtime` for long task lists: a few, so that the
-#: load stays balanced while the runtime is built only a few times per worker.
-BATCHES_PER_WORKER = 4
-
-
-#: Largest batch of :func:`map_with_runtime`: bounds what a worker holds and returns at
-#: once when a long stream is split into batches.
-MAX_BATCH = 256
-
-
-def batch_size(n_items: int, jobs: int) -> int:
-    """Items per batch for ``n_items`` items on ``jobs`` workers: one batch per worker
-    for short lists (each worker builds its runtime once), :data:`BATCHES_PER_WORKER`
-    per worker for long ones (progress and load balance), at most :data:`MAX_BATCH`."""
-    count = jobs if n_items <= BATCHES_PER_WORKER * jobs else BATCHES_PER_WORKER * jobs
-    return max(1, min(MAX_BATCH, -(-n_items // max(1, count))))
-
-
-def batches(items: Sequence[Any], jobs: int) -> list[list[Any]]:
-    """Consecutive batches of ``items`` for ``jobs`` workers (:func:`batch_size`)."""
-    size = batch_size(len(items), jobs)
-    return [list(items[k:k + size]) for k in range(0, len(items), size)]
-
-
-def stream_batches(items: Iterable[Any], size: int) -> Iterator[list[Any]]:
-    """Consecutive lists of ``size`` items of a stream (the last one may be shorter),
-    generated lazily."""
-    stream = iter(items)
-    while batch := list(itertools.islice(stream, size)):
-        yield batch
 
 
 def _run_batch(task: tuple[Callable[[Any, Any], Any], Any, list[Any]]) -> list[Any]:

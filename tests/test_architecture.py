@@ -3,7 +3,7 @@
 Data flows one way; a module may import only from its own layer or the layers below
 (docs/development.md, Architecture)::
 
-    base (errors, config, cycle, fileio, parallel, distributed)
+    base (errors, config, cycle, fileio, batching, parallel, distributed)
       < signals (the record type, the ISO band)
       < model, measurement (make signals: simulated, read from files)
       < inference (judge signals)
@@ -27,7 +27,7 @@ PACKAGE = Path(enginehealth.__file__).resolve().parent
 
 LAYERS: dict[str, int] = {
     "__init__": 0, "errors": 0, "config": 0, "cycle": 0, "fileio": 0, "parallel": 0,
-    "distributed": 0,
+    "distributed": 0, "batching": 0,
     "signals": 1, "model": 2, "measurement": 2, "inference": 3, "calibration": 3, "reports": 4,
     "jobs": 5,
     "cli": 6, "__main__": 7,

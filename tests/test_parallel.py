@@ -13,13 +13,12 @@ from pathlib import Path
 
 import pytest
 
+from enginehealth.batching import batch_size, stream_batches
 from enginehealth.parallel import (
-    batch_size,
     fork_call,
     fork_map,
     interrupts_held,
     map_with_runtime,
-    stream_batches,
     worker_init,
 )
 from tests.procs import alive, children

@@ -245,7 +245,7 @@ def test_meta_may_be_minimal(tmp_path, monkeypatch, synthetic_report_inputs):
 def test_a_text_writer_that_dies_fails_the_report(tmp_path, monkeypatch, synthetic_report_inputs):
     import os
 
-    from enginehealth.parallel import default_jobs
+    from enginehealth.batching import default_jobs
 
     if default_jobs(2) <= 1:
         pytest.skip("one core: the text files are written in this process")

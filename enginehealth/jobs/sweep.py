@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from enginehealth import COMPONENTS
+from enginehealth.batching import stream_batches
 from enginehealth.errors import ConfigError
 from enginehealth.fileio import atomic_file, check_output_file
 from enginehealth.inference.diagnosis import Judgement, diagnose
@@ -38,7 +39,7 @@ from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario, sweep_fields
 from enginehealth.model.simulate import SimulationSettings, simulate
-from enginehealth.parallel import map_with_runtime, session, stream_batches
+from enginehealth.parallel import map_with_runtime, session
 from enginehealth.signals.record import VibrationRecord
 
 #: The grid's axes, in the order of the CSV columns and of the grid's nesting.
