@@ -43,7 +43,8 @@ def _records(directory: Path, n: int) -> list[Path]:
 
     from enginehealth import COMPONENTS
     from enginehealth.model.scenarios import PRESETS
-    from enginehealth.model.simulate import SimulationSettings, simulate
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import simulate
 
     res = simulate(PRESETS["medium-rpm"], settings=SimulationSettings(cycles=10))
     step = 4  # 2400 -> 600 samples per cycle (8 kHz at 1600 rpm): short files
@@ -96,7 +97,8 @@ def _body(section: Section, sizes: dict[str, int]) -> None:
     from enginehealth.jobs.sweep import sweep
     from enginehealth.model.runtime import Runtime
     from enginehealth.model.scenarios import Scenario
-    from enginehealth.model.simulate import SimulationSettings, simulate
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import simulate
     from enginehealth.parallel import map_with_runtime
 
     settings = SimulationSettings(cycles=1, warmup_cycles=1)

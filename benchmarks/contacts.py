@@ -18,7 +18,8 @@ from enginehealth.inference.metrics import velocity_rms
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 
 
 def rms_table(params: ParameterSet, settings: SimulationSettings, rt: Runtime

@@ -710,7 +710,8 @@ def run_corpus(cfg: Config, work: Path, progress: Callable[[str], None] = say,
     :func:`measure` with several processes: every record is judged the same either way).
     """
     from enginehealth.model.runtime import Runtime
-    from enginehealth.model.simulate import SimulationSettings, simulate
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import simulate
 
     timing = timing if timing is not None else {}
     for stage in ("simulate", "log and perturb", "write CSV", "assess_records"):

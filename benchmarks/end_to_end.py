@@ -104,7 +104,8 @@ FIRST_RUN_DRIVER = r"""
 import json, sys, time
 t0 = time.perf_counter()
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.simulate import simulate
+from enginehealth.model.settings import SimulationSettings
 t1 = time.perf_counter()
 settings = SimulationSettings(**json.loads(sys.argv[2]))
 simulate(PRESETS[sys.argv[1]], settings=settings)
@@ -307,7 +308,7 @@ def _first_run_part(section: Section, cfg: Config, work: str, warm_cache: str) -
 
 
 def _settings_text(cfg: Config) -> str:
-    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.model.settings import SimulationSettings
 
     st = SimulationSettings(**cfg.settings)
     method = getattr(st, "method", None)
@@ -318,7 +319,8 @@ def _settings_text(cfg: Config) -> str:
 def _rtf_part(section: Section, cfg: Config) -> None:
     """Each preset's real-time factor with the project's ``simulate()`` as it is."""
     from enginehealth.model.scenarios import PRESETS
-    from enginehealth.model.simulate import SimulationSettings, simulate
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import simulate
 
     settings = SimulationSettings(**cfg.settings)
     say("end_to_end: real-time factor (untimed first call builds the integrator)")

@@ -141,7 +141,8 @@ def healthy_record(engine: Engine, rpm: float, seed: int, path: Path, runtime: A
     """A record of ``engine`` at ``rpm`` (healthy, or fault ``kind`` of size
     ``severity``) through the logger chain, written as CSV to ``path``."""
     from enginehealth import COMPONENTS
-    from enginehealth.model.simulate import SimulationSettings, simulate
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import simulate
 
     rng = np.random.default_rng([engine.seed, seed])
     case = bd.Case(kind, severity, rpm, engine.load, seed=seed,

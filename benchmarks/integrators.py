@@ -250,16 +250,16 @@ def fmt_build(first: float, load: float) -> str:
 # --------------------------------------------------------------------------------------
 def default_method() -> str:
     """The project's CVODES linear multistep method (``SimulationSettings.method``)."""
-    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.model.settings import SimulationSettings
 
     return str(getattr(SimulationSettings(), "method", "bdf"))  # CVODES' own default: BDF
 
 
 def other_methods() -> list[str]:
     """The CVODES methods the project offers besides its default."""
-    from enginehealth.model import simulate
+    from enginehealth.model import settings
 
-    return [m for m in getattr(simulate, "METHODS", ("adams", "bdf")) if m != default_method()]
+    return [m for m in getattr(settings, "METHODS", ("adams", "bdf")) if m != default_method()]
 
 
 def time_integrator(prob: Problem, reltol: float = DEFAULT_TOL[0],
@@ -275,7 +275,7 @@ def time_integrator(prob: Problem, reltol: float = DEFAULT_TOL[0],
     from enginehealth.model.compiled import fingerprint
     from enginehealth.model.engine import EngineModel
     from enginehealth.model.runtime import cvodes_options
-    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.model.settings import SimulationSettings
 
     model = EngineModel()
     t, x, p = model.rhs.sx_in()
@@ -304,7 +304,7 @@ def cycle_integrator(cfg: Config) -> tuple[Any, str]:
     compiles through the (private) cache; built twice (compile, then load)."""
     from enginehealth.model.engine import EngineModel
     from enginehealth.model.runtime import build_cycle_integrator
-    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.model.settings import SimulationSettings
 
     settings = SimulationSettings(cycles=int(cfg.cycles), warmup_cycles=0,
                                   samples_per_cycle=cfg.samples_per_cycle)
@@ -660,12 +660,8 @@ def _chaining_body(section: Section, cfg: Config) -> None:
 def _chaining_table(cfg: Config, cache: str, section: Section) -> Table:
     from enginehealth.model.runtime import Runtime
     from enginehealth.model.scenarios import PRESETS
-    from enginehealth.model.simulate import (
-        SimulationSettings,
-        evaluate,
-        integrate_cycles,
-        scenario_vector,
-    )
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import evaluate, integrate_cycles, scenario_vector
 
     table = Table(
         f"Chaining one-cycle calls (simulate) vs one whole-grid call, compiled, median of "

@@ -53,7 +53,8 @@ def _frames(seconds: float) -> tuple[bytes, str, float]:
     from enginehealth import COMPONENTS
     from enginehealth.measurement.processing import resample_periodic
     from enginehealth.model.scenarios import PRESETS
-    from enginehealth.model.simulate import SimulationSettings, simulate
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import simulate
 
     st = SimulationSettings(cycles=8)
     sim = simulate(PRESETS["medium-rpm"], settings=st)

@@ -161,7 +161,8 @@ def _result_bytes(result: Any) -> int:
 def child(n: int, jobs: int, mode: str, settings_kw: dict[str, int]) -> dict[str, Any]:
     """Run one configuration and return its measurements (called in a fresh process)."""
     from enginehealth.model.runtime import Runtime
-    from enginehealth.model.simulate import SimulationSettings, simulate_many
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import simulate_many
     from enginehealth.parallel import map_with_runtime
 
     settings = SimulationSettings(**settings_kw)

@@ -692,7 +692,7 @@ def sweep(cycles: int, warmup: int, jobs: int | None, max_runs: int | None,
     """
     from enginehealth.jobs.sweep import MAX_SWEEP_RUNS, SweepSpec, check_size
     from enginehealth.jobs.sweep import sweep as run_sweep
-    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.model.settings import SimulationSettings
 
     max_runs = max_runs or MAX_SWEEP_RUNS
     _check_scheduler(scheduler)

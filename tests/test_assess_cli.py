@@ -25,7 +25,8 @@ from enginehealth.jobs.assess import assess_records, model_baseline
 from enginehealth.jobs.scoring import assess_results
 from enginehealth.measurement.processing import analysis_samples_per_cycle
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 from enginehealth.reports.assessment import SUMMARY_COLUMNS
 
 SETTINGS = SimulationSettings(cycles=10)      # 10 cycles: the fewest a record may hold

@@ -20,7 +20,8 @@ from enginehealth.jobs.assess import BaselineCache, assess_records
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 
 SETTINGS = SimulationSettings(cycles=10)
 

@@ -240,7 +240,8 @@ def test_impact_trace_resolves_the_firing_spike_at_medium_rpm():
     from enginehealth.inference.settings import InferenceSettings
     from enginehealth.jobs.scoring import assess_results
     from enginehealth.model.scenarios import PRESETS
-    from enginehealth.model.simulate import SimulationSettings, simulate
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import simulate
 
     r = simulate(PRESETS["medium-rpm"], settings=SimulationSettings(cycles=2, warmup_cycles=2))
     tr = assess_results([r], {r.scenario: r}, InferenceSettings.default()).traces[r.scenario]

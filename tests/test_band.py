@@ -18,7 +18,8 @@ from scipy import signal
 from enginehealth import COMPONENTS
 from enginehealth.inference.metrics import velocity_rms
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 from enginehealth.signals.band import iso_band_corners_hz, iso_band_gain
 
 #: ISO 2954 Table 2 (frequency [Hz]: (minimum, maximum) relative sensitivity)

@@ -28,7 +28,8 @@ from enginehealth.model import compiled as comp
 from enginehealth.model.engine import EngineModel
 from enginehealth.model.runtime import build_cycle_integrator
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 from tests.test_model_compiled import _Counter, _small_function, _value
 
 SHORT = SimulationSettings(cycles=1, warmup_cycles=1)

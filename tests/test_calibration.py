@@ -28,7 +28,7 @@ from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario
 from enginehealth.model.sensitivity import cycle_sensitivities, steady_cycle
-from enginehealth.model.simulate import SimulationSettings
+from enginehealth.model.settings import SimulationSettings
 
 SETTINGS = SimulationSettings(warmup_cycles=3)
 K = len(feature_kinds())

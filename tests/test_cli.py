@@ -269,7 +269,8 @@ def test_solver_failure_names_the_scenario(monkeypatch):
     """A CVODES failure becomes a SolverError naming the scenario and a hint."""
     from enginehealth.errors import SolverError
     from enginehealth.model.scenarios import PRESETS
-    from enginehealth.model.simulate import SimulationSettings, simulate
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import simulate
 
     tiny = SimulationSettings(cycles=1, warmup_cycles=0, max_num_steps=10)
     with pytest.raises(SolverError, match=r"scenario 'medium-rpm'.*max_num_steps"):

@@ -29,13 +29,8 @@ from enginehealth.inference.metrics import velocity_rms
 from enginehealth.model import compiled as comp
 from enginehealth.model.runtime import Runtime, cvodes_options
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import (
-    SimulationSettings,
-    evaluate,
-    integrate_cycles,
-    scenario_vector,
-    simulate,
-)
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import evaluate, integrate_cycles, scenario_vector, simulate
 
 SAMPLES = 600  # 1.2 deg: enough to compare states, short to integrate
 

@@ -25,7 +25,8 @@ from enginehealth.cli import cli
 from enginehealth.jobs.assess import assess_records
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 
 SETTINGS = SimulationSettings(cycles=12)
 SPC = SETTINGS.samples_per_cycle  # simulated samples per 720-degree cycle

@@ -30,7 +30,8 @@ from enginehealth.jobs.assess import assess_records
 from enginehealth.jobs.fleet import assess_fleet, parse_manifest, read_manifest
 from enginehealth.jobs.sweep import SweepSpec, sweep
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 from tests.test_assess_cli import SETTINGS, as_record
 
 distributed = pytest.importorskip("distributed")

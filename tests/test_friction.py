@@ -35,12 +35,8 @@ from enginehealth.model import friction
 from enginehealth.model.engine import EngineModel
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import (
-    SimulationSettings,
-    integrate_time,
-    scenario_vector,
-    simulate,
-)
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import integrate_time, scenario_vector, simulate
 
 PS = ParameterSet.default()
 BAR = 1e5

@@ -258,7 +258,7 @@ def test_report_writes_only_reserved_names_besides_its_scenarios(tmp_path):
     of that name would collide with it at the very end of a run)."""
     from enginehealth.jobs.report import report
     from enginehealth.model.scenarios import RESERVED_NAMES
-    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.model.settings import SimulationSettings
     done = report(["medium-rpm"], out=tmp_path / "r",
                   settings=SimulationSettings(cycles=1, warmup_cycles=0))
     top = {p.name for p in (tmp_path / "r").iterdir() if not p.name.startswith(".")}
@@ -353,7 +353,7 @@ def test_sweep_chunks_give_the_same_bytes_as_one_chunk(tmp_path, monkeypatch):
     of the whole grid write the same bytes (a repeated speed too, whose baseline is
     simulated again in a later chunk: the same bits)."""
     sweep_mod = importlib.import_module("enginehealth.jobs.sweep")
-    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.model.settings import SimulationSettings
     spec = sweep_mod.SweepSpec(rpm=(1200.0, 1600.0, 1200.0), piston_clearance_factor=(1.0, 2.0))
     tiny = SimulationSettings(cycles=1, warmup_cycles=0)
     outs = []
@@ -398,7 +398,8 @@ def fault_record(warm_cache, tmp_path_factory) -> Path:
     """A 10-cycle record of the simulated piston fault: assess flags it, so its
     diagnosis simulates the fault signatures and severity libraries."""
     from enginehealth.model.scenarios import PRESETS
-    from enginehealth.model.simulate import SimulationSettings, simulate
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import simulate
     from tests.test_assess_cli import as_record
     where = tmp_path_factory.mktemp("fault") / "piston.csv"
     return as_record(simulate(PRESETS["piston-fault"],

@@ -32,7 +32,7 @@ def test_the_jobs_run_without_networkx():
         "            raise ImportError(f'{name} is blocked')\n"
         "sys.meta_path.insert(0, Block())\n"
         "from enginehealth.jobs.report import report\n"
-        "from enginehealth.model.simulate import SimulationSettings\n"
+        "from enginehealth.model.settings import SimulationSettings\n"
         "done = report(['piston-fault'], out=None,\n"
         "              settings=SimulationSettings(cycles=1, warmup_cycles=1))\n"
         "print(len(done.assessment.summary))\n")

@@ -32,7 +32,8 @@ from enginehealth.jobs.assess import assess_records
 from enginehealth.measurement import tracking
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 
 FS = 12_800.0       # logger rate [Hz]
 RPM = 1600.0        # the speed "typed" [rev/min]

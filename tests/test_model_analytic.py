@@ -31,7 +31,8 @@ from enginehealth.model.parameters import (
     max_cam_lift_m,
     piston_area_m2,
 )
-from enginehealth.model.simulate import SimulationSettings, integrate_time
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import integrate_time
 
 PS = ParameterSet.default()
 M_P = PS["piston_mass_kg"]

@@ -27,7 +27,8 @@ from enginehealth.model import simulate as sim
 from enginehealth.model.engine import EngineModel
 from enginehealth.model.runtime import build_cycle_integrator
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 
 SHORT = SimulationSettings(cycles=1, warmup_cycles=1)
 needs_compiler = pytest.mark.skipif(comp.find_compiler() is None, reason="no C compiler")

@@ -21,7 +21,8 @@ from enginehealth.inference.metrics import velocity_rms
 from enginehealth.model.engine import scripted_excitations
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 
 SHORT = SimulationSettings(cycles=2, warmup_cycles=2)
 PS = ParameterSet.default()

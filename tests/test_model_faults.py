@@ -36,7 +36,8 @@ from enginehealth.model.scenarios import (
     fault_fields,
     sweep_fields,
 )
-from enginehealth.model.simulate import SimulationSettings, integrate_time, scenario_vector
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import integrate_time, scenario_vector
 
 PS = ParameterSet.default()
 NEW_FIELDS = ("backlash_factor", "valve_clearance_excess_mm",

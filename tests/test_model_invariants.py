@@ -26,7 +26,8 @@ from enginehealth import COMPONENTS
 from enginehealth.model.engine import EngineModel
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, integrate_time, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import integrate_time, simulate
 
 SHORT = SimulationSettings(cycles=3, warmup_cycles=2)
 HEALTHY = ("low-rpm", "medium-rpm", "high-rpm")  # increasing speed
@@ -278,7 +279,7 @@ def test_settings_with_nested_options_share_one_integrator():
     """Options pass through to CasADi verbatim, nested dicts included (e.g. JIT's
     ``jit_options``); equal settings give the same cached integrator, different ones not."""
     from enginehealth.model.runtime import Runtime
-    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.model.settings import SimulationSettings
 
     a = SimulationSettings(cycles=1, warmup_cycles=0,
                            cvodes_options={"jit_options": {"flags": ["-O2"]}})
@@ -325,7 +326,7 @@ def test_every_run_length_uses_one_cache_entry_of_bounded_size(tmp_path, monkeyp
     from enginehealth.model import compiled
     from enginehealth.model.engine import EngineModel
     from enginehealth.model.runtime import build_cycle_integrator
-    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.model.settings import SimulationSettings
 
     if compiled.find_compiler() is None:
         pytest.skip("no C compiler")

@@ -41,7 +41,8 @@ from enginehealth import COMPONENTS
 from enginehealth.model.engine import EngineModel
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, integrate_time, scenario_vector
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import integrate_time, scenario_vector
 
 CVODES_TIGHT = SimulationSettings(reltol=1e-12, abstol=1e-10)
 LSODA_RTOL, LSODA_ATOL = 1e-10, 1e-8

@@ -36,7 +36,8 @@ from enginehealth.jobs.monitor import (
 )
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 SETTINGS = SimulationSettings(cycles=12)

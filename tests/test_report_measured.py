@@ -21,7 +21,8 @@ import pytest
 from enginehealth import COMPONENTS
 from enginehealth.jobs.assess import assess
 from enginehealth.model.scenarios import PRESETS
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 from enginehealth.reports.tables import LINE_LIMIT
 
 CYCLES = 12

@@ -8,7 +8,7 @@ import json
 
 from enginehealth.fileio import MANIFEST_NAME
 from enginehealth.jobs.report import report
-from enginehealth.model.simulate import SimulationSettings
+from enginehealth.model.settings import SimulationSettings
 
 SHORT = SimulationSettings(cycles=1, warmup_cycles=1)
 

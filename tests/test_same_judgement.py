@@ -24,7 +24,7 @@ import pytest
 from enginehealth import COMPONENTS
 from enginehealth.jobs import Project, SweepSpec, assess_records, report, sweep
 from enginehealth.model.runtime import Runtime
-from enginehealth.model.simulate import SimulationSettings
+from enginehealth.model.settings import SimulationSettings
 
 SETTINGS = SimulationSettings(cycles=10, warmup_cycles=3)  # 10 cycles: the fewest assess takes
 

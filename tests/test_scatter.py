@@ -41,7 +41,8 @@ from enginehealth.model.scenarios import (
     scenario_from_table,
     sweep_fields,
 )
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 
 PS = ParameterSet.default()
 SCATTER_FIELDS = ("combustion_cov", "combustion_timing_sd_deg")

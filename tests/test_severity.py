@@ -15,7 +15,8 @@ import pytest
 from enginehealth.inference import severity as sv
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 from enginehealth.signals.band import iso_band_gain
 from enginehealth.signals.record import VibrationRecord
 

@@ -88,7 +88,7 @@ def test_each_grid_point_is_simulated_once_and_progress_counts_runs(tmp_path, mo
     need 4 simulations (2 baselines + 2 worn runs), not 6; progress goes 1..4 runs."""
     import importlib
 
-    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.model.settings import SimulationSettings
     sweep_job = importlib.import_module("enginehealth.jobs.sweep")  # the module, not the job
     simulated = []
     real = sweep_job.simulate

@@ -25,7 +25,8 @@ from enginehealth.inference.severity import ACT_THRESHOLDS
 from enginehealth.jobs.trend import fit_line, read_manifest
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 
 HEADER = "record,date,running_hours\n"
 

@@ -56,7 +56,7 @@ from enginehealth.model.parameters import ParameterSet, Prior
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario
 from enginehealth.model.sensitivity import DIRECTIONS, cycle_sensitivities
-from enginehealth.model.simulate import SimulationSettings
+from enginehealth.model.settings import SimulationSettings
 
 #: Posterior over prior spread below which a parameter counts as identified.
 IDENTIFIED_RATIO = 0.5

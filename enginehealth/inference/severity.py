@@ -284,7 +284,7 @@ def library_settings(settings: Any = None) -> Any:
     """``settings`` (the defaults) with :data:`LIBRARY_CYCLES` kept cycles."""
     import dataclasses
 
-    from enginehealth.model.simulate import SimulationSettings
+    from enginehealth.model.settings import SimulationSettings
 
     base = settings or SimulationSettings()
     return dataclasses.replace(base, cycles=min(base.cycles, LIBRARY_CYCLES))

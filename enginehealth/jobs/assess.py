@@ -311,7 +311,8 @@ def model_baseline(rpm: float, samples_per_cycle: int, params: Any = None,
     """
     from enginehealth.model.parameters import ParameterSet
     from enginehealth.model.scenarios import RPM_RANGE, Scenario
-    from enginehealth.model.simulate import SimulationSettings, simulate
+    from enginehealth.model.settings import SimulationSettings
+    from enginehealth.model.simulate import simulate
 
     lo, hi = RPM_RANGE
     if not lo <= rpm <= hi:
@@ -393,7 +394,7 @@ class BaselineCache:
     is kept at module level. Entries are keyed on everything that determines the
     result: speed [rev/min], samples per cycle, load, every parameter (value, bounds,
     source) and every simulation setting (:meth:`SimulationSettings.key
-    <enginehealth.model.simulate.SimulationSettings.key>`). At most ``size`` entries
+    <enginehealth.model.settings.SimulationSettings.key>`). At most ``size`` entries
     are kept, the least recently used dropped first.
 
     Parameters
@@ -419,7 +420,7 @@ class BaselineCache:
             where: str = "record", runtime: Runtime | None = None,
             load: float | None = None) -> tuple[Any, SimulationResult]:
         """:func:`model_baseline` with these arguments, simulated only on a miss."""
-        from enginehealth.model.simulate import SimulationSettings
+        from enginehealth.model.settings import SimulationSettings
 
         key = (float(rpm), int(samples_per_cycle), None if load is None else float(load),
                _params_key(params), (settings or SimulationSettings()).key())

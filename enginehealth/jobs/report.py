@@ -14,7 +14,8 @@ from enginehealth.measurement.history import read_history
 from enginehealth.model.result import SimulationResult
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario, resolve
-from enginehealth.model.simulate import SimulationSettings, simulate_many
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate_many
 from enginehealth.reports.assessment import Assessment
 
 

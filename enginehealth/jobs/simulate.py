@@ -10,7 +10,8 @@ from enginehealth.fileio import check_output_dir
 from enginehealth.jobs.project import Project
 from enginehealth.model.result import SimulationResult
 from enginehealth.model.runtime import Runtime
-from enginehealth.model.simulate import SimulationSettings, simulate_many
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate_many
 
 
 @dataclass(frozen=True)

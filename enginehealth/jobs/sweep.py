@@ -38,7 +38,8 @@ from enginehealth.jobs.project import Project
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario, sweep_fields
-from enginehealth.model.simulate import SimulationSettings, simulate
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import simulate
 from enginehealth.parallel import map_with_runtime, session
 from enginehealth.signals.record import VibrationRecord
 

@@ -61,7 +61,8 @@ from enginehealth.model.engine import STATES, EngineModel
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import RPM_RANGE, Scenario
-from enginehealth.model.simulate import SimulationSettings, integrate_cycles, scenario_vector
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import integrate_cycles, scenario_vector
 from enginehealth.parallel import map_with_runtime
 
 #: Mass or inertia parameter of each position state's degree of freedom [kg or kg m^2].

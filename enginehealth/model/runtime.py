@@ -38,7 +38,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -47,10 +47,8 @@ from enginehealth import COMPONENTS
 from enginehealth.cycle import cycle_period_s
 from enginehealth.model.compiled import compiled, fingerprint
 from enginehealth.model.engine import EngineModel
+from enginehealth.model.settings import SimulationSettings
 from enginehealth.parallel import signals_deferred
-
-if TYPE_CHECKING:
-    from enginehealth.model.simulate import SimulationSettings
 
 #: Part of every compiled-function cache key: bump when the way a Function is built changes.
 BUILD_VERSION = "simulate-2"  # 2: one-cycle integrator, cycle index in p

@@ -43,12 +43,8 @@ from enginehealth.model.compiled import compiled, fingerprint
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import BUILD_VERSION, JIT_KEYS, Runtime, cvodes_options
 from enginehealth.model.scenarios import Scenario
-from enginehealth.model.simulate import (
-    SimulationSettings,
-    evaluate,
-    integrate_cycles,
-    scenario_vector,
-)
+from enginehealth.model.settings import SimulationSettings
+from enginehealth.model.simulate import evaluate, integrate_cycles, scenario_vector
 
 #: Cycles integrated with sensitivities after the plain warm-up; the last one is kept.
 SENSITIVITY_CYCLES = 2

@@ -22,10 +22,8 @@ interpreter, about 2x faster), and evaluated straight into numpy arrays.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -33,91 +31,18 @@ import numpy as np
 
 from enginehealth import COMPONENTS
 from enginehealth.cycle import cycle_period_s
-from enginehealth.errors import ConfigError, SolverError
+from enginehealth.errors import SolverError
 from enginehealth.model.engine import EngineModel
 from enginehealth.model.friction import cycle_performance, operating_friction
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.result import SimulationResult
 from enginehealth.model.runtime import RESULT_OUTPUTS, Runtime, cvodes_options
 from enginehealth.model.scenarios import Scenario
+from enginehealth.model.settings import SimulationSettings
 from enginehealth.parallel import interrupts_held, map_with_runtime
 
-METHODS = ("adams", "bdf")
-#: Settings that set only how many cycles are integrated, not the integrator.
-RUN_LENGTH_FIELDS = ("cycles", "warmup_cycles")
 #: CVODES statistics :func:`integrate_cycles` sums over its calls.
 CVODES_COUNTERS = ("nsteps", "nfevals", "nlinsetups")
-
-
-@dataclass(frozen=True)
-class SimulationSettings:
-    """Integrator and output settings.
-
-    Attributes
-    ----------
-    cycles : int
-        Steady-state 720-degree cycles kept in the result.
-    warmup_cycles : int
-        Cycles simulated first and discarded (start-up transient from rest deviations).
-    samples_per_cycle : int
-        Output samples per cycle; ``fs = samples_per_cycle * rpm / 120`` [Hz]. The default
-        2400 gives >= 20 kHz for every speed >= 500 rpm, resolving the 10-1000 Hz ISO
-        band and the valve-train modes (1.5-7.6 kHz).
-    reltol, abstol : float
-        CVODES tolerances; ``abstol`` applies to scaled states (1e-3 = 1 nm, 1 um/s,
-        1 nrad, 1 urad/s), ``reltol`` relative.
-    max_num_steps : int
-        CVODES step budget between two output samples (``CVodeSetMaxNumSteps``).
-    method : str
-        CVODES linear multistep method, ``"adams"`` (default) or ``"bdf"``, both with
-        Newton iteration. Measured at the default tolerances (reltol 1e-6, abstol 1e-3)
-        against reltol 1e-11 / abstol 1e-8 with Adams (``python -m benchmarks.contacts
-        tolerance``, docs/integration.md): every preset's ISO RMS within
-        3.2e-4 (spring-fatigue; the five report presets 3.5e-5 to 7.4e-5; one cycle
-        per call, see :func:`integrate_cycles`). Every preset converges; none is
-        chaotic at these tolerances.
-    cvodes_options : dict
-        Further options passed to ``casadi.integrator`` verbatim. The integrator is
-        compiled and cached by :mod:`enginehealth.model.compiled` unless these hold
-        CasADi's own ``jit*`` or ``compiler`` options (then they decide).
-    """
-
-    cycles: int = 8
-    warmup_cycles: int = 3
-    samples_per_cycle: int = 2400
-    reltol: float = 1e-6
-    abstol: float = 1e-3
-    max_num_steps: int = 10_000_000
-    method: str = "adams"
-    cvodes_options: dict[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        checks = [
-            ("cycles", self.cycles, 1, 1000), ("warmup_cycles", self.warmup_cycles, 0, 1000),
-            ("samples_per_cycle", self.samples_per_cycle, 360, 100_000),
-        ]
-        for name, value, lo, hi in checks:
-            if not isinstance(value, int) or not lo <= value <= hi:
-                raise ConfigError(f"simulation setting {name} = {value!r} must be an integer "
-                                  f"in [{lo}, {hi}]")
-        for name, value in (("reltol", self.reltol), ("abstol", self.abstol)):
-            if not 0.0 < value < 1.0:
-                raise ConfigError(f"simulation setting {name} = {value!r} must be in (0, 1)")
-        if self.method not in METHODS:
-            raise ConfigError(f"simulation setting method = {self.method!r} must be one of "
-                              f"{', '.join(METHODS)}")
-
-    def key(self) -> str:
-        """Hashable identity of all the settings (nested options included)."""
-        return json.dumps(asdict(self), sort_keys=True, default=repr)
-
-    def integrator_key(self) -> str:
-        """Identity of what the one-cycle integrator depends on: :meth:`key` without
-        ``cycles`` and ``warmup_cycles`` (the run's length is the number of calls)."""
-        fields = asdict(self)
-        for name in RUN_LENGTH_FIELDS:
-            del fields[name]
-        return json.dumps(fields, sort_keys=True, default=repr)
 
 
 def integrate_cycles(runtime: Runtime, settings: SimulationSettings, p: np.ndarray,
