@@ -19,14 +19,7 @@ from enginehealth.errors import ConfigError
 from enginehealth.inference.likelihood import LifeSettings
 from enginehealth.inference.settings import InferenceSettings
 from enginehealth.model.parameters import ParameterSet
-from enginehealth.model.scenarios import (
-    ADDED_PARAMETERS,
-    SCALED_PARAMETERS,
-    Scenario,
-    default_selection,
-    load_scenarios,
-    resolve,
-)
+from enginehealth.model.scenarios import Scenario, default_selection, load_scenarios, resolve
 
 #: Packages whose versions every report records.
 RECORDED_PACKAGES: tuple[str, ...] = ("casadi", "numpy", "scipy", "pandas", "scikit-fuzzy",
@@ -154,36 +147,10 @@ class Project:
                 text = str(exc).split(": ", 1)[-1] if "scenarios." in origin else str(exc)
                 raise ConfigError(f"{origin}{text}") from None
 
-    def check_sweep(self, spec: Any) -> None:
-        """:meth:`check` for every run of a sweep grid (``spec``: a
-        :class:`~enginehealth.jobs.sweep.SweepSpec`) without generating it: each scaled
-        parameter is its base value times one axis, so the axes' extremes decide.
-
-        Raises
-        ------
-        ConfigError
-            Naming the option, its value, the parameter and its range.
-        """
-        from enginehealth.jobs.sweep import option_name
-        rpm = spec.axis("rpm")[0]
-        for axis in dict.fromkeys([f for _, _, f in SCALED_PARAMETERS]
-                                  + [f for _, _, f, _ in ADDED_PARAMETERS]):
-            for value in sorted({min(spec.axis(axis)), max(spec.axis(axis))}):
-                try:
-                    Scenario("sweep", "sweep run", rpm=rpm, **{axis: value}).parameters(
-                        self.params)
-                except ConfigError as exc:
-                    why = str(exc).split(": ", 1)[-1]
-                    raise ConfigError(f"sweep {option_name(axis)} {value:g}: {why}"
-                                      f"{self._with_parameters()}") from None
-
     def _origin(self, scenario: Scenario) -> str:
         if self.source == "defaults" or scenario.name not in self.config.get("scenarios", {}):
             return "" if self.source == "defaults" else f"{self.source} (parameters): "
         return f"{self.source}: scenarios.{scenario.name}: "
-
-    def _with_parameters(self) -> str:
-        return "" if self.source == "defaults" else f" (parameters of {self.source})"
 
     def meta(self, scenarios: Sequence[Scenario]) -> dict[str, Any]:
         """The provenance a report records: versions, seeds, scenarios, parameters."""

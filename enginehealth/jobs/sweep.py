@@ -37,7 +37,12 @@ from enginehealth.inference.diagnosis import Judgement, diagnose
 from enginehealth.jobs.project import Project
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import Runtime
-from enginehealth.model.scenarios import Scenario, sweep_fields
+from enginehealth.model.scenarios import (
+    ADDED_PARAMETERS,
+    SCALED_PARAMETERS,
+    Scenario,
+    sweep_fields,
+)
 from enginehealth.model.settings import SimulationSettings
 from enginehealth.model.simulate import simulate
 from enginehealth.parallel import map_with_runtime, session
@@ -193,6 +198,31 @@ class _Run:
     inference: Any
 
 
+def check_parameters(spec: SweepSpec, project: Project) -> None:
+    """Refuse, before any simulation, a grid value that takes an engine parameter out of
+    its range with ``project``'s parameters (:meth:`Project.check
+    <enginehealth.jobs.project.Project.check>` for every run, without generating the
+    grid): each scaled parameter is its base value times one axis, so the axes' extremes
+    decide. Here, not on the project, because it is about the sweep's grid and options.
+
+    Raises
+    ------
+    ConfigError
+        Naming the option, its value, the parameter and its range (and the config file).
+    """
+    rpm = spec.axis("rpm")[0]
+    where = "" if project.source == "defaults" else f" (parameters of {project.source})"
+    for axis in dict.fromkeys([f for _, _, f in SCALED_PARAMETERS]
+                              + [f for _, _, f, _ in ADDED_PARAMETERS]):
+        for value in sorted({min(spec.axis(axis)), max(spec.axis(axis))}):
+            try:
+                Scenario("sweep", "sweep run", rpm=rpm, **{axis: value}).parameters(
+                    project.params)
+            except ConfigError as exc:
+                why = str(exc).split(": ", 1)[-1]
+                raise ConfigError(f"sweep {option_name(axis)} {value:g}: {why}{where}") from None
+
+
 def _baseline_task(runtime: Runtime, item: tuple[Scenario, ParameterSet | None,
                                                  SimulationSettings]) -> VibrationRecord:
     scenario, params, settings = item
@@ -239,7 +269,7 @@ def sweep(spec: SweepSpec, out: str | Path = "sweep.csv", *, project: Project | 
     ``progress`` is called with the number of runs finished so far. Everything is
     checked before the first simulation: the grid's size against ``max_runs``, ``out``,
     and the engine parameters every grid value makes
-    (:meth:`~enginehealth.jobs.project.Project.check_sweep`).
+    (:func:`check_parameters`).
 
     Raises
     ------
@@ -254,7 +284,7 @@ def sweep(spec: SweepSpec, out: str | Path = "sweep.csv", *, project: Project | 
     settings = settings or SimulationSettings()
     check_size(spec, max_runs)
     out_csv = check_output_file(out)  # before any simulation
-    project.check_sweep(spec)
+    check_parameters(spec, project)
     runtime = (runtime if runtime is not None else Runtime()).prepare(settings)
     params, inference = project.params, project.inference
     done = 0
@@ -284,5 +314,5 @@ def sweep(spec: SweepSpec, out: str | Path = "sweep.csv", *, project: Project | 
     return done
 
 
-__all__ = ["AXES", "CHUNK_RUNS", "HEADER", "MAX_SWEEP_RUNS", "SweepSpec", "check_size",
-           "option_name", "parse_values", "row", "sweep"]
+__all__ = ["AXES", "CHUNK_RUNS", "HEADER", "MAX_SWEEP_RUNS", "SweepSpec", "check_parameters",
+           "check_size", "option_name", "parse_values", "row", "sweep"]
