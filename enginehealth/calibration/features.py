@@ -133,7 +133,7 @@ def record_features(band: Mapping[str, np.ndarray], samples_per_cycle: int,
     Parameters
     ----------
     band : mapping of str to ndarray
-        Component -> ISO-band velocity [mm/s] (``diagnosis.band_limited`` of a record
+        Component -> ISO-band velocity [mm/s] (``metrics.band_limited`` of a record
         starting at firing TDC).
     samples_per_cycle : int
         Grid samples per 720-degree cycle (a multiple of 16).

@@ -1,12 +1,23 @@
-"""Signal metrics, fuzzy ISO 10816-3 impact and the fuzzy risk matrix.
+"""Judging vibration records: signal metrics, ISO zones, fuzzy impact and risk, the
+diagnosis of records against their healthy baselines, likelihood, reliability, FMEA
+knowledge, fault severity and the engine's own fingerprint.
 
-``metrics``     velocity RMS in the ISO band, crank-angle sectors, orders (numpy only)
-``zones``       ISO 10816-3 zone tables A-D
-``impact``      velocity RMS -> impact 1..5 (Mamdani, scikit-fuzzy)
-``risk``        (impact, likelihood) -> risk score 1..25 and level 1..5, with its spread
-``likelihood``  failure likelihood from running hours, life models and vibration evidence
-``reliability`` Weibull life models per component (defaults, fits to a history)
-``settings``    zone table and likelihoods from the ``[inference]`` config table
+Scoring, lowest first (each module imports only the ones above it in its group):
+
+``metrics``          ISO-band velocity RMS, crank-angle sectors, orders (numpy only)
+``zones``            ISO 10816-3 zone tables A-D
+``mamdani``          the vectorised fuzzy engine of ``impact`` and ``risk``
+``impact``           velocity RMS -> impact 1..5 (Mamdani, scikit-fuzzy)
+``likelihood_scale`` the likelihood scale 1..5 and each component's default likelihood
+``risk``             (impact, likelihood) -> risk score 1..25 and level 1..5, its spread
+``settings``         zone table and likelihoods from the ``[inference]`` config table
+
+Judgement: ``anomaly`` (change against the baseline), ``evidence``, ``sensor_check``,
+``phase``, ``synchronous``, ``statistics``, ``signatures`` and ``knowledge`` (FMEA modes)
+feed ``diagnosis`` (one Judgement per record and component); above it, ``likelihood``
+re-scores a diagnosis from running hours, ``reliability``'s Weibull life models and the
+vibration evidence. ``severity`` sizes a flagged fault in the model's terms;
+``fingerprint`` is a healthy engine's own baseline.
 
 Note: the package attributes ``impact`` and ``risk`` are the *functions*; they shadow the
 submodules of the same name as attributes, so import classes and constants from the
@@ -20,7 +31,7 @@ from enginehealth.inference.impact import (
     FuzzyImpact,
     impact,
 )
-from enginehealth.inference.likelihood import (
+from enginehealth.inference.likelihood_scale import (
     DEFAULT_LIKELIHOOD,
     LIKELIHOOD_TERMS,
     Likelihood,

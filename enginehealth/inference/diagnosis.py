@@ -59,6 +59,8 @@ from enginehealth.inference.evidence import (
     uniform_gain,
 )
 from enginehealth.inference.knowledge import Knowledge, Match, load_knowledge
+from enginehealth.inference.likelihood_scale import likelihood_for
+from enginehealth.inference.metrics import band_limited
 from enginehealth.inference.settings import InferenceSettings
 from enginehealth.inference.signatures import (
     MODEL_SD,
@@ -247,13 +249,6 @@ def _check_inputs(records: Sequence[VibrationRecord],
                              "each its own name")
 
 
-def band_limited(record: VibrationRecord) -> dict[str, np.ndarray]:
-    """The ISO-band velocity [mm/s] of each component the record has."""
-    from enginehealth.inference.metrics import band_limit
-
-    return {c: band_limit(v, record.fs_hz, record.rpm) for c, v in record.velocity_mm_s.items()}
-
-
 def _features(record: VibrationRecord, band: Mapping[str, np.ndarray]) -> dict[str, Features]:
     return {c: signal_features(record.velocity_mm_s[c], record.fs_hz, record.rpm,
                                record.crank_deg, band_limited=band[c])
@@ -263,7 +258,8 @@ def _features(record: VibrationRecord, band: Mapping[str, np.ndarray]) -> dict[s
 def level_traces(record: VibrationRecord, settings: InferenceSettings,
                  band: Mapping[str, np.ndarray] | None = None) -> pd.DataFrame:
     """Running RMS, impact and risk of every component over the record (see
-    :attr:`Diagnosis.traces`); ``band`` is :func:`band_limited` of the record if known."""
+    :attr:`Diagnosis.traces`); ``band`` is
+    :func:`~enginehealth.inference.metrics.band_limited` of the record if known."""
     from enginehealth.inference.impact import impact
     from enginehealth.inference.metrics import running_rms
     from enginehealth.inference.risk import risk
@@ -300,8 +296,6 @@ def level_traces(record: VibrationRecord, settings: InferenceSettings,
 
 def likelihood_of(component: str, settings: InferenceSettings) -> float:
     """The failure likelihood (1..5) the settings give ``component``."""
-    from enginehealth.inference.likelihood import likelihood_for
-
     return float(likelihood_for(component, dict(settings.likelihood)))
 
 
@@ -794,7 +788,6 @@ __all__ = [
     "Diagnosis",
     "Judgement",
     "action_for",
-    "band_limited",
     "diagnose",
     "level_traces",
     "likelihood_of",

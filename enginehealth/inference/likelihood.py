@@ -1,11 +1,13 @@
-"""Failure likelihood per component on the 1 (Rare) .. 5 (Almost Certain) scale.
+"""Failure likelihood per component (1 Rare .. 5 Almost Certain) from running hours, life
+models and vibration evidence: a diagnosis re-scored.
 
 Without running hours or a maintenance history the likelihood is the constant of
-:data:`DEFAULT_LIKELIHOOD` (1, Rare, an *estimate* consistent with the source study's
-level-1 risk in every scenario), or what the ``[inference.likelihood]`` table of a config
-sets. With running hours (``--hours``, ``[engine] running_hours``, hours since each
-component's overhaul) or a history (``--history``), :func:`assess_likelihood` derives it
-from two pieces of evidence by rules a reader can follow:
+:data:`~enginehealth.inference.likelihood_scale.DEFAULT_LIKELIHOOD` (1, Rare, an
+*estimate* consistent with the source study's level-1 risk in every scenario), or what the
+``[inference.likelihood]`` table of a config sets. With running hours (``--hours``,
+``[engine] running_hours``, hours since each component's overhaul) or a history
+(``--history``), :func:`assess_likelihood` derives it from two pieces of evidence by rules
+a reader can follow:
 
 1. *Life model.* The probability ``P`` that the component fails within the horizon
    (default :data:`DEFAULT_HORIZON_H` = 500 running hours) given that it has survived to
@@ -39,7 +41,6 @@ therefore never becomes more likely to fail than its life model says.
 from __future__ import annotations
 
 import math
-import numbers
 import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -48,134 +49,39 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from enginehealth import COMPONENTS
-from enginehealth.config import check_keys, closest, number
+from enginehealth.config import check_keys, number
 from enginehealth.errors import ConfigError, InputError
+from enginehealth.inference.likelihood_scale import (
+    DEFAULT_LIKELIHOOD,
+    LIKELIHOOD_TERMS,
+    likelihood_for,
+)
 from enginehealth.inference.reliability import DEFAULT_LIFE, WeibullLife, fit_weibull
 from enginehealth.measurement.history import HOURS_RANGE, MaintenanceHistory
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # a diagnosis is what this module re-scores (diagnosis never imports it)
     from enginehealth.inference.diagnosis import Diagnosis, Judgement
     from enginehealth.inference.risk import RiskSpread
-
-#: Likelihood terms, likelihood 1..5.
-LIKELIHOOD_TERMS: tuple[str, ...] = ("Rare", "Unlikely", "Possible", "Likely", "Almost Certain")
-#: Allowed range of a likelihood value.
-LIKELIHOOD_RANGE: tuple[float, float] = (1.0, 5.0)
 
 __all__ = [
     "DEFAULT_HORIZON_H",
     "DEFAULT_HOURS_SD",
-    "DEFAULT_LIKELIHOOD",
     "DEFAULT_SAMPLES",
     "DEFAULT_SEED",
     "ENGINE_KEYS",
     "EVIDENCE_RULES",
-    "LIKELIHOOD_RANGE",
-    "LIKELIHOOD_TERMS",
     "PROBABILITY_BANDS",
     "RELIABILITY_KEYS",
     "STRONG_RATIO",
     "ComponentLife",
     "LifeSettings",
-    "Likelihood",
     "LikelihoodAssessment",
     "LikelihoodJudgement",
     "assess_likelihood",
     "evidence_step",
     "life_class",
-    "likelihood_for",
     "lives",
 ]
-
-
-@dataclass(frozen=True)
-class Likelihood:
-    """Failure likelihood of one component.
-
-    Attributes
-    ----------
-    value : float
-        Likelihood on the 1 (Rare) .. 5 (Almost Certain) scale; non-integer values
-        interpolate between the terms.
-    reason : str
-        Where the value comes from.
-    """
-
-    value: float
-    reason: str
-
-
-#: Default likelihoods (estimates), one per component of ``enginehealth.COMPONENTS``.
-DEFAULT_LIKELIHOOD: dict[str, Likelihood] = {
-    "piston": Likelihood(1.0, "estimate: piston/ring failures are rare on a well-maintained "
-                              "auxiliary diesel run within rating; the source study's risk "
-                              "level 1 for every scenario implies Rare"),
-    "crankshaft": Likelihood(1.0, "estimate: crankshaft and main-bearing failures are rare "
-                                  "with correct assembly torque, end-play checks and "
-                                  "lubrication; consistent with the study's level-1 risk"),
-    "camshaft": Likelihood(1.0, "estimate: camshaft lobe wear develops slowly and is caught "
-                                "at routine overhauls; consistent with the study's level-1 "
-                                "risk"),
-    "timing_gear": Likelihood(1.0, "estimate: gear-train failures are rare while backlash "
-                                   "stays within the service limit (0.14-0.3 mm); consistent "
-                                   "with the study's level-1 risk"),
-    "valve_train": Likelihood(1.0, "estimate: valve-train faults are rare with valve "
-                                   "clearance set at scheduled maintenance; consistent with "
-                                   "the study's level-1 risk"),
-}
-assert tuple(DEFAULT_LIKELIHOOD) == COMPONENTS  # one entry per component, in report order
-
-
-def _check_component(func: str, component: Any) -> str:
-    if not isinstance(component, str) or component not in COMPONENTS:
-        hint = closest(component, COMPONENTS) if isinstance(component, str) else ""
-        raise InputError(f"{func}: unknown component {component!r}{hint}; "
-                         f"components: {', '.join(COMPONENTS)}")
-    return component
-
-
-def _check_value(where: str, value: Any) -> float:
-    lo, hi = LIKELIHOOD_RANGE
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InputError(f"{where}: likelihood must be a number in [{lo:g}, {hi:g}], "
-                         f"got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or not lo <= v <= hi:
-        raise InputError(f"{where}: likelihood {value!r} is outside the allowed range "
-                         f"[{lo:g}, {hi:g}] (1 Rare .. 5 Almost Certain)")
-    return v
-
-
-def likelihood_for(component: str, overrides: Mapping[str, float] | None = None) -> float:
-    """Failure likelihood of a component.
-
-    Parameters
-    ----------
-    component : str
-        One of ``enginehealth.COMPONENTS``.
-    overrides : mapping of str to float, optional
-        Component -> likelihood (1..5) replacing the defaults (e.g.
-        ``InferenceSettings.likelihood``); every key and value is checked.
-
-    Returns
-    -------
-    float
-        Likelihood, 1 (Rare) .. 5 (Almost Certain).
-
-    Raises
-    ------
-    InputError
-        For an unknown component (with a close-name hint) or a value outside 1..5.
-    """
-    func = "likelihood_for"
-    _check_component(func, component)
-    if overrides:
-        for name, value in overrides.items():
-            _check_component(f"{func}: overrides", name)
-            _check_value(f"{func}: overrides[{name!r}]", value)
-        if component in overrides:
-            return float(overrides[component])
-    return DEFAULT_LIKELIHOOD[component].value
 
 
 # --------------------------------------------------------------------------------------
@@ -684,8 +590,8 @@ def assess_likelihood(diagnosis: Diagnosis, settings: LifeSettings,
     InputError
         A history event later than the engine's running hours.
     """
-    from enginehealth.inference.diagnosis import band_limited
     from enginehealth.inference.impact import impact
+    from enginehealth.inference.metrics import band_limited
     from enginehealth.inference.risk import cycle_levels, risk, risk_spread
 
     present = sorted({j.component for j in diagnosis.judgements}, key=COMPONENTS.index)

@@ -29,7 +29,7 @@ resolution is ``fs_hz / n``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,6 +44,9 @@ from enginehealth.signals.band import (
     iso_band_hz,
 )
 
+if TYPE_CHECKING:
+    from enginehealth.signals.record import VibrationRecord
+
 __all__ = [
     "CYCLE_DEG",
     "ISO_BAND_HIGH_HZ",
@@ -53,6 +56,7 @@ __all__ = [
     "N_SECTORS",
     "SignalMetrics",
     "band_limit",
+    "band_limited",
     "crest_factor",
     "dominant_order",
     "iso_band_hz",
@@ -140,6 +144,12 @@ def band_limit(signal: Any, fs_hz: float, rpm: float) -> np.ndarray:
     spectrum = np.fft.rfft(x)
     freqs = np.fft.rfftfreq(x.size, d=1.0 / fs)
     return np.fft.irfft(spectrum * iso_band_gain(freqs, rpm), n=x.size)
+
+
+def band_limited(record: VibrationRecord) -> dict[str, np.ndarray]:
+    """The ISO-band velocity [mm/s] of each component the record has
+    (:func:`band_limit` of each channel)."""
+    return {c: band_limit(v, record.fs_hz, record.rpm) for c, v in record.velocity_mm_s.items()}
 
 
 def _rms(x: np.ndarray) -> float:

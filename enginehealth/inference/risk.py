@@ -57,7 +57,7 @@ import skfuzzy as fuzz
 
 from enginehealth.errors import InputError
 from enginehealth.inference.impact import IMPACT_TERMS
-from enginehealth.inference.likelihood import LIKELIHOOD_TERMS
+from enginehealth.inference.likelihood_scale import LIKELIHOOD_TERMS
 from enginehealth.inference.mamdani import MamdaniSystem, Rule, Variable, checked_array
 
 if TYPE_CHECKING:  # imported where used: skfuzzy.control pulls in pyplot (0.3 s)

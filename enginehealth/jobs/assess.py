@@ -360,7 +360,7 @@ def with_twin_spread(record: VibrationRecord, spread: Mapping[str, Sequence[floa
     their standard errors (``provenance["sync_levels"]``, which the level tests read
     instead of the scatter-free model's own), component by component: ``se = level x
     (exp(spread) - 1)``, overall and per sector."""
-    from enginehealth.inference.diagnosis import band_limited
+    from enginehealth.inference.metrics import band_limited
     from enginehealth.inference.synchronous import sync_levels, synchronous_average
 
     band = band_limited(record)

@@ -401,7 +401,7 @@ def zone_limits(table: ZoneTable) -> tuple[float, ...]:
 
 
 def _likelihood_rows(assessment: Assessment) -> list[list[str]]:
-    from enginehealth.inference.likelihood import DEFAULT_LIKELIHOOD
+    from enginehealth.inference.likelihood_scale import DEFAULT_LIKELIHOOD
 
     rows = []
     summary = assessment.summary
@@ -432,11 +432,8 @@ def likelihood_section(assessment: Assessment, console: bool = False) -> str:
     judgement. ``console=True``: a few plain lines for the terminal (the judgements whose
     likelihood the hours or the evidence raised, or why the default was used).
     """
-    from enginehealth.inference.likelihood import (
-        EVIDENCE_RULES,
-        LIKELIHOOD_TERMS,
-        PROBABILITY_BANDS,
-    )
+    from enginehealth.inference.likelihood import EVIDENCE_RULES, PROBABILITY_BANDS
+    from enginehealth.inference.likelihood_scale import LIKELIHOOD_TERMS
 
     la = assessment.likelihood
     if la is None:
