@@ -11,9 +11,10 @@ Data flows one way; a module may import only from its own layer or the layers be
       < jobs (compose the above: the Python API)
       < cli
 
-(the package's ``__init__`` is the exception: a facade that serves the jobs lazily),
-and no module keeps mutable state at module level (caches, registries), so what a
-worker computes depends only on its arguments.
+(the package's ``__init__`` is the exception: a facade that serves the jobs lazily);
+within a layer no modules import each other round a circle (function-local imports
+count); and no module keeps mutable state at module level (caches, registries), so what
+a worker computes depends only on its arguments.
 """
 
 from __future__ import annotations
@@ -141,3 +142,102 @@ def test_the_state_scan_sees_a_cache(tmp_path):
     assert module_state(pkg) == ["enginehealth/m.py:5: _CACHE[...] =",
                                  "enginehealth/m.py:6: _SEEN.add()",
                                  "enginehealth/m.py:8: global N"]
+
+
+def _module_name(path: Path, root: Path) -> str:
+    """``<root>/model/simulate.py`` -> ``enginehealth.model.simulate`` (a package: its
+    ``__init__`` is the package's own name)."""
+    parts = path.relative_to(root.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def import_graph(root: Path = PACKAGE) -> dict[str, dict[str, int]]:
+    """Module -> {imported module: first line}, from the AST, so function-local (lazy)
+    imports count too. ``from enginehealth.x import y`` imports the submodule
+    ``enginehealth.x.y`` when there is one, else the package ``enginehealth.x``."""
+    files = {_module_name(p, root): p for p in sorted(root.rglob("*.py"))}
+    packages = {_module_name(p, root) for p in files.values() if p.name == "__init__.py"}
+    graph: dict[str, dict[str, int]] = {}
+    for here, path in files.items():
+        edges = graph.setdefault(here, {})
+        if here == root.name:
+            continue  # the facade: serves the jobs lazily, on first attribute access
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for node in ast.walk(tree):
+            targets: list[str] = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:  # relative: from the package this module is in
+                    anchor = here if here in packages else here.rpartition(".")[0]
+                    for _ in range(node.level - 1):
+                        anchor = anchor.rpartition(".")[0]
+                    base = f"{anchor}.{base}" if base else anchor
+                subs = [f"{base}.{a.name}" for a in node.names if f"{base}.{a.name}" in files]
+                targets = subs if len(subs) == len(node.names) else [base, *subs]
+            for target in targets:
+                if target in files and target != here:
+                    edges.setdefault(target, node.lineno)
+    return graph
+
+
+def import_circles(root: Path = PACKAGE) -> list[str]:
+    """One line per group of modules that import each other round in a circle (a strongly
+    connected component of the import graph): the circle's files with the import lines."""
+    graph = import_graph(root)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    groups: list[list[str]] = []
+
+    def visit(v: str) -> None:  # Tarjan's algorithm
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                groups.append(sorted(group))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+
+    def file_of(module: str) -> str:
+        rel = module.replace(".", "/")
+        return f"{rel}/__init__.py" if (root.parent / rel).is_dir() else f"{rel}.py"
+
+    return [" <-> ".join(file_of(m) for m in group) + ": "
+            + ", ".join(f"{file_of(a)}:{line} -> {file_of(b)}"
+                        for a in group for b, line in graph[a].items() if b in group)
+            for group in sorted(groups)]
+
+
+def test_no_circles_among_modules():
+    circles = import_circles()
+    assert not circles, "modules that import each other in a circle:\n" + "\n".join(circles)
+
+
+def test_the_circle_scan_sees_a_lazy_circle(tmp_path):
+    pkg = tmp_path / "enginehealth"
+    (pkg / "model").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "model" / "__init__.py").write_text("")
+    (pkg / "model" / "a.py").write_text("from enginehealth.model import b\n")
+    (pkg / "model" / "b.py").write_text("def f():\n    from enginehealth.model.a import g\n")
+    (pkg / "model" / "c.py").write_text("from enginehealth.model.a import g\n")
+    assert import_circles(pkg) == [
+        "enginehealth/model/a.py <-> enginehealth/model/b.py: "
+        "enginehealth/model/a.py:1 -> enginehealth/model/b.py, "
+        "enginehealth/model/b.py:2 -> enginehealth/model/a.py"]
