@@ -89,7 +89,15 @@ def compiled_model_cache(tmp_path_factory):
     from enginehealth.model import compiled
 
     saved = {k: os.environ.get(k) for k in (compiled.ENV_CACHE_DIR, compiled.ENV_JIT)}
-    os.environ[compiled.ENV_CACHE_DIR] = str(tmp_path_factory.mktemp("compiled-model-cache"))
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # the workers of one run (pytest-xdist) share one cache beside their temporary
+        # folders: each would otherwise compile every integrator again (the sensitivity
+        # integrator takes 20-30 s); entries are written atomically, so a race is safe
+        cache = tmp_path_factory.getbasetemp().parent / "compiled-model-cache"
+        cache.mkdir(mode=0o700, exist_ok=True)
+    else:
+        cache = tmp_path_factory.mktemp("compiled-model-cache")
+    os.environ[compiled.ENV_CACHE_DIR] = str(cache)
     if compiled.find_compiler() is None:
         os.environ[compiled.ENV_JIT] = "0"
     yield
