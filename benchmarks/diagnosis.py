@@ -603,7 +603,7 @@ class Outcome:
 
 def judge_rows(spec: RecordSpec, rows: Any) -> Outcome:
     """An outcome from a record's summary rows (``SUMMARY_COLUMNS``)."""
-    from enginehealth.inference.zones import zone_index
+    from enginehealth.inference.risk.zones import zone_index
 
     ratio = {r.component: r.vrms_mm_s / r.baseline_vrms_mm_s if r.baseline_vrms_mm_s > 0
              else math.inf for r in rows.itertuples()}
@@ -792,7 +792,7 @@ class Rates:
 
 def mode_names() -> dict[str, frozenset[str]]:
     """Component -> names of its FMEA failure modes (the packaged knowledge)."""
-    from enginehealth.inference.knowledge import load_knowledge
+    from enginehealth.inference.risk.knowledge import load_knowledge
 
     return {c: frozenset(m.name for m in ck.modes)
             for c, ck in load_knowledge().components.items()}

@@ -1,7 +1,7 @@
 """Section 2: vectorised fuzzy scoring against ``skfuzzy.control``, one sample at a time.
 
 Systems (``enginehealth.inference``; both evaluated by the public engine
-``enginehealth.inference.mamdani.MamdaniSystem``, whose ``control_system()`` builds the
+``enginehealth.inference.risk.mamdani.MamdaniSystem``, whose ``control_system()`` builds the
 skfuzzy side from the same arrays):
 
 * impact: ``impact(vrms_mm_s)`` vs ``FuzzyImpact().control_system()``;
@@ -77,20 +77,20 @@ def _systems() -> tuple[list[System], list[str]]:
     found: list[System] = []
     missing: list[str] = []
     try:
-        imp = importlib.import_module("enginehealth.inference.impact")
+        imp = importlib.import_module("enginehealth.inference.risk.impact")
         fi = imp.FuzzyImpact()
         found.append(System("impact", lambda v: imp.impact(v), fi.control_system,
                             ("vrms_mm_s",), "impact"))
     except (ImportError, AttributeError) as exc:
-        missing.append(f"impact: enginehealth.inference.impact (impact, FuzzyImpact) "
+        missing.append(f"impact: enginehealth.inference.risk.impact (impact, FuzzyImpact) "
                        f"not available yet ({exc})")
     try:
-        rk = importlib.import_module("enginehealth.inference.risk")
+        rk = importlib.import_module("enginehealth.inference.risk.matrix")
         fr = rk.FuzzyRisk()
         found.append(System("risk", lambda i, li: rk.risk(i, li)[0], fr.control_system,
                             ("impact", "likelihood"), "risk_score"))
     except (ImportError, AttributeError) as exc:
-        missing.append(f"risk: enginehealth.inference.risk (risk, FuzzyRisk) not "
+        missing.append(f"risk: enginehealth.inference.risk.matrix (risk, FuzzyRisk) not "
                        f"available yet ({exc})")
     return found, missing
 

@@ -6,8 +6,8 @@ validated by the module that owns it:
 ``[parameters.<group>]``   overrides of the TF85 parameter set (``enginehealth.model.parameters``)
 ``[scenarios.<name>]``     user scenarios (``enginehealth.model.scenarios``)
 ``[inference]``            zone table and likelihoods (``enginehealth.inference``)
-``[engine]``               running hours, hours since overhaul (``inference.likelihood``)
-``[reliability]``          horizon, Weibull models, Monte Carlo (``inference.likelihood``)
+``[engine]``               running hours, hours since overhaul (``inference.risk.likelihood``)
+``[reliability]``          horizon, Weibull models, Monte Carlo (``inference.risk.likelihood``)
 ``[sensors]``              each channel's sensor gain (``jobs.project``; written by calibrate)
 ``[calibration]``          the engine, date and records of a calibration (``jobs.project``)
 """

@@ -16,7 +16,7 @@ from enginehealth.inference.anomaly import (
     signal_features,
     spectral_centroid,
 )
-from enginehealth.inference.knowledge import load_knowledge
+from enginehealth.inference.risk.knowledge import load_knowledge
 
 FS = 20_000.0
 RPM = 1600.0

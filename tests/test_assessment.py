@@ -8,8 +8,8 @@ import pytest
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import InputError
-from enginehealth.inference.knowledge import load_knowledge
-from enginehealth.inference.risk import RISK_LEVELS
+from enginehealth.inference.risk.knowledge import load_knowledge
+from enginehealth.inference.risk.matrix import RISK_LEVELS
 from enginehealth.inference.settings import InferenceSettings
 from enginehealth.jobs.scoring import assess_results
 from enginehealth.reports.assessment import sector_columns

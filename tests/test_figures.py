@@ -19,8 +19,8 @@ from enginehealth.inference.anomaly import (
     compare_features,
     sector_flag_levels,
 )
+from enginehealth.inference.risk.zones import ZONE_TABLES
 from enginehealth.inference.settings import InferenceSettings
-from enginehealth.inference.zones import ZONE_TABLES
 from enginehealth.jobs.assess import assess_records
 from enginehealth.jobs.scoring import assess_results
 from enginehealth.reports import figures

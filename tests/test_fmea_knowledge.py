@@ -9,7 +9,7 @@ import pytest
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import ConfigError
-from enginehealth.inference.knowledge import (
+from enginehealth.inference.risk.knowledge import (
     DEFAULT_KNOWLEDGE_PATH,
     Signature,
     kind_fit,

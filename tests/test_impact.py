@@ -6,9 +6,9 @@ import pytest
 from skfuzzy import control as ctrl
 
 from enginehealth.errors import ConfigError, InputError
-from enginehealth.inference.impact import FuzzyImpact, impact
-from enginehealth.inference.mamdani import MamdaniSystem
-from enginehealth.inference.zones import ZONE_TABLES, ZoneTable
+from enginehealth.inference.risk.impact import FuzzyImpact, impact
+from enginehealth.inference.risk.mamdani import MamdaniSystem
+from enginehealth.inference.risk.zones import ZONE_TABLES, ZoneTable
 
 DEFAULT = "iso10816-3-group2-flexible"
 

@@ -8,19 +8,18 @@ import pytest
 from enginehealth import COMPONENTS
 from enginehealth.config import load_toml
 from enginehealth.errors import ConfigError, InputError
-from enginehealth.inference import (
-    DEFAULT_LIKELIHOOD,
+from enginehealth.inference.risk.impact import impact
+from enginehealth.inference.risk.likelihood_scale import DEFAULT_LIKELIHOOD, likelihood_for
+from enginehealth.inference.risk.matrix import risk
+from enginehealth.inference.risk.zones import (
     DEFAULT_ZONE_TABLE,
     ZONE_TABLES,
-    InferenceSettings,
     ZoneTable,
     get_zone_table,
-    impact,
-    likelihood_for,
-    risk,
     zone_letter_of,
     zone_of,
 )
+from enginehealth.inference.settings import InferenceSettings
 
 # --- zone tables (domain.md section 3) ------------------------------------------------
 

@@ -15,14 +15,14 @@ from click.testing import CliRunner
 
 from enginehealth.cli import cli
 from enginehealth.errors import ConfigError, InputError
-from enginehealth.inference.likelihood import (
+from enginehealth.inference.risk.likelihood import (
     PROBABILITY_BANDS,
     STRONG_RATIO,
     LifeSettings,
     life_class,
 )
-from enginehealth.inference.reliability import DEFAULT_LIFE
-from enginehealth.inference.risk import RISK_MATRIX, cycle_levels, risk_level, risk_spread
+from enginehealth.inference.risk.matrix import RISK_MATRIX, cycle_levels, risk_level, risk_spread
+from enginehealth.inference.risk.reliability import DEFAULT_LIFE
 from enginehealth.jobs.project import Project
 from enginehealth.jobs.report import report
 from enginehealth.jobs.scoring import assess_results
@@ -224,7 +224,7 @@ def test_a_history_replaces_the_default_life_model_where_it_has_enough_failures(
 
 
 def test_a_measured_faulty_record_through_assess(tmp_path):
-    from enginehealth.inference.risk import RISK_LEVELS
+    from enginehealth.inference.risk.matrix import RISK_LEVELS
     from enginehealth.jobs.assess import assess
     from enginehealth.model.scenarios import PRESETS
     from enginehealth.model.simulate import simulate
@@ -249,7 +249,7 @@ def test_level_samples_replace_the_cycle_bootstrap(sims):
     """The hook for a fault-severity interval: levels spanning zones A..D give impacts 1..5
     and so a wide risk range even at likelihood 1 (row L1: ranks 1..20)."""
     from enginehealth.inference.diagnosis import diagnose
-    from enginehealth.inference.likelihood import assess_likelihood
+    from enginehealth.inference.risk.likelihood import assess_likelihood
     from enginehealth.jobs.scoring import as_record
 
     results, baselines = sims

@@ -9,7 +9,7 @@ import pytest
 import skfuzzy as fuzz
 
 from enginehealth.errors import InputError
-from enginehealth.inference.mamdani import (
+from enginehealth.inference.risk.mamdani import (
     CentroidEngine,
     MamdaniSystem,
     Rule,

@@ -363,7 +363,7 @@ def test_a_monitor_behind_the_stream_judges_every_hop_from_the_right_samples(run
 
 
 def _row(v: float, anomaly: bool = False, sensor: str = "ok", base: float = 1.15) -> dict:
-    from enginehealth.inference.zones import zone_of
+    from enginehealth.inference.risk.zones import zone_of
 
     return {"vrms_mm_s": v, "zone": zone_of(v), "impact": 1.0, "risk_score": 1.0,
             "risk_level": 1, "anomaly": anomaly, "anomaly_kind": "amplitude" if anomaly

@@ -17,8 +17,8 @@ from hypothesis import strategies as st
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import EngineHealthError, InputError
-from enginehealth.inference.likelihood import lives
-from enginehealth.inference.reliability import (
+from enginehealth.inference.risk.likelihood import lives
+from enginehealth.inference.risk.reliability import (
     DEFAULT_LIFE,
     MIN_FAILURES,
     WeibullLife,

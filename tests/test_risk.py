@@ -6,8 +6,8 @@ import pytest
 from skfuzzy import control as ctrl
 
 from enginehealth.errors import InputError
-from enginehealth.inference.mamdani import MamdaniSystem
-from enginehealth.inference.risk import RISK_LEVELS, RISK_MATRIX, FuzzyRisk, risk, risk_level
+from enginehealth.inference.risk.mamdani import MamdaniSystem
+from enginehealth.inference.risk.matrix import RISK_LEVELS, RISK_MATRIX, FuzzyRisk, risk, risk_level
 
 # The source study's matrix exactly as printed: rows likelihood 5 (Almost Certain) down to
 # 1 (Rare), columns impact 1 (Very Low) .. 5 (Very High).

@@ -4,14 +4,14 @@ For each component a record has: the ISO-band velocity RMS, its zone, the fuzzy 
 the component's failure likelihood, the fuzzy risk score and level, the comparison with
 the healthy baseline at the same speed (:mod:`enginehealth.inference.anomaly`), the source
 attribution (a rise that follows another component's through the couplings), the
-failure mode whose signature fits (:mod:`enginehealth.inference.knowledge`) and the
+failure mode whose signature fits (:mod:`enginehealth.inference.risk.knowledge`) and the
 action. :func:`diagnose` is the one place this judgement is made; ``report``, ``assess``
 and ``sweep`` all call it, and the reports only format what it returns.
 
 Action
 ------
 Without an anomaly the action is the risk level's generic action
-(:data:`~enginehealth.inference.risk.RISK_LEVELS`); with one it is the failure mode's
+(:data:`~enginehealth.inference.risk.matrix.RISK_LEVELS`); with one it is the failure mode's
 action at that risk level, which is how a Level 1 piston anomaly inside the ISO zones
 still asks for the piston installation to be inspected. A rise transmitted from another
 component gets no separate action; an anomaly no mode of a fitting kind explains asks
@@ -58,9 +58,9 @@ from enginehealth.inference.evidence import (
     trimmed,
     uniform_gain,
 )
-from enginehealth.inference.knowledge import Knowledge, Match, load_knowledge
-from enginehealth.inference.likelihood_scale import likelihood_for
 from enginehealth.inference.metrics import band_limited
+from enginehealth.inference.risk.knowledge import Knowledge, Match, load_knowledge
+from enginehealth.inference.risk.likelihood_scale import likelihood_for
 from enginehealth.inference.settings import InferenceSettings
 from enginehealth.inference.signatures import (
     MODEL_SD,
@@ -260,9 +260,9 @@ def level_traces(record: VibrationRecord, settings: InferenceSettings,
     """Running RMS, impact and risk of every component over the record (see
     :attr:`Diagnosis.traces`); ``band`` is
     :func:`~enginehealth.inference.metrics.band_limited` of the record if known."""
-    from enginehealth.inference.impact import impact
     from enginehealth.inference.metrics import running_rms
-    from enginehealth.inference.risk import risk
+    from enginehealth.inference.risk.impact import impact
+    from enginehealth.inference.risk.matrix import risk
 
     band = band if band is not None else band_limited(record)
     n = record.n_samples
@@ -308,7 +308,7 @@ def _fired(frame: pd.DataFrame) -> list[tuple[str, float]]:
 def action_for(component: str, anomaly: Anomaly, source: str | None, match: Match | None,
                level: int) -> tuple[str, str]:
     """The failure-mode name and the action for a judged component (module docstring)."""
-    from enginehealth.inference.risk import RISK_LEVELS
+    from enginehealth.inference.risk.matrix import RISK_LEVELS
 
     generic = RISK_LEVELS[level].action
     if not anomaly.flag:
@@ -574,7 +574,7 @@ def _promote_sources(found: dict[str, Anomaly], sources: Mapping[str, str | None
 
 
 def _phase_withheld(component: str, anomaly: Anomaly, level: int) -> tuple[str, str]:
-    from enginehealth.inference.risk import RISK_LEVELS
+    from enginehealth.inference.risk.matrix import RISK_LEVELS
 
     part = component.replace("_", " ")
     return ("not matched: crank phase unknown",
@@ -600,7 +600,7 @@ def _speed_withheld_anomaly(anomaly: Anomaly) -> Anomaly:
 
 
 def _speed_withheld(component: str, level: int) -> tuple[str, str]:
-    from enginehealth.inference.risk import RISK_LEVELS
+    from enginehealth.inference.risk.matrix import RISK_LEVELS
 
     return (SPEED_WITHHELD,
             f"{RISK_LEVELS[level].action} The {component.replace('_', ' ')} is not judged "
@@ -666,9 +666,9 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
         No records, duplicate names, a missing baseline, a baseline at another speed or
         sample rate, or one without a component the record has.
     """
-    from enginehealth.inference.impact import impact, impact_system
-    from enginehealth.inference.risk import RISK_LEVELS, risk, risk_system
-    from enginehealth.inference.zones import zone_of
+    from enginehealth.inference.risk.impact import impact, impact_system
+    from enginehealth.inference.risk.matrix import RISK_LEVELS, risk, risk_system
+    from enginehealth.inference.risk.zones import zone_of
 
     _check_inputs(records, baselines)
     knowledge = knowledge if knowledge is not None else load_knowledge()

@@ -11,7 +11,7 @@ The ``[inference]`` table of a user config file (see :mod:`enginehealth.config`)
     crankshaft = 1.5
 
 Components not listed keep their default likelihood
-(:data:`enginehealth.inference.likelihood_scale.DEFAULT_LIKELIHOOD`).
+(:data:`enginehealth.inference.risk.likelihood_scale.DEFAULT_LIKELIHOOD`).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from typing import Any
 from enginehealth import COMPONENTS
 from enginehealth.config import check_keys, closest, number
 from enginehealth.errors import ConfigError
-from enginehealth.inference.likelihood_scale import DEFAULT_LIKELIHOOD, LIKELIHOOD_RANGE
-from enginehealth.inference.zones import DEFAULT_ZONE_TABLE, ZONE_TABLES, ZoneTable
+from enginehealth.inference.risk.likelihood_scale import DEFAULT_LIKELIHOOD, LIKELIHOOD_RANGE
+from enginehealth.inference.risk.zones import DEFAULT_ZONE_TABLE, ZONE_TABLES, ZoneTable
 
 #: Keys allowed in ``[inference]`` and in an inline zone table.
 INFERENCE_KEYS: tuple[str, ...] = ("zone_table", "likelihood")

@@ -611,9 +611,9 @@ def assess_records(paths: Sequence[str | Path], *,
                    ) -> AssessedRecords:
     """Read, process and score measured records against their baselines.
 
-    ``life`` (a :class:`~enginehealth.inference.likelihood.LifeSettings`) re-scores the
+    ``life`` (a :class:`~enginehealth.inference.risk.likelihood.LifeSettings`) re-scores the
     likelihood from running hours, life models and the vibration evidence and gives each
-    risk its spread (:func:`~enginehealth.inference.likelihood.assess_likelihood`);
+    risk its spread (:func:`~enginehealth.inference.risk.likelihood.assess_likelihood`);
     None keeps the constant likelihood.
 
     Parameters
@@ -853,7 +853,7 @@ def assess_records(paths: Sequence[str | Path], *,
                              signatures=library)
     rescored = None
     if life is not None:
-        from enginehealth.inference.likelihood import assess_likelihood
+        from enginehealth.inference.risk.likelihood import assess_likelihood
 
         rescored = assess_likelihood(diagnosis, life)
         diagnosis = rescored.diagnosis

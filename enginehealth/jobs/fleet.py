@@ -19,7 +19,7 @@ Each engine is one task, run in local processes by default or on a Dask cluster
 (``scheduler``): its records (in date order) are assessed together by
 :func:`~enginehealth.jobs.assess.assess_records`, with the running hours of its latest
 record feeding the likelihood (:meth:`LifeSettings.with_inputs
-<enginehealth.inference.likelihood.LifeSettings.with_inputs>`). Results stream back in
+<enginehealth.inference.risk.likelihood.LifeSettings.with_inputs>`). Results stream back in
 manifest order and are written as they arrive into ``OUT``:
 
 * ``OUT/fleet.md`` and ``OUT/fleet.csv``: the fleet table, one row per engine ranked by

@@ -424,7 +424,7 @@ class StreamMonitor:
                  settings: MonitorSettings | None = None, runtime: Runtime | None = None,
                  load: float | None = None, name: str = "stream",
                  emit: Callable[[dict[str, Any]], None] = lambda line: None) -> None:
-        from enginehealth.inference.knowledge import load_knowledge
+        from enginehealth.inference.risk.knowledge import load_knowledge
 
         self.layout, self.fs_hz, self.project = layout, float(fs_hz), project
         self.rpm_given, self.baseline_path = rpm, baseline
@@ -750,7 +750,7 @@ class StreamMonitor:
         """Feed one window's judgement of component ``c`` (the fields of an update's
         ``components.<c>``) through the hysteresis; emit an event for each state that
         changes; return the debounced states."""
-        from enginehealth.inference.zones import ZONE_NAMES, get_zone_table
+        from enginehealth.inference.risk.zones import ZONE_NAMES, get_zone_table
 
         st = self.states.setdefault(c, {k: Debounced() for k in NORMAL})
         s = self.settings

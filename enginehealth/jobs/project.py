@@ -16,7 +16,7 @@ from typing import Any
 from enginehealth import COMPONENTS, __version__
 from enginehealth.config import check_keys, load_toml, number
 from enginehealth.errors import ConfigError
-from enginehealth.inference.likelihood import LifeSettings
+from enginehealth.inference.risk.likelihood import LifeSettings
 from enginehealth.inference.settings import InferenceSettings
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.scenarios import Scenario, default_selection, load_scenarios, resolve

@@ -75,7 +75,7 @@ def report(names: Sequence[str] = (), *, project: Project | None = None,
     running hours [h]) and ``history`` (a maintenance-history CSV,
     :mod:`enginehealth.measurement.history`) replace the config's ``[engine]
     running_hours`` and feed the likelihood
-    (:func:`~enginehealth.inference.likelihood.assess_likelihood`).
+    (:func:`~enginehealth.inference.risk.likelihood.assess_likelihood`).
     ``severity`` sizes
     each flagged fault in the model's terms (:mod:`enginehealth.inference.severity`:
     the summary's ``fault_*`` columns; empty with ``severity=False``).

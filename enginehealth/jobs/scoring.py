@@ -11,8 +11,8 @@ from collections.abc import Mapping, Sequence
 
 from enginehealth.inference.anomaly import DEFAULT_THRESHOLDS, AnomalyThresholds
 from enginehealth.inference.diagnosis import diagnose
-from enginehealth.inference.knowledge import Knowledge
-from enginehealth.inference.likelihood import LifeSettings, assess_likelihood
+from enginehealth.inference.risk.knowledge import Knowledge
+from enginehealth.inference.risk.likelihood import LifeSettings, assess_likelihood
 from enginehealth.inference.settings import InferenceSettings
 from enginehealth.model.result import SimulationResult
 from enginehealth.reports.assessment import Assessment, tabulate
@@ -35,7 +35,7 @@ def assess_results(results: Sequence[SimulationResult | VibrationRecord],
     :func:`~enginehealth.inference.diagnosis.diagnose` (simulation results or records);
     ``settings`` an :class:`~enginehealth.inference.settings.InferenceSettings`; ``life``
     the running hours and life models of the likelihood
-    (:func:`~enginehealth.inference.likelihood.assess_likelihood`; None: the diagnosis'
+    (:func:`~enginehealth.inference.risk.likelihood.assess_likelihood`; None: the diagnosis'
     constant likelihood, no risk spread).
     """
     records = [as_record(r) for r in results]

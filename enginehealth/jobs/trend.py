@@ -190,8 +190,8 @@ def assess_with_severity(results: Sequence[Any], baselines: Mapping[str, Any],
                           jobs=1 if jobs is None else jobs)
     if life is None:
         table = tabulate(diagnosis)
-    else:  # the likelihood from hours and evidence (inference.likelihood)
-        from enginehealth.inference.likelihood import assess_likelihood
+    else:  # the likelihood from hours and evidence (inference.risk.likelihood)
+        from enginehealth.inference.risk.likelihood import assess_likelihood
 
         rescored = assess_likelihood(diagnosis, life)
         table = tabulate(rescored.diagnosis, rescored)
@@ -337,7 +337,7 @@ def trend(manifest: str | Path, *, project: Project | None = None,
     InputError, ConfigError
         A bad manifest (file and line), bad records, no healthy baseline, bad ``out``.
     """
-    from enginehealth.inference.zones import get_zone_table
+    from enginehealth.inference.risk.zones import get_zone_table
     from enginehealth.jobs.assess import assess_records
 
     project = project or Project.load()

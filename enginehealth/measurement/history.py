@@ -15,7 +15,7 @@ and lines starting with ``#`` are skipped; rows need not be in order. Every fail
 the file, the line, the column and the value, with the allowed values.
 
 What the events mean for a component's life (read by
-:func:`enginehealth.inference.likelihood.lives`):
+:func:`enginehealth.inference.risk.likelihood.lives`):
 
 ``failure``       the life since the last renewal ended in a failure (an observed life);
                   the component is restored as good as new

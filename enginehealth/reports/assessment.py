@@ -29,8 +29,8 @@ from enginehealth.cycle import sector_width_deg
 from enginehealth.inference.anomaly import Anomaly, AnomalyThresholds
 from enginehealth.inference.diagnosis import Diagnosis, Judgement
 from enginehealth.inference.evidence import PhaseInfo
-from enginehealth.inference.knowledge import Knowledge, Match
-from enginehealth.inference.likelihood import LikelihoodAssessment
+from enginehealth.inference.risk.knowledge import Knowledge, Match
+from enginehealth.inference.risk.likelihood import LikelihoodAssessment
 from enginehealth.inference.settings import InferenceSettings
 
 #: The summary's columns, a contract with downstream scripts and the golden regression.
@@ -190,7 +190,7 @@ def _likelihood_columns(likelihood: LikelihoodAssessment | None, record: str,
 def tabulate(diagnosis: Diagnosis, likelihood: LikelihoodAssessment | None = None
              ) -> Assessment:
     """Lay a diagnosis out as the report's tables (rounded, column contract);
-    ``likelihood`` (:func:`~enginehealth.inference.likelihood.assess_likelihood`, whose
+    ``likelihood`` (:func:`~enginehealth.inference.risk.likelihood.assess_likelihood`, whose
     ``diagnosis`` this should be) fills the likelihood-reason and risk-spread columns."""
     rows: list[dict[str, Any]] = []
     rule_rows: list[dict[str, Any]] = []

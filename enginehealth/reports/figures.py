@@ -568,7 +568,7 @@ def plot_zones(path: str | Path, data: FigureData, fig: Any | None = None) -> An
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    from enginehealth.inference.zones import ZONE_LETTERS, ZONE_NAMES
+    from enginehealth.inference.risk.zones import ZONE_LETTERS, ZONE_NAMES
 
     fig = _fresh(fig, ZONES_FIGSIZE_IN)
     ax = fig.add_subplot(1, 1, 1)

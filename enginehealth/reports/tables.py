@@ -26,9 +26,9 @@ from tabulate import tabulate
 
 from enginehealth import COMPONENTS
 from enginehealth.inference.anomaly import TRANSMITTED_FRACTION, sector_ranges
-from enginehealth.inference.knowledge import DEFAULT_KNOWLEDGE_PATH
+from enginehealth.inference.risk.knowledge import DEFAULT_KNOWLEDGE_PATH
+from enginehealth.inference.risk.zones import ZoneTable
 from enginehealth.inference.signatures import SIGNATURE_ATTRIBUTION
-from enginehealth.inference.zones import ZoneTable
 from enginehealth.model.result import SimulationResult
 from enginehealth.reports.assessment import Assessment
 from enginehealth.reports.campbell import crossings_lines
@@ -401,7 +401,7 @@ def zone_limits(table: ZoneTable) -> tuple[float, ...]:
 
 
 def _likelihood_rows(assessment: Assessment) -> list[list[str]]:
-    from enginehealth.inference.likelihood_scale import DEFAULT_LIKELIHOOD
+    from enginehealth.inference.risk.likelihood_scale import DEFAULT_LIKELIHOOD
 
     rows = []
     summary = assessment.summary
@@ -432,8 +432,8 @@ def likelihood_section(assessment: Assessment, console: bool = False) -> str:
     judgement. ``console=True``: a few plain lines for the terminal (the judgements whose
     likelihood the hours or the evidence raised, or why the default was used).
     """
-    from enginehealth.inference.likelihood import EVIDENCE_RULES, PROBABILITY_BANDS
-    from enginehealth.inference.likelihood_scale import LIKELIHOOD_TERMS
+    from enginehealth.inference.risk.likelihood import EVIDENCE_RULES, PROBABILITY_BANDS
+    from enginehealth.inference.risk.likelihood_scale import LIKELIHOOD_TERMS
 
     la = assessment.likelihood
     if la is None:

@@ -126,7 +126,7 @@ def figure_data(assessment: Assessment, result: SimulationResult, baseline: Simu
         Run information; ``meta["parameters"]`` (rows of name and value) gives the valve
         timing, the model's defaults otherwise.
     """
-    from enginehealth.inference.zones import get_zone_table
+    from enginehealth.inference.risk.zones import get_zone_table
 
     table = get_zone_table(assessment.settings.zone_table)
     s = result.scenario

@@ -1,8 +1,8 @@
 """Fuzzy risk matrix: (impact 1..5, likelihood 1..5) -> risk score 1..25 and level 1..5.
 
 The matrix is the source study's (domain notes, section 4; :data:`RISK_MATRIX`). Like
-:mod:`enginehealth.inference.impact`, the system is defined with scikit-fuzzy membership
-functions and rules and evaluated by :class:`enginehealth.inference.mamdani.MamdaniSystem`,
+:mod:`enginehealth.inference.risk.impact`, the system is defined with scikit-fuzzy membership
+functions and rules and evaluated by :class:`enginehealth.inference.risk.mamdani.MamdaniSystem`,
 the vectorised replica of :mod:`skfuzzy.control` (checked against it to 1e-12); this
 module defines only the system (terms, rules, level cuts).
 
@@ -56,9 +56,9 @@ import pandas as pd
 import skfuzzy as fuzz
 
 from enginehealth.errors import InputError
-from enginehealth.inference.impact import IMPACT_TERMS
-from enginehealth.inference.likelihood_scale import LIKELIHOOD_TERMS
-from enginehealth.inference.mamdani import MamdaniSystem, Rule, Variable, checked_array
+from enginehealth.inference.risk.impact import IMPACT_TERMS
+from enginehealth.inference.risk.likelihood_scale import LIKELIHOOD_TERMS
+from enginehealth.inference.risk.mamdani import MamdaniSystem, Rule, Variable, checked_array
 
 if TYPE_CHECKING:  # imported where used: skfuzzy.control pulls in pyplot (0.3 s)
     from skfuzzy import control as ctrl

@@ -1,7 +1,7 @@
 """Fuzzy ISO 10816-3 impact: velocity RMS [mm/s] -> impact 1 (Very Low) .. 5 (Very High).
 
 A one-input Mamdani system defined with scikit-fuzzy membership functions and evaluated
-by :class:`enginehealth.inference.mamdani.MamdaniSystem`, the vectorised replica of
+by :class:`enginehealth.inference.risk.mamdani.MamdaniSystem`, the vectorised replica of
 :mod:`skfuzzy.control` (min implication, max aggregation, centroid defuzzification on the
 same upsampled universe), so whole arrays are scored in one call; this module defines
 only the system (terms, rules, limits). :meth:`FuzzyImpact.control_system` builds the
@@ -19,7 +19,7 @@ Input terms (zone table limits ``L1 < L2 < L3`` = A/B, B/C, C/D, next severity g
 with the input universe ``[0, U]``, ``U = 1.25 G`` (14 mm/s for the default table);
 larger inputs are clipped to ``U``, where the impact is 5. Each transition lies in the
 ``w`` just *below* a limit, so the upper zone's term is fully true at the limit itself
-(matching :func:`enginehealth.inference.zones.zone_of`, where a value equal to a limit
+(matching :func:`enginehealth.inference.risk.zones.zone_of`, where a value equal to a limit
 belongs to the upper zone) and the impact starts to rise as a limit is approached. The
 terms form a partition of unity: at most two neighbours are non-zero and they sum to 1.
 Zone D is split in two so that the impact rises from High at ``L3`` to Very High at
@@ -52,8 +52,8 @@ import pandas as pd
 import skfuzzy as fuzz
 
 from enginehealth.errors import InputError
-from enginehealth.inference.mamdani import MamdaniSystem, Rule, Variable, checked_array
-from enginehealth.inference.zones import ZoneTable, get_zone_table
+from enginehealth.inference.risk.mamdani import MamdaniSystem, Rule, Variable, checked_array
+from enginehealth.inference.risk.zones import ZoneTable, get_zone_table
 
 if TYPE_CHECKING:  # imported where used: skfuzzy.control pulls in pyplot (0.3 s)
     from skfuzzy import control as ctrl

@@ -40,7 +40,7 @@ from enginehealth.errors import ConfigError
 
 #: The packaged knowledge file. It stays in ``enginehealth/reports/``, the place reports
 #: print and users' configs name, although its matching lives here.
-DEFAULT_KNOWLEDGE_PATH = Path(__file__).parent.parent / "reports" / "fmea_knowledge.toml"
+DEFAULT_KNOWLEDGE_PATH = Path(__file__).parents[2] / "reports" / "fmea_knowledge.toml"
 
 #: Signature kinds: overall RMS rise, spectral spread (kurtosis, crest factor, spikes), both.
 KINDS: tuple[str, ...] = ("amplitude", "spread", "both")

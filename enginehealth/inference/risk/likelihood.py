@@ -2,7 +2,7 @@
 models and vibration evidence: a diagnosis re-scored.
 
 Without running hours or a maintenance history the likelihood is the constant of
-:data:`~enginehealth.inference.likelihood_scale.DEFAULT_LIKELIHOOD` (1, Rare, an
+:data:`~enginehealth.inference.risk.likelihood_scale.DEFAULT_LIKELIHOOD` (1, Rare, an
 *estimate* consistent with the source study's level-1 risk in every scenario), or what the
 ``[inference.likelihood]`` table of a config sets. With running hours (``--hours``,
 ``[engine] running_hours``, hours since each component's overhaul) or a history
@@ -12,7 +12,7 @@ a reader can follow:
 1. *Life model.* The probability ``P`` that the component fails within the horizon
    (default :data:`DEFAULT_HORIZON_H` = 500 running hours) given that it has survived to
    its age (hours since its last renewal), from its Weibull life model
-   (:mod:`enginehealth.inference.reliability`: a default *estimate*, a ``[reliability]``
+   (:mod:`enginehealth.inference.risk.reliability`: a default *estimate*, a ``[reliability]``
    model from the config, or a fit to the history). ``P`` gives a class by
    :data:`PROBABILITY_BANDS`:
 
@@ -51,17 +51,17 @@ import numpy as np
 from enginehealth import COMPONENTS
 from enginehealth.config import check_keys, number
 from enginehealth.errors import ConfigError, InputError
-from enginehealth.inference.likelihood_scale import (
+from enginehealth.inference.risk.likelihood_scale import (
     DEFAULT_LIKELIHOOD,
     LIKELIHOOD_TERMS,
     likelihood_for,
 )
-from enginehealth.inference.reliability import DEFAULT_LIFE, WeibullLife, fit_weibull
+from enginehealth.inference.risk.reliability import DEFAULT_LIFE, WeibullLife, fit_weibull
 from enginehealth.measurement.history import HOURS_RANGE, MaintenanceHistory
 
 if TYPE_CHECKING:  # a diagnosis is what this module re-scores (diagnosis never imports it)
     from enginehealth.inference.diagnosis import Diagnosis, Judgement
-    from enginehealth.inference.risk import RiskSpread
+    from enginehealth.inference.risk.matrix import RiskSpread
 
 __all__ = [
     "DEFAULT_HORIZON_H",
@@ -520,7 +520,7 @@ def _likelihood_samples(life: ComponentLife, settings: LifeSettings, step: int,
                         rng: np.random.Generator, n: int) -> np.ndarray:
     """Monte Carlo samples of the likelihood: life-model parameters from their
     log-normal, age with its relative sd, the same evidence step."""
-    from enginehealth.inference.reliability import conditional_failure_probability
+    from enginehealth.inference.risk.reliability import conditional_failure_probability
 
     shape, scale = life.model.sample(rng, n)
     age = np.maximum(0.0, float(life.age_h or 0.0)
@@ -531,7 +531,7 @@ def _likelihood_samples(life: ComponentLife, settings: LifeSettings, step: int,
 
 def _rescored_action(j: Judgement, level: int) -> str:
     from enginehealth.inference.diagnosis import action_for
-    from enginehealth.inference.risk import RISK_LEVELS
+    from enginehealth.inference.risk.matrix import RISK_LEVELS
 
     if level == j.risk_level:
         return j.action
@@ -544,7 +544,7 @@ def _rescored_action(j: Judgement, level: int) -> str:
 
 def _rescored(j: Judgement, value: float) -> tuple[Judgement, int]:
     """A judgement at another likelihood: risk score, level, label, risk rules, action."""
-    from enginehealth.inference.risk import RISK_LEVELS, risk, risk_system
+    from enginehealth.inference.risk.matrix import RISK_LEVELS, risk, risk_system
 
     score_a, level_a = risk(np.array([j.impact]), np.array([value]))
     score, level = float(np.asarray(score_a)[0]), int(np.asarray(level_a)[0])
@@ -590,9 +590,9 @@ def assess_likelihood(diagnosis: Diagnosis, settings: LifeSettings,
     InputError
         A history event later than the engine's running hours.
     """
-    from enginehealth.inference.impact import impact
     from enginehealth.inference.metrics import band_limited
-    from enginehealth.inference.risk import cycle_levels, risk, risk_spread
+    from enginehealth.inference.risk.impact import impact
+    from enginehealth.inference.risk.matrix import cycle_levels, risk, risk_spread
 
     present = sorted({j.component for j in diagnosis.judgements}, key=COMPONENTS.index)
     life = {c: settings.component(c) for c in present}

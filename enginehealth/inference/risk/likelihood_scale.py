@@ -3,7 +3,7 @@ has when nothing more is known: its default (:data:`DEFAULT_LIKELIHOOD`, an *est
 or the value ``[inference.likelihood]`` sets (:func:`likelihood_for`).
 
 Its own module because the layers that score with it sit below the one that derives a
-likelihood from running hours and evidence (:mod:`enginehealth.inference.likelihood`,
+likelihood from running hours and evidence (:mod:`enginehealth.inference.risk.likelihood`,
 which re-scores a diagnosis): the risk matrix names its terms, the ``[inference]``
 settings check against its range and the diagnosis scores with it.
 """
