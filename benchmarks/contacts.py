@@ -14,12 +14,12 @@ import sys
 import time
 
 from enginehealth import COMPONENTS
-from enginehealth.inference.metrics import velocity_rms
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import PRESETS
 from enginehealth.model.settings import SimulationSettings
 from enginehealth.model.simulate import simulate
+from enginehealth.signals.metrics import velocity_rms
 
 
 def rms_table(params: ParameterSet, settings: SimulationSettings, rt: Runtime

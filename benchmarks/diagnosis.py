@@ -501,7 +501,7 @@ def prepare(sim: Any, fs_hz: float = LOGGER_FS_HZ) -> Prepared:
     from scipy.interpolate import make_interp_spline
 
     from enginehealth import COMPONENTS
-    from enginehealth.inference.metrics import velocity_rms
+    from enginehealth.signals.metrics import velocity_rms
 
     acc = np.column_stack([sim.acceleration_m_s2[c] for c in COMPONENTS])
     acc = _anti_alias(acc, sim.fs_hz, ANTI_ALIAS_FRACTION * min(fs_hz, sim.fs_hz))

@@ -634,7 +634,7 @@ def _iso_rms(model: Any, settings: Any, p: np.ndarray, xf: np.ndarray, rpm: floa
              ) -> dict[str, float]:
     """ISO RMS [mm/s] per component over the kept cycles of states ``xf`` (no x0)."""
     from enginehealth import COMPONENTS
-    from enginehealth.inference.metrics import velocity_rms
+    from enginehealth.signals.metrics import velocity_rms
 
     n = settings.samples_per_cycle
     first = settings.warmup_cycles * n

@@ -41,7 +41,7 @@ QUICK = Config(speeds=(1600.0,), fractions=(0.5,), grid_points=4, noise=0.05)
 
 
 def _noisy(record: object, level: float, seed: int) -> object:
-    from enginehealth.inference.metrics import velocity_rms
+    from enginehealth.signals.metrics import velocity_rms
 
     rng = np.random.default_rng(seed)
     vel = {}

@@ -4,7 +4,7 @@ Data flows one way; a module may import only from its own layer or the layers be
 (docs/development.md, Architecture)::
 
     base (errors, config, cycle, fileio, batching, parallel, distributed)
-      < signals (the record type, the ISO band)
+      < signals (the record type, the ISO band, signal metrics)
       < model, measurement (make signals: simulated, read from files)
       < inference (judge signals)
       < reports (lay judgements out, write files)

@@ -109,7 +109,7 @@ def test_model_baseline_is_the_simulation_on_the_record_grid(sims):
     assert scen.name == "model-healthy-1600rpm" and scen.healthy
     assert base.fs_hz == pytest.approx(grid * 1600.0 / 120.0) and base.crank_deg[0] == 0.0
     assert base.t_s.size == 10 * grid
-    from enginehealth.inference.metrics import velocity_rms
+    from enginehealth.signals.metrics import velocity_rms
     sim = sims["medium-rpm"]
     for c in COMPONENTS:
         assert velocity_rms(base.velocity_mm_s[c], base.fs_hz, 1600.0) == pytest.approx(

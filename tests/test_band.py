@@ -16,11 +16,11 @@ import pytest
 from scipy import signal
 
 from enginehealth import COMPONENTS
-from enginehealth.inference.metrics import velocity_rms
 from enginehealth.model.scenarios import PRESETS
 from enginehealth.model.settings import SimulationSettings
 from enginehealth.model.simulate import simulate
 from enginehealth.signals.band import iso_band_corners_hz, iso_band_gain
+from enginehealth.signals.metrics import velocity_rms
 
 #: ISO 2954 Table 2 (frequency [Hz]: (minimum, maximum) relative sensitivity)
 ISO2954 = {10.0: (0.8, 1.1), 20.0: (0.9, 1.1), 40.0: (0.9, 1.1), 160.0: (0.9, 1.1),

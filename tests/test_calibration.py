@@ -82,8 +82,8 @@ def test_sensitivities_match_central_differences_of_whole_runs(runtime):
 
 
 def test_model_features_are_what_the_diagnosis_reads_from_the_model_baseline(runtime):
-    from enginehealth.inference.metrics import band_limited
     from enginehealth.jobs.assess import model_baseline
+    from enginehealth.signals.metrics import band_limited
 
     ps = ParameterSet.default()
     _, base = model_baseline(1600.0, 768, ps, None, "x", runtime, 0.75)
@@ -246,7 +246,7 @@ def test_a_baseline_with_the_twin_spread_carries_it_as_the_levels_standard_error
     _, base = model_baseline(1600.0, 768, ParameterSet.default(), None, "x", runtime, 0.75)
     spread = {c: [0.1] + [0.2] * 16 for c in COMPONENTS}
     rec = with_twin_spread(base.record, spread)
-    from enginehealth.inference.metrics import band_limited
+    from enginehealth.signals.metrics import band_limited
     plain = sync_levels(synchronous_average(band_limited(base.record)["piston"], 768))
     lv = rec.provenance["sync_levels"]["piston"]
     assert lv.overall == pytest.approx(plain.overall)

@@ -25,12 +25,12 @@ import pytest
 
 from enginehealth import COMPONENTS
 from enginehealth.cycle import cycle_period_s
-from enginehealth.inference.metrics import velocity_rms
 from enginehealth.model import compiled as comp
 from enginehealth.model.runtime import Runtime, cvodes_options
 from enginehealth.model.scenarios import PRESETS
 from enginehealth.model.settings import SimulationSettings
 from enginehealth.model.simulate import evaluate, integrate_cycles, scenario_vector, simulate
+from enginehealth.signals.metrics import velocity_rms
 
 SAMPLES = 600  # 1.2 deg: enough to compare states, short to integrate
 

@@ -139,7 +139,7 @@ def test_a_common_gain_is_found_through_the_noise_of_a_short_average():
 def _integrated_noise(seed: int, S: int, N: int, fs: float, rpm: float) -> np.ndarray:
     """White acceleration noise integrated to velocity and band-limited like a record:
     its power sits at the ISO band's 10-Hz edge, near the first cycle harmonics."""
-    from enginehealth.inference.metrics import band_limit
+    from enginehealth.signals.metrics import band_limit
 
     acc = np.random.default_rng(seed).standard_normal(S * N)
     V = np.fft.rfft(acc)

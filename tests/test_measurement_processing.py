@@ -16,7 +16,6 @@ import pandas as pd
 import pytest
 
 from enginehealth.errors import InputError
-from enginehealth.inference.metrics import sector_rms, velocity_rms
 from enginehealth.measurement.processing import (
     ANALYSIS_MIN_FS_HZ,
     analyse_record,
@@ -28,6 +27,7 @@ from enginehealth.measurement.processing import (
 )
 from enginehealth.measurement.records import Channel, ColumnSpec, Record, read_csv_record
 from enginehealth.signals.band import iso_band_gain
+from enginehealth.signals.metrics import sector_rms, velocity_rms
 
 FS = 25_600.0
 RPM = 1500.0            # cycle frequency 12.5 Hz
@@ -176,7 +176,7 @@ def test_sector_confined_burst_lands_in_its_sector_with_tdc_pulse():
     a = analyse_record(rec)
     assert a.n_cycles == 12 and a.speed.source == "tdc_pulse"
     assert a.crank_deg[0] == 0.0
-    from enginehealth.inference.metrics import band_limit
+    from enginehealth.signals.metrics import band_limit
     bl = band_limit(a.velocity_mm_s["piston"], a.fs_hz, a.rpm)
     sectors = sector_rms(bl, a.crank_deg)
     assert int(np.argmax(sectors)) == 4                     # 180-225 deg
@@ -192,7 +192,7 @@ def test_without_pulse_the_angle_is_assumed_and_noted():
     rec = Record(rec.path, rec.fs_hz, 0.0, rec.channels[:1])     # drop the pulse
     a = analyse_record(rec, rpm=1500.0)
     assert any("crank angle is assumed" in n for n in a.notes)
-    from enginehealth.inference.metrics import band_limit
+    from enginehealth.signals.metrics import band_limit
     sectors = sector_rms(band_limit(a.velocity_mm_s["piston"], a.fs_hz, a.rpm), a.crank_deg)
     assert int(np.argmax(sectors)) == 4   # starts at TDC at constant speed: still right
 

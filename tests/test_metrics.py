@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from enginehealth.errors import InputError
-from enginehealth.inference.metrics import (
+from enginehealth.signals.band import iso_band_gain
+from enginehealth.signals.metrics import (
     band_limit,
     crest_factor,
     dominant_order,
@@ -18,7 +19,6 @@ from enginehealth.inference.metrics import (
     signal_metrics,
     velocity_rms,
 )
-from enginehealth.signals.band import iso_band_gain
 
 FS = 20_000.0
 
@@ -254,7 +254,7 @@ def test_periodic_running_rms_has_no_edge_bias():
     """A sine over whole periods: with wrap-around every sample's window holds whole
     periods, so the running RMS is A/sqrt(2) everywhere, ends included; without it the
     ends see half windows."""
-    from enginehealth.inference.metrics import running_rms
+    from enginehealth.signals.metrics import running_rms
 
     fs, f, a = 10_000.0, 50.0, 2.0
     t = np.arange(int(fs)) / fs                      # 1 s = 50 whole periods

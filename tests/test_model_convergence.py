@@ -17,12 +17,12 @@ from __future__ import annotations
 import pytest
 
 from enginehealth import COMPONENTS
-from enginehealth.inference.metrics import velocity_rms
 from enginehealth.model.engine import scripted_excitations
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.scenarios import PRESETS
 from enginehealth.model.settings import SimulationSettings
 from enginehealth.model.simulate import simulate
+from enginehealth.signals.metrics import velocity_rms
 
 SHORT = SimulationSettings(cycles=2, warmup_cycles=2)
 PS = ParameterSet.default()

@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 
 from enginehealth.inference.anomaly import signal_features
-from enginehealth.inference.metrics import band_limit, signal_metrics, signal_metrics_and_band
 from enginehealth.inference.risk.impact import FuzzyImpact, impact, impact_system
 from enginehealth.inference.risk.matrix import FuzzyRisk, risk, risk_system
+from enginehealth.signals.metrics import band_limit, signal_metrics, signal_metrics_and_band
 
 FS, RPM = 20_000.0, 1600.0
 

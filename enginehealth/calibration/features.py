@@ -18,7 +18,7 @@ scatter); the model's come from one steady cycle and carry the derivative of eve
 feature along the sensitivity directions (:mod:`enginehealth.model.sensitivity`), by the
 chain rule through the same linear band and resampling the model baseline takes
 (:func:`~enginehealth.measurement.processing.resample_periodic` with the measurement
-band, then the ISO 2954 band of :func:`~enginehealth.inference.metrics.band_limit`).
+band, then the ISO 2954 band of :func:`~enginehealth.signals.metrics.band_limit`).
 """
 
 from __future__ import annotations

@@ -3,7 +3,6 @@
 ``risk/``        scoring a judged component: ISO zones, fuzzy impact and the fuzzy risk
                  matrix, likelihood (with reliability's life models), FMEA knowledge
 ``settings``     zone table and likelihoods from the ``[inference]`` config table
-``metrics``      ISO-band velocity RMS, crank-angle sectors, orders (numpy only)
 
 The diagnosis: ``sensor_check``, ``phase``, ``synchronous``, ``statistics``,
 ``evidence``, ``anomaly`` (change against the baseline), ``signatures`` feed

@@ -10,7 +10,7 @@ it departs.
 What is compared
 ----------------
 From each signal (band-limited as ISO 10816-3 measures it, through
-:func:`enginehealth.inference.metrics.signal_metrics`): the velocity RMS, the RMS in each
+:func:`enginehealth.signals.metrics.signal_metrics`): the velocity RMS, the RMS in each
 of the 16 crank-angle sectors of 45 degrees, the kurtosis and the crest factor; and from
 the ISO band of its spectrum (10–1000 Hz, 2–1000 Hz below 600 rpm) the spectral centroid,
 i.e. the power-weighted mean frequency [Hz], and the peak in each sector.
@@ -78,7 +78,7 @@ import numpy as np
 from enginehealth import COMPONENTS
 from enginehealth.cycle import CYCLE_DEG, N_SECTORS, sector_width_deg
 from enginehealth.errors import InputError
-from enginehealth.inference.metrics import iso_band_hz, signal_metrics_and_band
+from enginehealth.signals.metrics import iso_band_hz, signal_metrics_and_band
 
 #: Sector width of the crank-angle analysis [deg] (16 sectors over the 720-degree cycle).
 SECTOR_DEG = sector_width_deg(N_SECTORS)

@@ -58,7 +58,6 @@ from enginehealth.inference.evidence import (
     trimmed,
     uniform_gain,
 )
-from enginehealth.inference.metrics import band_limited
 from enginehealth.inference.risk.knowledge import Knowledge, Match, load_knowledge
 from enginehealth.inference.risk.likelihood_scale import likelihood_for
 from enginehealth.inference.settings import InferenceSettings
@@ -72,6 +71,7 @@ from enginehealth.inference.signatures import (
 )
 from enginehealth.inference.statistics import SILENT_MM_S, LevelVerdict
 from enginehealth.inference.synchronous import SynchronousAverage, synchronous_average
+from enginehealth.signals.metrics import band_limited
 from enginehealth.signals.record import VibrationRecord
 
 #: Window of the running RMS behind the impact and risk traces [crank deg]: one sector,
@@ -259,10 +259,10 @@ def level_traces(record: VibrationRecord, settings: InferenceSettings,
                  band: Mapping[str, np.ndarray] | None = None) -> pd.DataFrame:
     """Running RMS, impact and risk of every component over the record (see
     :attr:`Diagnosis.traces`); ``band`` is
-    :func:`~enginehealth.inference.metrics.band_limited` of the record if known."""
-    from enginehealth.inference.metrics import running_rms
+    :func:`~enginehealth.signals.metrics.band_limited` of the record if known."""
     from enginehealth.inference.risk.impact import impact
     from enginehealth.inference.risk.matrix import risk
+    from enginehealth.signals.metrics import running_rms
 
     band = band if band is not None else band_limited(record)
     n = record.n_samples

@@ -8,9 +8,9 @@ factor) whose predicted vibration matches the record's, with an interval.
 Method
 ------
 1. **Features** (:func:`record_features`). For one component, per 720-degree cycle of the
-   ISO-band velocity (:func:`~enginehealth.inference.metrics.band_limit`): the natural
+   ISO-band velocity (:func:`~enginehealth.signals.metrics.band_limit`): the natural
    log of the overall RMS, of the 16 sector RMS values (45° each, the diagnosis'
-   sectors, same definition as :func:`~enginehealth.inference.metrics.sector_rms`) and
+   sectors, same definition as :func:`~enginehealth.signals.metrics.sector_rms`) and
    of the RMS in three engine-order bands (orders 0.25-3, 3-10, above 10: the order
    spectrum coarsened). Their mean over the cycles is the record's feature vector; their
    standard deviation over the cycles its cycle-to-cycle scatter.
@@ -64,7 +64,6 @@ from scipy.stats import chi2
 
 from enginehealth.cycle import CYCLE_DEG, N_SECTORS
 from enginehealth.errors import InputError
-from enginehealth.inference.metrics import band_limit
 from enginehealth.model.scenarios import (
     SCALED_PARAMETERS,
     Scenario,
@@ -72,6 +71,7 @@ from enginehealth.model.scenarios import (
     field_range,
     sweep_fields,
 )
+from enginehealth.signals.metrics import band_limit
 from enginehealth.signals.record import VibrationRecord
 
 #: Engine-order bands of the coarse order spectrum [orders]: firing and its first

@@ -183,8 +183,8 @@ class Signature:
 
 
 def _sync_level(record: Any, component: str) -> float:  # noqa: ANN401
-    from enginehealth.inference.metrics import band_limit
     from enginehealth.inference.synchronous import synchronous_average
+    from enginehealth.signals.metrics import band_limit
 
     band = band_limit(record.velocity_mm_s[component], record.fs_hz, record.rpm)
     return synchronous_average(band, record.samples_per_cycle, record.name).sync_rms

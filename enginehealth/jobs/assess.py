@@ -360,8 +360,8 @@ def with_twin_spread(record: VibrationRecord, spread: Mapping[str, Sequence[floa
     their standard errors (``provenance["sync_levels"]``, which the level tests read
     instead of the scatter-free model's own), component by component: ``se = level x
     (exp(spread) - 1)``, overall and per sector."""
-    from enginehealth.inference.metrics import band_limited
     from enginehealth.inference.synchronous import sync_levels, synchronous_average
+    from enginehealth.signals.metrics import band_limited
 
     band = band_limited(record)
     s = record.samples_per_cycle

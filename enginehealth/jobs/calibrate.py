@@ -117,7 +117,7 @@ def operating_point(source: str | Path, *, rpm: float | None, load: float,
         its crank phase cannot be found.
     """
     from enginehealth.inference.evidence import align_phase, trimmed
-    from enginehealth.inference.metrics import band_limited
+    from enginehealth.signals.metrics import band_limited
 
     analysed, checks = read_task(runtime, (source, rpm, dict(read_kw)))
     record = record_of(name or safe_name(source_stem(source)), analysed, checks)

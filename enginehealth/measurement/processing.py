@@ -31,7 +31,7 @@ Three steps, each a small function:
    (:func:`enginehealth.signals.band.iso_band_support_hz`: 4029 Hz) and falls to 0 by
    raised-cosine edges over half the lower edge to it and over 1-1.25 times the upper
    edge (:func:`taper_gain`). The scoring then applies the instrument's band filter (ISO
-   2954, :func:`~enginehealth.inference.metrics.band_limit`), and because ``G = 1``
+   2954, :func:`~enginehealth.signals.metrics.band_limit`), and because ``G = 1``
    above 10 Hz wherever that filter passes, the result is the simulated record's
    (below 10 Hz the taper removes what the instrument's roll-off would still pass,
    0.89-0.24 of it from 10 to 5 Hz). The smooth edges keep the filter's impulse

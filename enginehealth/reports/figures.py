@@ -428,7 +428,7 @@ def sector_levels(data: FigureData, component: str) -> tuple[np.ndarray, np.ndar
     """Record and reference RMS per sector [mm/s] and the flag level per sector (None
     where the diagnosis' level test is statistical)."""
     from enginehealth.inference.anomaly import sector_flag_levels
-    from enginehealth.inference.metrics import signal_metrics
+    from enginehealth.signals.metrics import signal_metrics
 
     v = data.verdicts[component]
     b = data.baseline
@@ -515,7 +515,7 @@ def plot_orders(path: str | Path, data: FigureData, fig: Any | None = None) -> A
     from matplotlib.lines import Line2D
     from matplotlib.ticker import MultipleLocator
 
-    from enginehealth.inference.metrics import iso_band_hz
+    from enginehealth.signals.metrics import iso_band_hz
 
     fig = _fresh(fig)
     axes = _panels(fig)

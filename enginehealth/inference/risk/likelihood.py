@@ -590,9 +590,9 @@ def assess_likelihood(diagnosis: Diagnosis, settings: LifeSettings,
     InputError
         A history event later than the engine's running hours.
     """
-    from enginehealth.inference.metrics import band_limited
     from enginehealth.inference.risk.impact import impact
     from enginehealth.inference.risk.matrix import cycle_levels, risk, risk_spread
+    from enginehealth.signals.metrics import band_limited
 
     present = sorted({j.component for j in diagnosis.judgements}, key=COMPONENTS.index)
     life = {c: settings.component(c) for c in present}

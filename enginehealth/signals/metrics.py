@@ -73,7 +73,7 @@ __all__ = [
 
 
 # ---------------------------------------------------------------------------------------
-# argument checks (shared with the fuzzy modules of this package)
+# argument checks
 # ---------------------------------------------------------------------------------------
 
 def _positive(func: str, name: str, value: Any) -> float:
