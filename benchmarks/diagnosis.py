@@ -644,7 +644,7 @@ class SharedModel:
 def shared_model(runtime: Any, load: float, shared: dict[float, SharedModel]
                  ) -> SharedModel:
     """The :class:`SharedModel` of ``load`` in ``shared`` (created on first use)."""
-    from enginehealth.inference.signatures import SignatureLibrary
+    from enginehealth.inference.diagnosis.signatures import SignatureLibrary
     from enginehealth.jobs.assess import BaselineCache
 
     if load not in shared:

@@ -168,7 +168,7 @@ def _judge(arm: str, engine: Engine, records: Sequence[tuple[str, str, float, Pa
     refuses one, so that each refusal is counted), sharing the model baselines and the
     fault signatures of this arm's model between them, as a monitoring loop would."""
     from enginehealth.errors import InputError
-    from enginehealth.inference.signatures import SignatureLibrary
+    from enginehealth.inference.diagnosis.signatures import SignatureLibrary
     from enginehealth.jobs.assess import BaselineCache, assess_records
 
     load = kw.get("load")

@@ -18,7 +18,7 @@ from its cache (a warm-up ``assess`` of a short record first):
   x real time = 600 s / wall time. Target: >= 300x real time for the binary formats.
   The model baseline and the fault signatures at 1600 rpm are simulated once (by the
   warm-up) and then taken from a :class:`~enginehealth.jobs.assess.BaselineCache` and
-  a :class:`~enginehealth.inference.signatures.SignatureLibrary` the benchmark owns, as
+  a :class:`~enginehealth.inference.diagnosis.signatures.SignatureLibrary` the benchmark owns, as
   a monitor or a notebook that assesses records repeatedly would; a ``no cache`` row
   times the job as one ``enginehealth assess`` command runs it (simulating both).
 
@@ -131,7 +131,7 @@ def _profile(path: Path, cfg: Config, runtime: Any, cache: Any,  # noqa: ANN401
 
 def _stages(path: Path, cfg: Config, runtime: Any, cache: Any) -> Table:  # noqa: ANN401
     """Each stage of one ``assess`` timed alone (module docstring)."""
-    from enginehealth.inference.diagnosis import diagnose
+    from enginehealth.inference.diagnosis.judgement import diagnose
     from enginehealth.inference.settings import InferenceSettings
     from enginehealth.jobs.assess import raw_sensor_checks, record_of
     from enginehealth.measurement import processing
@@ -186,7 +186,7 @@ def _stages(path: Path, cfg: Config, runtime: Any, cache: Any) -> Table:  # noqa
 
 
 def _body(section: Section, cfg: Config) -> None:
-    from enginehealth.inference.signatures import SignatureLibrary
+    from enginehealth.inference.diagnosis.signatures import SignatureLibrary
     from enginehealth.jobs.assess import BaselineCache, assess
     from enginehealth.measurement.records import read_record
     from enginehealth.model.runtime import Runtime

@@ -1,7 +1,7 @@
 """Fault severity, the thorough version of ``tests/test_severity.py``:
 ``python -m benchmarks.severity [--quick]``.
 
-For every fault factor of the model (:func:`enginehealth.inference.severity.severity_fields`)
+For every fault factor of the model (:func:`enginehealth.calibration.severity.severity_fields`)
 at three speeds, records simulated at severities that are not library grid points (20,
 50 and 80 % of the way between grid points, on the default 6-point grid) are sized
 against a healthy record at the same speed; reported: how often the interval contains
@@ -52,7 +52,7 @@ def _noisy(record: object, level: float, seed: int) -> object:
 
 
 def _body(section: Section, cfg: Config) -> None:
-    from enginehealth.inference import severity as sv
+    from enginehealth.calibration import severity as sv
     from enginehealth.model.runtime import Runtime
     from enginehealth.model.scenarios import Scenario
     from enginehealth.model.simulate import simulate

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from enginehealth.errors import InputError
-from enginehealth.inference.anomaly import (
+from enginehealth.inference.diagnosis.anomaly import (
     DEFAULT_THRESHOLDS,
     AnomalyThresholds,
     Features,

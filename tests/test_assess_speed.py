@@ -88,8 +88,8 @@ def test_the_shape_features_of_a_periodic_signal_do_not_depend_on_the_cycle_coun
     """diagnosis.SYNC_FEATURE_CYCLES: the features of a synchronous average tiled twice
     equal those of the same average tiled 40 times (what a long record used to tile),
     each of them an average or maximum over identical cycles or a ratio of line powers."""
-    from enginehealth.inference.anomaly import signal_features
-    from enginehealth.inference.diagnosis import SYNC_FEATURE_CYCLES
+    from enginehealth.inference.diagnosis.anomaly import signal_features
+    from enginehealth.inference.diagnosis.judgement import SYNC_FEATURE_CYCLES
 
     S, rpm = 768, 1600.0
     fs = S * rpm / 120.0
@@ -119,7 +119,7 @@ def test_the_assess_job_hands_its_caches_to_assess_records(monkeypatch, tmp_path
     default the signatures are built per call (``True``)."""
     import importlib
 
-    from enginehealth.inference.signatures import SignatureLibrary
+    from enginehealth.inference.diagnosis.signatures import SignatureLibrary
 
     job = importlib.import_module("enginehealth.jobs.assess")  # the module, not the job
 

@@ -8,7 +8,7 @@ import dataclasses
 import pytest
 
 from enginehealth.errors import InputError
-from enginehealth.inference.anomaly import (
+from enginehealth.inference.diagnosis.anomaly import (
     TRANSMITTED_FRACTION,
     UNFLAGGED_SOURCE_CHANGE,
     Anomaly,

@@ -240,7 +240,7 @@ def test_the_twin_spread_leaves_out_what_the_channel_gain_takes(nominal_point):
 
 
 def test_a_baseline_with_the_twin_spread_carries_it_as_the_levels_standard_error(runtime):
-    from enginehealth.inference.synchronous import sync_levels, synchronous_average
+    from enginehealth.inference.diagnosis.synchronous import sync_levels, synchronous_average
     from enginehealth.jobs.assess import model_baseline, with_twin_spread
 
     _, base = model_baseline(1600.0, 768, ParameterSet.default(), None, "x", runtime, 0.75)

@@ -233,7 +233,7 @@ def test_a_fatigued_spring_is_the_valve_trains_though_it_quietens_the_gear_most(
     fault = dataclasses.replace(PRESETS["spring-fatigue"], name="spring-1600", rpm=1600.0)
     sim = simulate(fault, settings=SETTINGS, runtime=runtime)
     path = as_csv(tmp_path / "spring.csv", sim, 0.0, seed=6)
-    from enginehealth.inference.signatures import SignatureLibrary
+    from enginehealth.inference.diagnosis.signatures import SignatureLibrary
 
     library = SignatureLibrary(settings=SETTINGS, runtime=runtime)  # shared by the caller
     got = assess_records([path], rpm=1600.0, settings=SETTINGS, runtime=runtime,
@@ -287,7 +287,7 @@ def test_excess_valve_clearance_through_another_gain_is_the_valve_trains(
     x1.3 rise reads as a second source."""
     import dataclasses
 
-    from enginehealth.inference import signatures
+    from enginehealth.inference.diagnosis import signatures
 
     if not free_gain:
         monkeypatch.setattr(signatures, "GAIN_MIN_PARTS", 99)
@@ -343,7 +343,7 @@ def test_two_different_baselines_of_one_name_are_refused():
     """The guard behind both two-grids tests: the diagnosis keeps bands by baseline name,
     so two different baseline signals of one name would judge a record on the other's."""
     from enginehealth.errors import InputError
-    from enginehealth.inference.diagnosis import diagnose
+    from enginehealth.inference.diagnosis.judgement import diagnose
     from enginehealth.inference.settings import InferenceSettings
     from enginehealth.signals.record import VibrationRecord
 

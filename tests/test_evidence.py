@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import scipy.signal as ss
 
-from enginehealth.inference.evidence import (
+from enginehealth.inference.diagnosis.evidence import (
     BACKGROUND_MIN_CENTROID_HZ,
     LOCAL_LOW_MIN_RATIO,
     SECTOR_MIN_SNR,
@@ -26,7 +26,7 @@ from enginehealth.inference.evidence import (
     sensor_verdict,
     uniform_gain,
 )
-from enginehealth.inference.synchronous import synchronous_average
+from enginehealth.inference.diagnosis.synchronous import synchronous_average
 from enginehealth.signals.record import VibrationRecord
 
 S, N, FS, RPM = 256, 30, 256 * 1600.0 / 120.0, 1600.0

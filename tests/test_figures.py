@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from enginehealth import COMPONENTS
-from enginehealth.inference.anomaly import (
+from enginehealth.inference.diagnosis.anomaly import (
     DEFAULT_THRESHOLDS,
     Features,
     compare_features,

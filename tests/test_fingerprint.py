@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from enginehealth import COMPONENTS
 from enginehealth.errors import ConfigError, InputError
-from enginehealth.inference.fingerprint import (
+from enginehealth.inference.diagnosis.fingerprint import (
     MAX_FINGERPRINT_BYTES,
     SENSOR_QUANTITY_UNITS,
     Fingerprint,
@@ -37,7 +37,7 @@ from enginehealth.inference.fingerprint import (
     save_fingerprint,
     sensors_from_columns,
 )
-from enginehealth.inference.statistics import RECORD_MARGINS, compare_levels
+from enginehealth.inference.diagnosis.statistics import RECORD_MARGINS, compare_levels
 from enginehealth.signals.record import VibrationRecord
 
 S = 240          # samples per cycle (the analysis grid at 1600 rpm)
@@ -132,7 +132,7 @@ def test_order_spectrum_reads_half_orders_and_stops_at_the_iso_band():
 
 
 def test_sync_levels_are_those_of_the_synchronous_module(fp):
-    from enginehealth.inference.synchronous import sync_levels, synchronous_average
+    from enginehealth.inference.diagnosis.synchronous import sync_levels, synchronous_average
 
     X = make_cycles()["crankshaft"]
     ref = sync_levels(synchronous_average(X.reshape(-1), S))
@@ -147,7 +147,7 @@ def test_sync_levels_are_those_of_the_synchronous_module(fp):
 
 def test_a_later_healthy_record_passes_the_statistics_against_the_fingerprint(fp):
     """Fresh cycles of the same engine (another seed) against the fingerprint: no flag."""
-    from enginehealth.inference.synchronous import sync_levels, synchronous_average
+    from enginehealth.inference.diagnosis.synchronous import sync_levels, synchronous_average
 
     later = make_cycles(seed=11)
     for c in COMPONENTS:

@@ -139,7 +139,7 @@ def test_summary_contract(summary: pd.DataFrame) -> None:
 
 
 def test_fault_size_only_where_a_source_is_flagged_and_near_the_preset(summary):
-    """Severity (inference/severity.py) on the presets. Independent reasons: the presets'
+    """Severity (calibration/severity.py) on the presets. Independent reasons: the presets'
     own fault fields. piston-fault widens the skirt clearance x2.0 (and lowers damping,
     adds rough-contact noise, both of which raise the piston's vibration in the same
     direction), so the clearance fitted alone must cover 2.0 and not fall below it by

@@ -25,7 +25,7 @@ import pandas as pd
 import pytest
 
 from enginehealth import COMPONENTS
-from enginehealth.inference.anomaly import DEFAULT_THRESHOLDS, SILENT_MM_S
+from enginehealth.inference.diagnosis.anomaly import DEFAULT_THRESHOLDS, SILENT_MM_S
 from enginehealth.reports.assessment import sector_columns
 
 GOLDEN = Path(__file__).parent / "golden"

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from enginehealth.errors import InputError
-from enginehealth.inference.phase import (
+from enginehealth.inference.diagnosis.phase import (
     PHASE_MIN_CONFIDENCE,
     cycle_correlation,
     estimate_phase,
     resolve_revolution,
 )
-from enginehealth.inference.synchronous import synchronous_average
+from enginehealth.inference.diagnosis.synchronous import synchronous_average
 
 S = 240
 STEP = 720.0 / S

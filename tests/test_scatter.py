@@ -28,7 +28,7 @@ import pytest
 
 from enginehealth.cycle import CYCLE_DEG
 from enginehealth.errors import ConfigError
-from enginehealth.inference.synchronous import sync_levels, synchronous_average
+from enginehealth.inference.diagnosis.synchronous import sync_levels, synchronous_average
 from enginehealth.model import cylinder
 from enginehealth.model.engine import STATE_NAMES, EngineModel
 from enginehealth.model.parameters import ParameterSet

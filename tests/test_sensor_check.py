@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from enginehealth.errors import InputError
-from enginehealth.inference.sensor_check import (
+from enginehealth.inference.diagnosis.sensor_check import (
     check_channel,
     check_clipped,
     check_dead,
@@ -150,7 +150,7 @@ def test_the_decimated_mains_share_is_the_full_rate_one_and_the_known_one(fs):
     the filter removes it) and broadband noise. The two paths differ by the decimation
     filter's ripple (< 1e-4 of the power); the share is the known one to the noise's
     and the Hann window's leakage (1e-2)."""
-    from enginehealth.inference.sensor_check import mains_share
+    from enginehealth.inference.diagnosis.sensor_check import mains_share
 
     t = np.arange(int(21.7 * fs)) / fs
     rng = np.random.default_rng(5)

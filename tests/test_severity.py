@@ -1,4 +1,4 @@
-"""Fault severity (enginehealth.inference.severity): the fitted fault size of simulated
+"""Fault severity (enginehealth.calibration.severity): the fitted fault size of simulated
 records at severities that are not library grid points.
 
 Independent reason: the truth is the fault field the record was simulated with; the
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from enginehealth.inference import severity as sv
+from enginehealth.calibration import severity as sv
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario
 from enginehealth.model.settings import SimulationSettings

@@ -1,5 +1,5 @@
 """The model's fault signatures name the part whose fault explains a record's pattern of
-level changes (enginehealth.inference.signatures).
+level changes (enginehealth.inference.diagnosis.signatures).
 
 The fits are checked on signatures built by hand, where the answer is known by
 construction; the library itself on the model's own runs at one speed: every fault
@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from enginehealth.inference.signatures import (
+from enginehealth.inference.diagnosis.signatures import (
     GAIN_MIN_PARTS,
     GAIN_PRIOR_SD,
     MIN_IMPROVEMENT,

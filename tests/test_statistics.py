@@ -9,14 +9,18 @@ import numpy as np
 import pytest
 
 from enginehealth.errors import InputError
-from enginehealth.inference.statistics import (
+from enginehealth.inference.diagnosis.statistics import (
     MODEL_MARGINS,
     RECORD_MARGINS,
     Margins,
     compare_levels,
     sidak_threshold,
 )
-from enginehealth.inference.synchronous import SyncLevels, sync_levels, synchronous_average
+from enginehealth.inference.diagnosis.synchronous import (
+    SyncLevels,
+    sync_levels,
+    synchronous_average,
+)
 
 S = 96
 U = np.arange(S) / S

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from enginehealth.errors import InputError
-from enginehealth.inference.synchronous import as_cycles, sync_levels, synchronous_average
+from enginehealth.inference.diagnosis.synchronous import as_cycles, sync_levels, synchronous_average
 
 S = 240
 

@@ -19,9 +19,9 @@ from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from enginehealth.calibration.severity import ACT_THRESHOLDS
 from enginehealth.cli import cli
 from enginehealth.errors import InputError
-from enginehealth.inference.severity import ACT_THRESHOLDS
 from enginehealth.jobs.trend import fit_line, read_manifest
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario

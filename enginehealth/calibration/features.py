@@ -2,7 +2,7 @@
 
 Per channel (component) of one record at one operating point, from the synchronous
 part of the ISO-band velocity on the record's crank-angle grid
-(:mod:`enginehealth.inference.synchronous`):
+(:mod:`enginehealth.inference.diagnosis.synchronous`):
 
 * ``overall``: the synchronous RMS over the 720-degree cycle;
 * ``sector0`` .. ``sector15``: the synchronous RMS of each 45-degree sector;
@@ -11,7 +11,7 @@ part of the ISO-band velocity on the record's crank-angle grid
 
 Each feature is ``log(L + e)`` with ``L`` the level [mm/s] and ``e`` a floor, the fraction
 :data:`OVERALL_FLOOR` / :data:`SECTOR_FLOOR` of the same channel's overall level (the
-floors of :mod:`enginehealth.inference.statistics`), so that a quiet sector does not
+floors of :mod:`enginehealth.inference.diagnosis.statistics`), so that a quiet sector does not
 weigh as a loud one. A measured record's levels are bias-corrected for the noise left in
 the average and carry jackknife standard errors over cycles (its cycle-to-cycle
 scatter); the model's come from one steady cycle and carry the derivative of every
@@ -28,8 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from enginehealth.inference.statistics import OVERALL_FLOOR_FRACTION, SECTOR_FLOOR_FRACTION
-from enginehealth.inference.synchronous import (
+from enginehealth.inference.diagnosis.statistics import (
+    OVERALL_FLOOR_FRACTION,
+    SECTOR_FLOOR_FRACTION,
+)
+from enginehealth.inference.diagnosis.synchronous import (
     N_SECTORS,
     as_cycles,
     sync_levels,
@@ -121,10 +124,10 @@ def record_features(band: Mapping[str, np.ndarray], samples_per_cycle: int,
 
     The levels are those of the synchronous average less the noise it still holds,
     read from the record's own spectrum between the cycle harmonics
-    (:func:`~enginehealth.inference.evidence.harmonic_noise_variance`: integrated sensor
+    (:func:`~enginehealth.inference.diagnosis.evidence.harmonic_noise_variance`: integrated sensor
     noise peaks at the ISO band's 10-Hz edge, near the first cycle harmonics, and a
     background tone leaves ``1 / N`` of itself in the average, neither of which the
-    white-noise correction of :mod:`~enginehealth.inference.synchronous` removes; a
+    white-noise correction of :mod:`~enginehealth.inference.diagnosis.synchronous` removes; a
     21-cycle record with 5 % sensor noise read its quiet sectors 1.4x too high, with
     background tones 2x). Their standard errors ``se`` combine the jackknife over cycles
     with that noise (its mean square, ``sqrt(se_jk^2 + noise)``), so a sector the noise
@@ -140,7 +143,7 @@ def record_features(band: Mapping[str, np.ndarray], samples_per_cycle: int,
     what : str
         The record, for messages.
     """
-    from enginehealth.inference.evidence import harmonic_noise_variance
+    from enginehealth.inference.diagnosis.evidence import harmonic_noise_variance
 
     values, se, levels = [], [], []
     for c, x in band.items():
@@ -172,7 +175,7 @@ def record_features(band: Mapping[str, np.ndarray], samples_per_cycle: int,
 def _order_levels(X: np.ndarray, corrected: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Synchronous RMS per order band of cycles ``X`` (N, S), white-noise bias-corrected
     (``corrected``) or raw, and their jackknife standard errors (as
-    :func:`~enginehealth.inference.synchronous.sync_levels` does for sectors)."""
+    :func:`~enginehealth.inference.diagnosis.synchronous.sync_levels` does for sectors)."""
     n, s = X.shape
     F = np.fft.rfft(X, axis=1) / s
     weight = _one_sided(s)

@@ -51,7 +51,7 @@ import scipy.optimize
 from enginehealth import COMPONENTS
 from enginehealth.calibration.features import Features, feature_kinds, model_features
 from enginehealth.errors import InputError, SolverError
-from enginehealth.inference.synchronous import N_SECTORS
+from enginehealth.inference.diagnosis.synchronous import N_SECTORS
 from enginehealth.model.parameters import ParameterSet, Prior
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import Scenario

@@ -3,7 +3,7 @@ model's scenarios.
 
 Each record becomes a :class:`~enginehealth.signals.record.VibrationRecord` on its
 crank-angle grid (:mod:`enginehealth.measurement.processing`) holding only the components
-it measures, is judged by :func:`enginehealth.inference.diagnosis.diagnose` against its
+it measures, is judged by :func:`enginehealth.inference.diagnosis.judgement.diagnose` against its
 baseline and written by :func:`enginehealth.reports.writer.write_report`, so
 ``enginehealth assess`` writes exactly the files and columns of ``enginehealth report``,
 one summary row per record and measured component.
@@ -61,10 +61,10 @@ import numpy as np
 from enginehealth import COMPONENTS, cycle
 from enginehealth.errors import InputError
 from enginehealth.fileio import check_output_dir, check_output_file
-from enginehealth.inference.diagnosis import diagnose
-from enginehealth.inference.evidence import SPEED_NOT_CONFIRMED
-from enginehealth.inference.fingerprint import is_fingerprint, load_fingerprint
-from enginehealth.inference.signatures import SignatureLibrary
+from enginehealth.inference.diagnosis.evidence import SPEED_NOT_CONFIRMED
+from enginehealth.inference.diagnosis.fingerprint import is_fingerprint, load_fingerprint
+from enginehealth.inference.diagnosis.judgement import diagnose
+from enginehealth.inference.diagnosis.signatures import SignatureLibrary
 from enginehealth.jobs.project import Project
 from enginehealth.measurement.processing import (
     RPM_STEP,
@@ -134,8 +134,9 @@ STEP_SAMPLES = 100_000
 def raw_sensor_checks(record: Any, analysed: Analysed) -> dict[str, str]:
     """The sensor checks that need the raw channels (dead, flat, clipped against the
     channel's full scale where the file states it, mains pickup), per component:
-    ``"ok"`` or the reasons (:func:`enginehealth.inference.sensor_check.check_channel`)."""
-    from enginehealth.inference.sensor_check import check_channel, quantisation_step
+    ``"ok"`` or the reasons
+    (:func:`enginehealth.inference.diagnosis.sensor_check.check_channel`)."""
+    from enginehealth.inference.diagnosis.sensor_check import check_channel, quantisation_step
 
     out: dict[str, str] = {}
     for ch in record.vibration:
@@ -149,7 +150,8 @@ def raw_sensor_checks(record: Any, analysed: Analysed) -> dict[str, str]:
 
 def phase_source(analysed: Analysed) -> str:
     """How the crank angle of an analysed record is known: ``"tdc_pulse"``,
-    ``"rev_pulse"`` or ``"assumed"`` (:data:`enginehealth.inference.evidence.PHASE_SOURCES`)."""
+    ``"rev_pulse"`` or ``"assumed"``
+    (:data:`enginehealth.inference.diagnosis.evidence.PHASE_SOURCES`)."""
     if analysed.speed.tracked:      # cycles timed by order tracking: phase still unknown
         return "assumed"
     return {1: "tdc_pulse", 2: "rev_pulse"}.get(analysed.speed.pulses_per_cycle, "assumed")
@@ -360,7 +362,7 @@ def with_twin_spread(record: VibrationRecord, spread: Mapping[str, Sequence[floa
     their standard errors (``provenance["sync_levels"]``, which the level tests read
     instead of the scatter-free model's own), component by component: ``se = level x
     (exp(spread) - 1)``, overall and per sector."""
-    from enginehealth.inference.synchronous import sync_levels, synchronous_average
+    from enginehealth.inference.diagnosis.synchronous import sync_levels, synchronous_average
     from enginehealth.signals.metrics import band_limited
 
     band = band_limited(record)
@@ -653,7 +655,7 @@ def assess_records(paths: Sequence[str | Path], *,
         Called with each record's path once it is processed.
     severity : bool
         Size each flagged fault in the model's terms (the summary's ``fault_*``
-        columns, :mod:`enginehealth.inference.severity`).
+        columns, :mod:`enginehealth.calibration.severity`).
     life : LifeSettings, optional
         Running hours and life models for the likelihood (above).
     scheduler : str or distributed.Client, optional
@@ -668,9 +670,9 @@ def assess_records(paths: Sequence[str | Path], *,
         each call simulates its own.
     signatures : bool or SignatureLibrary
         Name the source of a record's anomalies by the model's fault signatures where
-        one fits (:mod:`enginehealth.inference.signatures`; short simulations at each
+        one fits (:mod:`enginehealth.inference.diagnosis.signatures`; short simulations at each
         record speed with a flag); False keeps the largest-change rule alone. A
-        :class:`~enginehealth.inference.signatures.SignatureLibrary` (at the records'
+        :class:`~enginehealth.inference.diagnosis.signatures.SignatureLibrary` (at the records'
         load) is used and filled instead of a new one, so that several calls share its
         runs.
 
@@ -859,7 +861,7 @@ def assess_records(paths: Sequence[str | Path], *,
         diagnosis = rescored.diagnosis
     assessment = tabulate(diagnosis, rescored)
     if severity:
-        from enginehealth.inference.severity import Libraries, estimate_diagnosis
+        from enginehealth.calibration.severity import Libraries, estimate_diagnosis
         from enginehealth.reports.trend import with_severity
         assessment = with_severity(assessment, estimate_diagnosis(
             diagnosis, baselines, Libraries(params=params, settings=settings, runtime=runtime),
@@ -885,7 +887,7 @@ def _calibration(diagnosis: Any) -> dict[str, tuple[float, str]]:
     """Records whose difference from their baseline is one uniform gain on every channel
     with unchanged shape (another sensor mount, another amplifier gain): record -> (gain,
     explanation), from :attr:`Diagnosis.gain
-    <enginehealth.inference.diagnosis.Diagnosis.gain>`."""
+    <enginehealth.inference.diagnosis.judgement.Diagnosis.gain>`."""
     return {name: (factor, f"calibration difference, not a component fault: {text}; "
                    f"the record is judged against the baseline scaled by {factor:.3f} "
                    "(check the sensors' gains and mounting against the baseline's)")
@@ -906,7 +908,7 @@ def save_baseline(assessed: AssessedRecords, path: str | Path,
     InputError, ConfigError
         More than one record, a failed check, an anomaly, an unusable path.
     """
-    from enginehealth.inference.fingerprint import (
+    from enginehealth.inference.diagnosis.fingerprint import (
         Provenance,
         fingerprint_from_record,
         save_fingerprint,
@@ -960,7 +962,7 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
     """The ``assess`` job: :func:`assess_records` with the project's parameters and
     inference settings, then its report written to ``out`` (atomically; ``out=None``
     writes nothing). ``paths`` are files, directories or quoted globs; ``baseline`` an
-    earlier record or a fingerprint (:mod:`enginehealth.inference.fingerprint`);
+    earlier record or a fingerprint (:mod:`enginehealth.inference.diagnosis.fingerprint`);
     ``save_baseline_to`` stores the fingerprint of the (one, healthy) record there.
     ``hours`` (engine running hours [h]) and ``history`` (a maintenance-history CSV)
     replace the config's ``[engine] running_hours`` and feed the likelihood.
@@ -968,7 +970,7 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
     (:func:`assess_records`); ``paths`` may then also be fsspec URLs.
     ``baseline_cache`` (a :class:`BaselineCache`) keeps the model baselines for the
     caller's next call, ``signatures`` (a
-    :class:`~enginehealth.inference.signatures.SignatureLibrary`) the fault signatures
+    :class:`~enginehealth.inference.diagnosis.signatures.SignatureLibrary`) the fault signatures
     (:func:`assess_records`).
 
     Raises

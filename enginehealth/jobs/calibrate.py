@@ -116,7 +116,7 @@ def operating_point(source: str | Path, *, rpm: float | None, load: float,
         The record cannot be read, has too few cycles, no channel passes its checks, or
         its crank phase cannot be found.
     """
-    from enginehealth.inference.evidence import align_phase, trimmed
+    from enginehealth.inference.diagnosis.evidence import align_phase, trimmed
     from enginehealth.signals.metrics import band_limited
 
     analysed, checks = read_task(runtime, (source, rpm, dict(read_kw)))

@@ -11,7 +11,7 @@ judged does not depend on how the stream arrives; each *window* (default
 has that many between pulses) becomes a record and gets exactly the judgement of
 ``enginehealth assess``: :func:`~enginehealth.measurement.processing.analyse_record`,
 :func:`~enginehealth.jobs.assess.raw_sensor_checks`, :func:`~enginehealth.jobs.assess.record_of`
-and :func:`~enginehealth.inference.diagnosis.diagnose` against the baseline (the model's
+and :func:`~enginehealth.inference.diagnosis.judgement.diagnose` against the baseline (the model's
 healthy engine at the speed, :func:`~enginehealth.jobs.assess.model_baseline`, or a
 fingerprint or earlier record). Each window is one *update* line; a change of a
 component's state is an *event* line (:func:`line_schema` is the JSON Schema of both).
@@ -73,7 +73,7 @@ import numpy as np
 from enginehealth import COMPONENTS, cycle
 from enginehealth.errors import ConfigError, InputError
 from enginehealth.fileio import atomic_file
-from enginehealth.inference.anomaly import DEFAULT_THRESHOLDS
+from enginehealth.inference.diagnosis.anomaly import DEFAULT_THRESHOLDS
 from enginehealth.jobs.project import Project
 from enginehealth.measurement.records import Channel, Record
 from enginehealth.measurement.stream import Block, Layout
@@ -652,7 +652,10 @@ class StreamMonitor:
                                     self.runtime, self.load)
             rec, label = res.record, f"{res.scenario} (the model's healthy engine)"
         else:
-            from enginehealth.inference.fingerprint import is_fingerprint, load_fingerprint
+            from enginehealth.inference.diagnosis.fingerprint import (
+                is_fingerprint,
+                load_fingerprint,
+            )
             from enginehealth.measurement.records import read_record
 
             if is_fingerprint(path):
@@ -680,7 +683,7 @@ class StreamMonitor:
         return self.base
 
     def _update(self, win: np.ndarray, start: int, rpm: float) -> None:
-        from enginehealth.inference.diagnosis import diagnose
+        from enginehealth.inference.diagnosis.judgement import diagnose
         from enginehealth.jobs.assess import phase_source, raw_sensor_checks, record_of
         from enginehealth.measurement.processing import analyse_record
 

@@ -77,7 +77,7 @@ def report(names: Sequence[str] = (), *, project: Project | None = None,
     running_hours`` and feed the likelihood
     (:func:`~enginehealth.inference.risk.likelihood.assess_likelihood`).
     ``severity`` sizes
-    each flagged fault in the model's terms (:mod:`enginehealth.inference.severity`:
+    each flagged fault in the model's terms (:mod:`enginehealth.calibration.severity`:
     the summary's ``fault_*`` columns; empty with ``severity=False``).
 
     Raises

@@ -15,7 +15,7 @@ Every record is assessed (:func:`enginehealth.jobs.assess.assess_records`) again
 engine's own baseline: ``baseline`` when given (a record or a fingerprint), else the
 first record of the manifest the model's healthy engine finds healthy (no anomaly, every
 sensor ok). For each measured component the fault size is fitted at every record
-(:mod:`enginehealth.inference.severity`; the field of the failure mode matched last, or
+(:mod:`enginehealth.calibration.severity`; the field of the failure mode matched last, or
 the component's best-fitting field). Two metrics are then fitted over running hours by
 ordinary least squares (``scipy.stats.linregress``): the ISO-band level [mm/s] and the
 fault size (its scatter at least the points' own interval, :func:`fit_line`). The hours
@@ -24,7 +24,7 @@ interval is where the 95 % confidence band of the line (Student t, ``n - 2`` deg
 freedom) crosses it: the earliest crossing of the band's
 near edge and the latest of its far edge (infinite when that edge never reaches the limit
 within :data:`HORIZON_H`). Limits: zone C and zone D boundaries of the zone table, and
-:data:`~enginehealth.inference.severity.ACT_THRESHOLDS` with their sources.
+:data:`~enginehealth.calibration.severity.ACT_THRESHOLDS` with their sources.
 """
 
 from __future__ import annotations
@@ -41,9 +41,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from enginehealth.errors import InputError
-from enginehealth.fileio import check_output_dir, read_limited, staged_directory
-from enginehealth.inference.severity import (
+from enginehealth.calibration.severity import (
     ACT_THRESHOLDS,
     MODE_FIELDS,
     Libraries,
@@ -52,6 +50,8 @@ from enginehealth.inference.severity import (
     estimate,
     estimate_diagnosis,
 )
+from enginehealth.errors import InputError
+from enginehealth.fileio import check_output_dir, read_limited, staged_directory
 from enginehealth.jobs.project import Project
 from enginehealth.model.runtime import Runtime
 from enginehealth.reports.assessment import DECIMALS, Assessment
@@ -175,9 +175,9 @@ def assess_with_severity(results: Sequence[Any], baselines: Mapping[str, Any],
                          load: float | Mapping[str, float] = 0.75,
                          life: Any = None) -> Assessment:
     """:func:`enginehealth.jobs.scoring.assess_results` with the flagged faults sized
-    (:func:`enginehealth.inference.severity.estimate_diagnosis`) into the summary's
+    (:func:`enginehealth.calibration.severity.estimate_diagnosis`) into the summary's
     ``fault_*`` columns."""
-    from enginehealth.inference.diagnosis import diagnose
+    from enginehealth.inference.diagnosis.judgement import diagnose
     from enginehealth.jobs.scoring import as_record
     from enginehealth.reports.assessment import tabulate
     from enginehealth.reports.trend import with_severity

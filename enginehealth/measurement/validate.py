@@ -238,7 +238,7 @@ def clipping_warning(values: np.ndarray, path: str, column: str, first_row: int 
     maximum (or minimum) is what a sensor or an amplifier driven past its range records;
     a smooth vibration signal repeats its exact extreme value almost never. This is the
     check for files that do not state their full scale (CSV); a WAV channel is checked
-    against its full scale instead (:mod:`enginehealth.inference.sensor_check`), and a
+    against its full scale instead (:mod:`enginehealth.inference.diagnosis.sensor_check`), and a
     constant channel is flat, not clipped (the sensor checks say so).
     """
     if values.size < CLIP_RUN or np.ptp(values) == 0.0:

@@ -1,7 +1,7 @@
-"""Assessment tables: a :class:`~enginehealth.inference.diagnosis.Diagnosis` as the
+"""Assessment tables: a :class:`~enginehealth.inference.diagnosis.judgement.Diagnosis` as the
 frames and lookups the report writer prints.
 
-The judgement is made in :mod:`enginehealth.inference.diagnosis`; here it is only laid
+The judgement is made in :mod:`enginehealth.inference.diagnosis.judgement`; here it is only laid
 out. The summary table (:attr:`Assessment.summary`) has exactly the columns of
 :data:`SUMMARY_COLUMNS`, one row per record and judged component in the order given.
 Its ``anomaly`` column is a bool (``True`` / ``False`` in CSV, read back as bool by
@@ -26,9 +26,9 @@ import pandas as pd
 
 from enginehealth import COMPONENTS
 from enginehealth.cycle import sector_width_deg
-from enginehealth.inference.anomaly import Anomaly, AnomalyThresholds
-from enginehealth.inference.diagnosis import Diagnosis, Judgement
-from enginehealth.inference.evidence import PhaseInfo
+from enginehealth.inference.diagnosis.anomaly import Anomaly, AnomalyThresholds
+from enginehealth.inference.diagnosis.evidence import PhaseInfo
+from enginehealth.inference.diagnosis.judgement import Diagnosis, Judgement
 from enginehealth.inference.risk.knowledge import Knowledge, Match
 from enginehealth.inference.risk.likelihood import LikelihoodAssessment
 from enginehealth.inference.settings import InferenceSettings
@@ -76,7 +76,7 @@ class Assessment:
     sectors : dict[str, DataFrame]
         Per record: the columns of :func:`sector_columns` (NaN where not measured).
     traces : dict[str, DataFrame]
-        :attr:`Diagnosis.traces <enginehealth.inference.diagnosis.Diagnosis.traces>`,
+        :attr:`Diagnosis.traces <enginehealth.inference.diagnosis.judgement.Diagnosis.traces>`,
         rounded like the tables.
     rules : DataFrame
         The fuzzy rules that fired at each component's RMS: ``scenario, component,

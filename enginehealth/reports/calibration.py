@@ -22,7 +22,7 @@ import pandas as pd
 from enginehealth.calibration.features import feature_kinds
 from enginehealth.calibration.fit import IDENTIFIED_RATIO
 from enginehealth.fileio import atomic_file
-from enginehealth.inference.synchronous import N_SECTORS
+from enginehealth.inference.diagnosis.synchronous import N_SECTORS
 
 #: Columns of calibration.csv.
 PARAMETER_COLUMNS = ("kind", "group", "name", "prior", "prior_sd", "prior_value", "estimate",

@@ -126,7 +126,7 @@ class ValveEvents:
 @dataclass(frozen=True)
 class ComponentVerdict:
     """What the figures show of one component's judgement (from its
-    :class:`~enginehealth.inference.diagnosis.Judgement`).
+    :class:`~enginehealth.inference.diagnosis.judgement.Judgement`).
 
     Attributes
     ----------
@@ -152,7 +152,7 @@ class ComponentVerdict:
 
     @classmethod
     def of(cls, judgement: Any) -> ComponentVerdict:
-        """From a :class:`~enginehealth.inference.diagnosis.Judgement`."""
+        """From a :class:`~enginehealth.inference.diagnosis.judgement.Judgement`."""
         return cls(vrms_mm_s=float(judgement.vrms_mm_s),
                    baseline_vrms_mm_s=float(judgement.baseline_vrms_mm_s),
                    sector_vrms_mm_s=tuple(float(v) for v in judgement.sector_vrms_mm_s),
@@ -172,7 +172,7 @@ class FigureData:
     verdicts : dict[str, ComponentVerdict]
         Judged components.
     thresholds : Any
-        The :class:`~enginehealth.inference.anomaly.AnomalyThresholds` the diagnosis used.
+        The :class:`~enginehealth.inference.diagnosis.anomaly.AnomalyThresholds` the diagnosis used.
     zone_limits_mm_s : tuple of 3 floats
         Zone limits A/B, B/C, C/D [mm/s] of the zone table used.
     zone_top_mm_s : float
@@ -427,7 +427,7 @@ def sector_levels(data: FigureData, component: str) -> tuple[np.ndarray, np.ndar
                                                                np.ndarray | None]:
     """Record and reference RMS per sector [mm/s] and the flag level per sector (None
     where the diagnosis' level test is statistical)."""
-    from enginehealth.inference.anomaly import sector_flag_levels
+    from enginehealth.inference.diagnosis.anomaly import sector_flag_levels
     from enginehealth.signals.metrics import signal_metrics
 
     v = data.verdicts[component]

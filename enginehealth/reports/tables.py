@@ -25,10 +25,10 @@ import pandas as pd
 from tabulate import tabulate
 
 from enginehealth import COMPONENTS
-from enginehealth.inference.anomaly import TRANSMITTED_FRACTION, sector_ranges
+from enginehealth.inference.diagnosis.anomaly import TRANSMITTED_FRACTION, sector_ranges
+from enginehealth.inference.diagnosis.signatures import SIGNATURE_ATTRIBUTION
 from enginehealth.inference.risk.knowledge import DEFAULT_KNOWLEDGE_PATH
 from enginehealth.inference.risk.zones import ZoneTable
-from enginehealth.inference.signatures import SIGNATURE_ATTRIBUTION
 from enginehealth.model.result import SimulationResult
 from enginehealth.reports.assessment import Assessment
 from enginehealth.reports.campbell import crossings_lines

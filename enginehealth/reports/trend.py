@@ -1,5 +1,5 @@
 """Severity columns of the summary and the trend figure of ``enginehealth trend``
-(format only: the fits are made in :mod:`enginehealth.inference.severity` and
+(format only: the fits are made in :mod:`enginehealth.calibration.severity` and
 :mod:`enginehealth.jobs.trend`)."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from enginehealth.inference.severity import Severity
+from enginehealth.calibration.severity import Severity
 from enginehealth.reports.assessment import DECIMALS, Assessment
 
 

@@ -4,7 +4,7 @@ The knowledge lives in ``enginehealth/reports/fmea_knowledge.toml`` (its header 
 the layout); :func:`load_knowledge` reads it, checks every key and value, and can extend
 it with a user's file of the same layout. :meth:`Knowledge.match` picks the failure mode
 whose vibration signature best fits an anomaly found against the healthy baseline
-(:mod:`enginehealth.inference.anomaly`).
+(:mod:`enginehealth.inference.diagnosis.anomaly`).
 
 Matching
 --------

@@ -60,7 +60,7 @@ from enginehealth.inference.risk.reliability import DEFAULT_LIFE, WeibullLife, f
 from enginehealth.measurement.history import HOURS_RANGE, MaintenanceHistory
 
 if TYPE_CHECKING:  # a diagnosis is what this module re-scores (diagnosis never imports it)
-    from enginehealth.inference.diagnosis import Diagnosis, Judgement
+    from enginehealth.inference.diagnosis.judgement import Diagnosis, Judgement
     from enginehealth.inference.risk.matrix import RiskSpread
 
 __all__ = [
@@ -530,7 +530,7 @@ def _likelihood_samples(life: ComponentLife, settings: LifeSettings, step: int,
 
 
 def _rescored_action(j: Judgement, level: int) -> str:
-    from enginehealth.inference.diagnosis import action_for
+    from enginehealth.inference.diagnosis.judgement import action_for
     from enginehealth.inference.risk.matrix import RISK_LEVELS
 
     if level == j.risk_level:
@@ -572,7 +572,7 @@ def assess_likelihood(diagnosis: Diagnosis, settings: LifeSettings,
     Parameters
     ----------
     diagnosis : Diagnosis
-        From :func:`enginehealth.inference.diagnosis.diagnose`.
+        From :func:`enginehealth.inference.diagnosis.judgement.diagnose`.
     settings : LifeSettings
         Hours, history, life models, horizon and Monte Carlo settings.
     level_samples : mapping of (record, component) to array_like, optional

@@ -11,14 +11,14 @@ What it holds
   number of cycles ``N`` it was made from, and the sensor set (component -> column,
   quantity, unit and a mounting note);
 * per component, from the angle-domain cycles ``X`` ``(N, S)`` of the ISO-band velocity
-  [mm/s] (:func:`enginehealth.inference.synchronous.as_cycles`):
+  [mm/s] (:func:`enginehealth.inference.diagnosis.synchronous.as_cycles`):
 
   - the synchronous-average cycle ``a[i] = mean_k X[k, i]`` [mm/s], ``S`` samples from
-    firing TDC, against which phase (:mod:`enginehealth.inference.phase`) and sector
+    firing TDC, against which phase (:mod:`enginehealth.inference.diagnosis.phase`) and sector
     levels can be computed;
   - its bias-corrected synchronous levels with jackknife standard errors (overall and 16
-    sectors, :func:`~enginehealth.inference.synchronous.sync_levels`) and the background
-    levels, so that :func:`~enginehealth.inference.statistics.compare_levels` can test a
+    sectors, :func:`~enginehealth.inference.diagnosis.synchronous.sync_levels`) and the background
+    levels, so that :func:`~enginehealth.inference.diagnosis.statistics.compare_levels` can test a
     record against it (:meth:`Fingerprint.sync_levels`);
   - the per-cycle level distributions (:class:`LevelStats`): mean and sample standard
     deviation (``ddof = 1``) over the ``N`` cycles of the RMS of each 45-degree sector in
@@ -78,13 +78,13 @@ import numpy as np
 from enginehealth import COMPONENTS, __version__
 from enginehealth.errors import InputError
 from enginehealth.fileio import atomic_file, open_regular, read_limited
-from enginehealth.inference.statistics import (
+from enginehealth.inference.diagnosis.statistics import (
     DEFAULT_ALPHA,
     SECTOR_FLOOR_FRACTION,
     SILENT_MM_S,
     sidak_threshold,
 )
-from enginehealth.inference.synchronous import (
+from enginehealth.inference.diagnosis.synchronous import (
     CYCLE_DEG,
     N_SECTORS,
     SyncLevels,
@@ -416,7 +416,7 @@ class Fingerprint:
 
     def sync_levels(self, component: str) -> SyncLevels:
         """A component's synchronous levels, for
-        :func:`~enginehealth.inference.statistics.compare_levels`.
+        :func:`~enginehealth.inference.diagnosis.statistics.compare_levels`.
 
         Raises
         ------
@@ -612,7 +612,7 @@ def fingerprint_from_cycles(cycles: Mapping[str, np.ndarray], rpm: float, *,
     cycles : mapping of str to ndarray, shape (N, S)
         Per component (in :data:`~enginehealth.COMPONENTS`), its ISO-band velocity
         [mm/s] as ``N`` whole cycles of ``S`` samples from firing TDC
-        (:func:`~enginehealth.inference.synchronous.as_cycles`); the same ``(N, S)`` for
+        (:func:`~enginehealth.inference.diagnosis.synchronous.as_cycles`); the same ``(N, S)`` for
         every component, ``S`` a multiple of 16, ``N >= MIN_CYCLES``.
     rpm : float
         Crank speed [rev/min], in :data:`RPM_RANGE`.
@@ -1168,7 +1168,7 @@ def calibration_offset(record_levels: Mapping[str, LevelStats], fingerprint: Fin
        (tol / 3)^2)``;
     3. the shape of each channel: ``h_j = ln((m_j + e) / M)``, ``m_j`` its mean sector
        RMS, ``M`` its mean cycle RMS, ``e`` = 5 % of ``M`` (the sector floor of
-       :mod:`~enginehealth.inference.statistics`, so that a near-silent sector does not
+       :mod:`~enginehealth.inference.diagnosis.statistics`, so that a near-silent sector does not
        dominate) - unchanged by any gain; its change ``h_j - h_j,b`` with a delta-method
        standard error.
 
@@ -1176,7 +1176,7 @@ def calibration_offset(record_levels: Mapping[str, LevelStats], fingerprint: Fin
     equivalence test: calling a change "calibration" must not hide a fault): every
     ``|d_c - d| + z s`` is within ``level_tolerance_log`` and every ``|h_j - h_j,b| + z
     s_j`` within ``shape_tolerance_log``, ``z`` the Sidak threshold of ``alpha`` over all
-    those tests (:func:`~enginehealth.inference.statistics.sidak_threshold`). A single
+    those tests (:func:`~enginehealth.inference.diagnosis.statistics.sidak_threshold`). A single
     common channel is never called uniform: one channel cannot tell a gain from a level
     change.
 

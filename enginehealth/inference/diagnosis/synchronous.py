@@ -54,7 +54,7 @@ signal); ``cycle_rms`` ``(N,)`` and its relative linear trend per cycle; and
 cycle's sector (or cycle) along the synchronous template, ``<X_k, a> / <a, a>``, whose mean
 over cycles is exactly 1; its scatter is the cycle-to-cycle amplitude modulation of the
 *synchronous* part. :func:`sync_levels` gives the levels with jackknife standard errors
-over cycles, which :mod:`enginehealth.inference.statistics` uses.
+over cycles, which :mod:`enginehealth.inference.diagnosis.statistics` uses.
 """
 
 from __future__ import annotations

@@ -211,7 +211,7 @@ def record_features(record: VibrationRecord, component: str) -> FeatureSample:
 
     The record must start at firing TDC (a simulation does; a measured record as the
     diagnosis aligns it, :attr:`Diagnosis.aligned
-    <enginehealth.inference.diagnosis.Diagnosis.aligned>`) and hold at least one whole
+    <enginehealth.inference.diagnosis.judgement.Diagnosis.aligned>`) and hold at least one whole
     cycle.
 
     Raises
@@ -578,7 +578,7 @@ def estimate_diagnosis(diagnosis: Any, baselines: Mapping[str, VibrationRecord],
     Parameters
     ----------
     diagnosis : Diagnosis
-        From :func:`~enginehealth.inference.diagnosis.diagnose`.
+        From :func:`~enginehealth.inference.diagnosis.judgement.diagnose`.
     baselines : mapping of str to VibrationRecord
         Record name -> the baseline it was judged against.
     libraries : Libraries

@@ -20,7 +20,7 @@ from scipy import signal
 
 from enginehealth.cycle import CYCLE_SECONDS_RPM
 from enginehealth.errors import InputError
-from enginehealth.inference.synchronous import synchronous_average
+from enginehealth.inference.diagnosis.synchronous import synchronous_average
 
 #: Flat: a standard deviation below one quantisation step. A working accelerometer chain has
 #: a noise floor of several codes and engine vibration of many; less than one step of

@@ -1,9 +1,9 @@
 """Level changes against a baseline judged by statistics with a stated false-alarm rate.
 
-The fixed ratios of :mod:`enginehealth.inference.anomaly` (overall 1.25, sector 1.5) say
+The fixed ratios of :mod:`enginehealth.inference.diagnosis.anomaly` (overall 1.25, sector 1.5) say
 nothing about how often a healthy engine crosses them: a simulated baseline has no
 cycle-to-cycle scatter, a real record has. This module tests each level of the
-*synchronous* part of a record (:mod:`enginehealth.inference.synchronous`; the
+*synchronous* part of a record (:mod:`enginehealth.inference.diagnosis.synchronous`; the
 non-synchronous background is removed and its bias corrected, so sensor noise does not
 read as a rise) against the baseline's, with the record's own scatter as the yardstick.
 
@@ -81,7 +81,7 @@ import numpy as np
 from scipy import special
 
 from enginehealth.errors import InputError
-from enginehealth.inference.synchronous import CYCLE_DEG, N_SECTORS, SyncLevels
+from enginehealth.inference.diagnosis.synchronous import CYCLE_DEG, N_SECTORS, SyncLevels
 
 #: Family-wise false-alarm rate of one record (all its components together) [-].
 DEFAULT_ALPHA = 0.01
@@ -303,7 +303,7 @@ def compare_levels(record: SyncLevels, baseline: SyncLevels, component: str = "c
     ----------
     record, baseline : SyncLevels
         Levels [mm/s] and jackknife standard errors [mm/s] of the record and the baseline,
-        phase-aligned, from :func:`enginehealth.inference.synchronous.sync_levels`.
+        phase-aligned, from :func:`enginehealth.inference.diagnosis.synchronous.sync_levels`.
     component : str
         Name used in the result and the explanation.
     margins : Margins

@@ -187,7 +187,7 @@ class Anomaly:
         [mm/s] (empty where not known), the values ``sector_ratios`` regularises.
     attribution : str
         How the source of this anomaly was decided, when not by the largest-change rule
-        (:mod:`enginehealth.inference.signatures`); empty otherwise.
+        (:mod:`enginehealth.inference.diagnosis.signatures`); empty otherwise.
     """
 
     component: str

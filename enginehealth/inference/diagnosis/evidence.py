@@ -2,8 +2,9 @@
 
 A simulated record knows its crank angle exactly, has no sensor and no background; a
 measured one has none of these guarantees. For a measured record
-(``provenance["source"] == "measurement"``) :func:`enginehealth.inference.diagnosis.diagnose`
-uses the steps here, in this order:
+(``provenance["source"] == "measurement"``)
+:func:`enginehealth.inference.diagnosis.judgement.diagnose` uses the steps here, in this
+order:
 
 1. **Sensor checks** (:func:`sensor_verdict`). The checks that need the raw channel
    (dead, flat, clipped against full scale, mains pickup) were made when the file was
@@ -13,19 +14,19 @@ uses the steps here, in this order:
 2. **Crank phase** (:func:`align_phase`). With a once-per-cycle TDC pulse the phase is
    known. Otherwise the record's cycle average (all channels that passed their checks)
    is aligned with the baseline's by circular cross-correlation over 720 degrees
-   (:func:`enginehealth.inference.phase.estimate_phase`); a once-per-revolution pulse only
-   leaves firing against gas-exchange TDC open (:func:`~enginehealth.inference.phase.
+   (:func:`enginehealth.inference.diagnosis.phase.estimate_phase`); a once-per-revolution pulse only
+   leaves firing against gas-exchange TDC open (:func:`~enginehealth.inference.diagnosis.phase.
    resolve_revolution`). The record is then trimmed to start at firing TDC. Below
-   :data:`~enginehealth.inference.phase.PHASE_MIN_CONFIDENCE` the phase is left as
+   :data:`~enginehealth.inference.diagnosis.phase.PHASE_MIN_CONFIDENCE` the phase is left as
    assumed and every sector-based verdict and failure-mode match is withheld; overall
    RMS, zone, impact and risk still stand.
 3. **Synchronous and background**
-   (:func:`~enginehealth.inference.synchronous.synchronous_average`). Averaging
+   (:func:`~enginehealth.inference.diagnosis.synchronous.synchronous_average`). Averaging
    over the record's cycles separates what the engine makes (synchronous, repeats every
    cycle) from non-synchronous ship background and sensor noise. The ISO RMS and zone stay
    on the whole band signal, as the standard defines them; level statistics and shape
    judgements use the synchronous part; both levels are reported.
-4. **Statistics** (:func:`enginehealth.inference.statistics.compare_levels`). The
+4. **Statistics** (:func:`enginehealth.inference.diagnosis.statistics.compare_levels`). The
    synchronous overall and 16 sector levels are tested against the baseline's with the
    record's own cycle-to-cycle scatter, Sidak-corrected so that a healthy engine raises a
    component anomaly in at most 1 % of records (:data:`FALSE_ALARM_RATE`); against the
@@ -52,7 +53,7 @@ uses the steps here, in this order:
    little, so that a noisy neighbour channel does not hide the part's own rise.
 6. **Shape** (:func:`shape_tests`). Kurtosis, crest factor and spectral centroid of the
    synchronous cycle count as "spread" only when their change exceeds the fixed threshold
-   of :mod:`enginehealth.inference.anomaly` (+1, x1.5, x1.25) by ``z_crit`` jackknife
+   of :mod:`enginehealth.inference.diagnosis.anomaly` (+1, x1.5, x1.25) by ``z_crit`` jackknife
    standard errors (leave-one-cycle-out averages of record and baseline), ``z_crit`` from
    the same Sidak family (20 tests per component: 17 levels and 3 shape statistics).
 """
@@ -66,13 +67,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from enginehealth.cycle import CYCLE_DEG, N_SECTORS
-from enginehealth.inference.phase import (
+from enginehealth.inference.diagnosis.phase import (
     PHASE_MIN_CONFIDENCE,
     estimate_phase,
     resolve_revolution,
 )
-from enginehealth.inference.sensor_check import check_disconnected, check_low
-from enginehealth.inference.statistics import (
+from enginehealth.inference.diagnosis.sensor_check import check_disconnected, check_low
+from enginehealth.inference.diagnosis.statistics import (
     DEFAULT_ALPHA,
     MODEL_MARGINS,
     TESTS_PER_COMPONENT,
@@ -80,7 +81,7 @@ from enginehealth.inference.statistics import (
     Margins,
     compare_levels,
 )
-from enginehealth.inference.synchronous import (
+from enginehealth.inference.diagnosis.synchronous import (
     SynchronousAverage,
     SyncLevels,
     as_cycles,
@@ -329,7 +330,7 @@ def background_excess(sync: Mapping[str, SynchronousAverage],
                       rpm: float) -> dict[str, str]:
     """Channels whose own non-synchronous level rose (module docstring, step 5):
     component -> the explanation, for those flagged."""
-    from enginehealth.inference.statistics import sidak_threshold
+    from enginehealth.inference.diagnosis.statistics import sidak_threshold
 
     comps = [c for c in sync if baseline_vrms_mm_s.get(c, 0.0) > 0.0]
     if len(comps) < BACKGROUND_EXCESS_MIN_CHANNELS:
@@ -528,8 +529,8 @@ def shape_tests(band: np.ndarray, base_band: np.ndarray, samples_per_cycle: int,
                 thresholds: tuple[float, float, float] = (1.0, 1.5, 1.25)) -> ShapeTest:
     """Spread of a component's synchronous cycle against the baseline's (module
     docstring, step 5). ``thresholds``: kurtosis rise, crest-factor and centroid ratios
-    (those of :class:`~enginehealth.inference.anomaly.AnomalyThresholds`)."""
-    from enginehealth.inference.statistics import sidak_threshold
+    (those of :class:`~enginehealth.inference.diagnosis.anomaly.AnomalyThresholds`)."""
+    from enginehealth.inference.diagnosis.statistics import sidak_threshold
     from enginehealth.signals.band import iso_band_hz
 
     s = samples_per_cycle

@@ -218,7 +218,7 @@ def estimate_phase(record_avg: np.ndarray, baseline_avg: np.ndarray) -> PhaseEst
     ----------
     record_avg : ndarray, shape (C, S) or (S,)
         The record's synchronous cycle average per channel (e.g.
-        :attr:`enginehealth.inference.synchronous.SynchronousAverage.average`) on the
+        :attr:`enginehealth.inference.diagnosis.synchronous.SynchronousAverage.average`) on the
         assumed crank-angle grid, ``S`` samples per 720 deg [mm/s or any unit].
     baseline_avg : ndarray, shape (C, S) or (S,)
         The baseline's cycle average of the same channels, firing TDC at sample 0.

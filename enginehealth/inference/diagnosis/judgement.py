@@ -2,7 +2,7 @@
 
 For each component a record has: the ISO-band velocity RMS, its zone, the fuzzy impact,
 the component's failure likelihood, the fuzzy risk score and level, the comparison with
-the healthy baseline at the same speed (:mod:`enginehealth.inference.anomaly`), the source
+the healthy baseline at the same speed (:mod:`enginehealth.inference.diagnosis.anomaly`), the source
 attribution (a rise that follows another component's through the couplings), the
 failure mode whose signature fits (:mod:`enginehealth.inference.risk.knowledge`) and the
 action. :func:`diagnose` is the one place this judgement is made; ``report``, ``assess``
@@ -31,7 +31,7 @@ import pandas as pd
 from enginehealth import COMPONENTS
 from enginehealth.cycle import DEG_PER_S_PER_RPM
 from enginehealth.errors import InputError
-from enginehealth.inference.anomaly import (
+from enginehealth.inference.diagnosis.anomaly import (
     DEFAULT_THRESHOLDS,
     UNFLAGGED_SOURCE_CHANGE,
     Anomaly,
@@ -41,7 +41,7 @@ from enginehealth.inference.anomaly import (
     compare_features,
     signal_features,
 )
-from enginehealth.inference.evidence import (
+from enginehealth.inference.diagnosis.evidence import (
     KNOWN_PHASE,
     SECTOR_MIN_SNR,
     SECTOR_NOISE_ALPHA,
@@ -58,10 +58,7 @@ from enginehealth.inference.evidence import (
     trimmed,
     uniform_gain,
 )
-from enginehealth.inference.risk.knowledge import Knowledge, Match, load_knowledge
-from enginehealth.inference.risk.likelihood_scale import likelihood_for
-from enginehealth.inference.settings import InferenceSettings
-from enginehealth.inference.signatures import (
+from enginehealth.inference.diagnosis.signatures import (
     MODEL_SD,
     SIGNATURE_ATTRIBUTION,
     Explanation,
@@ -69,8 +66,11 @@ from enginehealth.inference.signatures import (
     SignatureLibrary,
     explain,
 )
-from enginehealth.inference.statistics import SILENT_MM_S, LevelVerdict
-from enginehealth.inference.synchronous import SynchronousAverage, synchronous_average
+from enginehealth.inference.diagnosis.statistics import SILENT_MM_S, LevelVerdict
+from enginehealth.inference.diagnosis.synchronous import SynchronousAverage, synchronous_average
+from enginehealth.inference.risk.knowledge import Knowledge, Match, load_knowledge
+from enginehealth.inference.risk.likelihood_scale import likelihood_for
+from enginehealth.inference.settings import InferenceSettings
 from enginehealth.signals.metrics import band_limited
 from enginehealth.signals.record import VibrationRecord
 
@@ -182,7 +182,7 @@ class Diagnosis:
     phase : dict[str, PhaseInfo]
         Record -> how its crank angle is known.
     gain : dict[str, tuple[float, bool, str]]
-        Measured record -> :func:`~enginehealth.inference.evidence.uniform_gain` of its
+        Measured record -> :func:`~enginehealth.inference.diagnosis.evidence.uniform_gain` of its
         channels that passed their checks against the baseline (phase established only).
     aligned : dict[str, VibrationRecord]
         Record -> the record as judged (a measured one trimmed to start at firing TDC).
@@ -363,7 +363,7 @@ def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
                        base_band: Mapping[str, np.ndarray], base_features: dict[str, Features]
                        ) -> tuple[VibrationRecord, PhaseInfo, _MeasuredEvidence]:
     """Sensor checks, crank phase, synchronous part and level statistics of a measured
-    record (:mod:`enginehealth.inference.evidence`)."""
+    record (:mod:`enginehealth.inference.diagnosis.evidence`)."""
     band = band_limited(record)
     checked = {c: sensor_verdict(record, c, band[c], base_features[c].vrms_mm_s)
                for c in record.components}
@@ -495,7 +495,7 @@ def _by_signature(found: dict[str, Anomaly], sources: dict[str, str | None],
                   ev: _MeasuredEvidence, signatures: Sequence[Signature]
                   ) -> tuple[dict[str, str | None], dict[str, Anomaly], Signature | None,
                              Explanation | None]:
-    """Sources by the model's fault signatures (:mod:`enginehealth.inference.signatures`)
+    """Sources by the model's fault signatures (:mod:`enginehealth.inference.diagnosis.signatures`)
     where one fault type fits the record's level changes clearly; else ``sources`` as
     given, with the reason in each flagged anomaly's ``attribution``. Also the fitted
     signature and the fit (None without a decisive fit)."""
@@ -549,7 +549,7 @@ def _low_as_predicted(component: str, ratio: float, low_level_only: bool,
 def _promote_sources(found: dict[str, Anomaly], sources: Mapping[str, str | None],
                      changes: Mapping[str, float] | None) -> dict[str, Anomaly]:
     """Flag a component that is the source of a flagged neighbour's rise without a flag
-    of its own (:data:`~enginehealth.inference.anomaly.UNFLAGGED_SOURCE_CHANGE`): an
+    of its own (:data:`~enginehealth.inference.diagnosis.anomaly.UNFLAGGED_SOURCE_CHANGE`): an
     amplitude anomaly at the crank angles where the rise it passes on shows."""
     out = dict(found)
     for d in sorted({s for s in sources.values() if s is not None and not found[s].flag}):
@@ -649,11 +649,11 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
     knowledge : Knowledge, optional
         FMEA knowledge; the packaged file by default.
     thresholds : AnomalyThresholds
-        Anomaly thresholds (see :mod:`enginehealth.inference.anomaly`).
+        Anomaly thresholds (see :mod:`enginehealth.inference.diagnosis.anomaly`).
     signatures : SignatureLibrary, optional
         The model's fault signatures: with them, the source of a measured record's
         anomalies is the part of the fault type that fits its level changes where one
-        fits clearly (:mod:`enginehealth.inference.signatures`); without, and where none
+        fits clearly (:mod:`enginehealth.inference.diagnosis.signatures`); without, and where none
         fits, the largest change is the source.
 
     Returns

@@ -5,7 +5,7 @@ bearing raises the crankshaft by about 10 % at a quarter of the preset's clearan
 the piston, fed through the connecting rod, by about 6 %; a fatigued valve spring at
 1600 rpm *lowers* the valve train, the camshaft and, most of all, the timing gear. The
 largest relative change does not always sit at the faulty part, so naming the source by
-it alone (:func:`~enginehealth.inference.anomaly.attribute_sources`) can name the wrong
+it alone (:func:`~enginehealth.inference.diagnosis.anomaly.attribute_sources`) can name the wrong
 part. The equation-based model knows how each of its fault types spreads through the
 couplings; this module asks which one fits the record.
 
@@ -17,7 +17,7 @@ Method
    the record's speed (rounded to :data:`SPEED_STEP_RPM`) and the baseline's load with the
    preset's fault fields moved the fractions :data:`SEVERITIES` of the way from healthy,
    and once healthy (short runs, the severity module's :func:`library_settings
-   <enginehealth.inference.severity.library_settings>`). A signature is, per component,
+   <enginehealth.calibration.severity.library_settings>`). A signature is, per component,
    the log ratio of the ISO-band *synchronous* level (bias-corrected, as the diagnosis
    measures a record) to the healthy run's, at each severity; 0 at severity 0, linear in
    between.
@@ -27,7 +27,7 @@ Method
    GAIN_PRIOR_SD^2`` over the judged components, minimised over ``s`` in [0, 1] on a
    fine grid. ``g`` is a common log gain: another mount, sensor or amplifier shifts every
    part's log ratio alike and is no fault. The uniform-gain test of
-   :mod:`enginehealth.inference.evidence` takes such a gain out only when every part's
+   :mod:`enginehealth.inference.diagnosis.evidence` takes such a gain out only when every part's
    shape is unchanged, and a fault changes the shape of the parts it feeds (excess valve
    clearance raises the camshaft's and the gear's 405-450 deg sector by half), so a
    record with both a fault and another gain reaches the fit with every part raised. The
@@ -42,7 +42,7 @@ Method
    runner-up fault type of *another* component (``J_other - J_best >= MIN_MARGIN``);
    otherwise the largest-change rule stands, and the report says why.
 
-What it does not do: it sizes nothing (:mod:`enginehealth.inference.severity` does, per
+What it does not do: it sizes nothing (:mod:`enginehealth.calibration.severity` does, per
 field), and it knows only the model's fault types at the baseline's load: a fault the
 model does not have, or a record at another load, fits no signature well and leaves the
 largest-change rule in charge. Simulated scenarios are not re-attributed (their crank
@@ -183,7 +183,7 @@ class Signature:
 
 
 def _sync_level(record: Any, component: str) -> float:  # noqa: ANN401
-    from enginehealth.inference.synchronous import synchronous_average
+    from enginehealth.inference.diagnosis.synchronous import synchronous_average
     from enginehealth.signals.metrics import band_limit
 
     band = band_limit(record.velocity_mm_s[component], record.fs_hz, record.rpm)
@@ -193,7 +193,7 @@ def _sync_level(record: Any, component: str) -> float:  # noqa: ANN401
 @dataclass
 class SignatureLibrary:
     """Signatures built within one job, by (rounded speed, load): pass one to every
-    :func:`~enginehealth.inference.diagnosis.diagnose` call of a job so each set is
+    :func:`~enginehealth.inference.diagnosis.judgement.diagnose` call of a job so each set is
     simulated once. Not shared between jobs (no module state)."""
 
     params: Any = None
@@ -205,7 +205,7 @@ class SignatureLibrary:
     def at(self, rpm: float) -> tuple[Signature, ...]:
         """The signatures of every fault type at ``rpm`` rounded to
         :data:`SPEED_STEP_RPM` (simulated on first use)."""
-        from enginehealth.inference.severity import library_settings
+        from enginehealth.calibration.severity import library_settings
         from enginehealth.model.scenarios import Scenario
         from enginehealth.model.simulate import simulate_many
 

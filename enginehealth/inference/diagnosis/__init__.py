@@ -1,0 +1,31 @@
+"""The diagnosis of vibration records against their healthy baselines, stage by stage.
+
+In the order the data flows (a simulated record skips the measured-only stages 1-5: its
+crank angle is exact, it has no sensor and no background):
+
+1. ``sensor_check``  is each channel a working sensor (dead, flat, clipped, mains, an
+                     implausible level against the baseline)
+2. ``phase``         where firing TDC is: the crank phase from a TDC or revolution pulse,
+                     or by aligning the record's cycle with the baseline's
+3. ``synchronous``   the synchronous average over the cycles and the non-synchronous
+                     background: the engine's part of each channel
+4. ``statistics``    level tests of the synchronous part against the baseline (overall
+                     and per sector, with their false-alarm rate)
+5. ``evidence``      the measured-record steps above put together for one record (sensor
+                     verdicts, phase alignment, shape tests, level verdicts, background
+                     excess, a common gain)
+6. ``anomaly``       features and the change against the baseline, the source attribution
+                     through the couplings; ``signatures``: the source by the model's
+                     fault signatures where one fault type fits clearly
+7. ``judgement``     per component: zone, impact, likelihood, risk, the FMEA failure mode
+                     and the action; ``diagnose`` runs the stages, ``Diagnosis`` holds the
+                     judgements
+
+``fingerprint`` is the other kind of baseline: a healthy engine's own stored record
+statistics, which a record's levels are compared with instead of a model run.
+
+Plain module names, not numbered ones: the names are what every import spells, and the
+order is this list (and docs/development.md's diagram). The package exports nothing:
+import from the modules (``from enginehealth.inference.diagnosis.judgement import
+diagnose``).
+"""
