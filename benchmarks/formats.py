@@ -131,7 +131,7 @@ def _profile(path: Path, cfg: Config, runtime: Any, cache: Any,  # noqa: ANN401
 
 def _stages(path: Path, cfg: Config, runtime: Any, cache: Any) -> Table:  # noqa: ANN401
     """Each stage of one ``assess`` timed alone (module docstring)."""
-    from enginehealth.inference.diagnosis.judgement import diagnose
+    from enginehealth.inference.diagnosis.pipeline import diagnose
     from enginehealth.inference.settings import InferenceSettings
     from enginehealth.jobs.assess import raw_sensor_checks, record_of
     from enginehealth.measurement import processing

@@ -467,7 +467,7 @@ def test_a_baseline_without_engine_cycles_is_named_not_called_silent(logged_spee
     (here one of noise, analysed at it as the typed speed once made it) was "the baseline
     is silent (0 mm/s)" though it reads mm/s: now the message names its file and says
     what is wrong, no common speed."""
-    from enginehealth.inference.diagnosis.judgement import diagnose
+    from enginehealth.inference.diagnosis.pipeline import diagnose
     from enginehealth.jobs.assess import record_of
     from enginehealth.measurement.processing import analyse_record
     from enginehealth.measurement.records import read_record

@@ -85,11 +85,11 @@ def test_a_warm_cache_gives_the_judgement_of_a_cold_run(record, runtime):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_shape_features_of_a_periodic_signal_do_not_depend_on_the_cycle_count(seed):
-    """diagnosis.SYNC_FEATURE_CYCLES: the features of a synchronous average tiled twice
+    """evidence.SYNC_FEATURE_CYCLES: the features of a synchronous average tiled twice
     equal those of the same average tiled 40 times (what a long record used to tile),
     each of them an average or maximum over identical cycles or a ratio of line powers."""
     from enginehealth.inference.diagnosis.anomaly import signal_features
-    from enginehealth.inference.diagnosis.judgement import SYNC_FEATURE_CYCLES
+    from enginehealth.inference.diagnosis.evidence import SYNC_FEATURE_CYCLES
 
     S, rpm = 768, 1600.0
     fs = S * rpm / 120.0

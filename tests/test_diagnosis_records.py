@@ -343,7 +343,7 @@ def test_two_different_baselines_of_one_name_are_refused():
     """The guard behind both two-grids tests: the diagnosis keeps bands by baseline name,
     so two different baseline signals of one name would judge a record on the other's."""
     from enginehealth.errors import InputError
-    from enginehealth.inference.diagnosis.judgement import diagnose
+    from enginehealth.inference.diagnosis.pipeline import diagnose
     from enginehealth.inference.settings import InferenceSettings
     from enginehealth.signals.record import VibrationRecord
 

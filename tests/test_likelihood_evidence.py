@@ -248,7 +248,7 @@ def test_a_measured_faulty_record_through_assess(tmp_path):
 def test_level_samples_replace_the_cycle_bootstrap(sims):
     """The hook for a fault-severity interval: levels spanning zones A..D give impacts 1..5
     and so a wide risk range even at likelihood 1 (row L1: ranks 1..20)."""
-    from enginehealth.inference.diagnosis.judgement import diagnose
+    from enginehealth.inference.diagnosis.pipeline import diagnose
     from enginehealth.inference.risk.likelihood import assess_likelihood
     from enginehealth.jobs.scoring import as_record
 

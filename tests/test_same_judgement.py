@@ -1,6 +1,6 @@
 """``report``, ``assess`` and ``sweep`` give the same judgement for the same signal.
 
-All three call one diagnosis (:func:`enginehealth.inference.diagnosis.judgement.diagnose`). The
+All three call one diagnosis (:func:`enginehealth.inference.diagnosis.pipeline.diagnose`). The
 crankshaft-fault preset (crank damping x0.3, main-bearing clearance x2.5, no scripted
 noise, so a sweep point with the same two factors is the same simulation) is run through:
 

@@ -578,7 +578,7 @@ def estimate_diagnosis(diagnosis: Any, baselines: Mapping[str, VibrationRecord],
     Parameters
     ----------
     diagnosis : Diagnosis
-        From :func:`~enginehealth.inference.diagnosis.judgement.diagnose`.
+        From :func:`~enginehealth.inference.diagnosis.pipeline.diagnose`.
     baselines : mapping of str to VibrationRecord
         Record name -> the baseline it was judged against.
     libraries : Libraries

@@ -3,7 +3,7 @@ model's scenarios.
 
 Each record becomes a :class:`~enginehealth.signals.record.VibrationRecord` on its
 crank-angle grid (:mod:`enginehealth.measurement.processing`) holding only the components
-it measures, is judged by :func:`enginehealth.inference.diagnosis.judgement.diagnose` against its
+it measures, is judged by :func:`enginehealth.inference.diagnosis.pipeline.diagnose` against its
 baseline and written by :func:`enginehealth.reports.writer.write_report`, so
 ``enginehealth assess`` writes exactly the files and columns of ``enginehealth report``,
 one summary row per record and measured component.
@@ -63,7 +63,7 @@ from enginehealth.errors import InputError
 from enginehealth.fileio import check_output_dir, check_output_file
 from enginehealth.inference.diagnosis.evidence import SPEED_NOT_CONFIRMED
 from enginehealth.inference.diagnosis.fingerprint import is_fingerprint, load_fingerprint
-from enginehealth.inference.diagnosis.judgement import diagnose
+from enginehealth.inference.diagnosis.pipeline import diagnose
 from enginehealth.inference.diagnosis.signatures import SignatureLibrary
 from enginehealth.jobs.project import Project
 from enginehealth.measurement.processing import (

@@ -11,7 +11,7 @@ judged does not depend on how the stream arrives; each *window* (default
 has that many between pulses) becomes a record and gets exactly the judgement of
 ``enginehealth assess``: :func:`~enginehealth.measurement.processing.analyse_record`,
 :func:`~enginehealth.jobs.assess.raw_sensor_checks`, :func:`~enginehealth.jobs.assess.record_of`
-and :func:`~enginehealth.inference.diagnosis.judgement.diagnose` against the baseline (the model's
+and :func:`~enginehealth.inference.diagnosis.pipeline.diagnose` against the baseline (the model's
 healthy engine at the speed, :func:`~enginehealth.jobs.assess.model_baseline`, or a
 fingerprint or earlier record). Each window is one *update* line; a change of a
 component's state is an *event* line (:func:`line_schema` is the JSON Schema of both).
@@ -683,7 +683,7 @@ class StreamMonitor:
         return self.base
 
     def _update(self, win: np.ndarray, start: int, rpm: float) -> None:
-        from enginehealth.inference.diagnosis.judgement import diagnose
+        from enginehealth.inference.diagnosis.pipeline import diagnose
         from enginehealth.jobs.assess import phase_source, raw_sensor_checks, record_of
         from enginehealth.measurement.processing import analyse_record
 

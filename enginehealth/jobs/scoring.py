@@ -1,7 +1,7 @@
 """Score records against their baselines: diagnosis, then the report's tables.
 
 The one composition every job uses (``report``, ``assess``, ``sweep``): the judgement of
-:func:`enginehealth.inference.diagnosis.judgement.diagnose`, laid out by
+:func:`enginehealth.inference.diagnosis.pipeline.diagnose`, laid out by
 :func:`enginehealth.reports.assessment.tabulate`.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from enginehealth.inference.diagnosis.anomaly import DEFAULT_THRESHOLDS, AnomalyThresholds
-from enginehealth.inference.diagnosis.judgement import diagnose
+from enginehealth.inference.diagnosis.pipeline import diagnose
 from enginehealth.inference.risk.knowledge import Knowledge
 from enginehealth.inference.risk.likelihood import LifeSettings, assess_likelihood
 from enginehealth.inference.settings import InferenceSettings
@@ -32,7 +32,7 @@ def assess_results(results: Sequence[SimulationResult | VibrationRecord],
     """Judge every component of every result against its baseline and lay it out.
 
     ``results`` and ``baselines`` as for
-    :func:`~enginehealth.inference.diagnosis.judgement.diagnose` (simulation results or records);
+    :func:`~enginehealth.inference.diagnosis.pipeline.diagnose` (simulation results or records);
     ``settings`` an :class:`~enginehealth.inference.settings.InferenceSettings`; ``life``
     the running hours and life models of the likelihood
     (:func:`~enginehealth.inference.risk.likelihood.assess_likelihood`; None: the diagnosis'

@@ -4,7 +4,7 @@ Every combination of the grid's values is one run. The grid is streamed: runs ar
 generated lazily, in chunks of at most :data:`CHUNK_RUNS`; the healthy engine at each
 (speed, load) of a chunk is simulated first, then each run of the chunk is simulated,
 judged against it by the same diagnosis as ``report`` and ``assess``
-(:func:`enginehealth.inference.diagnosis.judgement.diagnose`) and reduced to one row in the worker,
+(:func:`enginehealth.inference.diagnosis.pipeline.diagnose`) and reduced to one row in the worker,
 so memory does not grow with the number of runs. A healthy run *is* its grid point's
 baseline simulation (same parameters, same bits) and is not simulated again. Rows are
 written as they arrive to a temporary file that is renamed into place at the end (nothing
@@ -33,7 +33,8 @@ from enginehealth import COMPONENTS
 from enginehealth.batching import stream_batches
 from enginehealth.errors import ConfigError
 from enginehealth.fileio import atomic_file, check_output_file
-from enginehealth.inference.diagnosis.judgement import Judgement, diagnose
+from enginehealth.inference.diagnosis.judgement import Judgement
+from enginehealth.inference.diagnosis.pipeline import diagnose
 from enginehealth.jobs.project import Project
 from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.runtime import Runtime

@@ -177,7 +177,7 @@ def assess_with_severity(results: Sequence[Any], baselines: Mapping[str, Any],
     """:func:`enginehealth.jobs.scoring.assess_results` with the flagged faults sized
     (:func:`enginehealth.calibration.severity.estimate_diagnosis`) into the summary's
     ``fault_*`` columns."""
-    from enginehealth.inference.diagnosis.judgement import diagnose
+    from enginehealth.inference.diagnosis.pipeline import diagnose
     from enginehealth.jobs.scoring import as_record
     from enginehealth.reports.assessment import tabulate
     from enginehealth.reports.trend import with_severity

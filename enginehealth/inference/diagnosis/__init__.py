@@ -14,18 +14,22 @@ crank angle is exact, it has no sensor and no background):
 5. ``evidence``      the measured-record steps above put together for one record (sensor
                      verdicts, phase alignment, shape tests, level verdicts, background
                      excess, a common gain)
-6. ``anomaly``       features and the change against the baseline, the source attribution
-                     through the couplings; ``signatures``: the source by the model's
-                     fault signatures where one fault type fits clearly
-7. ``judgement``     per component: zone, impact, likelihood, risk, the FMEA failure mode
-                     and the action; ``diagnose`` runs the stages, ``Diagnosis`` holds the
-                     judgements
+6. ``anomaly``       the features of a record and their change against the baseline's
+                     (every record; a measured one through ``evidence.measured_anomalies``)
+7. ``attribution``   which part is the source: a rise that follows another part's through
+                     the couplings (``anomaly.attribute_sources``), or the part whose fault
+                     type fits by the model's fault ``signatures``
+8. ``judgement``     per component: zone, impact, likelihood, risk, the FMEA failure mode
+                     and the action; ``Judgement`` and ``Diagnosis``, what a diagnosis holds
+
+``pipeline.diagnose`` composes the stages for a set of records (the one place the
+judgement is made).
 
 ``fingerprint`` is the other kind of baseline: a healthy engine's own stored record
 statistics, which a record's levels are compared with instead of a model run.
 
 Plain module names, not numbered ones: the names are what every import spells, and the
 order is this list (and docs/development.md's diagram). The package exports nothing:
-import from the modules (``from enginehealth.inference.diagnosis.judgement import
+import from the modules (``from enginehealth.inference.diagnosis.pipeline import
 diagnose``).
 """

@@ -3,7 +3,7 @@
 A simulated record knows its crank angle exactly, has no sensor and no background; a
 measured one has none of these guarantees. For a measured record
 (``provenance["source"] == "measurement"``)
-:func:`enginehealth.inference.diagnosis.judgement.diagnose` uses the steps here, in this
+:func:`enginehealth.inference.diagnosis.pipeline.diagnose` uses the steps here, in this
 order:
 
 1. **Sensor checks** (:func:`sensor_verdict`). The checks that need the raw channel
@@ -67,6 +67,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from enginehealth.cycle import CYCLE_DEG, N_SECTORS
+from enginehealth.errors import InputError
+from enginehealth.inference.diagnosis.anomaly import (
+    Anomaly,
+    Features,
+    compare_features,
+    signal_features,
+)
 from enginehealth.inference.diagnosis.phase import (
     PHASE_MIN_CONFIDENCE,
     estimate_phase,
@@ -76,6 +83,7 @@ from enginehealth.inference.diagnosis.sensor_check import check_disconnected, ch
 from enginehealth.inference.diagnosis.statistics import (
     DEFAULT_ALPHA,
     MODEL_MARGINS,
+    SILENT_MM_S,
     TESTS_PER_COMPONENT,
     LevelVerdict,
     Margins,
@@ -86,7 +94,9 @@ from enginehealth.inference.diagnosis.synchronous import (
     SyncLevels,
     as_cycles,
     sync_levels,
+    synchronous_average,
 )
+from enginehealth.signals.metrics import band_limited
 from enginehealth.signals.record import VibrationRecord
 
 #: Family-wise false-alarm probability of one record's component anomalies [-].
@@ -659,7 +669,181 @@ def level_verdicts(record: Mapping[str, SynchronousAverage],
             for c in record}
 
 
+@dataclass(frozen=True)
+class MeasuredEvidence:
+    """What a measured record's judgement rests on besides its features."""
+
+    sensor: dict[str, str]
+    low_level_only: frozenset[str]
+    band: dict[str, np.ndarray]
+    sync: dict[str, SynchronousAverage]
+    base_sync: dict[str, SynchronousAverage]
+    verdicts: dict[str, LevelVerdict]
+    sync_features: dict[str, Features]
+    base_sync_features: dict[str, Features]
+    shape: dict[str, ShapeTest]
+
+    def statistic(self, component: str) -> str:
+        v = self.verdicts.get(component)
+        return v.explanation if v is not None else ""
+
+#: Cycles of a synchronous average the shape features are computed on. Every feature
+#: of an exactly periodic signal is the same for any count >= 2 (to rounding): RMS,
+#: sector RMS and peaks, kurtosis and crest factor are means and maxima over identical
+#: cycles; the centroid's spectrum has the same lines at the same frequencies, each
+#: scaled alike; the dominant order's periodic Hann window spreads a line over +-1 bin
+#: only, and lines of >= 2 cycles lie >= 2 bins apart, so each line bin reads its own
+#: amplitude (one cycle would mix neighbouring harmonics). Test:
+#: tests/test_assess_speed.py.
+SYNC_FEATURE_CYCLES = 2
+
+def _tiled(avg: np.ndarray, n: int) -> np.ndarray:
+    return np.tile(avg, n)
+
+def measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
+                       base_band: Mapping[str, np.ndarray], base_features: dict[str, Features]
+                       ) -> tuple[VibrationRecord, PhaseInfo, MeasuredEvidence]:
+    """Sensor checks, crank phase, synchronous part and level statistics of a measured
+    record (the steps of the module docstring): the record as judged (trimmed to start at
+    firing TDC), how its crank phase is known, and the evidence."""
+    band = band_limited(record)
+    checked = {c: sensor_verdict(record, c, band[c], base_features[c].vrms_mm_s)
+               for c in record.components}
+    sensor = {c: v.text for c, v in checked.items()}
+    ok = [c for c in record.components if sensor[c] == "ok"]
+    start, phase = align_phase(record, baseline, band, base_band, ok)
+    if is_measured(baseline) and phase.reliable:
+        base_phase = baseline.provenance.get("phase_source", "assumed")
+        if base_phase != "tdc_pulse":
+            phase = replace(phase, reliable=False, explanation=(
+                f"{phase.explanation}; aligned with the baseline record, whose own crank "
+                f"phase is {base_phase.replace('_', ' ')}: absolute crank angles unknown, "
+                "failure-mode matches withheld"))
+    record = trimmed(record, start)
+    band = band_limited(record) if start else band
+    s = record.samples_per_cycle
+    sync = {c: synchronous_average(band[c], s, f"{record.name}: {c}") for c in ok}
+    base_sync = {c: synchronous_average(base_band[c], s, f"{baseline.name}: {c}") for c in ok}
+    known = baseline.provenance.get("sync_levels") or {}
+    for c in ok:
+        if is_measured(baseline) and c not in known and not base_sync[c].sync_rms > SILENT_MM_S:
+            raise InputError(
+                f"{baseline.provenance.get('path') or baseline.name}: the baseline's {c} "
+                f"shows no engine-synchronous vibration on the cycles of {record.name} "
+                f"({record.rpm:g} rpm) although it reads {base_features[c].vrms_mm_s:.3g} "
+                "mm/s over the whole band: not a silent sensor, the record and its baseline "
+                "have no common speed; compare records taken at the same speed")
+    verdicts = level_verdicts(sync, base_sync,
+                              baseline.provenance.get("source") == "simulation",
+                              baseline.provenance.get("sync_levels"))
+    n = record.n_samples // s
+
+    def features_of(avg: SynchronousAverage, rec: VibrationRecord) -> Features:
+        # the features of a periodic signal are those of any whole number >= 2 of its
+        # cycles (issue 14: not the record's thousands; see SYNC_FEATURE_CYCLES)
+        x = _tiled(avg.average, min(n, SYNC_FEATURE_CYCLES))
+        return signal_features(x, rec.fs_hz, rec.rpm, rec.crank_deg[:x.size], band_limited=x)
+
+    shape = {c: shape_tests(band[c], base_band[c], s, record.fs_hz, record.rpm, len(ok))
+             for c in ok}
+    return record, phase, MeasuredEvidence(
+        sensor=sensor, low_level_only=frozenset(c for c, v in checked.items()
+                                                if v.low_level_only),
+        band=band, sync=sync, base_sync=base_sync, verdicts=verdicts,
+        sync_features={c: features_of(sync[c], record) for c in ok},
+        base_sync_features={c: features_of(base_sync[c], record) for c in ok},
+        shape=shape)
+
+def measured_anomaly(component: str, whole_band: Anomaly, ev: MeasuredEvidence,
+                      phase: PhaseInfo, local_excess: str | None = None) -> Anomaly:
+    """A measured component's anomaly: the level from the statistics of its synchronous
+    part or from its own non-synchronous rise (``local_excess``), the shape (kurtosis,
+    crest factor, centroid) from the synchronous part; the ratio reported stays the
+    whole band's."""
+    v = ev.verdicts[component]
+    shape = compare_features(component, ev.sync_features[component],
+                             ev.base_sync_features[component])
+    overall_up = bool(v.overall.flag and v.overall.direction == "increase")
+    heard = sector_heard(ev.sync[component])
+    unheard = [t.label for k, t in enumerate(v.sector_tests)
+               if t.flag and t.direction == "increase" and not heard[k]]
+    if phase.reliable:
+        # a sector rise counts only where the synchronous level is above the average's
+        # own noise (evidence.SECTOR_MIN_SNR)
+        level_sectors = [k for k, t in enumerate(v.sector_tests)
+                         if t.flag and t.direction == "increase" and heard[k]]
+        amplitude = overall_up or bool(level_sectors)
+    else:  # sector verdicts withheld: the overall level alone
+        amplitude = bool(v.overall.flag and v.overall.direction == "increase")
+        level_sectors = []
+    amplitude = amplitude or local_excess is not None
+    spread = ev.shape[component].spread
+    kind = {(False, False): "none", (True, False): "amplitude",
+            (False, True): "spread", (True, True): "both"}[(amplitude, spread)]
+    sectors = set(level_sectors)
+    if spread and phase.reliable:
+        sectors.update(shape.sectors)
+    sync = ev.sync[component]
+    sync_rose = (overall_up or bool(level_sectors)) if phase.reliable else overall_up
+    level_text = ("the engine-synchronous vibration level rose" if sync_rose or not
+                  local_excess else "its own vibration off the engine orders rose")
+    head = ("no significant change from the healthy baseline" if kind == "none" else
+            {"amplitude": f"anomaly — {level_text}",
+             "spread": "anomaly — the vibration spread across frequency (spikes)",
+             "both": "anomaly — the level rose and spread across frequency"}[kind])
+    explanation = (
+        f"{component}: {head}. Whole-band RMS {whole_band.vrms_mm_s:.3f} mm/s "
+        f"({whole_band.deviation_ratio:.2f} x the baseline's); synchronous part "
+        f"{sync.sync_rms:.3f} mm/s, non-synchronous background {sync.background_rms:.3f} "
+        f"mm/s over {sync.n_cycles} cycles. Level test: {v.explanation}. Shape test, "
+        f"{ev.shape[component].explanation}."
+        + (f" Off the engine orders: {local_excess}." if local_excess else "")
+        + (f" Not counted: {', '.join(unheard)} rose within the noise left in its cycle "
+           f"average ({SECTOR_MIN_SNR:g} noise errors, or the level such noise reaches once "
+           f"in {1 / SECTOR_NOISE_ALPHA:,.0f} averages: leftover noise, not the engine)."
+           if unheard else "")
+        + ("" if phase.reliable else f" Crank phase: {phase.explanation}."))
+    return replace(whole_band, flag=kind != "none", kind=kind,
+                   sector_ratios=tuple(float(t.ratio) for t in v.sector_tests),
+                   sectors=tuple(sorted(sectors)), kurtosis_change=shape.kurtosis_change,
+                   crest_ratio=shape.crest_ratio, centroid_ratio=shape.centroid_ratio,
+                   amplitude=amplitude, spread=spread, explanation=explanation)
+
+def speed_withheld_anomaly(anomaly: Anomaly) -> Anomaly:
+    """An anomaly verdict withheld because the record's speed is not confirmed: no flag,
+    the measured levels kept, the explanation saying why."""
+    return replace(anomaly, flag=False, kind="none", sectors=(), amplitude=False,
+                   spread=False, explanation=(
+                       f"{anomaly.component}: not judged against the baseline — the record "
+                       "does not show the speed it was given, so its cycles, crank angles "
+                       "and baseline are in doubt (whole-band RMS "
+                       f"{anomaly.vrms_mm_s:.3f} mm/s, {anomaly.deviation_ratio:.2f} x the "
+                       "baseline's at the speed given)."))
+
+
+def measured_anomalies(record: VibrationRecord, found: Mapping[str, Anomaly],
+                       ev: MeasuredEvidence, phase: PhaseInfo,
+                       features: Mapping[str, Features], base_features: Mapping[str, Features]
+                       ) -> tuple[dict[str, Anomaly], dict[str, str]]:
+    """A measured record's anomalies from its evidence (:func:`measured_anomaly` of each
+    component in ``found``, its whole-band comparison with the baseline; withheld when the
+    speed is not confirmed), and the components flagged by their own rise off the engine
+    orders with the reason (:func:`background_excess`; none without an established
+    phase)."""
+    ok = list(found)
+    local = background_excess(
+        {c: ev.sync[c] for c in ok}, {c: base_features[c].vrms_mm_s for c in ok},
+        {c: features[c].vrms_mm_s for c in ok}, record.fs_hz, record.rpm) \
+        if phase.reliable else {}
+    out = {c: measured_anomaly(c, found[c], ev, phase, local.get(c)) for c in ok}
+    if phase == SPEED_NOT_CONFIRMED:
+        out = {c: speed_withheld_anomaly(a) for c, a in out.items()}
+    return out, local
+
+
 __all__ = [
+    "SYNC_FEATURE_CYCLES",
+    "MeasuredEvidence",
     "FALSE_ALARM_RATE",
     "KNOWN_PHASE",
     "SPEED_NOT_CONFIRMED",
@@ -693,9 +877,13 @@ __all__ = [
     "sector_heard",
     "sector_noise_power",
     "level_verdicts",
+    "measured_anomalies",
+    "measured_anomaly",
+    "measured_evidence",
     "SensorVerdict",
     "sensor_verdict",
     "shape_tests",
+    "speed_withheld_anomaly",
     "trimmed",
     "uniform_gain",
 ]

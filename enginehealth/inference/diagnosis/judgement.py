@@ -1,12 +1,13 @@
-"""Diagnosis: from vibration records to one frozen judgement per (record, component).
+"""Judgement, the last stage of the diagnosis: one frozen judgement per (record, component).
 
 For each component a record has: the ISO-band velocity RMS, its zone, the fuzzy impact,
 the component's failure likelihood, the fuzzy risk score and level, the comparison with
-the healthy baseline at the same speed (:mod:`enginehealth.inference.diagnosis.anomaly`), the source
-attribution (a rise that follows another component's through the couplings), the
-failure mode whose signature fits (:mod:`enginehealth.inference.risk.knowledge`) and the
-action. :func:`diagnose` is the one place this judgement is made; ``report``, ``assess``
-and ``sweep`` all call it, and the reports only format what it returns.
+the healthy baseline at the same speed (:mod:`enginehealth.inference.diagnosis.anomaly`),
+the source attribution (:mod:`enginehealth.inference.diagnosis.attribution`: a rise that
+follows another component's through the couplings), the failure mode whose signature fits
+(:mod:`enginehealth.inference.risk.knowledge`) and the action (:func:`judge_record`).
+:func:`enginehealth.inference.diagnosis.pipeline.diagnose` runs the stages and collects
+the judgements in a :class:`Diagnosis`.
 
 Action
 ------
@@ -21,58 +22,35 @@ for an inspection of the component ("unclassified").
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
 from enginehealth import COMPONENTS
 from enginehealth.cycle import DEG_PER_S_PER_RPM
-from enginehealth.errors import InputError
 from enginehealth.inference.diagnosis.anomaly import (
-    DEFAULT_THRESHOLDS,
-    UNFLAGGED_SOURCE_CHANGE,
     Anomaly,
     AnomalyThresholds,
     Features,
-    attribute_sources,
-    compare_features,
-    signal_features,
 )
+from enginehealth.inference.diagnosis.attribution import Attribution, low_as_predicted
 from enginehealth.inference.diagnosis.evidence import (
-    KNOWN_PHASE,
-    SECTOR_MIN_SNR,
-    SECTOR_NOISE_ALPHA,
     SPEED_NOT_CONFIRMED,
+    MeasuredEvidence,
     PhaseInfo,
-    ShapeTest,
-    align_phase,
-    background_excess,
-    is_measured,
-    level_verdicts,
-    sector_heard,
-    sensor_verdict,
-    shape_tests,
-    trimmed,
-    uniform_gain,
 )
-from enginehealth.inference.diagnosis.signatures import (
-    MODEL_SD,
-    SIGNATURE_ATTRIBUTION,
-    Explanation,
-    Signature,
-    SignatureLibrary,
-    explain,
-)
-from enginehealth.inference.diagnosis.statistics import SILENT_MM_S, LevelVerdict
-from enginehealth.inference.diagnosis.synchronous import SynchronousAverage, synchronous_average
-from enginehealth.inference.risk.knowledge import Knowledge, Match, load_knowledge
+from enginehealth.inference.risk.knowledge import Knowledge, Match
 from enginehealth.inference.risk.likelihood_scale import likelihood_for
 from enginehealth.inference.settings import InferenceSettings
 from enginehealth.signals.metrics import band_limited
 from enginehealth.signals.record import VibrationRecord
+
+if TYPE_CHECKING:
+    from enginehealth.inference.risk.impact import FuzzyImpact
+    from enginehealth.inference.risk.matrix import FuzzyRisk
 
 #: Window of the running RMS behind the impact and risk traces [crank deg]: one sector,
 #: so the traces resolve where in the cycle vibration rises (the study's impact "spikes
@@ -209,52 +187,6 @@ class Diagnosis:
         return {j.component: j for j in self.judgements if j.record == record}
 
 
-def _check_inputs(records: Sequence[VibrationRecord],
-                  baselines: Mapping[str, VibrationRecord]) -> None:
-    if not records:
-        raise InputError("diagnose: no results to judge")
-    names = [r.name for r in records]
-    dupes = sorted({n for n in names if names.count(n) > 1})
-    if dupes:
-        raise InputError(f"diagnose: record(s) given more than once: {', '.join(dupes)}")
-    for r in records:
-        if r.name not in baselines:
-            raise InputError(f"diagnose: no healthy baseline for {r.name!r}; pass "
-                             f"baselines[{r.name!r}] (a healthy scenario is its own)")
-        b = baselines[r.name]
-        if not np.isclose(b.rpm, r.rpm, rtol=1e-9, atol=0.0):
-            raise InputError(f"scenario {r.name!r} at {r.rpm:g} rpm: its baseline "
-                             f"{b.name!r} runs at {b.rpm:g} rpm; a baseline must run at "
-                             f"the same speed")
-        if not np.isclose(b.fs_hz, r.fs_hz, rtol=1e-9, atol=0.0):
-            raise InputError(f"scenario {r.name!r}: sample rate {r.fs_hz:g} Hz differs from "
-                             f"its baseline's {b.fs_hz:g} Hz")
-        if not r.components:
-            raise InputError(f"{r.name!r}: no component to judge")
-        missing = [c for c in r.components if c not in b.velocity_mm_s]
-        if missing:
-            raise InputError(f"scenario {b.name!r}: no velocity for {', '.join(missing)}, "
-                             f"which {r.name!r} has")
-    # bands and features are kept by baseline name: two baselines of one name must be one
-    # signal (else a record is judged on another record's grid: every part anomalous)
-    seen: dict[str, VibrationRecord] = {}
-    for b in baselines.values():
-        first = seen.setdefault(b.name, b)
-        if first is not b and (first.fs_hz, first.rpm, first.samples_per_cycle,
-                               first.n_samples, sorted(first.velocity_mm_s)) != (
-                b.fs_hz, b.rpm, b.samples_per_cycle, b.n_samples, sorted(b.velocity_mm_s)):
-            raise InputError(f"diagnose: two different baselines are both named {b.name!r} "
-                             f"({first.samples_per_cycle} and {b.samples_per_cycle} samples "
-                             f"per cycle, {first.n_samples} and {b.n_samples} samples); give "
-                             "each its own name")
-
-
-def _features(record: VibrationRecord, band: Mapping[str, np.ndarray]) -> dict[str, Features]:
-    return {c: signal_features(record.velocity_mm_s[c], record.fs_hz, record.rpm,
-                               record.crank_deg, band_limited=band[c])
-            for c in record.components}
-
-
 def level_traces(record: VibrationRecord, settings: InferenceSettings,
                  band: Mapping[str, np.ndarray] | None = None) -> pd.DataFrame:
     """Running RMS, impact and risk of every component over the record (see
@@ -325,254 +257,6 @@ def action_for(component: str, anomaly: Anomaly, source: str | None, match: Matc
     return match.mode.name, match.mode.action(level)
 
 
-@dataclass(frozen=True)
-class _MeasuredEvidence:
-    """What a measured record's judgement rests on besides its features."""
-
-    sensor: dict[str, str]
-    low_level_only: frozenset[str]
-    band: dict[str, np.ndarray]
-    sync: dict[str, SynchronousAverage]
-    base_sync: dict[str, SynchronousAverage]
-    verdicts: dict[str, LevelVerdict]
-    sync_features: dict[str, Features]
-    base_sync_features: dict[str, Features]
-    shape: dict[str, ShapeTest]
-
-    def statistic(self, component: str) -> str:
-        v = self.verdicts.get(component)
-        return v.explanation if v is not None else ""
-
-
-#: Cycles of a synchronous average the shape features are computed on. Every feature
-#: of an exactly periodic signal is the same for any count >= 2 (to rounding): RMS,
-#: sector RMS and peaks, kurtosis and crest factor are means and maxima over identical
-#: cycles; the centroid's spectrum has the same lines at the same frequencies, each
-#: scaled alike; the dominant order's periodic Hann window spreads a line over +-1 bin
-#: only, and lines of >= 2 cycles lie >= 2 bins apart, so each line bin reads its own
-#: amplitude (one cycle would mix neighbouring harmonics). Test:
-#: tests/test_assess_speed.py.
-SYNC_FEATURE_CYCLES = 2
-
-
-def _tiled(avg: np.ndarray, n: int) -> np.ndarray:
-    return np.tile(avg, n)
-
-
-def _measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
-                       base_band: Mapping[str, np.ndarray], base_features: dict[str, Features]
-                       ) -> tuple[VibrationRecord, PhaseInfo, _MeasuredEvidence]:
-    """Sensor checks, crank phase, synchronous part and level statistics of a measured
-    record (:mod:`enginehealth.inference.diagnosis.evidence`)."""
-    band = band_limited(record)
-    checked = {c: sensor_verdict(record, c, band[c], base_features[c].vrms_mm_s)
-               for c in record.components}
-    sensor = {c: v.text for c, v in checked.items()}
-    ok = [c for c in record.components if sensor[c] == "ok"]
-    start, phase = align_phase(record, baseline, band, base_band, ok)
-    if is_measured(baseline) and phase.reliable:
-        base_phase = baseline.provenance.get("phase_source", "assumed")
-        if base_phase != "tdc_pulse":
-            phase = replace(phase, reliable=False, explanation=(
-                f"{phase.explanation}; aligned with the baseline record, whose own crank "
-                f"phase is {base_phase.replace('_', ' ')}: absolute crank angles unknown, "
-                "failure-mode matches withheld"))
-    record = trimmed(record, start)
-    band = band_limited(record) if start else band
-    s = record.samples_per_cycle
-    sync = {c: synchronous_average(band[c], s, f"{record.name}: {c}") for c in ok}
-    base_sync = {c: synchronous_average(base_band[c], s, f"{baseline.name}: {c}") for c in ok}
-    known = baseline.provenance.get("sync_levels") or {}
-    for c in ok:
-        if is_measured(baseline) and c not in known and not base_sync[c].sync_rms > SILENT_MM_S:
-            raise InputError(
-                f"{baseline.provenance.get('path') or baseline.name}: the baseline's {c} "
-                f"shows no engine-synchronous vibration on the cycles of {record.name} "
-                f"({record.rpm:g} rpm) although it reads {base_features[c].vrms_mm_s:.3g} "
-                "mm/s over the whole band: not a silent sensor, the record and its baseline "
-                "have no common speed; compare records taken at the same speed")
-    verdicts = level_verdicts(sync, base_sync,
-                              baseline.provenance.get("source") == "simulation",
-                              baseline.provenance.get("sync_levels"))
-    n = record.n_samples // s
-
-    def features_of(avg: SynchronousAverage, rec: VibrationRecord) -> Features:
-        # the features of a periodic signal are those of any whole number >= 2 of its
-        # cycles (issue 14: not the record's thousands; see SYNC_FEATURE_CYCLES)
-        x = _tiled(avg.average, min(n, SYNC_FEATURE_CYCLES))
-        return signal_features(x, rec.fs_hz, rec.rpm, rec.crank_deg[:x.size], band_limited=x)
-
-    shape = {c: shape_tests(band[c], base_band[c], s, record.fs_hz, record.rpm, len(ok))
-             for c in ok}
-    return record, phase, _MeasuredEvidence(
-        sensor=sensor, low_level_only=frozenset(c for c, v in checked.items()
-                                                if v.low_level_only),
-        band=band, sync=sync, base_sync=base_sync, verdicts=verdicts,
-        sync_features={c: features_of(sync[c], record) for c in ok},
-        base_sync_features={c: features_of(base_sync[c], record) for c in ok},
-        shape=shape)
-
-
-def _measured_anomaly(component: str, whole_band: Anomaly, ev: _MeasuredEvidence,
-                      phase: PhaseInfo, local_excess: str | None = None) -> Anomaly:
-    """A measured component's anomaly: the level from the statistics of its synchronous
-    part or from its own non-synchronous rise (``local_excess``), the shape (kurtosis,
-    crest factor, centroid) from the synchronous part; the ratio reported stays the
-    whole band's."""
-    v = ev.verdicts[component]
-    shape = compare_features(component, ev.sync_features[component],
-                             ev.base_sync_features[component])
-    overall_up = bool(v.overall.flag and v.overall.direction == "increase")
-    heard = sector_heard(ev.sync[component])
-    unheard = [t.label for k, t in enumerate(v.sector_tests)
-               if t.flag and t.direction == "increase" and not heard[k]]
-    if phase.reliable:
-        # a sector rise counts only where the synchronous level is above the average's
-        # own noise (evidence.SECTOR_MIN_SNR)
-        level_sectors = [k for k, t in enumerate(v.sector_tests)
-                         if t.flag and t.direction == "increase" and heard[k]]
-        amplitude = overall_up or bool(level_sectors)
-    else:  # sector verdicts withheld: the overall level alone
-        amplitude = bool(v.overall.flag and v.overall.direction == "increase")
-        level_sectors = []
-    amplitude = amplitude or local_excess is not None
-    spread = ev.shape[component].spread
-    kind = {(False, False): "none", (True, False): "amplitude",
-            (False, True): "spread", (True, True): "both"}[(amplitude, spread)]
-    sectors = set(level_sectors)
-    if spread and phase.reliable:
-        sectors.update(shape.sectors)
-    sync = ev.sync[component]
-    sync_rose = (overall_up or bool(level_sectors)) if phase.reliable else overall_up
-    level_text = ("the engine-synchronous vibration level rose" if sync_rose or not
-                  local_excess else "its own vibration off the engine orders rose")
-    head = ("no significant change from the healthy baseline" if kind == "none" else
-            {"amplitude": f"anomaly — {level_text}",
-             "spread": "anomaly — the vibration spread across frequency (spikes)",
-             "both": "anomaly — the level rose and spread across frequency"}[kind])
-    explanation = (
-        f"{component}: {head}. Whole-band RMS {whole_band.vrms_mm_s:.3f} mm/s "
-        f"({whole_band.deviation_ratio:.2f} x the baseline's); synchronous part "
-        f"{sync.sync_rms:.3f} mm/s, non-synchronous background {sync.background_rms:.3f} "
-        f"mm/s over {sync.n_cycles} cycles. Level test: {v.explanation}. Shape test, "
-        f"{ev.shape[component].explanation}."
-        + (f" Off the engine orders: {local_excess}." if local_excess else "")
-        + (f" Not counted: {', '.join(unheard)} rose within the noise left in its cycle "
-           f"average ({SECTOR_MIN_SNR:g} noise errors, or the level such noise reaches once "
-           f"in {1 / SECTOR_NOISE_ALPHA:,.0f} averages: leftover noise, not the engine)."
-           if unheard else "")
-        + ("" if phase.reliable else f" Crank phase: {phase.explanation}."))
-    return replace(whole_band, flag=kind != "none", kind=kind,
-                   sector_ratios=tuple(float(t.ratio) for t in v.sector_tests),
-                   sectors=tuple(sorted(sectors)), kurtosis_change=shape.kurtosis_change,
-                   crest_ratio=shape.crest_ratio, centroid_ratio=shape.centroid_ratio,
-                   amplitude=amplitude, spread=spread, explanation=explanation)
-
-
-def _sync_changes(found: Mapping[str, Anomaly], ev: _MeasuredEvidence,
-                  local: Mapping[str, str]) -> dict[str, float]:
-    """The level ratio source attribution compares for a measured record: the
-    synchronous level's (what the engine makes; sensor noise and ship background add to
-    every channel's whole-band ratio by their own share), except for a part flagged by
-    its own rise off the engine orders (``local``), whose change is in its whole band."""
-    out = {}
-    for c, an in found.items():
-        sync = ev.verdicts[c].overall.ratio if c in ev.verdicts else math.nan
-        if not math.isfinite(sync):
-            out[c] = an.deviation_ratio
-        else:
-            out[c] = max(sync, an.deviation_ratio) if c in local else sync
-    return out
-
-
-#: A flagged part whose level rose this many standard errors (its own and the model's
-#: discrepancy, signatures.MODEL_SD) above what the fitted fault type predicts for it is a
-#: second source, not fed by the first.
-SECOND_SOURCE_SIGMA = 3.0
-
-
-def _by_signature(found: dict[str, Anomaly], sources: dict[str, str | None],
-                  ev: _MeasuredEvidence, signatures: Sequence[Signature]
-                  ) -> tuple[dict[str, str | None], dict[str, Anomaly], Signature | None,
-                             Explanation | None]:
-    """Sources by the model's fault signatures (:mod:`enginehealth.inference.diagnosis.signatures`)
-    where one fault type fits the record's level changes clearly; else ``sources`` as
-    given, with the reason in each flagged anomaly's ``attribution``. Also the fitted
-    signature and the fit (None without a decisive fit)."""
-    judged = [c for c in found if c in ev.verdicts]
-    u = {c: ev.verdicts[c].overall.log_ratio for c in judged}
-    se = {c: ev.verdicts[c].overall.se_log for c in judged}
-    why = explain(u, se, signatures)
-    src = why.component
-    if src is None or src not in found:
-        text = f"Source by the largest change: {why.text}."
-        return sources, {c: replace(a, attribution=text) if a.flag else a
-                         for c, a in found.items()}, None, None
-    sig = next(s for s in signatures if s.fault.name == why.fault)
-    out: dict[str, str | None] = {c: None for c in found}
-    for c, a in found.items():
-        if not a.flag or c == src:
-            continue
-        # what the fit explains: its fault at its size, on top of the common gain
-        predicted = why.gain_log + sig.predict_one(why.severity, c) if c in u else 0.0
-        sd = math.hypot(se.get(c, 0.0), MODEL_SD)
-        own = c in u and (u[c] - predicted) / sd > SECOND_SOURCE_SIGMA
-        out[c] = None if own else src
-    text = f"{SIGNATURE_ATTRIBUTION}: {why.text}."
-    return out, {c: replace(a, attribution=text) if a.flag or c == src else a
-                 for c, a in found.items()}, sig, why
-
-
-#: A channel refused as implausibly low reads what the fitted fault type predicts for it
-#: when the two agree within this factor: said beside the sensor verdict.
-PREDICTED_LOW_FACTOR = 2.0
-
-
-def _low_as_predicted(component: str, ratio: float, low_level_only: bool,
-                      fit: Signature | None, why: Explanation | None) -> str:
-    """A sentence for a channel refused only as implausibly low (``low_level_only``)
-    whose level is what the record's fitted fault type predicts for it (a fatigued valve
-    spring quietens the timing gear to 0.02x at 1600 rpm), else ''."""
-    if fit is None or why is None or not low_level_only or component not in fit.log_ratios:
-        return ""
-    severity = why.severity
-    predicted = math.exp(why.gain_log + fit.predict_one(severity, component))
-    if not (math.isfinite(ratio) and ratio > 0.0
-            and abs(math.log(ratio / predicted)) <= math.log(PREDICTED_LOW_FACTOR)):
-        return ""
-    return (f" Its level ({ratio:.3g}x the baseline's) is also what the model's "
-            f"{fit.fault.name} at {severity:.2f} of the preset predicts for it "
-            f"({predicted:.3g}x), the fault that fits the other parts: if the sensor is "
-            f"sound, the {fit.fault.component.replace('_', ' ')} is the part to inspect.")
-
-
-def _promote_sources(found: dict[str, Anomaly], sources: Mapping[str, str | None],
-                     changes: Mapping[str, float] | None) -> dict[str, Anomaly]:
-    """Flag a component that is the source of a flagged neighbour's rise without a flag
-    of its own (:data:`~enginehealth.inference.diagnosis.anomaly.UNFLAGGED_SOURCE_CHANGE`): an
-    amplitude anomaly at the crank angles where the rise it passes on shows."""
-    out = dict(found)
-    for d in sorted({s for s in sources.values() if s is not None and not found[s].flag}):
-        fed = sorted(c for c, s in sources.items() if s == d)
-        ratio = (changes or {}).get(d, found[d].deviation_ratio)
-        sectors = tuple(sorted({k for c in fed for k in found[c].sectors}))
-        names = " and the ".join(c.replace("_", " ") for c in fed)
-        if found[d].attribution:  # named by the model's fault signatures
-            head = (f"{d}: anomaly — the source of the {names}'s flagged change: its own "
-                    f"level is {ratio:.2f} x the baseline's, within the level test's "
-                    "margin alone, and the pattern over the parts is this part's fault "
-                    "(see the attribution). ")
-        else:
-            head = (f"{d}: anomaly — the source of the {names}'s flagged rise: its level "
-                    f"rose {100 * (ratio - 1):.0f} % ({ratio:.2f} x the baseline's), the "
-                    "largest change in this record, though within the level test's margin "
-                    "on its own (a part passes on less than it makes). ")
-        rest = found[d].explanation.split(". ", 1)[-1]
-        out[d] = replace(found[d], flag=True, kind="amplitude", amplitude=True,
-                         sectors=sectors, explanation=head + rest)
-    return out
-
-
 def _phase_withheld(component: str, anomaly: Anomaly, level: int) -> tuple[str, str]:
     from enginehealth.inference.risk.matrix import RISK_LEVELS
 
@@ -587,18 +271,6 @@ def _phase_withheld(component: str, anomaly: Anomaly, level: int) -> tuple[str, 
 SPEED_WITHHELD = "not judged: speed not confirmed"
 
 
-def _speed_withheld_anomaly(anomaly: Anomaly) -> Anomaly:
-    """An anomaly verdict withheld because the record's speed is not confirmed: no flag,
-    the measured levels kept, the explanation saying why."""
-    return replace(anomaly, flag=False, kind="none", sectors=(), amplitude=False,
-                   spread=False, explanation=(
-                       f"{anomaly.component}: not judged against the baseline — the record "
-                       "does not show the speed it was given, so its cycles, crank angles "
-                       "and baseline are in doubt (whole-band RMS "
-                       f"{anomaly.vrms_mm_s:.3f} mm/s, {anomaly.deviation_ratio:.2f} x the "
-                       "baseline's at the speed given)."))
-
-
 def _speed_withheld(component: str, level: int) -> tuple[str, str]:
     from enginehealth.inference.risk.matrix import RISK_LEVELS
 
@@ -610,7 +282,7 @@ def _speed_withheld(component: str, level: int) -> tuple[str, str]:
 
 
 def _sensor_fault(record: VibrationRecord, component: str, f: Features, fb: Features,
-                  ev: _MeasuredEvidence | None, extra: dict[str, Any]) -> Judgement:
+                  ev: MeasuredEvidence | None, extra: dict[str, Any]) -> Judgement:
     """The judgement of a channel that failed its sensor checks: none."""
     reason = ev.sensor[component] if ev is not None else "sensor fault"
     part = component.replace("_", " ")
@@ -631,154 +303,69 @@ def _sensor_fault(record: VibrationRecord, component: str, f: Features, fb: Feat
         sector_vrms_mm_s=tuple(float(v) for v in f.sector_rms_mm_s), **extra)
 
 
-def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, VibrationRecord],
-             settings: InferenceSettings, knowledge: Knowledge | None = None,
-             thresholds: AnomalyThresholds = DEFAULT_THRESHOLDS,
-             signatures: SignatureLibrary | None = None) -> Diagnosis:
-    """Judge every component of every record against its healthy baseline.
-
-    Parameters
-    ----------
-    records : sequence of VibrationRecord
-        The records to judge, in report order; names must be unique.
-    baselines : mapping of str to VibrationRecord
-        For each record's name, the healthy record at the same speed and sample rate (a
-        healthy scenario maps to itself); it must have every component the record has.
-    settings : InferenceSettings
-        Zone table (``.zone_table``) and component likelihoods (``.likelihood``).
-    knowledge : Knowledge, optional
-        FMEA knowledge; the packaged file by default.
-    thresholds : AnomalyThresholds
-        Anomaly thresholds (see :mod:`enginehealth.inference.diagnosis.anomaly`).
-    signatures : SignatureLibrary, optional
-        The model's fault signatures: with them, the source of a measured record's
-        anomalies is the part of the fault type that fits its level changes where one
-        fits clearly (:mod:`enginehealth.inference.diagnosis.signatures`); without, and where none
-        fits, the largest change is the source.
-
-    Returns
-    -------
-    Diagnosis
-
-    Raises
-    ------
-    InputError
-        No records, duplicate names, a missing baseline, a baseline at another speed or
-        sample rate, or one without a component the record has.
-    """
-    from enginehealth.inference.risk.impact import impact, impact_system
-    from enginehealth.inference.risk.matrix import RISK_LEVELS, risk, risk_system
+def judge_record(record: VibrationRecord, features: Mapping[str, Features],
+                 base_features: Mapping[str, Features], ev: MeasuredEvidence | None,
+                 phase: PhaseInfo, attribution: Attribution, knowledge: Knowledge,
+                 settings: InferenceSettings, fuzzy_impact: FuzzyImpact,
+                 fuzzy_risk: FuzzyRisk) -> list[Judgement]:
+    """The judgement of every component of one record, in its components' order: zone,
+    impact, likelihood, risk, the failure mode and the action from its attributed anomaly
+    (``attribution``), or none for a channel that failed its sensor checks. ``ev`` is a
+    measured record's evidence (None for a simulation); ``fuzzy_impact`` and
+    ``fuzzy_risk`` the systems :func:`impact` and :func:`risk` use (for the fired
+    rules)."""
+    from enginehealth.inference.risk.impact import impact
+    from enginehealth.inference.risk.matrix import RISK_LEVELS, risk
     from enginehealth.inference.risk.zones import zone_of
 
-    _check_inputs(records, baselines)
-    knowledge = knowledge if knowledge is not None else load_knowledge()
-    fuzzy_impact = impact_system(settings.zone_table)  # the systems impact() and risk() use
-    fuzzy_risk = risk_system()
-
-    features: dict[str, dict[str, Features]] = {}
-    bands: dict[str, dict[str, np.ndarray]] = {}
-
-    def featured(rec: VibrationRecord, band: dict[str, np.ndarray] | None = None) -> None:
-        if rec.name not in features:
-            bands[rec.name] = band if band is not None else band_limited(rec)
-            features[rec.name] = _features(rec, bands[rec.name])
-
-    for base in {b.name: b for b in baselines.values()}.values():
-        featured(base)
-    judged: list[VibrationRecord] = []
-    phase: dict[str, PhaseInfo] = {}
-    measured: dict[str, _MeasuredEvidence] = {}
-    for r in records:
-        base = baselines[r.name]
-        if is_measured(r):
-            r, phase[r.name], measured[r.name] = _measured_evidence(
-                r, base, bands[base.name], features[base.name])
-        else:
-            phase[r.name] = KNOWN_PHASE
-        judged.append(r)
-        featured(r, measured[r.name].band if r.name in measured else None)
-
-    judgements: list[Judgement] = []
-    for r in judged:
-        base = baselines[r.name]
-        ev = measured.get(r.name)
-        ok = [c for c in r.components if ev is None or ev.sensor[c] == "ok"]
-        found = {c: compare_features(c, features[r.name][c], features[base.name][c],
-                                     thresholds) for c in ok}
+    r = record
+    found, sources = attribution.anomalies, attribution.sources
+    fit, why = attribution.fit, attribution.why
+    out: list[Judgement] = []
+    for c in r.components:
+        f, fb = features[c], base_features[c]
+        vrms = f.vrms_mm_s
+        extra: dict[str, Any] = {}
         if ev is not None:
-            local = background_excess(
-                {c: ev.sync[c] for c in ok}, {c: features[base.name][c].vrms_mm_s for c in ok},
-                {c: features[r.name][c].vrms_mm_s for c in ok}, r.fs_hz, r.rpm) \
-                if phase[r.name].reliable else {}
-            found = {c: _measured_anomaly(c, found[c], ev, phase[r.name], local.get(c))
-                     for c in ok}
-            if phase[r.name] == SPEED_NOT_CONFIRMED:
-                found = {c: _speed_withheld_anomaly(a) for c, a in found.items()}
-        else:
-            local = {}
-        changes = _sync_changes(found, ev, local) if ev is not None else None
-        sources = attribute_sources(found, changes=changes,
-                                    unflagged_min_change=UNFLAGGED_SOURCE_CHANGE)
-        fit, why = None, None
-        if ev is not None and signatures is not None and any(a.flag for a in found.values()):
-            sources, found, fit, why = _by_signature(found, sources, ev,
-                                                     signatures.at(r.rpm))
-        found = _promote_sources(found, sources, changes)
-        for c in r.components:
-            f, fb = features[r.name][c], features[base.name][c]
-            vrms = f.vrms_mm_s
-            extra: dict[str, Any] = {}
-            if ev is not None:
-                extra = {"sensor_check": ev.sensor[c], "statistic": ev.statistic(c),
-                         "sync_vrms_mm_s": ev.sync[c].sync_rms if c in ev.sync else math.nan,
-                         "background_vrms_mm_s": (ev.sync[c].background_rms
-                                                  if c in ev.sync else math.nan)}
-            if c not in found:  # a sensor fault: not judged
-                j = _sensor_fault(r, c, f, fb, ev, extra)
-                note = _low_as_predicted(c, f.vrms_mm_s / fb.vrms_mm_s if fb.vrms_mm_s > 0
-                                         else math.nan, ev is not None
-                                         and c in ev.low_level_only, fit, why)
-                if note:
-                    j = replace(j, action=j.action + note, anomaly=replace(
-                        j.anomaly, explanation=j.anomaly.explanation + note))
-                judgements.append(j)
-                continue
-            like = likelihood_of(c, settings)
-            imp = float(np.asarray(impact(np.array([vrms]), zones=settings.zone_table))[0])
-            score_a, level_a = risk(np.array([imp]), np.array([like]))
-            score, level = float(np.asarray(score_a)[0]), int(np.asarray(level_a)[0])
-            an, source = found[c], sources[c]
-            match = knowledge.match(c, an.kind, an.sectors) if an.flag and not source else None
-            mode, action = action_for(c, an, source, match, level)
-            if an.flag and not source and not phase[r.name].reliable:
-                match = None
-                mode, action = _phase_withheld(c, an, level)
-            if phase[r.name] == SPEED_NOT_CONFIRMED:
-                mode, action = _speed_withheld(c, level)
-            fired = [("impact", name, s)
-                     for name, s in _fired(fuzzy_impact.rule_strengths(np.array([vrms])))]
-            fired += [("risk", name, s) for name, s in
-                      _fired(fuzzy_risk.rule_strengths(np.array([imp]), np.array([like])))]
-            judgements.append(Judgement(
-                record=r.name, component=c, rpm=float(r.rpm), vrms_mm_s=vrms,
-                zone=zone_of(vrms, settings.zone_table), impact=imp, likelihood=like,
-                risk_score=score, risk_level=level, risk_label=RISK_LEVELS[level].label,
-                baseline_vrms_mm_s=fb.vrms_mm_s, anomaly=an, transmitted_from=source,
-                match=match, failure_mode=mode, action=action,
-                sector_vrms_mm_s=tuple(float(v) for v in f.sector_rms_mm_s),
-                fired_rules=tuple(fired), **extra))
-
-    every = list(judged) + [baselines[r.name] for r in records]
-    traces = {rec.name: level_traces(rec, settings, bands[rec.name])
-              for rec in {rec.name: rec for rec in every}.values()}
-    return Diagnosis(
-        judgements=tuple(judgements),
-        baseline_of={r.name: baselines[r.name].name for r in records},
-        components_of={r.name: r.components for r in records},
-        traces=traces, knowledge=knowledge, thresholds=thresholds, settings=settings,
-        phase=phase, aligned={r.name: r for r in judged},
-        gain={name: uniform_gain(ev.sync, ev.base_sync) for name, ev in measured.items()
-              if phase[name].reliable})
+            extra = {"sensor_check": ev.sensor[c], "statistic": ev.statistic(c),
+                     "sync_vrms_mm_s": ev.sync[c].sync_rms if c in ev.sync else math.nan,
+                     "background_vrms_mm_s": (ev.sync[c].background_rms
+                                              if c in ev.sync else math.nan)}
+        if c not in found:  # a sensor fault: not judged
+            j = _sensor_fault(r, c, f, fb, ev, extra)
+            note = low_as_predicted(c, f.vrms_mm_s / fb.vrms_mm_s if fb.vrms_mm_s > 0
+                                    else math.nan, ev is not None
+                                    and c in ev.low_level_only, fit, why)
+            if note:
+                j = replace(j, action=j.action + note, anomaly=replace(
+                    j.anomaly, explanation=j.anomaly.explanation + note))
+            out.append(j)
+            continue
+        like = likelihood_of(c, settings)
+        imp = float(np.asarray(impact(np.array([vrms]), zones=settings.zone_table))[0])
+        score_a, level_a = risk(np.array([imp]), np.array([like]))
+        score, level = float(np.asarray(score_a)[0]), int(np.asarray(level_a)[0])
+        an, source = found[c], sources[c]
+        match = knowledge.match(c, an.kind, an.sectors) if an.flag and not source else None
+        mode, action = action_for(c, an, source, match, level)
+        if an.flag and not source and not phase.reliable:
+            match = None
+            mode, action = _phase_withheld(c, an, level)
+        if phase == SPEED_NOT_CONFIRMED:
+            mode, action = _speed_withheld(c, level)
+        fired = [("impact", name, s)
+                 for name, s in _fired(fuzzy_impact.rule_strengths(np.array([vrms])))]
+        fired += [("risk", name, s) for name, s in
+                  _fired(fuzzy_risk.rule_strengths(np.array([imp]), np.array([like])))]
+        out.append(Judgement(
+            record=r.name, component=c, rpm=float(r.rpm), vrms_mm_s=vrms,
+            zone=zone_of(vrms, settings.zone_table), impact=imp, likelihood=like,
+            risk_score=score, risk_level=level, risk_label=RISK_LEVELS[level].label,
+            baseline_vrms_mm_s=fb.vrms_mm_s, anomaly=an, transmitted_from=source,
+            match=match, failure_mode=mode, action=action,
+            sector_vrms_mm_s=tuple(float(v) for v in f.sector_rms_mm_s),
+            fired_rules=tuple(fired), **extra))
+    return out
 
 
 __all__ = [
@@ -788,7 +375,7 @@ __all__ = [
     "Diagnosis",
     "Judgement",
     "action_for",
-    "diagnose",
+    "judge_record",
     "level_traces",
     "likelihood_of",
 ]

@@ -193,7 +193,7 @@ def _sync_level(record: Any, component: str) -> float:  # noqa: ANN401
 @dataclass
 class SignatureLibrary:
     """Signatures built within one job, by (rounded speed, load): pass one to every
-    :func:`~enginehealth.inference.diagnosis.judgement.diagnose` call of a job so each set is
+    :func:`~enginehealth.inference.diagnosis.pipeline.diagnose` call of a job so each set is
     simulated once. Not shared between jobs (no module state)."""
 
     params: Any = None

@@ -572,7 +572,7 @@ def assess_likelihood(diagnosis: Diagnosis, settings: LifeSettings,
     Parameters
     ----------
     diagnosis : Diagnosis
-        From :func:`enginehealth.inference.diagnosis.judgement.diagnose`.
+        From :func:`enginehealth.inference.diagnosis.pipeline.diagnose`.
     settings : LifeSettings
         Hours, history, life models, horizon and Monte Carlo settings.
     level_samples : mapping of (record, component) to array_like, optional
