@@ -501,7 +501,7 @@ def prepare(sim: Any, fs_hz: float = LOGGER_FS_HZ) -> Prepared:
     from scipy.interpolate import make_interp_spline
 
     from enginehealth import COMPONENTS
-    from enginehealth.inference.metrics import velocity_rms
+    from enginehealth.signals.metrics import velocity_rms
 
     acc = np.column_stack([sim.acceleration_m_s2[c] for c in COMPONENTS])
     acc = _anti_alias(acc, sim.fs_hz, ANTI_ALIAS_FRACTION * min(fs_hz, sim.fs_hz))
@@ -603,7 +603,7 @@ class Outcome:
 
 def judge_rows(spec: RecordSpec, rows: Any) -> Outcome:
     """An outcome from a record's summary rows (``SUMMARY_COLUMNS``)."""
-    from enginehealth.inference.zones import zone_index
+    from enginehealth.inference.risk.zones import zone_index
 
     ratio = {r.component: r.vrms_mm_s / r.baseline_vrms_mm_s if r.baseline_vrms_mm_s > 0
              else math.inf for r in rows.itertuples()}
@@ -644,7 +644,7 @@ class SharedModel:
 def shared_model(runtime: Any, load: float, shared: dict[float, SharedModel]
                  ) -> SharedModel:
     """The :class:`SharedModel` of ``load`` in ``shared`` (created on first use)."""
-    from enginehealth.inference.signatures import SignatureLibrary
+    from enginehealth.inference.diagnosis.signatures import SignatureLibrary
     from enginehealth.jobs.assess import BaselineCache
 
     if load not in shared:
@@ -792,7 +792,7 @@ class Rates:
 
 def mode_names() -> dict[str, frozenset[str]]:
     """Component -> names of its FMEA failure modes (the packaged knowledge)."""
-    from enginehealth.inference.knowledge import load_knowledge
+    from enginehealth.inference.risk.knowledge import load_knowledge
 
     return {c: frozenset(m.name for m in ck.modes)
             for c, ck in load_knowledge().components.items()}

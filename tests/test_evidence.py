@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import scipy.signal as ss
 
-from enginehealth.inference.evidence import (
+from enginehealth.inference.diagnosis.evidence import (
     BACKGROUND_MIN_CENTROID_HZ,
     LOCAL_LOW_MIN_RATIO,
     SECTOR_MIN_SNR,
@@ -26,7 +26,7 @@ from enginehealth.inference.evidence import (
     sensor_verdict,
     uniform_gain,
 )
-from enginehealth.inference.synchronous import synchronous_average
+from enginehealth.inference.diagnosis.synchronous import synchronous_average
 from enginehealth.signals.record import VibrationRecord
 
 S, N, FS, RPM = 256, 30, 256 * 1600.0 / 120.0, 1600.0
@@ -139,7 +139,7 @@ def test_a_common_gain_is_found_through_the_noise_of_a_short_average():
 def _integrated_noise(seed: int, S: int, N: int, fs: float, rpm: float) -> np.ndarray:
     """White acceleration noise integrated to velocity and band-limited like a record:
     its power sits at the ISO band's 10-Hz edge, near the first cycle harmonics."""
-    from enginehealth.inference.metrics import band_limit
+    from enginehealth.signals.metrics import band_limit
 
     acc = np.random.default_rng(seed).standard_normal(S * N)
     V = np.fft.rfft(acc)

@@ -13,14 +13,14 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from enginehealth import COMPONENTS
-from enginehealth.inference.anomaly import (
+from enginehealth.inference.diagnosis.anomaly import (
     DEFAULT_THRESHOLDS,
     Features,
     compare_features,
     sector_flag_levels,
 )
+from enginehealth.inference.risk.zones import ZONE_TABLES
 from enginehealth.inference.settings import InferenceSettings
-from enginehealth.inference.zones import ZONE_TABLES
 from enginehealth.jobs.assess import assess_records
 from enginehealth.jobs.scoring import assess_results
 from enginehealth.reports import figures

@@ -11,7 +11,7 @@ judged does not depend on how the stream arrives; each *window* (default
 has that many between pulses) becomes a record and gets exactly the judgement of
 ``enginehealth assess``: :func:`~enginehealth.measurement.processing.analyse_record`,
 :func:`~enginehealth.jobs.assess.raw_sensor_checks`, :func:`~enginehealth.jobs.assess.record_of`
-and :func:`~enginehealth.inference.diagnosis.diagnose` against the baseline (the model's
+and :func:`~enginehealth.inference.diagnosis.pipeline.diagnose` against the baseline (the model's
 healthy engine at the speed, :func:`~enginehealth.jobs.assess.model_baseline`, or a
 fingerprint or earlier record). Each window is one *update* line; a change of a
 component's state is an *event* line (:func:`line_schema` is the JSON Schema of both).
@@ -73,7 +73,7 @@ import numpy as np
 from enginehealth import COMPONENTS, cycle
 from enginehealth.errors import ConfigError, InputError
 from enginehealth.fileio import atomic_file
-from enginehealth.inference.anomaly import DEFAULT_THRESHOLDS
+from enginehealth.inference.diagnosis.anomaly import DEFAULT_THRESHOLDS
 from enginehealth.jobs.project import Project
 from enginehealth.measurement.records import Channel, Record
 from enginehealth.measurement.stream import Block, Layout
@@ -424,7 +424,7 @@ class StreamMonitor:
                  settings: MonitorSettings | None = None, runtime: Runtime | None = None,
                  load: float | None = None, name: str = "stream",
                  emit: Callable[[dict[str, Any]], None] = lambda line: None) -> None:
-        from enginehealth.inference.knowledge import load_knowledge
+        from enginehealth.inference.risk.knowledge import load_knowledge
 
         self.layout, self.fs_hz, self.project = layout, float(fs_hz), project
         self.rpm_given, self.baseline_path = rpm, baseline
@@ -652,7 +652,10 @@ class StreamMonitor:
                                     self.runtime, self.load)
             rec, label = res.record, f"{res.scenario} (the model's healthy engine)"
         else:
-            from enginehealth.inference.fingerprint import is_fingerprint, load_fingerprint
+            from enginehealth.inference.diagnosis.fingerprint import (
+                is_fingerprint,
+                load_fingerprint,
+            )
             from enginehealth.measurement.records import read_record
 
             if is_fingerprint(path):
@@ -680,7 +683,7 @@ class StreamMonitor:
         return self.base
 
     def _update(self, win: np.ndarray, start: int, rpm: float) -> None:
-        from enginehealth.inference.diagnosis import diagnose
+        from enginehealth.inference.diagnosis.pipeline import diagnose
         from enginehealth.jobs.assess import phase_source, raw_sensor_checks, record_of
         from enginehealth.measurement.processing import analyse_record
 
@@ -750,7 +753,7 @@ class StreamMonitor:
         """Feed one window's judgement of component ``c`` (the fields of an update's
         ``components.<c>``) through the hysteresis; emit an event for each state that
         changes; return the debounced states."""
-        from enginehealth.inference.zones import ZONE_NAMES, get_zone_table
+        from enginehealth.inference.risk.zones import ZONE_NAMES, get_zone_table
 
         st = self.states.setdefault(c, {k: Debounced() for k in NORMAL})
         s = self.settings

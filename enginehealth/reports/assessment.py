@@ -1,7 +1,7 @@
-"""Assessment tables: a :class:`~enginehealth.inference.diagnosis.Diagnosis` as the
+"""Assessment tables: a :class:`~enginehealth.inference.diagnosis.judgement.Diagnosis` as the
 frames and lookups the report writer prints.
 
-The judgement is made in :mod:`enginehealth.inference.diagnosis`; here it is only laid
+The judgement is made in :mod:`enginehealth.inference.diagnosis.judgement`; here it is only laid
 out. The summary table (:attr:`Assessment.summary`) has exactly the columns of
 :data:`SUMMARY_COLUMNS`, one row per record and judged component in the order given.
 Its ``anomaly`` column is a bool (``True`` / ``False`` in CSV, read back as bool by
@@ -26,11 +26,11 @@ import pandas as pd
 
 from enginehealth import COMPONENTS
 from enginehealth.cycle import sector_width_deg
-from enginehealth.inference.anomaly import Anomaly, AnomalyThresholds
-from enginehealth.inference.diagnosis import Diagnosis, Judgement
-from enginehealth.inference.evidence import PhaseInfo
-from enginehealth.inference.knowledge import Knowledge, Match
-from enginehealth.inference.likelihood import LikelihoodAssessment
+from enginehealth.inference.diagnosis.anomaly import Anomaly, AnomalyThresholds
+from enginehealth.inference.diagnosis.evidence import PhaseInfo
+from enginehealth.inference.diagnosis.judgement import Diagnosis, Judgement
+from enginehealth.inference.risk.knowledge import Knowledge, Match
+from enginehealth.inference.risk.likelihood import LikelihoodAssessment
 from enginehealth.inference.settings import InferenceSettings
 
 #: The summary's columns, a contract with downstream scripts and the golden regression.
@@ -76,7 +76,7 @@ class Assessment:
     sectors : dict[str, DataFrame]
         Per record: the columns of :func:`sector_columns` (NaN where not measured).
     traces : dict[str, DataFrame]
-        :attr:`Diagnosis.traces <enginehealth.inference.diagnosis.Diagnosis.traces>`,
+        :attr:`Diagnosis.traces <enginehealth.inference.diagnosis.judgement.Diagnosis.traces>`,
         rounded like the tables.
     rules : DataFrame
         The fuzzy rules that fired at each component's RMS: ``scenario, component,
@@ -190,7 +190,7 @@ def _likelihood_columns(likelihood: LikelihoodAssessment | None, record: str,
 def tabulate(diagnosis: Diagnosis, likelihood: LikelihoodAssessment | None = None
              ) -> Assessment:
     """Lay a diagnosis out as the report's tables (rounded, column contract);
-    ``likelihood`` (:func:`~enginehealth.inference.likelihood.assess_likelihood`, whose
+    ``likelihood`` (:func:`~enginehealth.inference.risk.likelihood.assess_likelihood`, whose
     ``diagnosis`` this should be) fills the likelihood-reason and risk-spread columns."""
     rows: list[dict[str, Any]] = []
     rule_rows: list[dict[str, Any]] = []

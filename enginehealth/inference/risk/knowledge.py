@@ -4,7 +4,7 @@ The knowledge lives in ``enginehealth/reports/fmea_knowledge.toml`` (its header 
 the layout); :func:`load_knowledge` reads it, checks every key and value, and can extend
 it with a user's file of the same layout. :meth:`Knowledge.match` picks the failure mode
 whose vibration signature best fits an anomaly found against the healthy baseline
-(:mod:`enginehealth.inference.anomaly`).
+(:mod:`enginehealth.inference.diagnosis.anomaly`).
 
 Matching
 --------
@@ -40,7 +40,7 @@ from enginehealth.errors import ConfigError
 
 #: The packaged knowledge file. It stays in ``enginehealth/reports/``, the place reports
 #: print and users' configs name, although its matching lives here.
-DEFAULT_KNOWLEDGE_PATH = Path(__file__).parent.parent / "reports" / "fmea_knowledge.toml"
+DEFAULT_KNOWLEDGE_PATH = Path(__file__).parents[2] / "reports" / "fmea_knowledge.toml"
 
 #: Signature kinds: overall RMS rise, spectral spread (kurtosis, crest factor, spikes), both.
 KINDS: tuple[str, ...] = ("amplitude", "spread", "both")
