@@ -30,6 +30,7 @@ from enginehealth.model.runtime import Runtime, cvodes_options
 from enginehealth.model.scenarios import PRESETS
 from enginehealth.model.settings import SimulationSettings
 from enginehealth.model.simulate import evaluate, integrate_cycles, scenario_vector, simulate
+from enginehealth.model.trajectories import ENV_TRAJECTORY_CACHE
 from enginehealth.signals.metrics import velocity_rms
 
 SAMPLES = 600  # 1.2 deg: enough to compare states, short to integrate
@@ -97,7 +98,8 @@ def test_chained_iso_rms_agrees_with_the_whole_grid_call_at_the_default_toleranc
         assert ours == pytest.approx(theirs, rel=1e-3), c
 
 
-def test_a_longer_warmup_is_the_same_run_continued():
+def test_a_longer_warmup_is_the_same_run_continued(monkeypatch):
+    monkeypatch.setenv(ENV_TRAJECTORY_CACHE, "0")  # two integrations, not one read back
     rt = Runtime()
     sc = PRESETS["crankshaft-fault"]
     two = simulate(sc, settings=SimulationSettings(cycles=2, warmup_cycles=0), runtime=rt)
@@ -112,6 +114,7 @@ def test_a_longer_warmup_is_the_same_run_continued():
 def test_cold_compile_cache_hit_and_interpreter_give_the_same_bits(tmp_path, monkeypatch):
     monkeypatch.setenv(comp.ENV_CACHE_DIR, str(tmp_path / "cache"))
     monkeypatch.setenv(comp.ENV_JIT, "1")
+    monkeypatch.setenv(ENV_TRAJECTORY_CACHE, "0")  # the compile cache's hit, not a kept run
     settings = SimulationSettings(cycles=1, warmup_cycles=1)
     sc = PRESETS["piston-fault"]
     cold = simulate(sc, settings=settings)  # a new Runtime: compiles into the empty cache

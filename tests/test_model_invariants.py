@@ -28,6 +28,7 @@ from enginehealth.model.parameters import ParameterSet
 from enginehealth.model.scenarios import PRESETS
 from enginehealth.model.settings import SimulationSettings
 from enginehealth.model.simulate import integrate_time, simulate
+from enginehealth.model.trajectories import ENV_TRAJECTORY_CACHE
 
 SHORT = SimulationSettings(cycles=3, warmup_cycles=2)
 HEALTHY = ("low-rpm", "medium-rpm", "high-rpm")  # increasing speed
@@ -185,7 +186,8 @@ def test_low_rpm_reaches_a_periodic_steady_state(results):
         assert np.max(np.abs(v[-n:] - v[-2 * n:-n])) < 1e-2 * np.max(np.abs(v)), c
 
 
-def test_identical_inputs_give_identical_arrays():
+def test_identical_inputs_give_identical_arrays(monkeypatch):
+    monkeypatch.setenv(ENV_TRAJECTORY_CACHE, "0")  # two integrations, not one read back
     settings = SimulationSettings(cycles=1, warmup_cycles=0)
     a = simulate(PRESETS["piston-fault"], settings=settings)
     b = simulate(PRESETS["piston-fault"], settings=settings)

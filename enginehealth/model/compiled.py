@@ -229,7 +229,7 @@ def _jit_options(compiler: str, directory: Path) -> dict[str, Any]:
                             "flags": list(COMPILER_FLAGS), "directory": f"{directory}{os.sep}"}}
 
 
-def _trust_problem(path: Path, directory: bool) -> str | None:
+def trust_problem(path: Path, directory: bool) -> str | None:
     """Why ``path`` is not to be trusted (None: it is): it must be a real directory
     (``directory``) or regular file, owned by the current user, not writable by group or
     others."""
@@ -248,25 +248,26 @@ def _trust_problem(path: Path, directory: bool) -> str | None:
     return None
 
 
-def _cache_root() -> Path | None:
-    """The cache directory, created (mode 0700) and checked; None (warned) when there is
-    none or it is not trusted."""
+def cache_root(warn: bool = True) -> Path | None:
+    """The cache directory, created (mode 0700) and checked; None (warned, unless
+    ``warn`` is false) when there is none or it is not trusted."""
+    say = _warn if warn else (lambda message: None)
     directory = cache_dir()
     if directory is None:
-        _warn(f"no usable home directory (HOME={os.environ.get('HOME', '')!r}) for the "
-              f"compiled-model cache; set {ENV_CACHE_DIR}; {_INTERPRETED}")
+        say(f"no usable home directory (HOME={os.environ.get('HOME', '')!r}) for the "
+            f"compiled-model cache; set {ENV_CACHE_DIR}; {_INTERPRETED}")
         return None
     try:
         directory.mkdir(mode=0o700, parents=True, exist_ok=True)
         root = Path(os.path.realpath(directory))
     except OSError as exc:
-        _warn(f"cannot create the compiled-model cache {directory} ({exc}); set "
-              f"{ENV_CACHE_DIR} to a writable directory; {_INTERPRETED}")
+        say(f"cannot create the compiled-model cache {directory} ({exc}); set "
+            f"{ENV_CACHE_DIR} to a writable directory; {_INTERPRETED}")
         return None
-    problem = _trust_problem(root, directory=True)
+    problem = trust_problem(root, directory=True)
     if problem:
-        _warn(f"the compiled-model cache {root} is not trusted ({problem}); use a directory "
-              f"of your own (chmod go-w, or set {ENV_CACHE_DIR}); {_INTERPRETED}")
+        say(f"the compiled-model cache {root} is not trusted ({problem}); use a directory "
+            f"of your own (chmod go-w, or set {ENV_CACHE_DIR}); {_INTERPRETED}")
         return None
     return root
 
@@ -332,7 +333,7 @@ def _plain_name(name: Any) -> bool:
 def _entry_problem(entry: Path) -> str | None:
     """Why the entry cannot be loaded (None: it can); ``"absent"`` for an entry with no
     manifest and nothing but what a loaded or fresh entry holds besides it."""
-    problem = _trust_problem(entry, directory=True)
+    problem = trust_problem(entry, directory=True)
     if problem:
         return problem
     manifest_path = entry / MANIFEST_FILE
@@ -340,7 +341,7 @@ def _entry_problem(entry: Path) -> str | None:
         left = [p.name for p in entry.iterdir()
                 if p.name != LOCK_FILE and not p.name.startswith("jit_tmp")]
         return f"incomplete, no manifest ({', '.join(sorted(left))})" if left else "absent"
-    problem = _trust_problem(manifest_path, directory=False)
+    problem = trust_problem(manifest_path, directory=False)
     if problem:
         return problem
     try:
@@ -360,7 +361,7 @@ def _entry_problem(entry: Path) -> str | None:
         return f"{MANIFEST_FILE} is not a manifest of format {MANIFEST_FORMAT}"
     for name, digest in files.items():
         path = entry / name
-        problem = _trust_problem(path, directory=False)
+        problem = trust_problem(path, directory=False)
         if problem:
             return problem
         try:
@@ -584,7 +585,7 @@ def compiled(name: str, key: str, build: Callable[[dict[str, Any]], ca.Function]
     if not hasattr(os, "fork"):
         _warn(f"compiling needs os.fork, which this platform lacks; {_INTERPRETED}")
         return build({})
-    root = _cache_root()
+    root = cache_root()
     if root is None:
         return build({})
     options_text = json.dumps(_jit_options(compiler, Path("<entry>")), sort_keys=True)
@@ -593,7 +594,7 @@ def compiled(name: str, key: str, build: Callable[[dict[str, Any]], ca.Function]
     entry = root / f"{name}-{digest}"
     try:
         entry.mkdir(mode=0o700, exist_ok=True)
-        problem = _trust_problem(entry, directory=True)
+        problem = trust_problem(entry, directory=True)
         if problem:  # the cache directory is ours, so the entry can go
             _warn(f"compiled-model cache entry {entry} failed its check ({problem}); "
                   "compiling it again")

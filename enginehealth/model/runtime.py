@@ -149,6 +149,7 @@ class Runtime:
         self._output_maps: OrderedDict[int, ca.Function] = OrderedDict()
         self._outputs: ca.Function | None = None
         self._derived: OrderedDict[str, ca.Function] = OrderedDict()
+        self._model_id: str | None = None
 
     # a worker gets an empty runtime and builds (or loads from disk) what it needs
     def __getstate__(self) -> dict[str, Any]:
@@ -166,6 +167,13 @@ class Runtime:
             with signals_deferred():
                 self._model = EngineModel()
         return self._model
+
+    def model_id(self) -> str:
+        """Hash of the model's right-hand side (its serialised expression graph): what
+        a result kept on disk was computed with (computed once)."""
+        if self._model_id is None:
+            self._model_id = fingerprint(BUILD_VERSION, self.model().rhs.serialize())
+        return self._model_id
 
     def integrator(self, settings: SimulationSettings) -> ca.Function:
         """The one-cycle CVODES integrator for ``settings`` (:func:`build_cycle_integrator`;

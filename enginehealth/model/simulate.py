@@ -32,6 +32,7 @@ import numpy as np
 from enginehealth import COMPONENTS
 from enginehealth.cycle import cycle_period_s
 from enginehealth.errors import SolverError
+from enginehealth.model import trajectories
 from enginehealth.model.engine import EngineModel
 from enginehealth.model.friction import cycle_performance, operating_friction
 from enginehealth.model.parameters import ParameterSet
@@ -46,11 +47,16 @@ CVODES_COUNTERS = ("nsteps", "nfevals", "nlinsetups")
 
 
 def integrate_cycles(runtime: Runtime, settings: SimulationSettings, p: np.ndarray,
-                     x0: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, int]]:
+                     x0: np.ndarray | None = None, *, keep: bool = False
+                     ) -> tuple[np.ndarray, dict[str, int]]:
     """States at every sample of ``warmup_cycles + cycles`` cycles from ``x0``.
 
     One call of the one-cycle integrator per cycle ``k = 0, 1, ...`` with parameters
-    ``(p, k)``, each from the last state of the cycle before.
+    ``(p, k)``, each from the last state of the cycle before. With ``keep`` the result
+    is read from the trajectory cache when it holds it, and kept there when not
+    (:mod:`enginehealth.model.trajectories`; the same bits either way): for runs that
+    recur (baselines, signature and fault-size libraries, presets, sweep points), not
+    for one-off trial points of a fit.
 
     Parameters
     ----------
@@ -82,6 +88,13 @@ def integrate_cycles(runtime: Runtime, settings: SimulationSettings, p: np.ndarr
     x = np.zeros(n_states) if x0 is None else np.asarray(x0, dtype=float)
     n = settings.samples_per_cycle
     n_cycles = settings.warmup_cycles + settings.cycles
+    key = None
+    if keep:
+        key = trajectories.trajectory_key(runtime.model_id(), settings.integrator_key(),
+                                          n_cycles, p, x)
+        found = trajectories.load(key, (n_states, n_cycles * n), CVODES_COUNTERS)
+        if found is not None:
+            return found
     xf = np.empty((n_states, n_cycles * n))
     totals = dict.fromkeys(CVODES_COUNTERS, 0)
     pk = np.append(np.asarray(p, dtype=float), 0.0)
@@ -92,6 +105,8 @@ def integrate_cycles(runtime: Runtime, settings: SimulationSettings, p: np.ndarr
         x = block[:, -1]
         for name in CVODES_COUNTERS:
             totals[name] += int(stats.get(name, 0))
+    if key is not None:
+        trajectories.save(key, xf, totals)
     return xf, totals
 
 
@@ -198,7 +213,7 @@ def simulate(scenario: Scenario, params: ParameterSet | None = None,
     runtime.integrator(settings)  # built or loaded outside the timed integration
     start = time.perf_counter()
     try:
-        xf, stats = integrate_cycles(runtime, settings, p, x0)
+        xf, stats = integrate_cycles(runtime, settings, p, x0, keep=True)
     except RuntimeError as exc:
         raise SolverError(
             f"scenario {scenario.name!r}: CVODES failed ({_short(exc)}); hint: raise "
