@@ -770,3 +770,46 @@ def test_a_stream_with_nothing_judged_exits_1_and_says_why():
     assert "stdin: nothing was judged" in err and "a window needs" in err
     stop = _events(res.stdout)[-1]
     assert stop["kind"] == "stop" and "nothing was judged" in stop["reason"]
+
+
+# --------------------------------------------------------------------------------------
+# a followed file truncated or replaced (issue 26 item 7)
+# --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("how", ["in place", "replaced"])
+def test_a_followed_file_rewritten_is_a_restart_event_and_judged_again(sims, runtime,
+                                                                      tmp_path, how):
+    """The logger rewrites the file the monitor follows (in place and longer, or a new
+    file by rename) after the monitor judged the first: a restart event naming the file,
+    the window starts again, and the new file's windows are judged (before: nothing of
+    it read, or its rows spliced on at the old position with no event)."""
+    names, data = stream_columns([sims["medium-rpm"]] * 2)
+    path = tmp_path / "live.csv"
+    path.write_bytes(csv_bytes(names, data))
+    lines: list[dict] = []
+    worker = threading.Thread(target=lambda: monitor(
+        str(path), runtime=runtime, rpm=RPM, idle_timeout_s=1.5, emit=lines.append),
+        daemon=True)
+    worker.start()
+    deadline = time.monotonic() + 60
+    while not [x for x in lines if x["type"] == "update"] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    n_first = len([x for x in lines if x["type"] == "update"])
+    assert n_first
+    second = csv_bytes(*stream_columns([sims["medium-rpm"]] * 2, seed=2))  # other noise
+    if how == "in place":
+        path.write_bytes(second)
+    else:
+        (tmp_path / "next.csv").write_bytes(second)
+        (tmp_path / "next.csv").replace(path)
+    worker.join(60)
+    assert not worker.is_alive()
+    validate(lines)
+    kinds = [x["kind"] for x in lines if x["type"] == "event"]
+    restart = [x for x in lines if x.get("kind") == "restart"]
+    assert len(restart) == 1 and str(path) in restart[0]["reason"], kinds
+    assert "gap" not in kinds and "malformed" not in kinds, kinds
+    after = [x for x in lines[lines.index(restart[0]):] if x["type"] == "update"]
+    # the whole second file is judged from its start: the windows of a fresh run of it
+    assert len(after) == 2 and after[0]["window"]["start_s"] == restart[0]["time_s"]
+    assert not [x for x in lines if x["type"] == "event" and x["kind"] in STATE_KINDS]

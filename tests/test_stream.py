@@ -154,3 +154,69 @@ def test_a_stream_that_stalls_inside_a_line_drops_that_line(tmp_path):
     assert src.stalled_s is not None and src.stalled_s >= 0.2
     assert idx.tolist() == list(range(100)) and vals[-1, 0] == 99.5
     assert len(bad) == 1 and bad[0][0] == 102 and "stopped inside this line" in bad[0][1]
+
+
+# --------------------------------------------------------------------------------------
+# a followed file truncated, rewritten or replaced (issue 26 item 7)
+# --------------------------------------------------------------------------------------
+
+def _rows(t0: float, n: int, v0: int) -> bytes:
+    return "".join(f"{t0 + k / 1000:.3f},{v0 + k}\n" for k in range(n)).encode()
+
+
+def _pull(gen, until, steps: int = 200) -> list:
+    """Blocks from ``gen`` until ``until(blocks)`` holds (at most ``steps`` reads)."""
+    got: list = []
+    for _ in range(steps):
+        got.append(next(gen))
+        if until(got):
+            break
+    return got
+
+
+@settings(max_examples=25, deadline=None)
+@given(how=st.sampled_from(["in place", "replaced", "truncated, then written"]),
+       n_old=st.integers(10, 300), n_read=st.integers(1, 300), n_new=st.integers(5, 600),
+       head_again=st.booleans(), cut=st.integers(0, 12))
+def test_a_followed_file_rewritten_is_read_again_from_its_start(tmp_path_factory, how, n_old,
+                                                                n_read, n_new, head_again,
+                                                                cut):
+    """tail -F: the monitor had read part of a file (possibly inside a line) when the
+    logger truncated it, rewrote it in place (longer than what was read, so its size
+    cannot tell) or replaced it by a new file. Every row of the new content is read, as
+    a new time base after a reopened block, and nothing of it is spliced onto the old
+    rows (before: the new rows were never read, or read from the old position on)."""
+    from enginehealth.measurement.stream import blocks
+    head = b"time_s,piston_accel_m_s2\n"
+    path = tmp_path_factory.mktemp("f") / "live.csv"
+    old = head + _rows(7.0, n_old, 0)
+    read = old[:len(head) + min(n_read, n_old) * 10 + cut]   # "7.000,0\n" lines ~10 bytes
+    path.write_bytes(read)
+    src = open_source(str(path))
+    dec = CsvDecoder(src.name, fs_hz=1000.0)
+    gen = blocks(src, dec)
+    before = _pull(gen, lambda b: not b[-1].values.size and not b[-1].malformed)
+    new = (head if head_again else b"") + _rows(0.0, n_new, 10_000)
+    if how == "in place":
+        path.write_bytes(new)
+    elif how == "replaced":
+        other = path.with_name("new.csv")
+        other.write_bytes(new)
+        other.replace(path)
+    else:
+        path.write_bytes(b"")
+        before += _pull(gen, lambda b: bool(getattr(b[-1], "reopened", "")), 40)
+        with path.open("ab") as fh:
+            fh.write(new)
+    after = _pull(gen, lambda b: sum(x.index.size for x in b) >= n_new)
+    src.close()
+    got = before + after
+    reopened = [k for k, b in enumerate(got) if getattr(b, "reopened", "")]
+    first = reopened[0] if reopened else len(before)
+    new_vals = [b.values[:, 0] for b in got[first:] if b.values.size]
+    np.testing.assert_array_equal(np.concatenate(new_vals or [np.empty(0)]),
+                                  10_000 + np.arange(n_new))
+    assert not [m for b in got[first:] for m in b.malformed]
+    assert len(reopened) == 1 and str(path) in got[first].reopened
+    idx = np.concatenate([b.index for b in got])
+    assert np.all(np.diff(idx) > 0)

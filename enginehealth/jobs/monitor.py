@@ -39,9 +39,11 @@ Robustness
 Malformed lines are dropped, counted and reported (an event per line for the first
 :data:`MAX_REPORTED_MALFORMED`, then counted in every update); dropped samples up to
 :data:`MAX_FILL_S` are filled linearly (counted), a longer gap is an event and the window
-starts again after it; a channel with more than :data:`MAX_NAN_FRACTION` non-finite
-samples in a window is not judged in it (its sensor state says so); a window the
-processing refuses (too few pulses, an impossible speed) is an event, not the end.
+starts again after it, as after a followed file that is truncated, rewritten or
+replaced (a ``restart`` event; it is read again from its start); a channel with more
+than :data:`MAX_NAN_FRACTION` non-finite samples in a window is not judged in it (its
+sensor state says so); a window the processing refuses (too few pulses, an impossible
+speed) is an event, not the end.
 
 Output
 ------
@@ -188,7 +190,8 @@ def line_schema() -> dict[str, Any]:
             "seq": {"type": "integer", "minimum": 1},
             "time_s": {"type": "number"},
             "kind": {"enum": ["zone", "risk_level", "anomaly", "sensor", "gap", "malformed",
-                              "window", "baseline", "stall", "start", "stop"]},
+                              "window", "baseline", "stall", "restart", "start",
+                              "stop"]},
             "component": {"type": ["string", "null"]},
             "from": {}, "to": {},
             "reason": {"type": "string", "minLength": 1},
@@ -451,6 +454,7 @@ class StreamMonitor:
         self.first_malformed: Any = None   # the first Malformed line, for the end
         self.windows_refused = 0
         self.last_refusal = ""
+        self.reopened = False       # the source started again; no sample since
 
     # -- lines -------------------------------------------------------------------------
     def _line(self, line_type: str, **fields: Any) -> dict[str, Any]:
@@ -480,12 +484,15 @@ class StreamMonitor:
                         if self.reported_malformed == MAX_REPORTED_MALFORMED else "")
                 self.event("malformed", f"{self.name}: line {m.line} dropped: {m.reason}{more}",
                            new=m.line)
+        if block.reopened:  # a followed file truncated or replaced: never spliced
+            self._reset(self.next_index, f"{block.reopened}, a new time base", kind="restart")
+            self.reopened = True
         if block.values.shape[0] == 0:
             return
         self.summary.samples += int(block.index.size)
         cuts = [0, *block.restarts, block.index.size]
         for k, (lo, hi) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
-            if k and hi > lo:
+            if k and hi > lo and not (self.reopened and lo == 0):  # said by the restart
                 self._reset(int(block.index[lo]), "the stream restarted (its clock went back "
                             "or the header came again)")
             self._segment(block.values[lo:hi], block.index[lo:hi], block.arrival_s)
@@ -513,10 +520,11 @@ class StreamMonitor:
         self._reset(index, f"{missing} samples ({missing / self.fs_hz:.3g} s) missing before "
                     f"sample {index}; longer than {MAX_FILL_S * 1e3:g} ms", missing)
 
-    def _reset(self, index: int, why: str, missing: int = 0) -> None:
-        """A gap event; the window starts again at sample ``index``."""
+    def _reset(self, index: int, why: str, missing: int = 0, kind: str = "gap") -> None:
+        """A gap (or restart) event; the window starts again at sample ``index``."""
         self.summary.gaps += 1
-        self.event("gap", f"{self.name}: {why}, so the window starts again", new=missing,
+        self.event(kind, f"{why}, so the window starts again" if kind != "gap" else
+                   f"{self.name}: {why}, so the window starts again", new=missing,
                    time_s=index / self.fs_hz)
         self.buf = np.empty((0, self.width))
         self.buf_start = index
@@ -527,6 +535,7 @@ class StreamMonitor:
     def _append(self, values: np.ndarray, index: np.ndarray, arrival: float) -> None:
         if not index.size:
             return
+        self.reopened = False
         self.buf = np.concatenate([self.buf, values]) if self.buf.size else values.copy()
         if self.buf.shape[0] == values.shape[0]:
             self.buf_start = int(index[0])
@@ -954,7 +963,7 @@ def monitor(source: str, *, project: Project | None = None, rpm: float | None = 
                 if rpm is not None:
                     mon.prepare(rpm)
                 for b in pending:
-                    if b.values.size or b.malformed:
+                    if b.values.size or b.malformed or b.reopened:
                         mon.feed(b)
                 pending = []
             mon.feed(block)

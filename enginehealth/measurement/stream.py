@@ -10,8 +10,11 @@ Sources (:func:`open_source`)
     :data:`KEEPALIVE_IDLE_S` of silence, :data:`KEEPALIVE_COUNT` unanswered ones end it
     with an error), so a peer whose host is gone does not hold it for ever.
 ``PATH``
-    a file that may still be written: read from its start, then followed like
-    ``tail -f`` (polled every :data:`FOLLOW_POLL_S`) until the process is stopped.
+    a file that may still be written: read from its start, then followed by name like
+    ``tail -F`` (polled every :data:`FOLLOW_POLL_S`) until the process is stopped. A file
+    truncated, rewritten in place (the :data:`TAIL_CHECK_BYTES` before the position
+    changed) or replaced by a new one is read again from its start: a *reopened* block
+    (:attr:`Block.reopened`), after which the rows are a new time base.
 
 With ``idle_timeout_s`` every source ends when nothing new has arrived for that long (a
 silent peer, a stopped pipe, a file no longer written); its ``stalled_s`` then says how
@@ -81,6 +84,9 @@ from enginehealth.measurement.validate import MAX_ABS_VALUE, MAX_SAMPLE_RATE_HZ
 READ_BYTES = 1 << 20
 #: How often a followed file is checked for new data [s].
 FOLLOW_POLL_S = 0.05
+#: Bytes before a followed file's read position checked again at each read: changed
+#: bytes are a file rewritten in place (truncated, then written past the position).
+TAIL_CHECK_BYTES = 256
 #: Rows of time stamps the sample rate of a CSV stream without ``--fs`` is first estimated
 #: from (then refined as the stream goes on, module docstring "Gaps").
 RATE_ROWS = 64
@@ -167,6 +173,9 @@ class Block:
         Rows where the stream starts a new time base (its clock went back by more than
         :data:`RESTART_S`, or the header came again): the samples before and after are
         not continuous, whatever their indices say.
+    reopened : str
+        Why the source starts again from its beginning before this block (a followed
+        file truncated, rewritten or replaced), "" otherwise; the block is then empty.
     """
 
     values: np.ndarray
@@ -174,6 +183,7 @@ class Block:
     malformed: tuple[Malformed, ...]
     arrival_s: float
     restarts: tuple[int, ...] = ()
+    reopened: str = ""
 
 
 class ByteSource(Protocol):
@@ -243,22 +253,71 @@ class _FdSource(_Idle):
 
 
 class _FollowSource(_Idle):
-    """A file read from its start and then followed as it grows (``tail -f``)."""
+    """A file read from its start and then followed as it grows, by name (``tail -F``):
+    a file truncated, rewritten in place or replaced by a new one (a new inode) is read
+    again from its start, and ``restarted`` says why until the caller takes it."""
 
     def __init__(self, path: Path, idle_timeout_s: float | None) -> None:
         super().__init__(idle_timeout_s)
         self.name = str(path)
+        self._path = path
+        self.restarted: str | None = None
+        self._fh = self._open()
+        self._tail = b""        # the last TAIL_CHECK_BYTES read, ending at the position
+
+    def _open(self) -> Any:
         try:
-            self._fh = open(path, "rb")  # noqa: SIM115 - kept open while followed
+            return open(self._path, "rb")  # noqa: SIM115 - kept open while followed
         except OSError as exc:
-            raise InputError(f"{path}: cannot open the stream ({exc.strerror or exc})") \
-                from None
+            raise InputError(f"{self._path}: cannot open the stream "
+                             f"({exc.strerror or exc})") from None
+
+    def _rewritten(self, pos: int) -> bool:
+        """Whether the bytes just before ``pos`` are no longer those read there (the file
+        was truncated and written again past ``pos`` between two reads: its size alone
+        cannot tell)."""
+        if not self._tail:
+            return False
+        return os.pread(self._fh.fileno(), len(self._tail), pos - len(self._tail)) \
+            != self._tail
+
+    def _restart(self, why: str, reopen: bool) -> None:
+        if reopen:
+            old, self._fh = self._fh, self._open()
+            old.close()
+        else:
+            self._fh.seek(0)
+        self._tail = b""
+        self._heard()
+        self.restarted = f"{self.name}: {why}; read again from its start"
 
     def read(self) -> bytes | None:
+        pos = self._fh.tell()
         data = self._fh.read(READ_BYTES)
         if data:
+            if self._rewritten(pos):
+                self._restart(f"rewritten (the {len(self._tail)} bytes before byte {pos} "
+                              "changed)", reopen=False)
+                return b""
+            self._tail = (self._tail + data)[-TAIL_CHECK_BYTES:]
             self._heard()
             return data
+        try:
+            now = os.stat(self._path)
+        except OSError:  # moved away, the new one not there yet: keep the old one
+            now = None
+        mine = os.fstat(self._fh.fileno())
+        if now is not None and (now.st_ino, now.st_dev) != (mine.st_ino, mine.st_dev):
+            self._restart("replaced by a new file (a new inode)", reopen=True)
+            return b""
+        if mine.st_size < pos:
+            self._restart(f"truncated to {mine.st_size} bytes after {pos} had been read",
+                          reopen=False)
+            return b""
+        if self._rewritten(pos):  # rewritten to the same length
+            self._restart(f"rewritten (the {len(self._tail)} bytes before byte {pos} "
+                          "changed)", reopen=False)
+            return b""
         if self._stalled():
             return None
         time.sleep(self._wait_s(FOLLOW_POLL_S))
@@ -381,10 +440,20 @@ class CsvDecoder:
         # refined when the rate is given
         self._rate_span = math.inf if fs_hz is not None else 0.0
         self._head = b""
+        self._reopened = False      # the source started again: its header may come again
+        self._restart_next = False  # the next rows start a new time base
         self._n = 0
         self._time_col = -1
         self._data_cols: list[int] = []
         self._scales = np.ones(0)
+
+    def restart(self) -> None:
+        """The source starts again from its beginning (a followed file truncated,
+        rewritten or replaced): the partial line is dropped, lines count from the new
+        start, the header there is skipped and the rows after it are a new time base."""
+        self._rest = b""
+        self._line = 0
+        self._reopened = self.layout is not None
 
     def _header(self, line: bytes) -> None:
         self._head = line.strip()
@@ -518,8 +587,18 @@ class CsvDecoder:
             self._header(head)
         if self.layout is None:
             return None
+        if self._reopened:  # the first line of the new start: its header, or data
+            while lines and not lines[0].strip():
+                lines.pop(0)
+                self._line += 1
+            if lines:
+                self._reopened, self._restart_next = False, True
+                if lines[0].strip() == self._head:
+                    lines.pop(0)
+                    self._line += 1
         parts: list[tuple[np.ndarray, np.ndarray, bool]] = []
-        first, restart = 0, False
+        first, restart = 0, self._restart_next
+        self._restart_next = False
         for k in [*(k for k, ln in enumerate(lines) if ln.strip() == self._head),
                   len(lines)]:
             numbers, cells = self._parse(lines[first:k], self._line + 1 + first, malformed)
@@ -679,6 +758,10 @@ class FrameDecoder:
         self._rest = b""
         self._next = 0
 
+    def restart(self) -> None:
+        """The source starts again from its beginning: a partial frame is dropped."""
+        self._rest = b""
+
     def feed(self, data: bytes, arrival_s: float, final: bool = False,
              cut: bool = False) -> Block:
         """Decode whole frames of ``data``; a partial frame waits for the next read (and
@@ -722,6 +805,11 @@ def blocks(source: ByteSource, decoder: CsvDecoder | FrameDecoder) -> Iterator[B
     while True:
         data = source.read()
         now = time.monotonic()
+        why = getattr(source, "restarted", None)
+        if why:
+            source.restarted = None  # type: ignore[attr-defined]
+            decoder.restart()
+            yield Block(np.empty((0, 0)), np.empty(0, dtype=np.int64), (), now, reopened=why)
         if data is None:  # a stall cuts the last line where it stopped
             last = decoder.feed(b"", now, final=True,
                                 cut=getattr(source, "stalled_s", None) is not None)
