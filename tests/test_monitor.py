@@ -25,6 +25,8 @@ import jsonschema
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from enginehealth import COMPONENTS
 from enginehealth.jobs.monitor import (
@@ -813,3 +815,91 @@ def test_a_followed_file_rewritten_is_a_restart_event_and_judged_again(sims, run
     # the whole second file is judged from its start: the windows of a fresh run of it
     assert len(after) == 2 and after[0]["window"]["start_s"] == restart[0]["time_s"]
     assert not [x for x in lines if x["type"] == "event" and x["kind"] in STATE_KINDS]
+
+
+# --------------------------------------------------------------------------------------
+# memory bounded whatever the stream says (issue 26 item 10)
+# --------------------------------------------------------------------------------------
+
+def _monitor_of(columns: str, fs: float, runtime, settings=None, rpm=None):
+    from enginehealth.jobs.monitor import StreamMonitor
+    from enginehealth.jobs.project import Project
+    from enginehealth.measurement.records import parse_column
+    from enginehealth.measurement.stream import Layout
+
+    specs = tuple(parse_column(c, "test") for c in columns.split(","))
+    lines: list[dict] = []
+    mon = StreamMonitor(Layout(specs, (None,) * len(specs), fs, False), fs, Project.load(),
+                        rpm=rpm, settings=settings, runtime=runtime, emit=lines.append)
+    return mon, lines
+
+
+def _feed_rows(mon, values: np.ndarray, start: int, block: int) -> None:
+    from enginehealth.measurement.stream import Block
+
+    for lo in range(0, values.shape[0], block):
+        v = values[lo:lo + block]
+        mon.feed(Block(v, np.arange(start + lo, start + lo + v.shape[0]), (), 0.0))
+
+
+@settings(max_examples=20, deadline=None)
+@given(speed=st.floats(1.0, 299.0) | st.floats(2601.0, 20_000.0),
+       fs=st.sampled_from([2_000.0, 10_000.0]), seconds=st.floats(20.0, 29.0))
+def test_an_implausible_speed_is_one_event_and_the_buffer_stays_bounded(runtime, speed, fs,
+                                                                        seconds):
+    """An rpm channel reading 1 rpm made a 12-cycle window of 24 minutes buffered and
+    growing (651 MB, no event); now the speed is refused at once with one event, and no
+    more than a window at the slowest judged speed (300 rpm) is kept."""
+    mon, lines = _monitor_of("piston_accel_m_s2,rpm", fs, runtime)
+    n = int(seconds * fs)
+    rng = np.random.default_rng(0)
+    _feed_rows(mon, np.column_stack([rng.standard_normal(n), np.full(n, speed)]), 0, 4096)
+    bound = mon._sizes(300.0)[0]
+    assert mon.buf.shape[0] <= bound
+    events = [x for x in lines if x["type"] == "event"]
+    assert len(events) == 1 and events[0]["kind"] == "window", events
+    assert "outside 300..2600 rpm" in events[0]["reason"]
+    assert not [x for x in lines if x["type"] == "update"]
+    validate(lines)
+
+
+def test_a_window_too_large_for_memory_is_refused_at_once(runtime):
+    """--window 10000 at 51.2 kHz and 1600 rpm: 38 million samples a column; one event at
+    the first read (before: buffered until the memory ran out)."""
+    mon, lines = _monitor_of("piston_accel_m_s2,crankshaft_accel_m_s2", 51_200.0, runtime,
+                             settings=MonitorSettings(window_cycles=10_000, hop_cycles=6),
+                             rpm=RPM)
+    _feed_rows(mon, np.zeros((200_000, 2)), 0, 50_000)
+    events = [x for x in lines if x["type"] == "event" and x["kind"] == "window"]
+    assert len(events) == 1 and "--window" in events[0]["reason"]
+    assert mon.buf.shape[0] <= mon._sizes(300.0)[0]
+
+
+def test_a_channel_map_with_a_huge_channel_number_is_refused_before_reading(tmp_path):
+    """[channels.500000000] made a 2 GB frame that was buffered for ever."""
+    cmap = tmp_path / "map.toml"
+    cmap.write_text('[channels.500000000]\ncolumn = "piston_accel_m_s2"\nfull_scale = 1.0\n')
+    res = run_cli(["-", "--channel-map", str(cmap), "--fs", "1000"], b"\0" * 4096, timeout=60)
+    err = res.stderr.decode()
+    assert res.returncode == 1 and "channels.500000000" in err and "at most 1024" in err, err
+    assert "Traceback" not in err and len([x for x in err.splitlines() if "Error" in x]) == 1
+
+
+@settings(max_examples=60, deadline=None)
+@given(ops=st.lists(st.tuples(st.booleans(), st.integers(0, 3000)), max_size=40))
+def test_the_sample_buffer_is_a_queue_of_rows(ops):
+    """The buffer that replaced a concatenation per read (quadratic): rows come out in
+    the order they went in, whatever the appends and drops."""
+    from enginehealth.jobs.monitor import _Samples
+
+    buf, model, k = _Samples(2), np.empty((0, 2)), 0
+    for add, n in ops:
+        if add:
+            rows = np.arange(k, k + 2 * n, dtype=float).reshape(n, 2)
+            k += 2 * n
+            buf.append(rows)
+            model = np.concatenate([model, rows])
+        else:
+            buf.drop(n)
+            model = model[n:]
+        np.testing.assert_array_equal(buf.rows, model)

@@ -43,7 +43,9 @@ starts again after it, as after a followed file that is truncated, rewritten or
 replaced (a ``restart`` event; it is read again from its start); a channel with more
 than :data:`MAX_NAN_FRACTION` non-finite samples in a window is not judged in it (its
 sensor state says so); a window the processing refuses (too few pulses, an impossible
-speed) is an event, not the end.
+speed) is an event, not the end. Memory is bounded whatever the stream says: a speed
+outside :data:`SPEED_RANGE_RPM` or a window of more than :data:`MAX_BUFFER_VALUES` values
+is one ``window`` event, and then no more than a window at the slowest speed is kept.
 
 Output
 ------
@@ -112,6 +114,13 @@ MAX_LATENCIES = 10_000
 SPEED_REBASE = 0.05
 #: Risk-score cuts between levels (``risk.risk_level``).
 RISK_CUTS = (5.5, 11.5, 15.5, 19.5)
+#: Engine speeds a window is judged at [rev/min]: the model's range (the baseline refuses
+#: the rest); a slower reading (a stopped engine, a wrong rpm channel) would make a window
+#: of minutes.
+SPEED_RANGE_RPM = (300.0, 2600.0)
+#: Most values (samples x columns) the monitor buffers [-]: 128 MiB of float64; a window
+#: that needs more is not judged (an event says so).
+MAX_BUFFER_VALUES = 1 << 24
 #: The normal state of each debounced quantity (no event at start).
 NORMAL = {"zone": "Good", "risk_level": 1, "anomaly": False, "sensor": "ok"}
 
@@ -391,6 +400,45 @@ class MonitorSummary:
     busy_s: float = 0.0
 
 
+class _Samples:
+    """The buffered rows of a stream: appended at the end and dropped from the front in
+    amortised constant time per row (a concatenation per read made buffering quadratic,
+    issue 26 item 10). ``rows`` is a view, valid until the next change."""
+
+    def __init__(self, width: int) -> None:
+        self._a = np.empty((1024, width))
+        self._lo = self._n = 0
+
+    @property
+    def rows(self) -> np.ndarray:
+        return self._a[self._lo:self._lo + self._n]
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, values: np.ndarray) -> None:
+        k = values.shape[0]
+        if self._lo + self._n + k > self._a.shape[0]:
+            if self._n + k > self._a.shape[0] // 2:  # grow: at least half stays free
+                a = np.empty((2 * (self._n + k), self._a.shape[1]))
+                a[:self._n] = self.rows
+                self._a = a
+            else:  # move to the front (numpy copies overlapping slices safely)
+                self._a[:self._n] = self.rows
+            self._lo = 0
+        self._a[self._lo + self._n:self._lo + self._n + k] = values
+        self._n += k
+
+    def drop(self, k: int) -> None:
+        """Drop the oldest ``k`` rows."""
+        k = min(max(k, 0), self._n)
+        self._lo += k
+        self._n -= k
+
+    def clear(self) -> None:
+        self.__init__(self._a.shape[1])  # type: ignore[misc]
+
+
 def _num(x: float) -> float | None:
     return float(x) if x is not None and math.isfinite(float(x)) else None
 
@@ -440,8 +488,11 @@ class StreamMonitor:
         self.vib = [i for i, s in enumerate(layout.specs) if s.kind == "vibration"]
         self.pulse = next((i for i, s in enumerate(layout.specs) if s.kind == "pulse"), None)
         self.rpm_col = next((i for i, s in enumerate(layout.specs) if s.kind == "rpm"), None)
-        self.buf = np.empty((0, self.width))
+        self.samples = _Samples(self.width)
+        self.cap = max(1, MAX_BUFFER_VALUES // self.width)  # most rows buffered
         self.buf_start = 0          # stream sample index of buf[0]
+        self.speed_seen = 0         # sample index where a speed was last known
+        self.holding: str | None = None  # why windows are not judged now (said once)
         self.arrivals: list[tuple[int, float]] = []  # (last index of a block, arrival)
         self.next_index = 0         # index the next sample should have
         self.last_update_end = -1   # last sample index covered by an update
@@ -510,11 +561,11 @@ class StreamMonitor:
     def _gap(self, index: int, first: np.ndarray) -> None:
         missing = index - self.next_index
         self.summary.dropped_samples += missing
-        if missing <= MAX_FILL_S * self.fs_hz and self.buf.shape[0]:
+        if missing <= MAX_FILL_S * self.fs_hz and len(self.samples):
             last = self.buf[-1]
             w = (np.arange(1, missing + 1) / (missing + 1))[:, None]
             fill = last[None, :] * (1 - w) + first[None, :] * w
-            self.buf = np.concatenate([self.buf, fill])
+            self.samples.append(fill)
             self.next_index = index
             return
         self._reset(index, f"{missing} samples ({missing / self.fs_hz:.3g} s) missing before "
@@ -526,8 +577,9 @@ class StreamMonitor:
         self.event(kind, f"{why}, so the window starts again" if kind != "gap" else
                    f"{self.name}: {why}, so the window starts again", new=missing,
                    time_s=index / self.fs_hz)
-        self.buf = np.empty((0, self.width))
+        self.samples.clear()
         self.buf_start = index
+        self.speed_seen = index
         self.next_index = index
         self.arrivals = []
         self.next_end = None
@@ -536,12 +588,26 @@ class StreamMonitor:
         if not index.size:
             return
         self.reopened = False
-        self.buf = np.concatenate([self.buf, values]) if self.buf.size else values.copy()
-        if self.buf.shape[0] == values.shape[0]:
+        if not len(self.samples):
             self.buf_start = int(index[0])
+        self.samples.append(values)
         self.next_index = int(index[-1]) + 1
         self.arrivals.append((self.next_index - 1, arrival))
+        if len(self.samples) > self.cap:  # the memory bound: keep the newest
+            self._trim(self.cap)
         self._run_updates()
+
+    @property
+    def buf(self) -> np.ndarray:
+        """The buffered samples (a view; stream index of row 0: ``buf_start``)."""
+        return self.samples.rows
+
+    def _hold(self, why: str | None) -> None:
+        """Say once why windows are not judged now (again when the reason changes)."""
+        if why is not None and why != self.holding:
+            self.windows_refused, self.last_refusal = self.windows_refused + 1, why
+            self.event("window", f"{self.name}: {why}")
+        self.holding = why
 
     # -- windows -----------------------------------------------------------------------
     def _speed_guess(self) -> float | None:
@@ -566,7 +632,7 @@ class StreamMonitor:
             v = v[np.isfinite(v)]
             if v.size and 1.0 <= float(np.mean(v)) <= 20_000.0:
                 return float(np.mean(v))
-        if self.buf.shape[0] > self.fs_hz * 30:
+        if self.next_index - self.speed_seen > self.fs_hz * 30:
             raise InputError(f"{self.name}: no engine speed after 30 s of stream: give --rpm, "
                              "or add an 'rpm' or 'tdc_pulse' / 'rev_pulse' column")
         return None
@@ -586,7 +652,26 @@ class StreamMonitor:
             rpm = self._speed_guess()
             if rpm is None:
                 return
+            self.speed_seen = self.next_index
             n_win, n_hop = self._sizes(rpm)
+            lo_rpm, hi_rpm = SPEED_RANGE_RPM
+            why = None
+            if not lo_rpm <= rpm <= hi_rpm:
+                why = (f"engine speed {rpm:.4g} rpm is outside {lo_rpm:g}..{hi_rpm:g} rpm: "
+                       "windows are not judged until it is back")
+            elif n_win > self.cap:
+                why = (f"a window of {self.settings.window_cycles} cycles at {rpm:.0f} rpm "
+                       f"holds {n_win} samples x {self.width} columns, more than "
+                       f"{MAX_BUFFER_VALUES} values: give a shorter --window or a lower "
+                       "sample rate")
+            if why is not None:
+                # never buffer a window of minutes or of gigabytes: keep what one at the
+                # slowest speed judged needs, and say so once
+                self._trim(min(self.cap, self._sizes(lo_rpm)[0]))
+                self.next_end = None
+                self._hold(why)
+                return
+            self._hold(None)
             end = self.buf_start + self.buf.shape[0]  # one past the last buffered index
             if self.next_end is None or self.next_end - n_win < self.buf_start:
                 self.next_end = self.buf_start + n_win
@@ -595,7 +680,7 @@ class StreamMonitor:
             stop = self.next_end
             lo = stop - n_win - self.buf_start
             t0 = time.perf_counter()
-            self._update(self.buf[lo:lo + n_win], stop - n_win, rpm)
+            self._update(self.buf[lo:lo + n_win].copy(), stop - n_win, rpm)
             self.summary.busy_s += time.perf_counter() - t0
             self.last_update_end = stop - 1
             self.next_end = stop + n_hop
@@ -604,9 +689,9 @@ class StreamMonitor:
 
     def _trim(self, keep: int) -> None:
         """Keep the newest ``keep`` samples (and the arrival times that cover them)."""
-        drop = self.buf.shape[0] - max(keep, 0)
+        drop = len(self.samples) - max(keep, 0)
         if drop > 0:
-            self.buf = self.buf[drop:]
+            self.samples.drop(drop)
             self.buf_start += drop
         first = self.buf_start
         self.arrivals = [a for a in self.arrivals if a[0] >= first] or self.arrivals[-1:]

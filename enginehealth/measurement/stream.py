@@ -70,7 +70,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from enginehealth.errors import InputError
+from enginehealth.errors import ConfigError, InputError
 from enginehealth.measurement.records import (
     MAX_LINE_BYTES,
     TIME_COLUMN,
@@ -98,6 +98,9 @@ STEP_TOLERANCE = 0.25
 RESTART_S = 1.0
 #: Bytes of one raw sample.
 FRAME_VALUE_BYTES = 4
+#: Most channels of a raw frame (the highest channel number of a map); a map naming
+#: channel 500000000 made a frame of 2 GB that was buffered for ever.
+MAX_FRAME_CHANNELS = 1024
 #: Longest wait of one read when no data is pending [s] (so that a stopped stream and a
 #: signal are noticed).
 READ_WAIT_S = 0.2
@@ -745,6 +748,9 @@ class FrameDecoder:
 
     def __init__(self, where: str, channel_map: str | Path, fs_hz: float) -> None:
         cmap = load_channel_map(channel_map)
+        if max(cmap) > MAX_FRAME_CHANNELS:
+            raise ConfigError(f"{channel_map}: channels.{max(cmap)}: a raw frame holds at "
+                              f"most {MAX_FRAME_CHANNELS} channels (numbered from 1)")
         self.where = where
         self.fs_hz = float(fs_hz)
         self.width = max(cmap)
