@@ -777,7 +777,8 @@ def modes(rpm: tuple[float, ...], config_path: Path | None, out: Path, quiet: bo
 @click.option("--rpm", type=FiniteFloat(*RPM_OPTION_RANGE, "rpm"),
               help="Engine speed [rev/min] for a stream without a pulse or rpm column.")
 @click.option("--fs", "fs_hz", type=FiniteFloat(*FS_OPTION_RANGE, "Hz"),
-              help="Sample rate [Hz]: raw frames, or CSV lines without time_s.")
+              help="Sample rate [Hz]: raw frames, or CSV lines without time_s (with "
+                   "time_s it must agree with the stamps within 1 %).")
 @click.option("--channel-map", type=click.Path(dir_okay=False, path_type=Path),
               help="Channel map of raw interleaved float32 frames (without it: CSV lines).")
 @click.option("--baseline", type=click.Path(dir_okay=False, path_type=Path),

@@ -903,3 +903,24 @@ def test_the_sample_buffer_is_a_queue_of_rows(ops):
             buf.drop(n)
             model = model[n:]
         np.testing.assert_array_equal(buf.rows, model)
+
+
+def test_a_window_mostly_filled_in_is_never_judged(runtime):
+    """Every 40th sample missing (2.5 % of each window filled in over one-sample gaps,
+    each within the 10 ms that is filled): no window is judged, each says why (before: the
+    made-up samples were judged)."""
+    fs = 10_000.0
+    mon, lines = _monitor_of("piston_velocity_mm_s", fs, runtime, rpm=RPM)
+    n = int(30 * CYCLE_S * fs)
+    t = np.arange(n) / fs
+    v = np.sin(2 * np.pi * 4 * RPM / 60.0 * t)
+    keep = np.arange(n) % 40 != 39
+    from enginehealth.measurement.stream import Block
+    idx, vals = np.arange(n)[keep], v[keep][:, None]
+    for lo in range(0, idx.size, 5000):
+        mon.feed(Block(vals[lo:lo + 5000], idx[lo:lo + 5000], (), 0.0))
+    assert not [x for x in lines if x["type"] == "update"]
+    refused = [x for x in lines if x.get("kind") == "window"]
+    assert refused and all("2.5% of its samples were filled in" in x["reason"]
+                           for x in refused)
+    assert mon.summary.dropped_samples == n - idx.size

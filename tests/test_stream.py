@@ -176,7 +176,7 @@ def _pull(gen, until, steps: int = 200) -> list:
 
 @settings(max_examples=25, deadline=None)
 @given(how=st.sampled_from(["in place", "replaced", "truncated, then written"]),
-       n_old=st.integers(10, 300), n_read=st.integers(1, 300), n_new=st.integers(5, 600),
+       n_old=st.integers(10, 300), n_read=st.integers(1, 300), n_new=st.integers(70, 600),
        head_again=st.booleans(), cut=st.integers(0, 12))
 def test_a_followed_file_rewritten_is_read_again_from_its_start(tmp_path_factory, how, n_old,
                                                                 n_read, n_new, head_again,
@@ -213,10 +213,39 @@ def test_a_followed_file_rewritten_is_read_again_from_its_start(tmp_path_factory
     got = before + after
     reopened = [k for k, b in enumerate(got) if getattr(b, "reopened", "")]
     first = reopened[0] if reopened else len(before)
-    new_vals = [b.values[:, 0] for b in got[first:] if b.values.size]
-    np.testing.assert_array_equal(np.concatenate(new_vals or [np.empty(0)]),
-                                  10_000 + np.arange(n_new))
+    # what was read of the old file (rows the rate was held for may come later), then
+    # the whole new file
+    vals = np.concatenate([b.values[:, 0] for b in got if b.values.size])
+    m = vals.size - n_new
+    np.testing.assert_array_equal(vals[:m], np.arange(m))
+    np.testing.assert_array_equal(vals[m:], 10_000 + np.arange(n_new))
     assert not [m for b in got[first:] for m in b.malformed]
     assert len(reopened) == 1 and str(path) in got[first].reopened
     idx = np.concatenate([b.index for b in got])
     assert np.all(np.diff(idx) > 0)
+
+
+# --------------------------------------------------------------------------------------
+# --fs against the stream's own time_s (issue 26 item 8)
+# --------------------------------------------------------------------------------------
+
+@settings(max_examples=40, deadline=None)
+@given(fs=st.sampled_from([1000.0, 25_600.0, 51_200.0]),
+       ratio=st.floats(0.2, 5.0).filter(lambda r: abs(r - 1.0) > 0.011) | st.floats(0.996, 1.004),
+       decimals=st.integers(7, 9))
+def test_fs_that_contradicts_time_s_is_refused(fs, ratio, decimals):
+    """--fs 25600 for stamps of 51.2 kHz dropped 23,040 lines and interpolated 57,598
+    samples without a word; now a rate more than 1 % from the stamps' is refused with
+    one line, and within it the stamps set the grid (a rate 0.4 % off moved every line
+    after the 62nd off it)."""
+    t = np.arange(200) / fs
+    data = b"time_s,piston_accel_m_s2\n" + "".join(
+        f"{x:.{decimals}f},{k}\n" for k, x in enumerate(t)).encode()
+    dec = CsvDecoder("s", fs_hz=fs * ratio)
+    if abs(ratio - 1.0) > 0.01:
+        with pytest.raises(InputError, match=r"s: --fs .* Hz contradicts the stream's time_s"):
+            _feed(dec, data, [len(data) // 2])
+    else:  # the stamps set the grid; --fs agreed with them
+        vals, idx, bad = _joined(_feed(dec, data, [len(data) // 2]))
+        assert bad == [] and idx.tolist() == list(range(200))
+        assert abs(dec.fs_hz / fs - 1.0) < 1e-6

@@ -38,8 +38,9 @@ Robustness
 ----------
 Malformed lines are dropped, counted and reported (an event per line for the first
 :data:`MAX_REPORTED_MALFORMED`, then counted in every update); dropped samples up to
-:data:`MAX_FILL_S` are filled linearly (counted), a longer gap is an event and the window
-starts again after it, as after a followed file that is truncated, rewritten or
+:data:`MAX_FILL_S` are filled linearly (counted; a window with more than
+:data:`MAX_FILL_FRACTION` of its samples filled is not judged), a longer gap is an event
+and the window starts again after it, as after a followed file that is truncated, rewritten or
 replaced (a ``restart`` event; it is read again from its start); a channel with more
 than :data:`MAX_NAN_FRACTION` non-finite samples in a window is not judged in it (its
 sensor state says so); a window the processing refuses (too few pulses, an impossible
@@ -96,6 +97,9 @@ CONFIRM_WINDOWS = 2
 #: Longest run of dropped samples filled by linear interpolation [s] (the record
 #: reader's ``--interpolate-gaps`` limit, ``validate.MAX_GAP_S``).
 MAX_FILL_S = 0.01
+#: Largest share of a window's samples filled in over gaps for it to be judged [-] (the
+#: record reader's ``validate.MAX_FILL_FRACTION``).
+MAX_FILL_FRACTION = 0.01
 #: Largest share of non-finite samples of a channel that is filled within a window [-].
 MAX_NAN_FRACTION = 0.01
 #: Malformed lines reported one by one; later ones are only counted.
@@ -488,8 +492,9 @@ class StreamMonitor:
         self.vib = [i for i, s in enumerate(layout.specs) if s.kind == "vibration"]
         self.pulse = next((i for i, s in enumerate(layout.specs) if s.kind == "pulse"), None)
         self.rpm_col = next((i for i, s in enumerate(layout.specs) if s.kind == "rpm"), None)
-        self.samples = _Samples(self.width)
-        self.cap = max(1, MAX_BUFFER_VALUES // self.width)  # most rows buffered
+        # the columns, then 1.0 where a row was filled in over a gap
+        self.samples = _Samples(self.width + 1)
+        self.cap = max(1, MAX_BUFFER_VALUES // (self.width + 1))  # most rows buffered
         self.buf_start = 0          # stream sample index of buf[0]
         self.speed_seen = 0         # sample index where a speed was last known
         self.holding: str | None = None  # why windows are not judged now (said once)
@@ -562,10 +567,10 @@ class StreamMonitor:
         missing = index - self.next_index
         self.summary.dropped_samples += missing
         if missing <= MAX_FILL_S * self.fs_hz and len(self.samples):
-            last = self.buf[-1]
+            last = self.buf[-1, :self.width]
             w = (np.arange(1, missing + 1) / (missing + 1))[:, None]
             fill = last[None, :] * (1 - w) + first[None, :] * w
-            self.samples.append(fill)
+            self.samples.append(np.column_stack([fill, np.ones(missing)]))
             self.next_index = index
             return
         self._reset(index, f"{missing} samples ({missing / self.fs_hz:.3g} s) missing before "
@@ -590,7 +595,7 @@ class StreamMonitor:
         self.reopened = False
         if not len(self.samples):
             self.buf_start = int(index[0])
-        self.samples.append(values)
+        self.samples.append(np.column_stack([values, np.zeros(values.shape[0])]))
         self.next_index = int(index[-1]) + 1
         self.arrivals.append((self.next_index - 1, arrival))
         if len(self.samples) > self.cap:  # the memory bound: keep the newest
@@ -599,7 +604,8 @@ class StreamMonitor:
 
     @property
     def buf(self) -> np.ndarray:
-        """The buffered samples (a view; stream index of row 0: ``buf_start``)."""
+        """The buffered samples (a view; stream index of row 0: ``buf_start``), one
+        column per data column and a last one that is 1.0 where a row was filled in."""
         return self.samples.rows
 
     def _hold(self, why: str | None) -> None:
@@ -780,7 +786,11 @@ class StreamMonitor:
 
         t_end = (start + win.shape[0]) / self.fs_hz
         rec, unusable = self._window_record(win, start)
+        filled = float(win[:, -1].mean())
         try:
+            if filled > MAX_FILL_FRACTION:  # mostly made up: never judged (issue 26 item 8)
+                raise InputError(f"{filled:.1%} of its samples were filled in over gaps, more "
+                                 f"than {MAX_FILL_FRACTION:.0%}")
             if not rec.vibration:
                 raise InputError(f"{self.name}: no vibration channel with valid samples")
             rpm_b, S, base, _ = self._baseline_for(rpm, None)

@@ -25,7 +25,9 @@ Formats
 *CSV lines* (the default): a header line in the column grammar of ``enginehealth assess``
 (:mod:`enginehealth.measurement.records`: ``time_s``, ``<component>_<quantity>_<unit>``,
 ``rpm``, ``tdc_pulse`` / ``rev_pulse``), then one line per sample. Without ``time_s`` the
-sample rate must be given (``--fs``). A line that cannot be used (wrong number of fields,
+sample rate must be given (``--fs``); with ``time_s`` a rate given must agree with the
+stamps' within :data:`RATE_CONFLICT` (the stamps then set the grid) or the stream is
+refused. A line that cannot be used (wrong number of fields,
 a cell that is not a number, a time stamp that does not increase, longer than
 :data:`~enginehealth.measurement.records.MAX_LINE_BYTES`) is *malformed*: it is dropped,
 counted and reported with its line number (line 1 is the header), never a traceback. A
@@ -93,6 +95,10 @@ RATE_ROWS = 64
 #: Largest relative error of a time step before it is a gap or a malformed line [-]:
 #: the record reader's uniformity tolerance (``validate.TIME_TOLERANCE``).
 STEP_TOLERANCE = 0.25
+#: Largest relative difference between a given sample rate (``--fs``) and the one of the
+#: stream's own ``time_s`` [-]: beyond it the two contradict each other (a rate 1 % off
+#: moves a line off its grid within 25 samples) and the stream is refused.
+RATE_CONFLICT = 0.01
 #: A time stamp this much before the previous one starts a new time base [s] (a logger
 #: that restarted); smaller steps back are malformed lines.
 RESTART_S = 1.0
@@ -443,6 +449,7 @@ class CsvDecoder:
         # refined when the rate is given
         self._rate_span = math.inf if fs_hz is not None else 0.0
         self._head = b""
+        self._given_fs: float | None = None  # --fs of a stream with time_s, until checked
         self._reopened = False      # the source started again: its header may come again
         self._restart_next = False  # the next rows start a new time base
         self._n = 0
@@ -470,6 +477,8 @@ class CsvDecoder:
         if not has_time and self.fs_hz is None:
             raise InputError(f"{where} has no {TIME_COLUMN!r} column; add it, or give the "
                              "sample rate with --fs")
+        if has_time and self.fs_hz is not None:  # the stamps set the grid; --fs must agree
+            self._given_fs, self.fs_hz, self._rate_span = self.fs_hz, None, 0.0
         self._time_col = names.index(TIME_COLUMN) if has_time else -1
         self._data_cols = [i for i, s in enumerate(specs) if s.kind != "time"]
         self._n = len(names)
@@ -532,6 +541,11 @@ class CsvDecoder:
         t = cells[:, self._time_col]
         t = t[np.isfinite(t)]
         steps = np.diff(t)
+        given = self._given_fs
+        if given is not None and not (steps > 0).any():  # nothing to check it against
+            self._rate_span = math.inf
+            self._set_rate(given)
+            return
         if not (steps > 0).any():
             raise InputError(f"{self.where}: the first lines' time stamps do not increase, "
                              "so the sample rate is unknown; fix the stream or give --fs")
@@ -541,9 +555,17 @@ class CsvDecoder:
         if run:
             dt = float(t[run] - t[0]) / run
         fs = 1.0 / dt
+        if given is not None and abs(fs / given - 1.0) > RATE_CONFLICT:
+            raise InputError(f"{self.where}: --fs {given:.6g} Hz contradicts the stream's "
+                             f"time_s ({fs:.6g} Hz from its first {run or steps.size} "
+                             "steps); give the rate of the stamps, or leave --fs out")
         if not 1.0 <= fs <= MAX_SAMPLE_RATE_HZ:
             raise InputError(f"{self.where}: sample rate {fs:.6g} Hz from the time stamps is "
                              f"outside 1 Hz..{MAX_SAMPLE_RATE_HZ:g} Hz")
+        self._set_rate(fs)
+
+    def _set_rate(self, fs: float) -> None:
+        self._given_fs = None
         self.fs_hz = fs
         assert self.layout is not None
         self.layout = Layout(self.layout.specs, self.layout.full_scale, fs, True)
