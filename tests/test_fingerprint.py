@@ -691,3 +691,47 @@ def test_a_byte_order_mark_before_a_fingerprint_is_read(fp, tmp_path):
     bom = tmp_path / "bom.json"
     bom.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
     assert load_fingerprint(bom) == load_fingerprint(plain)
+
+
+# --------------------------------------------------------------------------------------
+# levels that contradict the file's own average; a silent baseline (issue 26 item 18)
+# --------------------------------------------------------------------------------------
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(factor=st.floats(1e-300, 1e300).filter(lambda f: abs(f - 1.0) > 1e-3),
+       field=st.sampled_from(["sync_rms_mm_s", "sector_sync_rms_mm_s"]),
+       sector=st.integers(0, 15))
+def test_a_level_inconsistent_with_the_file_s_own_average_is_refused(good_doc, tmp_path,
+                                                                     factor, field, sector):
+    """sync_rms_mm_s = 1e308 was accepted, though the file's own average and background
+    give its level; now any stored level off from them is refused, naming the key."""
+    comp = good_doc["components"]["piston"]
+    if field == "sync_rms_mm_s":
+        doc = _set(good_doc, P + (field,), comp[field] * factor)
+        key = f"components.piston.{field}: "
+    else:
+        doc = _set(good_doc, P + (field, sector), comp[field][sector] * factor)
+        key = f"components.piston.{field}[{sector}]: "
+    f = _write(tmp_path, doc)
+    with pytest.raises(InputError) as err:
+        load_fingerprint(f)
+    assert str(err.value).startswith(f"{f}: {key}") and "own average" in str(err.value)
+
+
+def test_a_silent_fingerprint_is_refused_naming_its_file(good_doc, tmp_path):
+    """An all-zero baseline said only "statistics: piston: the baseline is silent", at
+    the first comparison; now its loading says which file."""
+    comp = copy.deepcopy(good_doc["components"]["piston"])
+    for k, v in comp.items():
+        comp[k] = [0.0] * len(v) if isinstance(v, list) else 0.0
+    f = _write(tmp_path, _set(good_doc, P, comp))
+    with pytest.raises(InputError, match=rf"^{re.escape(str(f))}: components.piston."
+                                         r"sync_rms_mm_s: 0 mm/s: the baseline is silent"):
+        load_fingerprint(f)
+
+
+def test_the_written_fingerprint_is_consistent_after_its_round_trip(fp, tmp_path):
+    f = _write(tmp_path, fp.to_document())
+    got = load_fingerprint(f)
+    assert got.components["piston"].sync_rms_mm_s == fp.components["piston"].sync_rms_mm_s

@@ -50,7 +50,8 @@ temporary file renamed into place (:func:`enginehealth.fileio.atomic_file`)::
 (version 1 fixes the units). :func:`load_fingerprint` trusts nothing: it reads at most
 :data:`MAX_FINGERPRINT_BYTES` of a regular file, and checks the format tag, the version,
 every key (missing, unknown, duplicate), every type, every array length (``S``, 16,
-``K``), that levels are finite and non-negative, that ``S`` is a multiple of 16, the speed
+``K``), that levels are finite and non-negative, that the synchronous levels are those of
+the file's own average and background and not silent, that ``S`` is a multiple of 16, the speed
 is in :data:`RPM_RANGE`, the sample rate covers the ISO band, the components are known
 (:data:`enginehealth.COMPONENTS`) and the sensors match them; an error names the file
 and the key path, e.g. ``base.json: components.piston.sector_mean_mm_s[3]: -1.0 is
@@ -1057,10 +1058,47 @@ def _parse(doc: Any) -> Fingerprint:
             kp = f"{p}.{name}"
             vals[name] = (_array(cd[name], kp, lengths[length], nonneg) if length
                           else _num(cd[name], kp, nonneg))
+        _check_levels(vals, n, p)
         levels = LevelStats(n_cycles=n, **{k: vals.pop(k) for k in _LEVEL_FIELDS})
         prints[c] = ComponentPrint(levels=levels, **vals)
     return Fingerprint(rpm=rpm, samples_per_cycle=s, n_cycles=n, sensors=sensors,
                        components=prints, provenance=prov)
+
+
+#: Largest difference between a stored synchronous level's square and the one its own
+#: average and background give, as a fraction of the average's mean square [-]: the
+#: rounding of a hand-written file, far below any real difference (1e308 was accepted).
+LEVEL_CONSISTENCY = 1e-6
+
+
+def _check_levels(vals: Mapping[str, Any], n: int, p: str) -> None:
+    """The synchronous levels of component ``p`` are those of its own average and
+    background (``sync^2 = mean(a^2) - background^2 / N``, :mod:`synchronous`), and not
+    silent (nothing can be compared with a silent baseline)."""
+    a = np.asarray(vals["sync_average_mm_s"])
+    k = 1.0 / n if n >= 2 else 0.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        a2 = a * a
+        if not np.isfinite(a2).all():
+            raise _FieldError(f"{p}.sync_average_mm_s", "values so large that their square "
+                              "is not a finite number")
+        for name, raw, bg in (
+                ("sync_rms_mm_s", np.mean(a2, keepdims=True), vals["background_rms_mm_s"]),
+                ("sector_sync_rms_mm_s", np.mean(a2.reshape(N_SECTORS, -1), axis=1),
+                 vals["sector_background_rms_mm_s"])):
+            level = np.atleast_1d(np.asarray(vals[name], dtype=float))
+            want = np.maximum(raw - np.square(bg) * k, 0.0)
+            off = ~(np.abs(np.square(level) - want) <= LEVEL_CONSISTENCY * raw + 1e-300)
+            if off.any():
+                i = int(np.argmax(off))
+                key = f"{p}.{name}" + (f"[{i}]" if name.startswith("sector") else "")
+                raise _FieldError(key, f"{level[i]:.6g} mm/s is not the level of the "
+                                  "fingerprint's own average and background "
+                                  f"({math.sqrt(want[i]):.6g} mm/s)")
+    if vals["sync_rms_mm_s"] <= SILENT_MM_S:
+        raise _FieldError(f"{p}.sync_rms_mm_s", f"{vals['sync_rms_mm_s']:.3g} mm/s: the "
+                          f"baseline is silent (at most {SILENT_MM_S:g} mm/s); nothing can be "
+                          "compared with it")
 
 
 def _from_document(doc: Any, where: str) -> Fingerprint:
