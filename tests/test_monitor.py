@@ -924,3 +924,17 @@ def test_a_window_mostly_filled_in_is_never_judged(runtime):
     assert refused and all("2.5% of its samples were filled in" in x["reason"]
                            for x in refused)
     assert mon.summary.dropped_samples == n - idx.size
+
+
+@pytest.mark.parametrize(("share", "said"), [
+    (0.014, "1.4% of the window's samples are not finite (more than 1% are not filled in)"),
+    (0.03, "3.0% of the window's samples are not finite"),
+    (1.0, "no valid samples from the sensor")])
+def test_a_sensor_with_some_samples_not_finite_says_how_many(runtime, share, said):
+    """With 97-99 % of the samples valid the sensor state said "no valid samples from the
+    sensor (1% of the window not finite)" (issue 26 item 15)."""
+    mon, _ = _monitor_of("piston_velocity_mm_s", 10_000.0, runtime, rpm=RPM)
+    win = np.column_stack([np.ones(10_000), np.zeros(10_000)])
+    win[:int(round(share * 10_000)), 0] = np.nan
+    _, unusable = mon._window_record(win, 0)
+    assert unusable["piston"].startswith(f"stream: piston_velocity_mm_s: {said}")

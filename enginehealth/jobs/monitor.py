@@ -718,9 +718,11 @@ class StreamMonitor:
             if bad.any():
                 frac = float(bad.mean())
                 if spec.kind == "vibration" and frac > MAX_NAN_FRACTION:
-                    unusable[spec.component or ""] = (
-                        f"{self.name}: {spec.column}: no valid samples from the sensor "
-                        f"({frac:.0%} of the window not finite)")
+                    unusable[spec.component or ""] = (  # 1.4 % is not "1 %", nor none valid
+                        f"{self.name}: {spec.column}: no valid samples from the sensor"
+                        if bad.all() else
+                        f"{self.name}: {spec.column}: {frac:.1%} of the window's samples are "
+                        f"not finite (more than {MAX_NAN_FRACTION:.0%} are not filled in)")
                     continue
                 if bad.all():
                     x = np.zeros_like(x)
