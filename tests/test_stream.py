@@ -249,3 +249,30 @@ def test_fs_that_contradicts_time_s_is_refused(fs, ratio, decimals):
         vals, idx, bad = _joined(_feed(dec, data, [len(data) // 2]))
         assert bad == [] and idx.tolist() == list(range(200))
         assert abs(dec.fs_hz / fs - 1.0) < 1e-6
+
+
+# --------------------------------------------------------------------------------------
+# one corrupt time stamp (issue 26 item 14)
+# --------------------------------------------------------------------------------------
+
+@settings(max_examples=80, deadline=None)
+@given(row=st.integers(1, 398),
+       x=st.floats(3700.0, 1e300) | st.floats(-1e300, -3700.0),
+       cuts=st.lists(st.integers(0, 5000), max_size=4),
+       fs=st.sampled_from([None, 1000.0]))
+def test_one_corrupt_time_stamp_is_one_dropped_line(row, x, cuts, fs):
+    """One stamp of 5e15 or 1e300 s was "does not increase" (the wrong reason), then a
+    false "stream restarted", with numpy's "invalid value encountered in cast"; now that
+    line is dropped for its stamp and the rest is one time base."""
+    rows = [f"{k / 1000:.3f},{k}" for k in range(400)]
+    rows[row] = f"{x!r},{row}"
+    data = ("time_s,piston_accel_m_s2\n" + "\n".join(rows) + "\n").encode()
+    if x < 0:  # a stamp far back ending a read is a restart (a logger's clock went back)
+        end = data.index(b"\n", data.index(rows[row].encode())) + 1
+        nxt = data.index(b"\n", end) + 1
+        cuts = [c for c in cuts if not end <= c < nxt]
+    blocks = _feed(CsvDecoder("s", fs_hz=fs), data, [c for c in cuts if c < len(data)])
+    vals, idx, bad = _joined(blocks)
+    assert [b[0] for b in bad] == [row + 2] and "corrupt time stamp" in bad[0][1]
+    assert not [r for b in blocks for r in b.restarts]
+    np.testing.assert_array_equal(idx, np.delete(np.arange(400), row))

@@ -52,8 +52,10 @@ lines off the grid. A jump of more than one index is a gap of ``jump - 1`` dropp
 samples, which the monitor fills (short) or restarts its window after (long). A time
 stamp more than :data:`RESTART_S` before the previous one, or the header line again, is
 a *restart* (the logger started over): a new time base, and the monitor starts its
-window again. Raw frames carry no time: a lost frame cannot be seen, only a stream that
-stops.
+window again. A stamp more than :data:`MAX_JUMP_S` from the lines on both sides of it, or
+ahead of the line before, is corrupt and dropped (until :data:`RATE_ROWS` such lines in a
+row agree: the clock jumped, a new time base). Raw frames carry no time: a lost frame
+cannot be seen, only a stream that stops.
 """
 
 from __future__ import annotations
@@ -99,6 +101,9 @@ STEP_TOLERANCE = 0.25
 #: stream's own ``time_s`` [-]: beyond it the two contradict each other (a rate 1 % off
 #: moves a line off its grid within 25 samples) and the stream is refused.
 RATE_CONFLICT = 0.01
+#: A time stamp this much after the previous one is corrupt and dropped [s] (unless
+#: :data:`RATE_ROWS` lines in a row agree with it: then the clock jumped, a new time base).
+MAX_JUMP_S = 3600.0
 #: A time stamp this much before the previous one starts a new time base [s] (a logger
 #: that restarted); smaller steps back are malformed lines.
 RESTART_S = 1.0
@@ -450,6 +455,7 @@ class CsvDecoder:
         self._rate_span = math.inf if fs_hz is not None else 0.0
         self._head = b""
         self._given_fs: float | None = None  # --fs of a stream with time_s, until checked
+        self._ahead_run, self._ahead_last = 0, 0.0  # stamps far ahead in a row, the last
         self._reopened = False      # the source started again: its header may come again
         self._restart_next = False  # the next rows start a new time base
         self._n = 0
@@ -668,8 +674,33 @@ class CsvDecoder:
             return cells, np.empty(0, dtype=np.int64), []
         restart = restart or self._restart_pending
         self._restart_pending = False
-        prev = np.concatenate(([-math.inf if restart else self._last_t], t[:-1]))
-        jumps = np.flatnonzero(t < prev - RESTART_S)
+        ref = -math.inf if restart or self._t0 is None else self._last_t
+        # a lone stamp far from the lines on both sides of it, which agree: a corrupt cell
+        # (before, -1e300 was a false restart and the line after it another)
+        with np.errstate(invalid="ignore"):
+            prev = np.concatenate(([ref], t[:-1]))
+            nxt = np.concatenate((t[1:], [math.nan]))
+            spike = (np.abs(t - prev) > MAX_JUMP_S) & (np.abs(t - nxt) > MAX_JUMP_S) & \
+                (np.abs(nxt - prev) <= MAX_JUMP_S)
+        for line, x in zip(numbers[spike], t[spike], strict=True):
+            malformed.append(Malformed(int(line), f"time {x:.9g} s is more than "
+                                       f"{MAX_JUMP_S:g} s from the lines before and after "
+                                       "it: a corrupt time stamp, dropped"))
+        if spike.any():
+            numbers, cells, t = numbers[~spike], cells[~spike], t[~spike]
+        ahead, forced = self._ahead(t, ref)
+        for line, x in zip(numbers[ahead], t[ahead], strict=True):
+            malformed.append(Malformed(int(line), f"time {x:.9g} s is more than "
+                                       f"{MAX_JUMP_S:g} s after the line before: a corrupt "
+                                       "time stamp, dropped"))
+        if ahead.any():
+            forced = [i - int(ahead[:i].sum()) for i in forced]
+            numbers, cells, t = numbers[~ahead], cells[~ahead], t[~ahead]
+            if not t.size:
+                return cells, np.empty(0, dtype=np.int64), []
+        prev = np.concatenate(([ref], t[:-1]))
+        jumps = np.union1d(np.flatnonzero(t < prev - RESTART_S), forced).astype(int)
+        jumps = jumps[(jumps > 0) | (ref > -math.inf)]  # a new base, not the first row
         cut = int(jumps[0]) if jumps.size else t.size
         starts: list[int] = []
         if restart or self._t0 is None:
@@ -697,6 +728,31 @@ class CsvDecoder:
                                             restart=True)
         return (np.concatenate([cc, more_c]), np.concatenate([idx, more_i]),
                 starts + [idx.size + r for r in more_s])
+
+    def _ahead(self, t: np.ndarray, ref: float) -> tuple[np.ndarray, list[int]]:
+        """(rows to drop, rows where a new time base starts): a stamp more than
+        :data:`MAX_JUMP_S` after the last one kept (5e15 s, 1e300 s: a corrupt cell, which
+        was a sample 1e20 samples on, a false restart after it and numpy's cast warning)
+        is dropped, unless :data:`RATE_ROWS` such lines in a row agree with each other:
+        then the clock jumped, and a new time base starts at the last of them."""
+        drop = np.zeros(t.size, dtype=bool)
+        forced: list[int] = []
+        steps = np.diff(np.concatenate(([ref], t)) if math.isfinite(ref) else t)
+        if not (steps > MAX_JUMP_S).any():  # the usual case: no loop
+            self._ahead_run = 0
+            return drop, forced
+        good = ref
+        for i, x in enumerate(t.tolist()):
+            if math.isfinite(good) and x > good + MAX_JUMP_S:
+                near = self._ahead_run and abs(x - self._ahead_last) <= MAX_JUMP_S
+                self._ahead_run = self._ahead_run + 1 if near else 1
+                self._ahead_last = x
+                if self._ahead_run < RATE_ROWS:
+                    drop[i] = True
+                    continue
+                forced.append(i)
+            self._ahead_run, good = 0, x
+        return drop, forced
 
     def _on_grid(self, numbers: np.ndarray, cells: np.ndarray, t: np.ndarray,
                  malformed: list[Malformed]) -> tuple[np.ndarray, np.ndarray]:
