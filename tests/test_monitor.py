@@ -938,3 +938,26 @@ def test_a_sensor_with_some_samples_not_finite_says_how_many(runtime, share, sai
     win[:int(round(share * 10_000)), 0] = np.nan
     _, unusable = mon._window_record(win, 0)
     assert unusable["piston"].startswith(f"stream: piston_velocity_mm_s: {said}")
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_before_the_header_still_writes_the_stop_event(tmp_path, sig, code):
+    """Interrupted before the stream's header arrived: "the event log is complete", and
+    it held 0 lines (issue 26 item 17); now the stop event, printed and logged."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    out = tmp_path / "watch"
+    proc = subprocess.Popen([sys.executable, "-m", "enginehealth", "monitor", "-", "--out",
+                             str(out)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env)
+    try:
+        assert b"monitoring" in proc.stderr.readline()   # started, reading stdin
+        time.sleep(0.3)
+        proc.send_signal(sig)
+        printed, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == code, err.decode()
+    lines = _events(printed)
+    assert [x["kind"] for x in lines] == ["stop"] and f"signal {int(sig)}" in lines[0]["reason"]
+    logged = [json.loads(t) for t in (out / "events.jsonl").read_text().splitlines()]
+    assert logged == lines

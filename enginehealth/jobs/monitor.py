@@ -1043,6 +1043,15 @@ def monitor(source: str, *, project: Project | None = None, rpm: float | None = 
     src = open_source(source, idle_timeout_s=idle_timeout_s)
     mon: StreamMonitor | None = None
     reason = "stream ended"
+    alone = 0  # lines written before a monitor exists (no header or rate yet)
+
+    def lone(kind: str, text: str) -> None:
+        nonlocal alone
+        alone += 1
+        emit_all({"type": "event", "schema": SCHEMA_ID, "seq": alone, "time_s": 0.0,
+                  "kind": kind, "component": None, "from": None, "to": None,
+                  "reason": f"{src.name}: {text}"})
+
     try:
         decoder = decoder_for(src.name, channel_map, fs_hz)
         pending: list[Block] = []
@@ -1071,22 +1080,22 @@ def monitor(source: str, *, project: Project | None = None, rpm: float | None = 
             if mon is not None:
                 mon.summary.stalled_s = src.stalled_s
                 mon.event("stall", f"{src.name}: {why}", new=round(src.stalled_s, 3))
-            else:  # no header or no sample rate yet: the two lines by themselves
-                for seq, (kind, text) in enumerate((("stall", why), ("stop", reason)), 1):
-                    emit_all({"type": "event", "schema": SCHEMA_ID, "seq": seq,
-                              "time_s": 0.0, "kind": kind, "component": None,
-                              "from": None, "to": None, "reason": f"{src.name}: {text}"})
+            else:  # no header or no sample rate yet: the lines by themselves
+                lone("stall", why)
                 raise InputError(f"{src.name}: {why}, before any sample (no header or no "
                                  "data)")
     except BaseException as exc:  # SIGINT / SIGTERM arrive as exceptions: close cleanly
         signum = getattr(exc, "signum", 2 if isinstance(exc, KeyboardInterrupt) else None)
         text = (str(exc).splitlines() or [type(exc).__name__])[0]
-        reason = f"stopped by signal {signum}" if signum else f"stopped by an error: {text}"
+        if not reason.startswith("stalled"):  # a stall before any sample raises too
+            reason = f"stopped by signal {signum}" if signum else f"stopped by an error: {text}"
         raise
     finally:
         src.close()
         if mon is not None:
             mon.close(reason)
+        else:  # interrupted or ended before the header: the stop event all the same
+            lone("stop", reason)
         if log is not None:
             log.flush()
     if mon is None:
