@@ -961,3 +961,25 @@ def test_a_signal_before_the_header_still_writes_the_stop_event(tmp_path, sig, c
     assert [x["kind"] for x in lines] == ["stop"] and f"signal {int(sig)}" in lines[0]["reason"]
     logged = [json.loads(t) for t in (out / "events.jsonl").read_text().splitlines()]
     assert logged == lines
+
+
+def test_the_rolling_record_prunes_only_the_segments_it_wrote(tmp_path):
+    """40 files named like segments (older and newer than the run's) planted in --out:
+    pruning deleted 5 of them (issue 26 item 16); now only the run's own old segments go."""
+    from enginehealth.jobs.monitor import RollingLog
+
+    now = [1_800_000_000.0]
+    planted = [tmp_path / time.strftime("updates-%Y%m%dT%H%M%SZ.jsonl",
+                                        time.gmtime(now[0] + k * 600.0 - 12_000.0))
+               for k in range(40)]
+    for p in planted:
+        p.write_text("not the monitor's\n")
+    log = RollingLog(tmp_path, MonitorSettings(segment_minutes=10, keep_hours=0.5),
+                     clock=lambda: now[0] + 1.0)   # never the name of a planted file
+    for k in range(60):
+        log.add({"type": "update"}, json.dumps({"type": "update", "k": k}))
+        now[0] += 60.0
+    log.flush()
+    assert all(p.read_text() == "not the monitor's\n" for p in planted)
+    mine = sorted(set(tmp_path.glob("updates-*.jsonl")) - set(planted))
+    assert len(mine) == 3

@@ -52,7 +52,8 @@ Output
 ------
 ``emit`` receives every line (a dict) as it happens. With ``out`` a :class:`RollingLog`
 keeps ``DIR/updates-<UTC start>.jsonl`` segments of :data:`SEGMENT_MINUTES` (the last
-:data:`KEEP_HOURS` hours; older segments are removed) and ``DIR/events.jsonl`` (the run's
+:data:`KEEP_HOURS` hours; the run's older segments are removed, never a file it did not
+write) and ``DIR/events.jsonl`` (the run's
 events, the last :data:`MAX_LOGGED_EVENTS`), each replaced atomically
 (:func:`enginehealth.fileio.atomic_file`; a symbolic link planted under one of these
 names is replaced, never followed) on an event (at most every
@@ -65,7 +66,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import re
 import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
@@ -307,9 +307,6 @@ def past_limit(value: float, old_index: int, new_index: int, cuts: tuple[float, 
 # rolling record
 # --------------------------------------------------------------------------------------
 
-_SEGMENT = re.compile(r"updates-[0-9]{8}T[0-9]{6}Z\.jsonl")
-
-
 class RollingLog:
     """``--out DIR``: update segments of the last hours and the run's event log, each file
     replaced atomically (module docstring, "Output").
@@ -340,6 +337,7 @@ class RollingLog:
         self.events: list[str] = []
         self.lines: list[str] = []
         self.segment: Path | None = None
+        self.written: list[str] = []  # names of the segments this run wrote, oldest first
         self.segment_start = 0.0
         self.last_flush = -math.inf
 
@@ -347,6 +345,8 @@ class RollingLog:
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(now))
         self.segment, self.segment_start, self.lines = \
             self.out / f"updates-{stamp}.jsonl", now, []
+        if self.segment.name not in self.written:
+            self.written.append(self.segment.name)
 
     def add(self, line: Mapping[str, Any], text: str) -> None:
         """Record one line (an update goes to the segment, an event to both)."""
@@ -375,10 +375,10 @@ class RollingLog:
             fh.write("".join(t + "\n" for t in self.events))
 
     def _prune(self) -> None:
-        names = sorted(p.name for p in self.out.iterdir() if _SEGMENT.fullmatch(p.name))
-        for name in names[:max(0, len(names) - self.keep + 1)]:
-            if self.segment is None or name != self.segment.name:
-                (self.out / name).unlink(missing_ok=True)
+        """Remove this run's oldest segments beyond those kept; never a file it did not
+        write, whatever its name (5 of 40 planted look-alikes were deleted)."""
+        while len(self.written) > self.keep:
+            (self.out / self.written.pop(0)).unlink(missing_ok=True)
 
 
 # --------------------------------------------------------------------------------------
