@@ -12,6 +12,7 @@ dead sensor (``sensor_check.check_dead``); the hysteresis rules are stated in
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import socket
@@ -983,3 +984,50 @@ def test_the_rolling_record_prunes_only_the_segments_it_wrote(tmp_path):
     assert all(p.read_text() == "not the monitor's\n" for p in planted)
     mine = sorted(set(tmp_path.glob("updates-*.jsonl")) - set(planted))
     assert len(mine) == 3
+
+
+# --------------------------------------------------------------------------------------
+# event floods (issue 26 item 11)
+# --------------------------------------------------------------------------------------
+
+@settings(max_examples=15, deadline=None)
+@given(every=st.integers(30, 400), seconds=st.floats(61.0, 200.0))
+def test_a_flood_of_gaps_is_rate_limited_and_every_one_is_counted(runtime, every, seconds):
+    """A 20 ms gap every ``every`` samples (a header repeated every 50 lines gave 1151 gap
+    events): at most EVENT_BURST gap events per minute of stream, and the ones only
+    counted are said, so that shown + said = every gap."""
+    import re
+
+    burst, period = 10, 60.0   # the stated limits (EVENT_BURST, EVENT_PERIOD_S)
+    fs = 1000.0
+    mon, lines = _monitor_of("piston_velocity_mm_s", fs, runtime, rpm=RPM)
+    n = int(seconds * fs)
+    idx = np.arange(n)
+    idx = idx[(idx % (every + 20)) < every]          # 20 samples (20 ms) dropped each time
+    vals = np.ones((idx.size, 1))
+    from enginehealth.measurement.stream import Block
+    for lo in range(0, idx.size, 4096):
+        mon.feed(Block(vals[lo:lo + 4096], idx[lo:lo + 4096], (), 0.0))
+    mon.close("stream ended")
+    validate(lines)
+    gaps = [x for x in lines if x.get("kind") == "gap"]
+    assert len(gaps) <= burst * math.ceil(seconds / period) + 1
+    said = sum(int(m) for x in gaps for m in re.findall(r"(\d+) more gap events since",
+                                                         x["reason"]))
+    assert len(gaps) - (1 if said and "were only counted (the last" in gaps[-1]["reason"]
+                        else 0) + said == mon.summary.gaps
+    assert lines[-1]["kind"] == "stop"
+
+
+def test_the_event_log_keeps_its_first_event(tmp_path, monkeypatch):
+    """events.jsonl kept the last 10,000 events, so a flood pushed the start out."""
+    import importlib
+
+    m = importlib.import_module("enginehealth.jobs.monitor")
+    monkeypatch.setattr(m, "MAX_LOGGED_EVENTS", 5)
+    log = m.RollingLog(tmp_path, MonitorSettings())
+    for k in range(20):
+        log.add({"type": "event"}, json.dumps({"type": "event", "k": k}))
+    log.flush()
+    kept = [json.loads(t)["k"] for t in (tmp_path / "events.jsonl").read_text().splitlines()]
+    assert kept == [0, 16, 17, 18, 19]

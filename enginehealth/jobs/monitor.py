@@ -54,7 +54,7 @@ Output
 keeps ``DIR/updates-<UTC start>.jsonl`` segments of :data:`SEGMENT_MINUTES` (the last
 :data:`KEEP_HOURS` hours; the run's older segments are removed, never a file it did not
 write) and ``DIR/events.jsonl`` (the run's
-events, the last :data:`MAX_LOGGED_EVENTS`), each replaced atomically
+events: the first and the last :data:`MAX_LOGGED_EVENTS` - 1), each replaced atomically
 (:func:`enginehealth.fileio.atomic_file`; a symbolic link planted under one of these
 names is replaced, never followed) on an event (at most every
 :data:`EVENT_FLUSH_S`) and at least every :data:`FLUSH_S` seconds, and once more when the
@@ -112,6 +112,13 @@ FLUSH_S = 5.0
 #: the shortest time between two rewrites of it on events [s].
 MAX_LOGGED_EVENTS = 10_000
 EVENT_FLUSH_S = 1.0
+#: Events of a repeating kind (:data:`RATE_LIMITED`) shown per period of stream time; the
+#: rest are counted, and the next one shown (or one more at the end) says how many (a
+#: header repeated every 50 lines gave 1151 gap events, which pushed the start and the
+#: real events out of ``events.jsonl``).
+EVENT_BURST = 10
+EVENT_PERIOD_S = 60.0
+RATE_LIMITED = frozenset({"gap", "window", "restart"})
 #: Latencies kept in the summary (the most recent).
 MAX_LATENCIES = 10_000
 #: A speed further than this from the baseline's gets a new model baseline [-].
@@ -359,7 +366,8 @@ class RollingLog:
         self.lines.append(text)
         if line.get("type") == "event":
             self.events.append(text)
-            del self.events[:-MAX_LOGGED_EVENTS]
+            if len(self.events) > MAX_LOGGED_EVENTS:  # the first (the start) stays
+                del self.events[1:len(self.events) - MAX_LOGGED_EVENTS + 1]
             if now - self.last_flush >= EVENT_FLUSH_S:
                 self.flush()
         elif now - self.last_flush >= FLUSH_S:
@@ -401,6 +409,8 @@ class MonitorSummary:
     not_judged: str = ""
     latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=MAX_LATENCIES),
                                       repr=False)
+    #: Events of a repeating kind that were only counted (:data:`EVENT_BURST`).
+    events_counted: int = 0
     busy_s: float = 0.0
 
 
@@ -511,6 +521,8 @@ class StreamMonitor:
         self.windows_refused = 0
         self.last_refusal = ""
         self.reopened = False       # the source started again; no sample since
+        # per repeating kind: [period start, shown in it, counted since, the last counted]
+        self.limits: dict[str, list[Any]] = {}
 
     # -- lines -------------------------------------------------------------------------
     def _line(self, line_type: str, **fields: Any) -> dict[str, Any]:
@@ -521,9 +533,25 @@ class StreamMonitor:
 
     def event(self, kind: str, reason: str, component: str | None = None,
               old: Any = None, new: Any = None, time_s: float | None = None) -> None:
-        """Emit one event line."""
-        self.summary.events += 1
+        """Emit one event line (at most :data:`EVENT_BURST` of a repeating kind per
+        :data:`EVENT_PERIOD_S` of stream time: the rest are counted, and said)."""
         t = time_s if time_s is not None else self.next_index / self.fs_hz
+        if kind in RATE_LIMITED:
+            lim = self.limits.setdefault(kind, [-math.inf, 0, 0, ""])
+            if t - lim[0] >= EVENT_PERIOD_S:
+                if lim[2]:
+                    reason += (f" ({lim[2]} more {kind} events since {lim[0]:.3f} s were "
+                               "only counted)")
+                lim[:] = [t, 0, 0, ""]
+            if lim[1] >= EVENT_BURST:
+                lim[2], lim[3] = lim[2] + 1, reason
+                self.summary.events_counted += 1
+                return
+            lim[1] += 1
+            if lim[1] == EVENT_BURST:
+                reason += (f" (further {kind} events in the next {EVENT_PERIOD_S:g} s of "
+                           "stream are only counted)")
+        self.summary.events += 1
         self._line("event", time_s=round(t, 6), kind=kind, component=component,
                    **{"from": old, "to": new}, reason=reason)
 
@@ -947,6 +975,13 @@ class StreamMonitor:
         self.summary.not_judged = self.why_nothing_judged()
         why = f"; nothing was judged: {self.summary.not_judged}" if self.summary.not_judged \
             else ""
+        for kind, (since, _, n, last) in sorted(self.limits.items()):
+            if n:  # the counted ones, said once
+                self.summary.events += 1
+                self._line("event", time_s=round(self.next_index / self.fs_hz, 6), kind=kind,
+                           component=None, **{"from": None, "to": n},
+                           reason=f"{n} more {kind} events since {since:.3f} s were only "
+                           f"counted (the last: {last})")
         self.event("stop", f"{self.name}: {reason} after {self.summary.updates} updates, "
                    f"{self.summary.samples} samples, {self.summary.malformed_lines} malformed "
                    f"lines, {self.summary.dropped_samples} dropped samples{why}")
