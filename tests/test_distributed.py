@@ -358,7 +358,8 @@ def test_the_manifest_parser_never_crashes(text):
 
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.tuples(st.from_regex(r"[A-Za-z0-9][A-Za-z0-9_-]{0,10}", fullmatch=True),
-                          st.dates(), st.floats(0, 1e6)), min_size=1, max_size=5))
+                          st.dates(), st.floats(0, 1e6)), min_size=1, max_size=5,
+                unique_by=lambda r: r[0].casefold()))  # one row an engine: always valid
 def test_the_manifest_round_trip(rows):
     text = HEADER + "".join(f"{e},rec.csv,{d.isoformat()},{h!r}\n" for e, d, h in rows)
     entries = parse_manifest(text, "m.csv")

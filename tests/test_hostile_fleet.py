@@ -3,11 +3,14 @@ foreign files whose bytes landed in fleet.csv / fleet.md through the error colum
 
 from __future__ import annotations
 
+import datetime as dt
 import os
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from enginehealth.cli import cli
 from enginehealth.errors import InputError
@@ -88,3 +91,39 @@ def test_a_foreign_file_as_a_record_is_named_never_quoted_in_the_report(fleet, t
         text = (out / name).read_text()
         assert "is not a record's header" in text
         assert "root:x" not in text and "alice" not in text and "$6$" not in text
+
+
+# --------------------------------------------------------------------------------------
+# one validation of an engine's records for fleet and trend (issue 26 item 13)
+# --------------------------------------------------------------------------------------
+
+@settings(max_examples=150, deadline=None)
+@given(rows=st.lists(st.tuples(st.integers(0, 6), st.integers(0, 30), st.sampled_from(
+    [0.0, 100.0, 200.0, 300.0])), min_size=1, max_size=6))
+def test_the_fleet_refuses_exactly_what_trend_s_rules_refuse(rows):
+    """(record number, day, running hours) rows of one engine in any order: refused iff a
+    row is listed twice (a record on the same day) or a later date has fewer running
+    hours (a duplicated row and an earlier date with more hours were accepted by the
+    fleet, refused by trend)."""
+    from enginehealth.jobs.fleet import parse_manifest
+
+    text = HEADER + "".join(f"aux-1,r{k}.csv,{dt.date(2026, 1, 1) + dt.timedelta(d)},{h}\n"
+                            for k, d, h in rows)
+    keys = [(k, d) for k, d, _ in rows]
+    bad = len(set(keys)) < len(keys) or any(
+        d1 < d2 and h1 > h2 for _, d1, h1 in rows for _, d2, h2 in rows)
+    if bad:
+        with pytest.raises(InputError, match=r"^m\.csv: engine aux-1: line \d+: "):
+            parse_manifest(text, "m.csv")
+    else:
+        assert len(parse_manifest(text, "m.csv")) == len(rows)
+
+
+def test_a_manifest_whose_every_record_is_missing_exits_1(fleet, tmp_path):
+    folder, _ = fleet
+    path = folder / "m.csv"
+    path.write_text(HEADER + "".join(f"aux-{k},missing-{k}.csv,2026-12-14,100\n"
+                                     for k in range(50)))
+    res = CliRunner().invoke(cli, ["assess", "--manifest", str(path), "--out",
+                                   str(tmp_path / "out"), "-q"])
+    assert res.exit_code == 1 and "no engine was assessed: all 50" in res.output

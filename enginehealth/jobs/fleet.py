@@ -10,7 +10,9 @@ any order; other columns are ignored) and one row per record:
   (``s3://bucket/ship1/2026-12-14.csv``); a file must lie in the manifest's folder or
   below it, symbolic links resolved, unless ``--records-anywhere`` allows any path;
 * ``date``: the day the record was taken, ISO 8601 (``2026-12-14``);
-* ``running_hours``: the engine's hour meter then [h], 0 .. 1e6;
+* ``running_hours``: the engine's hour meter then [h], 0 .. 1e6; an engine's records
+  follow :func:`~enginehealth.jobs.history.check_history` (no row twice, hours that
+  never fall on a later date), as ``trend``'s do;
 * ``rpm`` (optional column; a cell may be empty): the engine speed [rev/min] of a record
   without a pulse or ``rpm`` column of its own, as ``--rpm`` is for ``assess`` (told,
   so the record's vibration must show it).
@@ -51,6 +53,7 @@ from typing import Any
 from enginehealth.errors import EngineHealthError, InputError
 from enginehealth.fileio import atomic_file, read_limited, staged_directory
 from enginehealth.jobs.assess import AssessedRecords, assess_records, write_assessment
+from enginehealth.jobs.history import HistoryRow, check_history
 from enginehealth.jobs.project import Project
 from enginehealth.model.runtime import Runtime
 from enginehealth.model.scenarios import MAX_NAME_LENGTH
@@ -226,6 +229,12 @@ def parse_manifest(text: str, where: str = "manifest", base: Path | None = None,
         raise InputError(f"{where}: line {reader.line_num}: not CSV ({exc})") from None
     if not out:
         raise InputError(f"{where}: the manifest lists no record")
+    by_engine: dict[str, list[HistoryRow]] = {}
+    for e in out:  # the rules trend's manifest follows too (issue 26 item 13)
+        by_engine.setdefault(e.engine_id, []).append(
+            HistoryRow(e.line, str(e.record), e.date, e.running_hours))
+    for engine, rows in by_engine.items():
+        check_history(rows, f"{where}: engine {engine}")
     return out
 
 

@@ -52,6 +52,7 @@ from enginehealth.inference.severity import (
     estimate,
     estimate_diagnosis,
 )
+from enginehealth.jobs.history import HistoryRow, check_history
 from enginehealth.jobs.project import Project
 from enginehealth.model.runtime import Runtime
 from enginehealth.reports.assessment import DECIMALS, Assessment
@@ -163,6 +164,8 @@ def read_manifest(path: str | Path) -> list[ManifestRow]:
     if len(rows) < MIN_RECORDS:
         raise InputError(f"{path}: {len(rows)} record(s); a trend with an interval needs at "
                          f"least {MIN_RECORDS}")
+    check_history([HistoryRow(r.line, str(r.path), r.date, r.running_hours) for r in rows],
+                  str(path))  # the fleet manifest's rules too (issue 26 item 13)
     if rows[-1].running_hours <= rows[0].running_hours:
         raise InputError(f"{path}: running hours do not advance between the first and the "
                          "last record; a trend over running hours needs them to")
