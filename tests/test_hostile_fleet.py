@@ -127,3 +127,20 @@ def test_a_manifest_whose_every_record_is_missing_exits_1(fleet, tmp_path):
     res = CliRunner().invoke(cli, ["assess", "--manifest", str(path), "--out",
                                    str(tmp_path / "out"), "-q"])
     assert res.exit_code == 1 and "no engine was assessed: all 50" in res.output
+
+
+@settings(max_examples=60, deadline=None)
+@given(name=st.from_regex(r"[A-Za-z][A-Za-z0-9_-]{0,8}", fullmatch=True), data=st.data())
+def test_engine_ids_that_differ_only_in_case_are_refused(name, data):
+    """'Aux-1' and 'aux-1' were two engines whose report folders are one on macOS
+    (issue 26 item 19); the same spelling twice is one engine."""
+    from enginehealth.jobs.fleet import parse_manifest
+
+    other = "".join(data.draw(st.sampled_from([c.lower(), c.upper()])) for c in name)
+    text = HEADER + f"{name},a.csv,2026-01-01,1\n{other},b.csv,2026-01-02,2\n"
+    if other == name:
+        assert {e.engine_id for e in parse_manifest(text, "m.csv")} == {name}
+    else:
+        with pytest.raises(InputError, match=rf"^m\.csv: line 3: engine_id '{other}' differs "
+                                             rf"from '{name}' \(line 2\) only in case"):
+            parse_manifest(text, "m.csv")

@@ -5,7 +5,7 @@ any order; other columns are ignored) and one row per record:
 
 * ``engine_id``: the engine, also its report folder's name (letters, digits, ``.``,
   ``_``, ``-``; at most :data:`~enginehealth.model.scenarios.MAX_NAME_LENGTH`
-  characters);
+  characters; two ids that differ only in case are refused: one folder on macOS);
 * ``record``: the record file (relative to the manifest's folder) or an fsspec URL
   (``s3://bucket/ship1/2026-12-14.csv``); a file must lie in the manifest's folder or
   below it, symbolic links resolved, unless ``--records-anywhere`` allows any path;
@@ -229,6 +229,14 @@ def parse_manifest(text: str, where: str = "manifest", base: Path | None = None,
         raise InputError(f"{where}: line {reader.line_num}: not CSV ({exc})") from None
     if not out:
         raise InputError(f"{where}: the manifest lists no record")
+    spelled: dict[str, FleetEntry] = {}
+    for e in out:  # one folder each, also where case does not count (macOS, Windows)
+        first = spelled.setdefault(e.engine_id.casefold(), e)
+        if first.engine_id != e.engine_id:
+            raise InputError(f"{where}: line {e.line}: engine_id {e.engine_id!r} differs "
+                             f"from {first.engine_id!r} (line {first.line}) only in case; "
+                             "their report folders would be one on a case-insensitive file "
+                             "system: spell each engine one way")
     by_engine: dict[str, list[HistoryRow]] = {}
     for e in out:  # the rules trend's manifest follows too (issue 26 item 13)
         by_engine.setdefault(e.engine_id, []).append(
