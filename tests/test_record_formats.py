@@ -8,6 +8,7 @@ naming the file and the channel. Hostile input is fuzzed per reader with hypothe
 
 from __future__ import annotations
 
+import logging
 import struct
 import tempfile
 from pathlib import Path
@@ -337,3 +338,18 @@ def test_wrong_types_are_refused_or_read_without_loss(kind):
         np.testing.assert_allclose(rec.channels[0].values,
                                    STANDARD_GRAVITY_M_S2 * np.asarray(data, dtype=float),
                                    rtol=1e-15)
+
+
+def test_nptdms_log_lines_become_the_record_s_warnings(tmp_path, capfd):
+    """A TDMS file cut short: npTDMS printed "[nptdms.reader WARNING] ..." straight to
+    stderr (issue 26 item 20); now its lines are the record's warnings, shown as the
+    tool's, and the library's own stderr stays silent."""
+    whole = write_tdms(tmp_path / "w.tdms", {"piston_accel_g": np.sin(np.arange(20_000))})
+    cut = tmp_path / "cut.tdms"
+    cut.write_bytes(whole.read_bytes()[:-1001])
+    rec = read_record(cut)
+    err = capfd.readouterr().err
+    assert "[nptdms" not in err, err
+    assert rec.warnings and all(w.startswith(f"{cut}: npTDMS: ") for w in rec.warnings)
+    assert any("less data than expected" in w for w in rec.warnings)
+    assert logging.getLogger("nptdms.reader").handlers  # npTDMS's own handler is back
