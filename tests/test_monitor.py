@@ -12,6 +12,7 @@ dead sensor (``sensor_check.check_dead``); the hysteresis rules are stated in
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import socket
@@ -25,6 +26,8 @@ import jsonschema
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from enginehealth import COMPONENTS
 from enginehealth.jobs.monitor import (
@@ -771,3 +774,261 @@ def test_a_stream_with_nothing_judged_exits_1_and_says_why():
     assert "stdin: nothing was judged" in err and "a window needs" in err
     stop = _events(res.stdout)[-1]
     assert stop["kind"] == "stop" and "nothing was judged" in stop["reason"]
+
+
+# --------------------------------------------------------------------------------------
+# a followed file truncated or replaced (issue 26 item 7)
+# --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("how", ["in place", "replaced"])
+def test_a_followed_file_rewritten_is_a_restart_event_and_judged_again(sims, runtime,
+                                                                      tmp_path, how):
+    """The logger rewrites the file the monitor follows (in place and longer, or a new
+    file by rename) after the monitor judged the first: a restart event naming the file,
+    the window starts again, and the new file's windows are judged (before: nothing of
+    it read, or its rows spliced on at the old position with no event)."""
+    names, data = stream_columns([sims["medium-rpm"]] * 2)
+    path = tmp_path / "live.csv"
+    path.write_bytes(csv_bytes(names, data))
+    lines: list[dict] = []
+    worker = threading.Thread(target=lambda: monitor(
+        str(path), runtime=runtime, rpm=RPM, idle_timeout_s=1.5, emit=lines.append),
+        daemon=True)
+    worker.start()
+    deadline = time.monotonic() + 60
+    while not [x for x in lines if x["type"] == "update"] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    n_first = len([x for x in lines if x["type"] == "update"])
+    assert n_first
+    second = csv_bytes(*stream_columns([sims["medium-rpm"]] * 2, seed=2))  # other noise
+    if how == "in place":
+        path.write_bytes(second)
+    else:
+        (tmp_path / "next.csv").write_bytes(second)
+        (tmp_path / "next.csv").replace(path)
+    worker.join(60)
+    assert not worker.is_alive()
+    validate(lines)
+    kinds = [x["kind"] for x in lines if x["type"] == "event"]
+    restart = [x for x in lines if x.get("kind") == "restart"]
+    assert len(restart) == 1 and str(path) in restart[0]["reason"], kinds
+    assert "gap" not in kinds and "malformed" not in kinds, kinds
+    after = [x for x in lines[lines.index(restart[0]):] if x["type"] == "update"]
+    # the whole second file is judged from its start: the windows of a fresh run of it
+    assert len(after) == 2 and after[0]["window"]["start_s"] == restart[0]["time_s"]
+    assert not [x for x in lines if x["type"] == "event" and x["kind"] in STATE_KINDS]
+
+
+# --------------------------------------------------------------------------------------
+# memory bounded whatever the stream says (issue 26 item 10)
+# --------------------------------------------------------------------------------------
+
+def _monitor_of(columns: str, fs: float, runtime, settings=None, rpm=None):
+    from enginehealth.jobs.monitor import StreamMonitor
+    from enginehealth.jobs.project import Project
+    from enginehealth.measurement.records import parse_column
+    from enginehealth.measurement.stream import Layout
+
+    specs = tuple(parse_column(c, "test") for c in columns.split(","))
+    lines: list[dict] = []
+    mon = StreamMonitor(Layout(specs, (None,) * len(specs), fs, False), fs, Project.load(),
+                        rpm=rpm, settings=settings, runtime=runtime, emit=lines.append)
+    return mon, lines
+
+
+def _feed_rows(mon, values: np.ndarray, start: int, block: int) -> None:
+    from enginehealth.measurement.stream import Block
+
+    for lo in range(0, values.shape[0], block):
+        v = values[lo:lo + block]
+        mon.feed(Block(v, np.arange(start + lo, start + lo + v.shape[0]), (), 0.0))
+
+
+@settings(max_examples=20, deadline=None)
+@given(speed=st.floats(1.0, 299.0) | st.floats(2601.0, 20_000.0),
+       fs=st.sampled_from([2_000.0, 10_000.0]), seconds=st.floats(20.0, 29.0))
+def test_an_implausible_speed_is_one_event_and_the_buffer_stays_bounded(runtime, speed, fs,
+                                                                        seconds):
+    """An rpm channel reading 1 rpm made a 12-cycle window of 24 minutes buffered and
+    growing (651 MB, no event); now the speed is refused at once with one event, and no
+    more than a window at the slowest judged speed (300 rpm) is kept."""
+    mon, lines = _monitor_of("piston_accel_m_s2,rpm", fs, runtime)
+    n = int(seconds * fs)
+    rng = np.random.default_rng(0)
+    _feed_rows(mon, np.column_stack([rng.standard_normal(n), np.full(n, speed)]), 0, 4096)
+    bound = mon._sizes(300.0)[0]
+    assert mon.buf.shape[0] <= bound
+    events = [x for x in lines if x["type"] == "event"]
+    assert len(events) == 1 and events[0]["kind"] == "window", events
+    assert "outside 300..2600 rpm" in events[0]["reason"]
+    assert not [x for x in lines if x["type"] == "update"]
+    validate(lines)
+
+
+def test_a_window_too_large_for_memory_is_refused_at_once(runtime):
+    """--window 10000 at 51.2 kHz and 1600 rpm: 38 million samples a column; one event at
+    the first read (before: buffered until the memory ran out)."""
+    mon, lines = _monitor_of("piston_accel_m_s2,crankshaft_accel_m_s2", 51_200.0, runtime,
+                             settings=MonitorSettings(window_cycles=10_000, hop_cycles=6),
+                             rpm=RPM)
+    _feed_rows(mon, np.zeros((200_000, 2)), 0, 50_000)
+    events = [x for x in lines if x["type"] == "event" and x["kind"] == "window"]
+    assert len(events) == 1 and "--window" in events[0]["reason"]
+    assert mon.buf.shape[0] <= mon._sizes(300.0)[0]
+
+
+def test_a_channel_map_with_a_huge_channel_number_is_refused_before_reading(tmp_path):
+    """[channels.500000000] made a 2 GB frame that was buffered for ever."""
+    cmap = tmp_path / "map.toml"
+    cmap.write_text('[channels.500000000]\ncolumn = "piston_accel_m_s2"\nfull_scale = 1.0\n')
+    res = run_cli(["-", "--channel-map", str(cmap), "--fs", "1000"], b"\0" * 4096, timeout=60)
+    err = res.stderr.decode()
+    assert res.returncode == 1 and "channels.500000000" in err and "at most 1024" in err, err
+    assert "Traceback" not in err and len([x for x in err.splitlines() if "Error" in x]) == 1
+
+
+@settings(max_examples=60, deadline=None)
+@given(ops=st.lists(st.tuples(st.booleans(), st.integers(0, 3000)), max_size=40))
+def test_the_sample_buffer_is_a_queue_of_rows(ops):
+    """The buffer that replaced a concatenation per read (quadratic): rows come out in
+    the order they went in, whatever the appends and drops."""
+    from enginehealth.jobs.monitor import _Samples
+
+    buf, model, k = _Samples(2), np.empty((0, 2)), 0
+    for add, n in ops:
+        if add:
+            rows = np.arange(k, k + 2 * n, dtype=float).reshape(n, 2)
+            k += 2 * n
+            buf.append(rows)
+            model = np.concatenate([model, rows])
+        else:
+            buf.drop(n)
+            model = model[n:]
+        np.testing.assert_array_equal(buf.rows, model)
+
+
+def test_a_window_mostly_filled_in_is_never_judged(runtime):
+    """Every 40th sample missing (2.5 % of each window filled in over one-sample gaps,
+    each within the 10 ms that is filled): no window is judged, each says why (before: the
+    made-up samples were judged)."""
+    fs = 10_000.0
+    mon, lines = _monitor_of("piston_velocity_mm_s", fs, runtime, rpm=RPM)
+    n = int(30 * CYCLE_S * fs)
+    t = np.arange(n) / fs
+    v = np.sin(2 * np.pi * 4 * RPM / 60.0 * t)
+    keep = np.arange(n) % 40 != 39
+    from enginehealth.measurement.stream import Block
+    idx, vals = np.arange(n)[keep], v[keep][:, None]
+    for lo in range(0, idx.size, 5000):
+        mon.feed(Block(vals[lo:lo + 5000], idx[lo:lo + 5000], (), 0.0))
+    assert not [x for x in lines if x["type"] == "update"]
+    refused = [x for x in lines if x.get("kind") == "window"]
+    assert refused and all("2.5% of its samples were filled in" in x["reason"]
+                           for x in refused)
+    assert mon.summary.dropped_samples == n - idx.size
+
+
+@pytest.mark.parametrize(("share", "said"), [
+    (0.014, "1.4% of the window's samples are not finite (more than 1% are not filled in)"),
+    (0.03, "3.0% of the window's samples are not finite"),
+    (1.0, "no valid samples from the sensor")])
+def test_a_sensor_with_some_samples_not_finite_says_how_many(runtime, share, said):
+    """With 97-99 % of the samples valid the sensor state said "no valid samples from the
+    sensor (1% of the window not finite)" (issue 26 item 15)."""
+    mon, _ = _monitor_of("piston_velocity_mm_s", 10_000.0, runtime, rpm=RPM)
+    win = np.column_stack([np.ones(10_000), np.zeros(10_000)])
+    win[:int(round(share * 10_000)), 0] = np.nan
+    _, unusable = mon._window_record(win, 0)
+    assert unusable["piston"].startswith(f"stream: piston_velocity_mm_s: {said}")
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_before_the_header_still_writes_the_stop_event(tmp_path, sig, code):
+    """Interrupted before the stream's header arrived: "the event log is complete", and
+    it held 0 lines (issue 26 item 17); now the stop event, printed and logged."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    out = tmp_path / "watch"
+    proc = subprocess.Popen([sys.executable, "-m", "enginehealth", "monitor", "-", "--out",
+                             str(out)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env)
+    try:
+        assert b"monitoring" in proc.stderr.readline()   # started, reading stdin
+        time.sleep(0.3)
+        proc.send_signal(sig)
+        printed, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == code, err.decode()
+    lines = _events(printed)
+    assert [x["kind"] for x in lines] == ["stop"] and f"signal {int(sig)}" in lines[0]["reason"]
+    logged = [json.loads(t) for t in (out / "events.jsonl").read_text().splitlines()]
+    assert logged == lines
+
+
+def test_the_rolling_record_prunes_only_the_segments_it_wrote(tmp_path):
+    """40 files named like segments (older and newer than the run's) planted in --out:
+    pruning deleted 5 of them (issue 26 item 16); now only the run's own old segments go."""
+    from enginehealth.jobs.monitor import RollingLog
+
+    now = [1_800_000_000.0]
+    planted = [tmp_path / time.strftime("updates-%Y%m%dT%H%M%SZ.jsonl",
+                                        time.gmtime(now[0] + k * 600.0 - 12_000.0))
+               for k in range(40)]
+    for p in planted:
+        p.write_text("not the monitor's\n")
+    log = RollingLog(tmp_path, MonitorSettings(segment_minutes=10, keep_hours=0.5),
+                     clock=lambda: now[0] + 1.0)   # never the name of a planted file
+    for k in range(60):
+        log.add({"type": "update"}, json.dumps({"type": "update", "k": k}))
+        now[0] += 60.0
+    log.flush()
+    assert all(p.read_text() == "not the monitor's\n" for p in planted)
+    mine = sorted(set(tmp_path.glob("updates-*.jsonl")) - set(planted))
+    assert len(mine) == 3
+
+
+# --------------------------------------------------------------------------------------
+# event floods (issue 26 item 11)
+# --------------------------------------------------------------------------------------
+
+@settings(max_examples=15, deadline=None)
+@given(every=st.integers(30, 400), seconds=st.floats(61.0, 200.0))
+def test_a_flood_of_gaps_is_rate_limited_and_every_one_is_counted(runtime, every, seconds):
+    """A 20 ms gap every ``every`` samples (a header repeated every 50 lines gave 1151 gap
+    events): at most EVENT_BURST gap events per minute of stream, and the ones only
+    counted are said, so that shown + said = every gap."""
+    import re
+
+    burst, period = 10, 60.0   # the stated limits (EVENT_BURST, EVENT_PERIOD_S)
+    fs = 1000.0
+    mon, lines = _monitor_of("piston_velocity_mm_s", fs, runtime, rpm=RPM)
+    n = int(seconds * fs)
+    idx = np.arange(n)
+    idx = idx[(idx % (every + 20)) < every]          # 20 samples (20 ms) dropped each time
+    vals = np.ones((idx.size, 1))
+    from enginehealth.measurement.stream import Block
+    for lo in range(0, idx.size, 4096):
+        mon.feed(Block(vals[lo:lo + 4096], idx[lo:lo + 4096], (), 0.0))
+    mon.close("stream ended")
+    validate(lines)
+    gaps = [x for x in lines if x.get("kind") == "gap"]
+    assert len(gaps) <= burst * math.ceil(seconds / period) + 1
+    said = sum(int(m) for x in gaps for m in re.findall(r"(\d+) more gap events since",
+                                                         x["reason"]))
+    assert len(gaps) - (1 if said and "were only counted (the last" in gaps[-1]["reason"]
+                        else 0) + said == mon.summary.gaps
+    assert lines[-1]["kind"] == "stop"
+
+
+def test_the_event_log_keeps_its_first_event(tmp_path, monkeypatch):
+    """events.jsonl kept the last 10,000 events, so a flood pushed the start out."""
+    import importlib
+
+    m = importlib.import_module("enginehealth.jobs.monitor")
+    monkeypatch.setattr(m, "MAX_LOGGED_EVENTS", 5)
+    log = m.RollingLog(tmp_path, MonitorSettings())
+    for k in range(20):
+        log.add({"type": "event"}, json.dumps({"type": "event", "k": k}))
+    log.flush()
+    kept = [json.loads(t)["k"] for t in (tmp_path / "events.jsonl").read_text().splitlines()]
+    assert kept == [0, 16, 17, 18, 19]

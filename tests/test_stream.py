@@ -154,3 +154,125 @@ def test_a_stream_that_stalls_inside_a_line_drops_that_line(tmp_path):
     assert src.stalled_s is not None and src.stalled_s >= 0.2
     assert idx.tolist() == list(range(100)) and vals[-1, 0] == 99.5
     assert len(bad) == 1 and bad[0][0] == 102 and "stopped inside this line" in bad[0][1]
+
+
+# --------------------------------------------------------------------------------------
+# a followed file truncated, rewritten or replaced (issue 26 item 7)
+# --------------------------------------------------------------------------------------
+
+def _rows(t0: float, n: int, v0: int) -> bytes:
+    return "".join(f"{t0 + k / 1000:.3f},{v0 + k}\n" for k in range(n)).encode()
+
+
+def _pull(gen, until, steps: int = 200) -> list:
+    """Blocks from ``gen`` until ``until(blocks)`` holds (at most ``steps`` reads)."""
+    got: list = []
+    for _ in range(steps):
+        got.append(next(gen))
+        if until(got):
+            break
+    return got
+
+
+@settings(max_examples=25, deadline=None)
+@given(how=st.sampled_from(["in place", "replaced", "truncated, then written"]),
+       n_old=st.integers(10, 300), n_read=st.integers(1, 300), n_new=st.integers(70, 600),
+       head_again=st.booleans(), cut=st.integers(0, 12))
+def test_a_followed_file_rewritten_is_read_again_from_its_start(tmp_path_factory, how, n_old,
+                                                                n_read, n_new, head_again,
+                                                                cut):
+    """tail -F: the monitor had read part of a file (possibly inside a line) when the
+    logger truncated it, rewrote it in place (longer than what was read, so its size
+    cannot tell) or replaced it by a new file. Every row of the new content is read, as
+    a new time base after a reopened block, and nothing of it is spliced onto the old
+    rows (before: the new rows were never read, or read from the old position on)."""
+    from enginehealth.measurement.stream import blocks
+    head = b"time_s,piston_accel_m_s2\n"
+    path = tmp_path_factory.mktemp("f") / "live.csv"
+    old = head + _rows(7.0, n_old, 0)
+    read = old[:len(head) + min(n_read, n_old) * 10 + cut]   # "7.000,0\n" lines ~10 bytes
+    path.write_bytes(read)
+    src = open_source(str(path))
+    dec = CsvDecoder(src.name, fs_hz=1000.0)
+    gen = blocks(src, dec)
+    before = _pull(gen, lambda b: not b[-1].values.size and not b[-1].malformed)
+    new = (head if head_again else b"") + _rows(0.0, n_new, 10_000)
+    if how == "in place":
+        path.write_bytes(new)
+    elif how == "replaced":
+        other = path.with_name("new.csv")
+        other.write_bytes(new)
+        other.replace(path)
+    else:
+        path.write_bytes(b"")
+        before += _pull(gen, lambda b: bool(getattr(b[-1], "reopened", "")), 40)
+        with path.open("ab") as fh:
+            fh.write(new)
+    after = _pull(gen, lambda b: sum(x.index.size for x in b) >= n_new)
+    src.close()
+    got = before + after
+    reopened = [k for k, b in enumerate(got) if getattr(b, "reopened", "")]
+    first = reopened[0] if reopened else len(before)
+    # what was read of the old file (rows the rate was held for may come later), then
+    # the whole new file
+    vals = np.concatenate([b.values[:, 0] for b in got if b.values.size])
+    m = vals.size - n_new
+    np.testing.assert_array_equal(vals[:m], np.arange(m))
+    np.testing.assert_array_equal(vals[m:], 10_000 + np.arange(n_new))
+    assert not [m for b in got[first:] for m in b.malformed]
+    assert len(reopened) == 1 and str(path) in got[first].reopened
+    idx = np.concatenate([b.index for b in got])
+    assert np.all(np.diff(idx) > 0)
+
+
+# --------------------------------------------------------------------------------------
+# --fs against the stream's own time_s (issue 26 item 8)
+# --------------------------------------------------------------------------------------
+
+@settings(max_examples=40, deadline=None)
+@given(fs=st.sampled_from([1000.0, 25_600.0, 51_200.0]),
+       ratio=st.floats(0.2, 5.0).filter(lambda r: abs(r - 1.0) > 0.011) | st.floats(0.996, 1.004),
+       decimals=st.integers(7, 9))
+def test_fs_that_contradicts_time_s_is_refused(fs, ratio, decimals):
+    """--fs 25600 for stamps of 51.2 kHz dropped 23,040 lines and interpolated 57,598
+    samples without a word; now a rate more than 1 % from the stamps' is refused with
+    one line, and within it the stamps set the grid (a rate 0.4 % off moved every line
+    after the 62nd off it)."""
+    t = np.arange(200) / fs
+    data = b"time_s,piston_accel_m_s2\n" + "".join(
+        f"{x:.{decimals}f},{k}\n" for k, x in enumerate(t)).encode()
+    dec = CsvDecoder("s", fs_hz=fs * ratio)
+    if abs(ratio - 1.0) > 0.01:
+        with pytest.raises(InputError, match=r"s: --fs .* Hz contradicts the stream's time_s"):
+            _feed(dec, data, [len(data) // 2])
+    else:  # the stamps set the grid; --fs agreed with them
+        vals, idx, bad = _joined(_feed(dec, data, [len(data) // 2]))
+        assert bad == [] and idx.tolist() == list(range(200))
+        assert abs(dec.fs_hz / fs - 1.0) < 1e-6
+
+
+# --------------------------------------------------------------------------------------
+# one corrupt time stamp (issue 26 item 14)
+# --------------------------------------------------------------------------------------
+
+@settings(max_examples=80, deadline=None)
+@given(row=st.integers(1, 398),
+       x=st.floats(3700.0, 1e300) | st.floats(-1e300, -3700.0),
+       cuts=st.lists(st.integers(0, 5000), max_size=4),
+       fs=st.sampled_from([None, 1000.0]))
+def test_one_corrupt_time_stamp_is_one_dropped_line(row, x, cuts, fs):
+    """One stamp of 5e15 or 1e300 s was "does not increase" (the wrong reason), then a
+    false "stream restarted", with numpy's "invalid value encountered in cast"; now that
+    line is dropped for its stamp and the rest is one time base."""
+    rows = [f"{k / 1000:.3f},{k}" for k in range(400)]
+    rows[row] = f"{x!r},{row}"
+    data = ("time_s,piston_accel_m_s2\n" + "\n".join(rows) + "\n").encode()
+    if x < 0:  # a stamp far back ending a read is a restart (a logger's clock went back)
+        end = data.index(b"\n", data.index(rows[row].encode())) + 1
+        nxt = data.index(b"\n", end) + 1
+        cuts = [c for c in cuts if not end <= c < nxt]
+    blocks = _feed(CsvDecoder("s", fs_hz=fs), data, [c for c in cuts if c < len(data)])
+    vals, idx, bad = _joined(blocks)
+    assert [b[0] for b in bad] == [row + 2] and "corrupt time stamp" in bad[0][1]
+    assert not [r for b in blocks for r in b.restarts]
+    np.testing.assert_array_equal(idx, np.delete(np.arange(400), row))

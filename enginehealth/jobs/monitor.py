@@ -38,17 +38,23 @@ Robustness
 ----------
 Malformed lines are dropped, counted and reported (an event per line for the first
 :data:`MAX_REPORTED_MALFORMED`, then counted in every update); dropped samples up to
-:data:`MAX_FILL_S` are filled linearly (counted), a longer gap is an event and the window
-starts again after it; a channel with more than :data:`MAX_NAN_FRACTION` non-finite
-samples in a window is not judged in it (its sensor state says so); a window the
-processing refuses (too few pulses, an impossible speed) is an event, not the end.
+:data:`MAX_FILL_S` are filled linearly (counted; a window with more than
+:data:`MAX_FILL_FRACTION` of its samples filled is not judged), a longer gap is an event
+and the window starts again after it, as after a followed file that is truncated, rewritten or
+replaced (a ``restart`` event; it is read again from its start); a channel with more
+than :data:`MAX_NAN_FRACTION` non-finite samples in a window is not judged in it (its
+sensor state says so); a window the processing refuses (too few pulses, an impossible
+speed) is an event, not the end. Memory is bounded whatever the stream says: a speed
+outside :data:`SPEED_RANGE_RPM` or a window of more than :data:`MAX_BUFFER_VALUES` values
+is one ``window`` event, and then no more than a window at the slowest speed is kept.
 
 Output
 ------
 ``emit`` receives every line (a dict) as it happens. With ``out`` a :class:`RollingLog`
 keeps ``DIR/updates-<UTC start>.jsonl`` segments of :data:`SEGMENT_MINUTES` (the last
-:data:`KEEP_HOURS` hours; older segments are removed) and ``DIR/events.jsonl`` (the run's
-events, the last :data:`MAX_LOGGED_EVENTS`), each replaced atomically
+:data:`KEEP_HOURS` hours; the run's older segments are removed, never a file it did not
+write) and ``DIR/events.jsonl`` (the run's
+events: the first and the last :data:`MAX_LOGGED_EVENTS` - 1), each replaced atomically
 (:func:`enginehealth.fileio.atomic_file`; a symbolic link planted under one of these
 names is replaced, never followed) on an event (at most every
 :data:`EVENT_FLUSH_S`) and at least every :data:`FLUSH_S` seconds, and once more when the
@@ -60,7 +66,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import re
 import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
@@ -92,6 +97,9 @@ CONFIRM_WINDOWS = 2
 #: Longest run of dropped samples filled by linear interpolation [s] (the record
 #: reader's ``--interpolate-gaps`` limit, ``validate.MAX_GAP_S``).
 MAX_FILL_S = 0.01
+#: Largest share of a window's samples filled in over gaps for it to be judged [-] (the
+#: record reader's ``validate.MAX_FILL_FRACTION``).
+MAX_FILL_FRACTION = 0.01
 #: Largest share of non-finite samples of a channel that is filled within a window [-].
 MAX_NAN_FRACTION = 0.01
 #: Malformed lines reported one by one; later ones are only counted.
@@ -104,12 +112,26 @@ FLUSH_S = 5.0
 #: the shortest time between two rewrites of it on events [s].
 MAX_LOGGED_EVENTS = 10_000
 EVENT_FLUSH_S = 1.0
+#: Events of a repeating kind (:data:`RATE_LIMITED`) shown per period of stream time; the
+#: rest are counted, and the next one shown (or one more at the end) says how many (a
+#: header repeated every 50 lines gave 1151 gap events, which pushed the start and the
+#: real events out of ``events.jsonl``).
+EVENT_BURST = 10
+EVENT_PERIOD_S = 60.0
+RATE_LIMITED = frozenset({"gap", "window", "restart"})
 #: Latencies kept in the summary (the most recent).
 MAX_LATENCIES = 10_000
 #: A speed further than this from the baseline's gets a new model baseline [-].
 SPEED_REBASE = 0.05
 #: Risk-score cuts between levels (``risk.risk_level``).
 RISK_CUTS = (5.5, 11.5, 15.5, 19.5)
+#: Engine speeds a window is judged at [rev/min]: the model's range (the baseline refuses
+#: the rest); a slower reading (a stopped engine, a wrong rpm channel) would make a window
+#: of minutes.
+SPEED_RANGE_RPM = (300.0, 2600.0)
+#: Most values (samples x columns) the monitor buffers [-]: 128 MiB of float64; a window
+#: that needs more is not judged (an event says so).
+MAX_BUFFER_VALUES = 1 << 24
 #: The normal state of each debounced quantity (no event at start).
 NORMAL = {"zone": "Good", "risk_level": 1, "anomaly": False, "sensor": "ok"}
 
@@ -188,7 +210,8 @@ def line_schema() -> dict[str, Any]:
             "seq": {"type": "integer", "minimum": 1},
             "time_s": {"type": "number"},
             "kind": {"enum": ["zone", "risk_level", "anomaly", "sensor", "gap", "malformed",
-                              "window", "baseline", "stall", "start", "stop"]},
+                              "window", "baseline", "stall", "restart", "start",
+                              "stop"]},
             "component": {"type": ["string", "null"]},
             "from": {}, "to": {},
             "reason": {"type": "string", "minLength": 1},
@@ -291,9 +314,6 @@ def past_limit(value: float, old_index: int, new_index: int, cuts: tuple[float, 
 # rolling record
 # --------------------------------------------------------------------------------------
 
-_SEGMENT = re.compile(r"updates-[0-9]{8}T[0-9]{6}Z\.jsonl")
-
-
 class RollingLog:
     """``--out DIR``: update segments of the last hours and the run's event log, each file
     replaced atomically (module docstring, "Output").
@@ -324,6 +344,7 @@ class RollingLog:
         self.events: list[str] = []
         self.lines: list[str] = []
         self.segment: Path | None = None
+        self.written: list[str] = []  # names of the segments this run wrote, oldest first
         self.segment_start = 0.0
         self.last_flush = -math.inf
 
@@ -331,6 +352,8 @@ class RollingLog:
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(now))
         self.segment, self.segment_start, self.lines = \
             self.out / f"updates-{stamp}.jsonl", now, []
+        if self.segment.name not in self.written:
+            self.written.append(self.segment.name)
 
     def add(self, line: Mapping[str, Any], text: str) -> None:
         """Record one line (an update goes to the segment, an event to both)."""
@@ -343,7 +366,8 @@ class RollingLog:
         self.lines.append(text)
         if line.get("type") == "event":
             self.events.append(text)
-            del self.events[:-MAX_LOGGED_EVENTS]
+            if len(self.events) > MAX_LOGGED_EVENTS:  # the first (the start) stays
+                del self.events[1:len(self.events) - MAX_LOGGED_EVENTS + 1]
             if now - self.last_flush >= EVENT_FLUSH_S:
                 self.flush()
         elif now - self.last_flush >= FLUSH_S:
@@ -359,10 +383,10 @@ class RollingLog:
             fh.write("".join(t + "\n" for t in self.events))
 
     def _prune(self) -> None:
-        names = sorted(p.name for p in self.out.iterdir() if _SEGMENT.fullmatch(p.name))
-        for name in names[:max(0, len(names) - self.keep + 1)]:
-            if self.segment is None or name != self.segment.name:
-                (self.out / name).unlink(missing_ok=True)
+        """Remove this run's oldest segments beyond those kept; never a file it did not
+        write, whatever its name (5 of 40 planted look-alikes were deleted)."""
+        while len(self.written) > self.keep:
+            (self.out / self.written.pop(0)).unlink(missing_ok=True)
 
 
 # --------------------------------------------------------------------------------------
@@ -385,7 +409,48 @@ class MonitorSummary:
     not_judged: str = ""
     latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=MAX_LATENCIES),
                                       repr=False)
+    #: Events of a repeating kind that were only counted (:data:`EVENT_BURST`).
+    events_counted: int = 0
     busy_s: float = 0.0
+
+
+class _Samples:
+    """The buffered rows of a stream: appended at the end and dropped from the front in
+    amortised constant time per row (a concatenation per read made buffering quadratic,
+    issue 26 item 10). ``rows`` is a view, valid until the next change."""
+
+    def __init__(self, width: int) -> None:
+        self._a = np.empty((1024, width))
+        self._lo = self._n = 0
+
+    @property
+    def rows(self) -> np.ndarray:
+        return self._a[self._lo:self._lo + self._n]
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, values: np.ndarray) -> None:
+        k = values.shape[0]
+        if self._lo + self._n + k > self._a.shape[0]:
+            if self._n + k > self._a.shape[0] // 2:  # grow: at least half stays free
+                a = np.empty((2 * (self._n + k), self._a.shape[1]))
+                a[:self._n] = self.rows
+                self._a = a
+            else:  # move to the front (numpy copies overlapping slices safely)
+                self._a[:self._n] = self.rows
+            self._lo = 0
+        self._a[self._lo + self._n:self._lo + self._n + k] = values
+        self._n += k
+
+    def drop(self, k: int) -> None:
+        """Drop the oldest ``k`` rows."""
+        k = min(max(k, 0), self._n)
+        self._lo += k
+        self._n -= k
+
+    def clear(self) -> None:
+        self.__init__(self._a.shape[1])  # type: ignore[misc]
 
 
 def _num(x: float) -> float | None:
@@ -437,8 +502,12 @@ class StreamMonitor:
         self.vib = [i for i, s in enumerate(layout.specs) if s.kind == "vibration"]
         self.pulse = next((i for i, s in enumerate(layout.specs) if s.kind == "pulse"), None)
         self.rpm_col = next((i for i, s in enumerate(layout.specs) if s.kind == "rpm"), None)
-        self.buf = np.empty((0, self.width))
+        # the columns, then 1.0 where a row was filled in over a gap
+        self.samples = _Samples(self.width + 1)
+        self.cap = max(1, MAX_BUFFER_VALUES // (self.width + 1))  # most rows buffered
         self.buf_start = 0          # stream sample index of buf[0]
+        self.speed_seen = 0         # sample index where a speed was last known
+        self.holding: str | None = None  # why windows are not judged now (said once)
         self.arrivals: list[tuple[int, float]] = []  # (last index of a block, arrival)
         self.next_index = 0         # index the next sample should have
         self.last_update_end = -1   # last sample index covered by an update
@@ -451,6 +520,9 @@ class StreamMonitor:
         self.first_malformed: Any = None   # the first Malformed line, for the end
         self.windows_refused = 0
         self.last_refusal = ""
+        self.reopened = False       # the source started again; no sample since
+        # per repeating kind: [period start, shown in it, counted since, the last counted]
+        self.limits: dict[str, list[Any]] = {}
 
     # -- lines -------------------------------------------------------------------------
     def _line(self, line_type: str, **fields: Any) -> dict[str, Any]:
@@ -461,9 +533,25 @@ class StreamMonitor:
 
     def event(self, kind: str, reason: str, component: str | None = None,
               old: Any = None, new: Any = None, time_s: float | None = None) -> None:
-        """Emit one event line."""
-        self.summary.events += 1
+        """Emit one event line (at most :data:`EVENT_BURST` of a repeating kind per
+        :data:`EVENT_PERIOD_S` of stream time: the rest are counted, and said)."""
         t = time_s if time_s is not None else self.next_index / self.fs_hz
+        if kind in RATE_LIMITED:
+            lim = self.limits.setdefault(kind, [-math.inf, 0, 0, ""])
+            if t - lim[0] >= EVENT_PERIOD_S:
+                if lim[2]:
+                    reason += (f" ({lim[2]} more {kind} events since {lim[0]:.3f} s were "
+                               "only counted)")
+                lim[:] = [t, 0, 0, ""]
+            if lim[1] >= EVENT_BURST:
+                lim[2], lim[3] = lim[2] + 1, reason
+                self.summary.events_counted += 1
+                return
+            lim[1] += 1
+            if lim[1] == EVENT_BURST:
+                reason += (f" (further {kind} events in the next {EVENT_PERIOD_S:g} s of "
+                           "stream are only counted)")
+        self.summary.events += 1
         self._line("event", time_s=round(t, 6), kind=kind, component=component,
                    **{"from": old, "to": new}, reason=reason)
 
@@ -480,12 +568,15 @@ class StreamMonitor:
                         if self.reported_malformed == MAX_REPORTED_MALFORMED else "")
                 self.event("malformed", f"{self.name}: line {m.line} dropped: {m.reason}{more}",
                            new=m.line)
+        if block.reopened:  # a followed file truncated or replaced: never spliced
+            self._reset(self.next_index, f"{block.reopened}, a new time base", kind="restart")
+            self.reopened = True
         if block.values.shape[0] == 0:
             return
         self.summary.samples += int(block.index.size)
         cuts = [0, *block.restarts, block.index.size]
         for k, (lo, hi) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
-            if k and hi > lo:
+            if k and hi > lo and not (self.reopened and lo == 0):  # said by the restart
                 self._reset(int(block.index[lo]), "the stream restarted (its clock went back "
                             "or the header came again)")
             self._segment(block.values[lo:hi], block.index[lo:hi], block.arrival_s)
@@ -503,23 +594,25 @@ class StreamMonitor:
     def _gap(self, index: int, first: np.ndarray) -> None:
         missing = index - self.next_index
         self.summary.dropped_samples += missing
-        if missing <= MAX_FILL_S * self.fs_hz and self.buf.shape[0]:
-            last = self.buf[-1]
+        if missing <= MAX_FILL_S * self.fs_hz and len(self.samples):
+            last = self.buf[-1, :self.width]
             w = (np.arange(1, missing + 1) / (missing + 1))[:, None]
             fill = last[None, :] * (1 - w) + first[None, :] * w
-            self.buf = np.concatenate([self.buf, fill])
+            self.samples.append(np.column_stack([fill, np.ones(missing)]))
             self.next_index = index
             return
         self._reset(index, f"{missing} samples ({missing / self.fs_hz:.3g} s) missing before "
                     f"sample {index}; longer than {MAX_FILL_S * 1e3:g} ms", missing)
 
-    def _reset(self, index: int, why: str, missing: int = 0) -> None:
-        """A gap event; the window starts again at sample ``index``."""
+    def _reset(self, index: int, why: str, missing: int = 0, kind: str = "gap") -> None:
+        """A gap (or restart) event; the window starts again at sample ``index``."""
         self.summary.gaps += 1
-        self.event("gap", f"{self.name}: {why}, so the window starts again", new=missing,
+        self.event(kind, f"{why}, so the window starts again" if kind != "gap" else
+                   f"{self.name}: {why}, so the window starts again", new=missing,
                    time_s=index / self.fs_hz)
-        self.buf = np.empty((0, self.width))
+        self.samples.clear()
         self.buf_start = index
+        self.speed_seen = index
         self.next_index = index
         self.arrivals = []
         self.next_end = None
@@ -527,12 +620,28 @@ class StreamMonitor:
     def _append(self, values: np.ndarray, index: np.ndarray, arrival: float) -> None:
         if not index.size:
             return
-        self.buf = np.concatenate([self.buf, values]) if self.buf.size else values.copy()
-        if self.buf.shape[0] == values.shape[0]:
+        self.reopened = False
+        if not len(self.samples):
             self.buf_start = int(index[0])
+        self.samples.append(np.column_stack([values, np.zeros(values.shape[0])]))
         self.next_index = int(index[-1]) + 1
         self.arrivals.append((self.next_index - 1, arrival))
+        if len(self.samples) > self.cap:  # the memory bound: keep the newest
+            self._trim(self.cap)
         self._run_updates()
+
+    @property
+    def buf(self) -> np.ndarray:
+        """The buffered samples (a view; stream index of row 0: ``buf_start``), one
+        column per data column and a last one that is 1.0 where a row was filled in."""
+        return self.samples.rows
+
+    def _hold(self, why: str | None) -> None:
+        """Say once why windows are not judged now (again when the reason changes)."""
+        if why is not None and why != self.holding:
+            self.windows_refused, self.last_refusal = self.windows_refused + 1, why
+            self.event("window", f"{self.name}: {why}")
+        self.holding = why
 
     # -- windows -----------------------------------------------------------------------
     def _speed_guess(self) -> float | None:
@@ -557,7 +666,7 @@ class StreamMonitor:
             v = v[np.isfinite(v)]
             if v.size and 1.0 <= float(np.mean(v)) <= 20_000.0:
                 return float(np.mean(v))
-        if self.buf.shape[0] > self.fs_hz * 30:
+        if self.next_index - self.speed_seen > self.fs_hz * 30:
             raise InputError(f"{self.name}: no engine speed after 30 s of stream: give --rpm, "
                              "or add an 'rpm' or 'tdc_pulse' / 'rev_pulse' column")
         return None
@@ -577,7 +686,26 @@ class StreamMonitor:
             rpm = self._speed_guess()
             if rpm is None:
                 return
+            self.speed_seen = self.next_index
             n_win, n_hop = self._sizes(rpm)
+            lo_rpm, hi_rpm = SPEED_RANGE_RPM
+            why = None
+            if not lo_rpm <= rpm <= hi_rpm:
+                why = (f"engine speed {rpm:.4g} rpm is outside {lo_rpm:g}..{hi_rpm:g} rpm: "
+                       "windows are not judged until it is back")
+            elif n_win > self.cap:
+                why = (f"a window of {self.settings.window_cycles} cycles at {rpm:.0f} rpm "
+                       f"holds {n_win} samples x {self.width} columns, more than "
+                       f"{MAX_BUFFER_VALUES} values: give a shorter --window or a lower "
+                       "sample rate")
+            if why is not None:
+                # never buffer a window of minutes or of gigabytes: keep what one at the
+                # slowest speed judged needs, and say so once
+                self._trim(min(self.cap, self._sizes(lo_rpm)[0]))
+                self.next_end = None
+                self._hold(why)
+                return
+            self._hold(None)
             end = self.buf_start + self.buf.shape[0]  # one past the last buffered index
             if self.next_end is None or self.next_end - n_win < self.buf_start:
                 self.next_end = self.buf_start + n_win
@@ -586,7 +714,7 @@ class StreamMonitor:
             stop = self.next_end
             lo = stop - n_win - self.buf_start
             t0 = time.perf_counter()
-            self._update(self.buf[lo:lo + n_win], stop - n_win, rpm)
+            self._update(self.buf[lo:lo + n_win].copy(), stop - n_win, rpm)
             self.summary.busy_s += time.perf_counter() - t0
             self.last_update_end = stop - 1
             self.next_end = stop + n_hop
@@ -595,9 +723,9 @@ class StreamMonitor:
 
     def _trim(self, keep: int) -> None:
         """Keep the newest ``keep`` samples (and the arrival times that cover them)."""
-        drop = self.buf.shape[0] - max(keep, 0)
+        drop = len(self.samples) - max(keep, 0)
         if drop > 0:
-            self.buf = self.buf[drop:]
+            self.samples.drop(drop)
             self.buf_start += drop
         first = self.buf_start
         self.arrivals = [a for a in self.arrivals if a[0] >= first] or self.arrivals[-1:]
@@ -618,9 +746,11 @@ class StreamMonitor:
             if bad.any():
                 frac = float(bad.mean())
                 if spec.kind == "vibration" and frac > MAX_NAN_FRACTION:
-                    unusable[spec.component or ""] = (
-                        f"{self.name}: {spec.column}: no valid samples from the sensor "
-                        f"({frac:.0%} of the window not finite)")
+                    unusable[spec.component or ""] = (  # 1.4 % is not "1 %", nor none valid
+                        f"{self.name}: {spec.column}: no valid samples from the sensor"
+                        if bad.all() else
+                        f"{self.name}: {spec.column}: {frac:.1%} of the window's samples are "
+                        f"not finite (more than {MAX_NAN_FRACTION:.0%} are not filled in)")
                     continue
                 if bad.all():
                     x = np.zeros_like(x)
@@ -689,7 +819,11 @@ class StreamMonitor:
 
         t_end = (start + win.shape[0]) / self.fs_hz
         rec, unusable = self._window_record(win, start)
+        filled = float(win[:, -1].mean())
         try:
+            if filled > MAX_FILL_FRACTION:  # mostly made up: never judged (issue 26 item 8)
+                raise InputError(f"{filled:.1%} of its samples were filled in over gaps, more "
+                                 f"than {MAX_FILL_FRACTION:.0%}")
             if not rec.vibration:
                 raise InputError(f"{self.name}: no vibration channel with valid samples")
             rpm_b, S, base, _ = self._baseline_for(rpm, None)
@@ -844,6 +978,13 @@ class StreamMonitor:
         self.summary.not_judged = self.why_nothing_judged()
         why = f"; nothing was judged: {self.summary.not_judged}" if self.summary.not_judged \
             else ""
+        for kind, (since, _, n, last) in sorted(self.limits.items()):
+            if n:  # the counted ones, said once
+                self.summary.events += 1
+                self._line("event", time_s=round(self.next_index / self.fs_hz, 6), kind=kind,
+                           component=None, **{"from": None, "to": n},
+                           reason=f"{n} more {kind} events since {since:.3f} s were only "
+                           f"counted (the last: {last})")
         self.event("stop", f"{self.name}: {reason} after {self.summary.updates} updates, "
                    f"{self.summary.samples} samples, {self.summary.malformed_lines} malformed "
                    f"lines, {self.summary.dropped_samples} dropped samples{why}")
@@ -940,6 +1081,15 @@ def monitor(source: str, *, project: Project | None = None, rpm: float | None = 
     src = open_source(source, idle_timeout_s=idle_timeout_s)
     mon: StreamMonitor | None = None
     reason = "stream ended"
+    alone = 0  # lines written before a monitor exists (no header or rate yet)
+
+    def lone(kind: str, text: str) -> None:
+        nonlocal alone
+        alone += 1
+        emit_all({"type": "event", "schema": SCHEMA_ID, "seq": alone, "time_s": 0.0,
+                  "kind": kind, "component": None, "from": None, "to": None,
+                  "reason": f"{src.name}: {text}"})
+
     try:
         decoder = decoder_for(src.name, channel_map, fs_hz)
         pending: list[Block] = []
@@ -957,7 +1107,7 @@ def monitor(source: str, *, project: Project | None = None, rpm: float | None = 
                 if rpm is not None:
                     mon.prepare(rpm)
                 for b in pending:
-                    if b.values.size or b.malformed:
+                    if b.values.size or b.malformed or b.reopened:
                         mon.feed(b)
                 pending = []
             mon.feed(block)
@@ -968,22 +1118,22 @@ def monitor(source: str, *, project: Project | None = None, rpm: float | None = 
             if mon is not None:
                 mon.summary.stalled_s = src.stalled_s
                 mon.event("stall", f"{src.name}: {why}", new=round(src.stalled_s, 3))
-            else:  # no header or no sample rate yet: the two lines by themselves
-                for seq, (kind, text) in enumerate((("stall", why), ("stop", reason)), 1):
-                    emit_all({"type": "event", "schema": SCHEMA_ID, "seq": seq,
-                              "time_s": 0.0, "kind": kind, "component": None,
-                              "from": None, "to": None, "reason": f"{src.name}: {text}"})
+            else:  # no header or no sample rate yet: the lines by themselves
+                lone("stall", why)
                 raise InputError(f"{src.name}: {why}, before any sample (no header or no "
                                  "data)")
     except BaseException as exc:  # SIGINT / SIGTERM arrive as exceptions: close cleanly
         signum = getattr(exc, "signum", 2 if isinstance(exc, KeyboardInterrupt) else None)
         text = (str(exc).splitlines() or [type(exc).__name__])[0]
-        reason = f"stopped by signal {signum}" if signum else f"stopped by an error: {text}"
+        if not reason.startswith("stalled"):  # a stall before any sample raises too
+            reason = f"stopped by signal {signum}" if signum else f"stopped by an error: {text}"
         raise
     finally:
         src.close()
         if mon is not None:
             mon.close(reason)
+        else:  # interrupted or ended before the header: the stop event all the same
+            lone("stop", reason)
         if log is not None:
             log.flush()
     if mon is None:

@@ -10,8 +10,11 @@ Sources (:func:`open_source`)
     :data:`KEEPALIVE_IDLE_S` of silence, :data:`KEEPALIVE_COUNT` unanswered ones end it
     with an error), so a peer whose host is gone does not hold it for ever.
 ``PATH``
-    a file that may still be written: read from its start, then followed like
-    ``tail -f`` (polled every :data:`FOLLOW_POLL_S`) until the process is stopped.
+    a file that may still be written: read from its start, then followed by name like
+    ``tail -F`` (polled every :data:`FOLLOW_POLL_S`) until the process is stopped. A file
+    truncated, rewritten in place (the :data:`TAIL_CHECK_BYTES` before the position
+    changed) or replaced by a new one is read again from its start: a *reopened* block
+    (:attr:`Block.reopened`), after which the rows are a new time base.
 
 With ``idle_timeout_s`` every source ends when nothing new has arrived for that long (a
 silent peer, a stopped pipe, a file no longer written); its ``stalled_s`` then says how
@@ -22,7 +25,9 @@ Formats
 *CSV lines* (the default): a header line in the column grammar of ``enginehealth assess``
 (:mod:`enginehealth.measurement.records`: ``time_s``, ``<component>_<quantity>_<unit>``,
 ``rpm``, ``tdc_pulse`` / ``rev_pulse``), then one line per sample. Without ``time_s`` the
-sample rate must be given (``--fs``). A line that cannot be used (wrong number of fields,
+sample rate must be given (``--fs``); with ``time_s`` a rate given must agree with the
+stamps' within :data:`RATE_CONFLICT` (the stamps then set the grid) or the stream is
+refused. A line that cannot be used (wrong number of fields,
 a cell that is not a number, a time stamp that does not increase, longer than
 :data:`~enginehealth.measurement.records.MAX_LINE_BYTES`) is *malformed*: it is dropped,
 counted and reported with its line number (line 1 is the header), never a traceback. A
@@ -47,8 +52,10 @@ lines off the grid. A jump of more than one index is a gap of ``jump - 1`` dropp
 samples, which the monitor fills (short) or restarts its window after (long). A time
 stamp more than :data:`RESTART_S` before the previous one, or the header line again, is
 a *restart* (the logger started over): a new time base, and the monitor starts its
-window again. Raw frames carry no time: a lost frame cannot be seen, only a stream that
-stops.
+window again. A stamp more than :data:`MAX_JUMP_S` from the lines on both sides of it, or
+ahead of the line before, is corrupt and dropped (until :data:`RATE_ROWS` such lines in a
+row agree: the clock jumped, a new time base). Raw frames carry no time: a lost frame
+cannot be seen, only a stream that stops.
 """
 
 from __future__ import annotations
@@ -67,7 +74,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from enginehealth.errors import InputError
+from enginehealth.errors import ConfigError, InputError
 from enginehealth.measurement.records import (
     MAX_LINE_BYTES,
     TIME_COLUMN,
@@ -81,17 +88,30 @@ from enginehealth.measurement.validate import MAX_ABS_VALUE, MAX_SAMPLE_RATE_HZ
 READ_BYTES = 1 << 20
 #: How often a followed file is checked for new data [s].
 FOLLOW_POLL_S = 0.05
+#: Bytes before a followed file's read position checked again at each read: changed
+#: bytes are a file rewritten in place (truncated, then written past the position).
+TAIL_CHECK_BYTES = 256
 #: Rows of time stamps the sample rate of a CSV stream without ``--fs`` is first estimated
 #: from (then refined as the stream goes on, module docstring "Gaps").
 RATE_ROWS = 64
 #: Largest relative error of a time step before it is a gap or a malformed line [-]:
 #: the record reader's uniformity tolerance (``validate.TIME_TOLERANCE``).
 STEP_TOLERANCE = 0.25
+#: Largest relative difference between a given sample rate (``--fs``) and the one of the
+#: stream's own ``time_s`` [-]: beyond it the two contradict each other (a rate 1 % off
+#: moves a line off its grid within 25 samples) and the stream is refused.
+RATE_CONFLICT = 0.01
+#: A time stamp this much after the previous one is corrupt and dropped [s] (unless
+#: :data:`RATE_ROWS` lines in a row agree with it: then the clock jumped, a new time base).
+MAX_JUMP_S = 3600.0
 #: A time stamp this much before the previous one starts a new time base [s] (a logger
 #: that restarted); smaller steps back are malformed lines.
 RESTART_S = 1.0
 #: Bytes of one raw sample.
 FRAME_VALUE_BYTES = 4
+#: Most channels of a raw frame (the highest channel number of a map); a map naming
+#: channel 500000000 made a frame of 2 GB that was buffered for ever.
+MAX_FRAME_CHANNELS = 1024
 #: Longest wait of one read when no data is pending [s] (so that a stopped stream and a
 #: signal are noticed).
 READ_WAIT_S = 0.2
@@ -167,6 +187,9 @@ class Block:
         Rows where the stream starts a new time base (its clock went back by more than
         :data:`RESTART_S`, or the header came again): the samples before and after are
         not continuous, whatever their indices say.
+    reopened : str
+        Why the source starts again from its beginning before this block (a followed
+        file truncated, rewritten or replaced), "" otherwise; the block is then empty.
     """
 
     values: np.ndarray
@@ -174,6 +197,7 @@ class Block:
     malformed: tuple[Malformed, ...]
     arrival_s: float
     restarts: tuple[int, ...] = ()
+    reopened: str = ""
 
 
 class ByteSource(Protocol):
@@ -243,22 +267,71 @@ class _FdSource(_Idle):
 
 
 class _FollowSource(_Idle):
-    """A file read from its start and then followed as it grows (``tail -f``)."""
+    """A file read from its start and then followed as it grows, by name (``tail -F``):
+    a file truncated, rewritten in place or replaced by a new one (a new inode) is read
+    again from its start, and ``restarted`` says why until the caller takes it."""
 
     def __init__(self, path: Path, idle_timeout_s: float | None) -> None:
         super().__init__(idle_timeout_s)
         self.name = str(path)
+        self._path = path
+        self.restarted: str | None = None
+        self._fh = self._open()
+        self._tail = b""        # the last TAIL_CHECK_BYTES read, ending at the position
+
+    def _open(self) -> Any:
         try:
-            self._fh = open(path, "rb")  # noqa: SIM115 - kept open while followed
+            return open(self._path, "rb")  # noqa: SIM115 - kept open while followed
         except OSError as exc:
-            raise InputError(f"{path}: cannot open the stream ({exc.strerror or exc})") \
-                from None
+            raise InputError(f"{self._path}: cannot open the stream "
+                             f"({exc.strerror or exc})") from None
+
+    def _rewritten(self, pos: int) -> bool:
+        """Whether the bytes just before ``pos`` are no longer those read there (the file
+        was truncated and written again past ``pos`` between two reads: its size alone
+        cannot tell)."""
+        if not self._tail:
+            return False
+        return os.pread(self._fh.fileno(), len(self._tail), pos - len(self._tail)) \
+            != self._tail
+
+    def _restart(self, why: str, reopen: bool) -> None:
+        if reopen:
+            old, self._fh = self._fh, self._open()
+            old.close()
+        else:
+            self._fh.seek(0)
+        self._tail = b""
+        self._heard()
+        self.restarted = f"{self.name}: {why}; read again from its start"
 
     def read(self) -> bytes | None:
+        pos = self._fh.tell()
         data = self._fh.read(READ_BYTES)
         if data:
+            if self._rewritten(pos):
+                self._restart(f"rewritten (the {len(self._tail)} bytes before byte {pos} "
+                              "changed)", reopen=False)
+                return b""
+            self._tail = (self._tail + data)[-TAIL_CHECK_BYTES:]
             self._heard()
             return data
+        try:
+            now = os.stat(self._path)
+        except OSError:  # moved away, the new one not there yet: keep the old one
+            now = None
+        mine = os.fstat(self._fh.fileno())
+        if now is not None and (now.st_ino, now.st_dev) != (mine.st_ino, mine.st_dev):
+            self._restart("replaced by a new file (a new inode)", reopen=True)
+            return b""
+        if mine.st_size < pos:
+            self._restart(f"truncated to {mine.st_size} bytes after {pos} had been read",
+                          reopen=False)
+            return b""
+        if self._rewritten(pos):  # rewritten to the same length
+            self._restart(f"rewritten (the {len(self._tail)} bytes before byte {pos} "
+                          "changed)", reopen=False)
+            return b""
         if self._stalled():
             return None
         time.sleep(self._wait_s(FOLLOW_POLL_S))
@@ -381,10 +454,22 @@ class CsvDecoder:
         # refined when the rate is given
         self._rate_span = math.inf if fs_hz is not None else 0.0
         self._head = b""
+        self._given_fs: float | None = None  # --fs of a stream with time_s, until checked
+        self._ahead_run, self._ahead_last = 0, 0.0  # stamps far ahead in a row, the last
+        self._reopened = False      # the source started again: its header may come again
+        self._restart_next = False  # the next rows start a new time base
         self._n = 0
         self._time_col = -1
         self._data_cols: list[int] = []
         self._scales = np.ones(0)
+
+    def restart(self) -> None:
+        """The source starts again from its beginning (a followed file truncated,
+        rewritten or replaced): the partial line is dropped, lines count from the new
+        start, the header there is skipped and the rows after it are a new time base."""
+        self._rest = b""
+        self._line = 0
+        self._reopened = self.layout is not None
 
     def _header(self, line: bytes) -> None:
         self._head = line.strip()
@@ -398,6 +483,8 @@ class CsvDecoder:
         if not has_time and self.fs_hz is None:
             raise InputError(f"{where} has no {TIME_COLUMN!r} column; add it, or give the "
                              "sample rate with --fs")
+        if has_time and self.fs_hz is not None:  # the stamps set the grid; --fs must agree
+            self._given_fs, self.fs_hz, self._rate_span = self.fs_hz, None, 0.0
         self._time_col = names.index(TIME_COLUMN) if has_time else -1
         self._data_cols = [i for i, s in enumerate(specs) if s.kind != "time"]
         self._n = len(names)
@@ -460,6 +547,11 @@ class CsvDecoder:
         t = cells[:, self._time_col]
         t = t[np.isfinite(t)]
         steps = np.diff(t)
+        given = self._given_fs
+        if given is not None and not (steps > 0).any():  # nothing to check it against
+            self._rate_span = math.inf
+            self._set_rate(given)
+            return
         if not (steps > 0).any():
             raise InputError(f"{self.where}: the first lines' time stamps do not increase, "
                              "so the sample rate is unknown; fix the stream or give --fs")
@@ -469,9 +561,17 @@ class CsvDecoder:
         if run:
             dt = float(t[run] - t[0]) / run
         fs = 1.0 / dt
+        if given is not None and abs(fs / given - 1.0) > RATE_CONFLICT:
+            raise InputError(f"{self.where}: --fs {given:.6g} Hz contradicts the stream's "
+                             f"time_s ({fs:.6g} Hz from its first {run or steps.size} "
+                             "steps); give the rate of the stamps, or leave --fs out")
         if not 1.0 <= fs <= MAX_SAMPLE_RATE_HZ:
             raise InputError(f"{self.where}: sample rate {fs:.6g} Hz from the time stamps is "
                              f"outside 1 Hz..{MAX_SAMPLE_RATE_HZ:g} Hz")
+        self._set_rate(fs)
+
+    def _set_rate(self, fs: float) -> None:
+        self._given_fs = None
         self.fs_hz = fs
         assert self.layout is not None
         self.layout = Layout(self.layout.specs, self.layout.full_scale, fs, True)
@@ -518,8 +618,18 @@ class CsvDecoder:
             self._header(head)
         if self.layout is None:
             return None
+        if self._reopened:  # the first line of the new start: its header, or data
+            while lines and not lines[0].strip():
+                lines.pop(0)
+                self._line += 1
+            if lines:
+                self._reopened, self._restart_next = False, True
+                if lines[0].strip() == self._head:
+                    lines.pop(0)
+                    self._line += 1
         parts: list[tuple[np.ndarray, np.ndarray, bool]] = []
-        first, restart = 0, False
+        first, restart = 0, self._restart_next
+        self._restart_next = False
         for k in [*(k for k, ln in enumerate(lines) if ln.strip() == self._head),
                   len(lines)]:
             numbers, cells = self._parse(lines[first:k], self._line + 1 + first, malformed)
@@ -564,8 +674,33 @@ class CsvDecoder:
             return cells, np.empty(0, dtype=np.int64), []
         restart = restart or self._restart_pending
         self._restart_pending = False
-        prev = np.concatenate(([-math.inf if restart else self._last_t], t[:-1]))
-        jumps = np.flatnonzero(t < prev - RESTART_S)
+        ref = -math.inf if restart or self._t0 is None else self._last_t
+        # a lone stamp far from the lines on both sides of it, which agree: a corrupt cell
+        # (before, -1e300 was a false restart and the line after it another)
+        with np.errstate(invalid="ignore"):
+            prev = np.concatenate(([ref], t[:-1]))
+            nxt = np.concatenate((t[1:], [math.nan]))
+            spike = (np.abs(t - prev) > MAX_JUMP_S) & (np.abs(t - nxt) > MAX_JUMP_S) & \
+                (np.abs(nxt - prev) <= MAX_JUMP_S)
+        for line, x in zip(numbers[spike], t[spike], strict=True):
+            malformed.append(Malformed(int(line), f"time {x:.9g} s is more than "
+                                       f"{MAX_JUMP_S:g} s from the lines before and after "
+                                       "it: a corrupt time stamp, dropped"))
+        if spike.any():
+            numbers, cells, t = numbers[~spike], cells[~spike], t[~spike]
+        ahead, forced = self._ahead(t, ref)
+        for line, x in zip(numbers[ahead], t[ahead], strict=True):
+            malformed.append(Malformed(int(line), f"time {x:.9g} s is more than "
+                                       f"{MAX_JUMP_S:g} s after the line before: a corrupt "
+                                       "time stamp, dropped"))
+        if ahead.any():
+            forced = [i - int(ahead[:i].sum()) for i in forced]
+            numbers, cells, t = numbers[~ahead], cells[~ahead], t[~ahead]
+            if not t.size:
+                return cells, np.empty(0, dtype=np.int64), []
+        prev = np.concatenate(([ref], t[:-1]))
+        jumps = np.union1d(np.flatnonzero(t < prev - RESTART_S), forced).astype(int)
+        jumps = jumps[(jumps > 0) | (ref > -math.inf)]  # a new base, not the first row
         cut = int(jumps[0]) if jumps.size else t.size
         starts: list[int] = []
         if restart or self._t0 is None:
@@ -593,6 +728,31 @@ class CsvDecoder:
                                             restart=True)
         return (np.concatenate([cc, more_c]), np.concatenate([idx, more_i]),
                 starts + [idx.size + r for r in more_s])
+
+    def _ahead(self, t: np.ndarray, ref: float) -> tuple[np.ndarray, list[int]]:
+        """(rows to drop, rows where a new time base starts): a stamp more than
+        :data:`MAX_JUMP_S` after the last one kept (5e15 s, 1e300 s: a corrupt cell, which
+        was a sample 1e20 samples on, a false restart after it and numpy's cast warning)
+        is dropped, unless :data:`RATE_ROWS` such lines in a row agree with each other:
+        then the clock jumped, and a new time base starts at the last of them."""
+        drop = np.zeros(t.size, dtype=bool)
+        forced: list[int] = []
+        steps = np.diff(np.concatenate(([ref], t)) if math.isfinite(ref) else t)
+        if not (steps > MAX_JUMP_S).any():  # the usual case: no loop
+            self._ahead_run = 0
+            return drop, forced
+        good = ref
+        for i, x in enumerate(t.tolist()):
+            if math.isfinite(good) and x > good + MAX_JUMP_S:
+                near = self._ahead_run and abs(x - self._ahead_last) <= MAX_JUMP_S
+                self._ahead_run = self._ahead_run + 1 if near else 1
+                self._ahead_last = x
+                if self._ahead_run < RATE_ROWS:
+                    drop[i] = True
+                    continue
+                forced.append(i)
+            self._ahead_run, good = 0, x
+        return drop, forced
 
     def _on_grid(self, numbers: np.ndarray, cells: np.ndarray, t: np.ndarray,
                  malformed: list[Malformed]) -> tuple[np.ndarray, np.ndarray]:
@@ -666,6 +826,9 @@ class FrameDecoder:
 
     def __init__(self, where: str, channel_map: str | Path, fs_hz: float) -> None:
         cmap = load_channel_map(channel_map)
+        if max(cmap) > MAX_FRAME_CHANNELS:
+            raise ConfigError(f"{channel_map}: channels.{max(cmap)}: a raw frame holds at "
+                              f"most {MAX_FRAME_CHANNELS} channels (numbered from 1)")
         self.where = where
         self.fs_hz = float(fs_hz)
         self.width = max(cmap)
@@ -678,6 +841,10 @@ class FrameDecoder:
                              self.fs_hz, False)
         self._rest = b""
         self._next = 0
+
+    def restart(self) -> None:
+        """The source starts again from its beginning: a partial frame is dropped."""
+        self._rest = b""
 
     def feed(self, data: bytes, arrival_s: float, final: bool = False,
              cut: bool = False) -> Block:
@@ -722,6 +889,11 @@ def blocks(source: ByteSource, decoder: CsvDecoder | FrameDecoder) -> Iterator[B
     while True:
         data = source.read()
         now = time.monotonic()
+        why = getattr(source, "restarted", None)
+        if why:
+            source.restarted = None  # type: ignore[attr-defined]
+            decoder.restart()
+            yield Block(np.empty((0, 0)), np.empty(0, dtype=np.int64), (), now, reopened=why)
         if data is None:  # a stall cuts the last line where it stopped
             last = decoder.feed(b"", now, final=True,
                                 cut=getattr(source, "stalled_s", None) is not None)
