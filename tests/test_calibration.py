@@ -39,13 +39,15 @@ def runtime():
     return Runtime()
 
 
-def _record(params, rpm, path, runtime, seed=1, gains=None, noise=0.02, tones=False):
+def _record(params, rpm, path, runtime, seed=1, gains=None, noise=0.02, tones=False,
+            fault=("healthy", 0.0)):
     """A 12-cycle CSV record of ``params`` at ``rpm`` through the detection benchmark's
-    logger (random start, TDC pulse, drift), each channel times its gain."""
+    logger (random start, TDC pulse, drift), each channel times its gain; ``fault`` the
+    detection benchmark's (kind, size)."""
     from benchmarks import diagnosis as bd
     from enginehealth.model.simulate import simulate
 
-    case = bd.Case("healthy", 0.0, rpm, 0.75, seed=seed, combustion_cov=0.02,
+    case = bd.Case(*fault, rpm, 0.75, seed=seed, combustion_cov=0.02,
                    combustion_timing_sd_deg=0.3)
     cond = bd.Condition(cycles=12, start_fraction=0.3, pulse=True, drift=0.002, noise=noise,
                         tones=tones, seed=seed)
@@ -212,6 +214,34 @@ def test_commissioning_needs_the_calibration_and_works_with_it(calibrated, chang
     assert "judged against the model calibrated to engine test engine 1" in res.output
     fmea = (tmp_path / "twin" / "fmea.md").read_text()
     assert "Judged against the model calibrated to engine test engine 1" in fmea
+
+
+def test_a_record_judged_outside_the_calibrated_speeds_says_the_twin_extrapolates(
+        calibrated, changed_engine, runtime, tmp_path):
+    """Calibrated at 1600 rpm, a piston fault recorded at 1100 rpm is flagged with the
+    warning that the twin extrapolates there (a healthy engine's part can depart from an
+    extrapolated twin: benchmarks/README.md section 7); at a calibrated speed, none."""
+    import dataclasses
+
+    from enginehealth.jobs.assess import assess, extrapolation_warnings
+    from enginehealth.jobs.project import Project
+
+    _, out, _, _ = calibrated
+    project = Project.load(out / "engine.toml")
+    rec = _record(changed_engine, 1100.0, tmp_path / "piston-1100.csv", runtime, seed=4,
+                  gains=SENSOR_GAINS, fault=("piston", 1.0))
+    assessed = assess([rec], project=project, out=None, severity=False, runtime=runtime)
+    flagged = {c for j in assessed.assessment.judgements.values() for c, v in j.items()
+               if v.anomaly.flag}
+    assert "piston" in flagged
+    (warning,) = [w for w in assessed.warnings if "extrapolates" in w]
+    assert warning.startswith("piston-1100: judged at 1100 rpm, outside the speeds the "
+                              "model was calibrated at (1600-1600 rpm)")
+    assert "calibrate with a healthy record at this speed" in warning
+    # the same judgement with a calibration speed within 5 % of the record's: no warning
+    near = dataclasses.replace(project.calibration,
+                               near=(*project.calibration.near, (1120.0, {})))
+    assert extrapolation_warnings(assessed, near) == []
 
 
 def test_calibrate_refuses_what_it_cannot_use(tmp_path):

@@ -65,7 +65,7 @@ from enginehealth.inference.diagnosis.evidence import SPEED_NOT_CONFIRMED
 from enginehealth.inference.diagnosis.fingerprint import is_fingerprint, load_fingerprint
 from enginehealth.inference.diagnosis.pipeline import diagnose
 from enginehealth.inference.diagnosis.signatures import SignatureLibrary
-from enginehealth.jobs.project import Project
+from enginehealth.jobs.project import NEAR_FRACTION, Calibration, Project
 from enginehealth.measurement.processing import (
     RPM_STEP,
     Analysed,
@@ -97,6 +97,7 @@ __all__ = [
     "BaselineCache",
     "assess",
     "assess_records",
+    "extrapolation_warnings",
     "model_baseline",
     "read_task",
     "record_of",
@@ -948,6 +949,33 @@ def save_baseline(assessed: AssessedRecords, path: str | Path,
     return save_fingerprint(fp, path)
 
 
+def extrapolation_warnings(assessed: AssessedRecords, calibration: Calibration) -> list[str]:
+    """One warning per record judged against the calibrated twin *outside* the speeds it
+    was calibrated at (beyond :data:`~enginehealth.jobs.project.NEAR_FRACTION` of the
+    lowest and highest) with a part flagged: there the twin extrapolates, and a twin
+    fitted at 1600 and 2000 rpm can read a healthy engine's piston at 1300 rpm 1.6x too
+    low (benchmarks/README.md, section 7), so the departure may be the model's."""
+    speeds = sorted(r for r, _ in calibration.near)
+    if not speeds:
+        return []
+    lo, hi = speeds[0] * (1.0 - NEAR_FRACTION), speeds[-1] * (1.0 + NEAR_FRACTION)
+    summary = assessed.assessment.summary
+    out = []
+    for name, judged in assessed.assessment.judgements.items():
+        flagged = sorted(c for c, j in judged.items() if j.anomaly.flag)
+        rows = summary.loc[summary["scenario"] == name, "rpm"]
+        if not flagged or rows.empty or lo <= float(rows.iloc[0]) <= hi:
+            continue
+        rpm = float(rows.iloc[0])
+        out.append(
+            f"{name}: judged at {rpm:.0f} rpm, outside the speeds the model was calibrated "
+            f"at ({speeds[0]:.0f}-{speeds[-1]:.0f} rpm), where the calibrated twin "
+            f"extrapolates: {', '.join(flagged)} may depart from the twin, not from this "
+            "engine's health; calibrate with a healthy record at this speed too "
+            "(enginehealth calibrate RECORD...)")
+    return out
+
+
 def assess(paths: Sequence[str | Path], *, project: Project | None = None,
            out: str | Path | None = "enginehealth-assessment", rpm: float | None = None,
            fs_hz: float | None = None, baseline: str | Path | None = None,
@@ -1003,6 +1031,9 @@ def assess(paths: Sequence[str | Path], *, project: Project | None = None,
                 "engine is not calibrated: a departure may be this engine's own build, not a "
                 "fault; calibrate the model to it from records known to be healthy "
                 "(enginehealth calibrate) and judge it with --config engine.toml")])
+    if baseline is None and project.calibration is not None:
+        assessed = dataclasses.replace(assessed, warnings=[
+            *assessed.warnings, *extrapolation_warnings(assessed, project.calibration)])
     if save_baseline_to is not None:
         save_baseline(assessed, save_baseline_to, calibrated=project.calibration is not None)
     if out is not None:
