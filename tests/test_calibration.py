@@ -236,7 +236,7 @@ def test_a_record_judged_outside_the_calibrated_speeds_says_the_twin_extrapolate
     assert "piston" in flagged
     (warning,) = [w for w in assessed.warnings if "extrapolates" in w]
     assert warning.startswith("piston-1100: judged at 1100 rpm, outside the speeds the "
-                              "model was calibrated at (1600-1600 rpm)")
+                              "model was calibrated at (1600 rpm)")
     assert "calibrate with a healthy record at this speed" in warning
     # the same judgement with a calibration speed within 5 % of the record's: no warning
     near = dataclasses.replace(project.calibration,

@@ -967,9 +967,11 @@ def extrapolation_warnings(assessed: AssessedRecords, calibration: Calibration) 
         if not flagged or rows.empty or lo <= float(rows.iloc[0]) <= hi:
             continue
         rpm = float(rows.iloc[0])
+        at = (f"{speeds[0]:.0f} rpm" if round(speeds[0]) == round(speeds[-1])
+              else f"{speeds[0]:.0f}-{speeds[-1]:.0f} rpm")
         out.append(
             f"{name}: judged at {rpm:.0f} rpm, outside the speeds the model was calibrated "
-            f"at ({speeds[0]:.0f}-{speeds[-1]:.0f} rpm), where the calibrated twin "
+            f"at ({at}), where the calibrated twin "
             f"extrapolates: {', '.join(flagged)} may depart from the twin, not from this "
             "engine's health; calibrate with a healthy record at this speed too "
             "(enginehealth calibrate RECORD...)")
