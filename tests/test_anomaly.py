@@ -9,10 +9,12 @@ from enginehealth.errors import InputError
 from enginehealth.inference.diagnosis.anomaly import (
     DEFAULT_THRESHOLDS,
     AnomalyThresholds,
-    Features,
     compare_features,
     detect_anomaly,
     sector_ranges,
+)
+from enginehealth.inference.diagnosis.features import (
+    Features,
     signal_features,
     spectral_centroid,
 )

@@ -88,8 +88,8 @@ def test_the_shape_features_of_a_periodic_signal_do_not_depend_on_the_cycle_coun
     """evidence.SYNC_FEATURE_CYCLES: the features of a synchronous average tiled twice
     equal those of the same average tiled 40 times (what a long record used to tile),
     each of them an average or maximum over identical cycles or a ratio of line powers."""
-    from enginehealth.inference.diagnosis.anomaly import signal_features
     from enginehealth.inference.diagnosis.evidence import SYNC_FEATURE_CYCLES
+    from enginehealth.inference.diagnosis.features import signal_features
 
     S, rpm = 768, 1600.0
     fs = S * rpm / 120.0

@@ -15,10 +15,10 @@ from PIL import Image
 from enginehealth import COMPONENTS
 from enginehealth.inference.diagnosis.anomaly import (
     DEFAULT_THRESHOLDS,
-    Features,
     compare_features,
     sector_flag_levels,
 )
+from enginehealth.inference.diagnosis.features import Features
 from enginehealth.inference.risk.zones import ZONE_TABLES
 from enginehealth.inference.settings import InferenceSettings
 from enginehealth.jobs.assess import assess_records

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from enginehealth.inference.diagnosis.anomaly import signal_features
+from enginehealth.inference.diagnosis.features import signal_features
 from enginehealth.inference.risk.impact import FuzzyImpact, impact, impact_system
 from enginehealth.inference.risk.matrix import FuzzyRisk, risk, risk_system
 from enginehealth.signals.metrics import band_limit, signal_metrics, signal_metrics_and_band

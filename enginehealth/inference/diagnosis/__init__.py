@@ -1,25 +1,28 @@
 """The diagnosis of vibration records against their healthy baselines, stage by stage.
 
-In the order the data flows (a simulated record skips the measured-only stages 1-5: its
+In the order the data flows (a simulated record skips the measured-only stages 2-6: its
 crank angle is exact, it has no sensor and no background):
 
-1. ``sensor_check``  is each channel a working sensor (dead, flat, clipped, mains, an
+1. ``features``      what the comparison reads from each channel of every record and
+                     baseline (band-limited RMS, sector levels and peaks, kurtosis, crest
+                     factor, spectral centroid)
+2. ``sensor_check``  is each channel a working sensor (dead, flat, clipped, mains, an
                      implausible level against the baseline)
-2. ``phase``         where firing TDC is: the crank phase from a TDC or revolution pulse,
+3. ``phase``         where firing TDC is: the crank phase from a TDC or revolution pulse,
                      or by aligning the record's cycle with the baseline's
-3. ``synchronous``   the synchronous average over the cycles and the non-synchronous
+4. ``synchronous``   the synchronous average over the cycles and the non-synchronous
                      background: the engine's part of each channel
-4. ``statistics``    level tests of the synchronous part against the baseline (overall
+5. ``statistics``    level tests of the synchronous part against the baseline (overall
                      and per sector, with their false-alarm rate)
-5. ``evidence``      the measured-record steps above put together for one record (sensor
+6. ``evidence``      the measured-record steps above put together for one record (sensor
                      verdicts, phase alignment, shape tests, level verdicts, background
                      excess, a common gain)
-6. ``anomaly``       the features of a record and their change against the baseline's
-                     (every record; a measured one through ``evidence.measured_anomalies``)
-7. ``attribution``   which part is the source: a rise that follows another part's through
+7. ``anomaly``       the change of a record's features against the baseline's (every
+                     record; a measured one from its evidence: ``measured_anomalies``)
+8. ``attribution``   which part is the source: a rise that follows another part's through
                      the couplings (``anomaly.attribute_sources``), or the part whose fault
                      type fits by the model's fault ``signatures``
-8. ``judgement``     per component: zone, impact, likelihood, risk, the FMEA failure mode
+9. ``judgement``     per component: zone, impact, likelihood, risk, the FMEA failure mode
                      and the action; ``Judgement`` and ``Diagnosis``, what a diagnosis holds
 
 ``pipeline.diagnose`` composes the stages for a set of records (the one place the

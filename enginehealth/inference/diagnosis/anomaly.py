@@ -9,11 +9,13 @@ it departs.
 
 What is compared
 ----------------
-From each signal (band-limited as ISO 10816-3 measures it, through
-:func:`enginehealth.signals.metrics.signal_metrics`): the velocity RMS, the RMS in each
-of the 16 crank-angle sectors of 45 degrees, the kurtosis and the crest factor; and from
-the ISO band of its spectrum (10–1000 Hz, 2–1000 Hz below 600 rpm) the spectral centroid,
-i.e. the power-weighted mean frequency [Hz], and the peak in each sector.
+The features of each signal (:mod:`~enginehealth.inference.diagnosis.features`, the
+stage before): the band-limited velocity RMS, the RMS in each of the 16 crank-angle
+sectors of 45 degrees, the kurtosis, the crest factor, the spectral centroid of the ISO
+band and the peak in each sector. A measured record's change is decided from its
+evidence (:func:`measured_anomalies`: the level statistics and shape tests of
+:mod:`~enginehealth.inference.diagnosis.evidence`), the whole-band comparison kept for
+the ratio it reports.
 
 Two kinds of change are told apart, as the source study tells its two faults apart:
 
@@ -71,14 +73,24 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from enginehealth import COMPONENTS
 from enginehealth.cycle import CYCLE_DEG, N_SECTORS, sector_width_deg
 from enginehealth.errors import InputError
-from enginehealth.signals.metrics import iso_band_hz, signal_metrics_and_band
+from enginehealth.inference.diagnosis.evidence import (
+    SECTOR_MIN_SNR,
+    SECTOR_NOISE_ALPHA,
+    SPEED_NOT_CONFIRMED,
+    MeasuredEvidence,
+    PhaseInfo,
+    background_excess,
+    sector_heard,
+)
+from enginehealth.inference.diagnosis.features import Features, signal_features
+from enginehealth.signals.record import VibrationRecord
 
 #: Sector width of the crank-angle analysis [deg] (16 sectors over the 720-degree cycle).
 SECTOR_DEG = sector_width_deg(N_SECTORS)
@@ -123,34 +135,6 @@ class AnomalyThresholds:
 
 
 DEFAULT_THRESHOLDS = AnomalyThresholds()
-
-
-@dataclass(frozen=True)
-class Features:
-    """What the comparison reads from one component's signal.
-
-    Attributes
-    ----------
-    vrms_mm_s : float
-        Band-limited velocity RMS [mm/s].
-    sector_rms_mm_s : tuple of float
-        Band-limited RMS in each 45-degree sector of 0–720° [mm/s].
-    sector_peak_mm_s : tuple of float
-        Largest absolute band-limited velocity in each sector [mm/s] (0 for an empty sector).
-    kurtosis : float
-        Kurtosis of the band-limited signal [-] (as the metrics module defines it).
-    crest_factor : float
-        Peak / RMS of the band-limited signal [-].
-    centroid_hz : float
-        Power-weighted mean frequency of the ISO band [Hz] (0 for a silent signal).
-    """
-
-    vrms_mm_s: float
-    sector_rms_mm_s: tuple[float, ...]
-    sector_peak_mm_s: tuple[float, ...]
-    kurtosis: float
-    crest_factor: float
-    centroid_hz: float
 
 
 @dataclass(frozen=True)
@@ -233,78 +217,6 @@ def format_ranges(ranges: list[tuple[float, float]]) -> str:
     if not ranges:
         return "whole cycle"
     return ", ".join(f"{a:g}–{b:g}°" for a, b in ranges)
-
-
-def spectral_centroid(signal_mm_s: np.ndarray, fs_hz: float, band_hz: tuple[float, float]
-                      ) -> float:
-    """Power-weighted mean frequency of the signal within ``band_hz`` [Hz].
-
-    Parameters
-    ----------
-    signal_mm_s : ndarray
-        Velocity [mm/s], uniformly sampled.
-    fs_hz : float
-        Sample rate [Hz].
-    band_hz : (float, float)
-        Band edges [Hz]; bins outside are ignored (an ideal band-pass).
-
-    Returns
-    -------
-    float
-        ``sum(f P(f)) / sum(P(f))`` over the band, 0 when the band holds no power.
-    """
-    x = np.asarray(signal_mm_s, dtype=float)
-    power = np.abs(np.fft.rfft(x - x.mean())) ** 2
-    f = np.fft.rfftfreq(x.size, 1.0 / fs_hz)
-    inband = (f >= band_hz[0]) & (f <= band_hz[1])
-    total = float(power[inband].sum())
-    if total <= 0.0:
-        return 0.0
-    return float((f[inband] * power[inband]).sum() / total)
-
-
-def signal_features(signal_mm_s: np.ndarray, fs_hz: float, rpm: float,
-                    crank_deg: np.ndarray, band_limited: np.ndarray | None = None) -> Features:
-    """The features :func:`compare_features` compares, from one velocity signal.
-
-    Parameters
-    ----------
-    signal_mm_s : ndarray
-        Vibration velocity [mm/s], uniformly sampled over whole 720-degree cycles.
-    fs_hz : float
-        Sample rate [Hz].
-    rpm : float
-        Crank speed [rev/min] (selects the ISO band).
-    crank_deg : ndarray
-        Crank angle of each sample within the cycle [deg], 0 <= angle < 720.
-    band_limited : ndarray, optional
-        ``band_limit(signal_mm_s, fs_hz, rpm)`` when the caller has it already; computed
-        here otherwise.
-
-    Returns
-    -------
-    Features
-    """
-    x = np.asarray(signal_mm_s, dtype=float)
-    crank = np.asarray(crank_deg, dtype=float)
-    if x.shape != crank.shape or x.ndim != 1 or x.size < 16:
-        raise InputError(f"signal and crank angle must be 1-D arrays of the same length "
-                         f"(>= 16 samples); got shapes {x.shape} and {crank.shape}")
-    m, bl = signal_metrics_and_band(x, crank, fs_hz, rpm, band_limited)
-    band = iso_band_hz(rpm)
-    n_sectors = len(m.sector_rms_mm_s)
-    idx = np.clip((np.mod(crank, CYCLE_DEG) // (CYCLE_DEG / n_sectors)).astype(int),
-                  0, n_sectors - 1)
-    peaks = np.zeros(n_sectors)
-    np.maximum.at(peaks, idx, np.abs(bl))
-    return Features(
-        vrms_mm_s=float(m.vrms_mm_s),
-        sector_rms_mm_s=tuple(float(v) if np.isfinite(v) else 0.0 for v in m.sector_rms_mm_s),
-        sector_peak_mm_s=tuple(float(v) for v in peaks),
-        kurtosis=float(m.kurtosis),
-        crest_factor=float(m.crest_factor),
-        centroid_hz=spectral_centroid(x, fs_hz, band),
-    )
 
 
 def sector_flag_levels(baseline_sector_rms_mm_s: np.ndarray | tuple[float, ...],
@@ -480,6 +392,93 @@ def detect_anomaly(signal_mm_s: np.ndarray, baseline_mm_s: np.ndarray, fs_hz: fl
     f = signal_features(signal_mm_s, fs_hz, rpm, crank_deg)
     b = signal_features(baseline_mm_s, fs_hz, rpm, baseline_crank_deg)
     return compare_features(component, f, b, thresholds)
+
+
+def measured_anomaly(component: str, whole_band: Anomaly, ev: MeasuredEvidence,
+                      phase: PhaseInfo, local_excess: str | None = None) -> Anomaly:
+    """A measured component's anomaly: the level from the statistics of its synchronous
+    part or from its own non-synchronous rise (``local_excess``), the shape (kurtosis,
+    crest factor, centroid) from the synchronous part; the ratio reported stays the
+    whole band's."""
+    v = ev.verdicts[component]
+    shape = compare_features(component, ev.sync_features[component],
+                             ev.base_sync_features[component])
+    overall_up = bool(v.overall.flag and v.overall.direction == "increase")
+    heard = sector_heard(ev.sync[component])
+    unheard = [t.label for k, t in enumerate(v.sector_tests)
+               if t.flag and t.direction == "increase" and not heard[k]]
+    if phase.reliable:
+        # a sector rise counts only where the synchronous level is above the average's
+        # own noise (evidence.SECTOR_MIN_SNR)
+        level_sectors = [k for k, t in enumerate(v.sector_tests)
+                         if t.flag and t.direction == "increase" and heard[k]]
+        amplitude = overall_up or bool(level_sectors)
+    else:  # sector verdicts withheld: the overall level alone
+        amplitude = bool(v.overall.flag and v.overall.direction == "increase")
+        level_sectors = []
+    amplitude = amplitude or local_excess is not None
+    spread = ev.shape[component].spread
+    kind = {(False, False): "none", (True, False): "amplitude",
+            (False, True): "spread", (True, True): "both"}[(amplitude, spread)]
+    sectors = set(level_sectors)
+    if spread and phase.reliable:
+        sectors.update(shape.sectors)
+    sync = ev.sync[component]
+    sync_rose = (overall_up or bool(level_sectors)) if phase.reliable else overall_up
+    level_text = ("the engine-synchronous vibration level rose" if sync_rose or not
+                  local_excess else "its own vibration off the engine orders rose")
+    head = ("no significant change from the healthy baseline" if kind == "none" else
+            {"amplitude": f"anomaly — {level_text}",
+             "spread": "anomaly — the vibration spread across frequency (spikes)",
+             "both": "anomaly — the level rose and spread across frequency"}[kind])
+    explanation = (
+        f"{component}: {head}. Whole-band RMS {whole_band.vrms_mm_s:.3f} mm/s "
+        f"({whole_band.deviation_ratio:.2f} x the baseline's); synchronous part "
+        f"{sync.sync_rms:.3f} mm/s, non-synchronous background {sync.background_rms:.3f} "
+        f"mm/s over {sync.n_cycles} cycles. Level test: {v.explanation}. Shape test, "
+        f"{ev.shape[component].explanation}."
+        + (f" Off the engine orders: {local_excess}." if local_excess else "")
+        + (f" Not counted: {', '.join(unheard)} rose within the noise left in its cycle "
+           f"average ({SECTOR_MIN_SNR:g} noise errors, or the level such noise reaches once "
+           f"in {1 / SECTOR_NOISE_ALPHA:,.0f} averages: leftover noise, not the engine)."
+           if unheard else "")
+        + ("" if phase.reliable else f" Crank phase: {phase.explanation}."))
+    return replace(whole_band, flag=kind != "none", kind=kind,
+                   sector_ratios=tuple(float(t.ratio) for t in v.sector_tests),
+                   sectors=tuple(sorted(sectors)), kurtosis_change=shape.kurtosis_change,
+                   crest_ratio=shape.crest_ratio, centroid_ratio=shape.centroid_ratio,
+                   amplitude=amplitude, spread=spread, explanation=explanation)
+
+def speed_withheld_anomaly(anomaly: Anomaly) -> Anomaly:
+    """An anomaly verdict withheld because the record's speed is not confirmed: no flag,
+    the measured levels kept, the explanation saying why."""
+    return replace(anomaly, flag=False, kind="none", sectors=(), amplitude=False,
+                   spread=False, explanation=(
+                       f"{anomaly.component}: not judged against the baseline — the record "
+                       "does not show the speed it was given, so its cycles, crank angles "
+                       "and baseline are in doubt (whole-band RMS "
+                       f"{anomaly.vrms_mm_s:.3f} mm/s, {anomaly.deviation_ratio:.2f} x the "
+                       "baseline's at the speed given)."))
+
+
+def measured_anomalies(record: VibrationRecord, found: Mapping[str, Anomaly],
+                       ev: MeasuredEvidence, phase: PhaseInfo,
+                       features: Mapping[str, Features], base_features: Mapping[str, Features]
+                       ) -> tuple[dict[str, Anomaly], dict[str, str]]:
+    """A measured record's anomalies from its evidence (:func:`measured_anomaly` of each
+    component in ``found``, its whole-band comparison with the baseline; withheld when the
+    speed is not confirmed), and the components flagged by their own rise off the engine
+    orders with the reason (:func:`background_excess`; none without an established
+    phase)."""
+    ok = list(found)
+    local = background_excess(
+        {c: ev.sync[c] for c in ok}, {c: base_features[c].vrms_mm_s for c in ok},
+        {c: features[c].vrms_mm_s for c in ok}, record.fs_hz, record.rpm) \
+        if phase.reliable else {}
+    out = {c: measured_anomaly(c, found[c], ev, phase, local.get(c)) for c in ok}
+    if phase == SPEED_NOT_CONFIRMED:
+        out = {c: speed_withheld_anomaly(a) for c, a in out.items()}
+    return out, local
 
 
 #: A flagged component whose level change is below this fraction of the largest change

@@ -68,12 +68,7 @@ import numpy as np
 
 from enginehealth.cycle import CYCLE_DEG, N_SECTORS
 from enginehealth.errors import InputError
-from enginehealth.inference.diagnosis.anomaly import (
-    Anomaly,
-    Features,
-    compare_features,
-    signal_features,
-)
+from enginehealth.inference.diagnosis.features import Features, signal_features
 from enginehealth.inference.diagnosis.phase import (
     PHASE_MIN_CONFIDENCE,
     estimate_phase,
@@ -754,93 +749,6 @@ def measured_evidence(record: VibrationRecord, baseline: VibrationRecord,
         base_sync_features={c: features_of(base_sync[c], record) for c in ok},
         shape=shape)
 
-def measured_anomaly(component: str, whole_band: Anomaly, ev: MeasuredEvidence,
-                      phase: PhaseInfo, local_excess: str | None = None) -> Anomaly:
-    """A measured component's anomaly: the level from the statistics of its synchronous
-    part or from its own non-synchronous rise (``local_excess``), the shape (kurtosis,
-    crest factor, centroid) from the synchronous part; the ratio reported stays the
-    whole band's."""
-    v = ev.verdicts[component]
-    shape = compare_features(component, ev.sync_features[component],
-                             ev.base_sync_features[component])
-    overall_up = bool(v.overall.flag and v.overall.direction == "increase")
-    heard = sector_heard(ev.sync[component])
-    unheard = [t.label for k, t in enumerate(v.sector_tests)
-               if t.flag and t.direction == "increase" and not heard[k]]
-    if phase.reliable:
-        # a sector rise counts only where the synchronous level is above the average's
-        # own noise (evidence.SECTOR_MIN_SNR)
-        level_sectors = [k for k, t in enumerate(v.sector_tests)
-                         if t.flag and t.direction == "increase" and heard[k]]
-        amplitude = overall_up or bool(level_sectors)
-    else:  # sector verdicts withheld: the overall level alone
-        amplitude = bool(v.overall.flag and v.overall.direction == "increase")
-        level_sectors = []
-    amplitude = amplitude or local_excess is not None
-    spread = ev.shape[component].spread
-    kind = {(False, False): "none", (True, False): "amplitude",
-            (False, True): "spread", (True, True): "both"}[(amplitude, spread)]
-    sectors = set(level_sectors)
-    if spread and phase.reliable:
-        sectors.update(shape.sectors)
-    sync = ev.sync[component]
-    sync_rose = (overall_up or bool(level_sectors)) if phase.reliable else overall_up
-    level_text = ("the engine-synchronous vibration level rose" if sync_rose or not
-                  local_excess else "its own vibration off the engine orders rose")
-    head = ("no significant change from the healthy baseline" if kind == "none" else
-            {"amplitude": f"anomaly — {level_text}",
-             "spread": "anomaly — the vibration spread across frequency (spikes)",
-             "both": "anomaly — the level rose and spread across frequency"}[kind])
-    explanation = (
-        f"{component}: {head}. Whole-band RMS {whole_band.vrms_mm_s:.3f} mm/s "
-        f"({whole_band.deviation_ratio:.2f} x the baseline's); synchronous part "
-        f"{sync.sync_rms:.3f} mm/s, non-synchronous background {sync.background_rms:.3f} "
-        f"mm/s over {sync.n_cycles} cycles. Level test: {v.explanation}. Shape test, "
-        f"{ev.shape[component].explanation}."
-        + (f" Off the engine orders: {local_excess}." if local_excess else "")
-        + (f" Not counted: {', '.join(unheard)} rose within the noise left in its cycle "
-           f"average ({SECTOR_MIN_SNR:g} noise errors, or the level such noise reaches once "
-           f"in {1 / SECTOR_NOISE_ALPHA:,.0f} averages: leftover noise, not the engine)."
-           if unheard else "")
-        + ("" if phase.reliable else f" Crank phase: {phase.explanation}."))
-    return replace(whole_band, flag=kind != "none", kind=kind,
-                   sector_ratios=tuple(float(t.ratio) for t in v.sector_tests),
-                   sectors=tuple(sorted(sectors)), kurtosis_change=shape.kurtosis_change,
-                   crest_ratio=shape.crest_ratio, centroid_ratio=shape.centroid_ratio,
-                   amplitude=amplitude, spread=spread, explanation=explanation)
-
-def speed_withheld_anomaly(anomaly: Anomaly) -> Anomaly:
-    """An anomaly verdict withheld because the record's speed is not confirmed: no flag,
-    the measured levels kept, the explanation saying why."""
-    return replace(anomaly, flag=False, kind="none", sectors=(), amplitude=False,
-                   spread=False, explanation=(
-                       f"{anomaly.component}: not judged against the baseline — the record "
-                       "does not show the speed it was given, so its cycles, crank angles "
-                       "and baseline are in doubt (whole-band RMS "
-                       f"{anomaly.vrms_mm_s:.3f} mm/s, {anomaly.deviation_ratio:.2f} x the "
-                       "baseline's at the speed given)."))
-
-
-def measured_anomalies(record: VibrationRecord, found: Mapping[str, Anomaly],
-                       ev: MeasuredEvidence, phase: PhaseInfo,
-                       features: Mapping[str, Features], base_features: Mapping[str, Features]
-                       ) -> tuple[dict[str, Anomaly], dict[str, str]]:
-    """A measured record's anomalies from its evidence (:func:`measured_anomaly` of each
-    component in ``found``, its whole-band comparison with the baseline; withheld when the
-    speed is not confirmed), and the components flagged by their own rise off the engine
-    orders with the reason (:func:`background_excess`; none without an established
-    phase)."""
-    ok = list(found)
-    local = background_excess(
-        {c: ev.sync[c] for c in ok}, {c: base_features[c].vrms_mm_s for c in ok},
-        {c: features[c].vrms_mm_s for c in ok}, record.fs_hz, record.rpm) \
-        if phase.reliable else {}
-    out = {c: measured_anomaly(c, found[c], ev, phase, local.get(c)) for c in ok}
-    if phase == SPEED_NOT_CONFIRMED:
-        out = {c: speed_withheld_anomaly(a) for c, a in out.items()}
-    return out, local
-
-
 __all__ = [
     "SYNC_FEATURE_CYCLES",
     "MeasuredEvidence",
@@ -877,13 +785,10 @@ __all__ = [
     "sector_heard",
     "sector_noise_power",
     "level_verdicts",
-    "measured_anomalies",
-    "measured_anomaly",
     "measured_evidence",
     "SensorVerdict",
     "sensor_verdict",
     "shape_tests",
-    "speed_withheld_anomaly",
     "trimmed",
     "uniform_gain",
 ]

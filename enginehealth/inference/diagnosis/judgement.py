@@ -31,17 +31,14 @@ import pandas as pd
 
 from enginehealth import COMPONENTS
 from enginehealth.cycle import DEG_PER_S_PER_RPM
-from enginehealth.inference.diagnosis.anomaly import (
-    Anomaly,
-    AnomalyThresholds,
-    Features,
-)
+from enginehealth.inference.diagnosis.anomaly import Anomaly, AnomalyThresholds
 from enginehealth.inference.diagnosis.attribution import Attribution, low_as_predicted
 from enginehealth.inference.diagnosis.evidence import (
     SPEED_NOT_CONFIRMED,
     MeasuredEvidence,
     PhaseInfo,
 )
+from enginehealth.inference.diagnosis.features import Features
 from enginehealth.inference.risk.knowledge import Knowledge, Match
 from enginehealth.inference.risk.likelihood_scale import likelihood_for
 from enginehealth.inference.settings import InferenceSettings

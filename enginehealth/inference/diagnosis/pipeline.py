@@ -1,11 +1,11 @@
 """The diagnosis of a set of records: the stages of this package, composed.
 
 :func:`diagnose` runs, for each record against its healthy baseline, in this order: the
-features of both (:mod:`~enginehealth.inference.diagnosis.anomaly`); for a measured record
+features of both (:mod:`~enginehealth.inference.diagnosis.features`); for a measured record
 its evidence (:func:`~enginehealth.inference.diagnosis.evidence.measured_evidence`: sensor
 checks, crank phase, synchronous average and background, level statistics); the change
-against the baseline (``compare_features``, for a measured record
-:func:`~enginehealth.inference.diagnosis.evidence.measured_anomalies`); the source
+against the baseline (:mod:`~enginehealth.inference.diagnosis.anomaly`:
+``compare_features``, for a measured record ``measured_anomalies``); the source
 attribution (:mod:`~enginehealth.inference.diagnosis.attribution`, with the model's fault
 signatures); and the judgement of each component
 (:func:`~enginehealth.inference.diagnosis.judgement.judge_record`). It is the one place
@@ -23,9 +23,8 @@ from enginehealth.errors import InputError
 from enginehealth.inference.diagnosis.anomaly import (
     DEFAULT_THRESHOLDS,
     AnomalyThresholds,
-    Features,
     compare_features,
-    signal_features,
+    measured_anomalies,
 )
 from enginehealth.inference.diagnosis.attribution import attribute
 from enginehealth.inference.diagnosis.evidence import (
@@ -33,10 +32,10 @@ from enginehealth.inference.diagnosis.evidence import (
     MeasuredEvidence,
     PhaseInfo,
     is_measured,
-    measured_anomalies,
     measured_evidence,
     uniform_gain,
 )
+from enginehealth.inference.diagnosis.features import Features, record_features
 from enginehealth.inference.diagnosis.judgement import (
     Diagnosis,
     Judgement,
@@ -90,12 +89,6 @@ def _check_inputs(records: Sequence[VibrationRecord],
                              "each its own name")
 
 
-def _features(record: VibrationRecord, band: Mapping[str, np.ndarray]) -> dict[str, Features]:
-    return {c: signal_features(record.velocity_mm_s[c], record.fs_hz, record.rpm,
-                               record.crank_deg, band_limited=band[c])
-            for c in record.components}
-
-
 def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, VibrationRecord],
              settings: InferenceSettings, knowledge: Knowledge | None = None,
              thresholds: AnomalyThresholds = DEFAULT_THRESHOLDS,
@@ -145,7 +138,7 @@ def diagnose(records: Sequence[VibrationRecord], baselines: Mapping[str, Vibrati
     def featured(rec: VibrationRecord, band: dict[str, np.ndarray] | None = None) -> None:
         if rec.name not in features:
             bands[rec.name] = band if band is not None else band_limited(rec)
-            features[rec.name] = _features(rec, bands[rec.name])
+            features[rec.name] = record_features(rec, bands[rec.name])
 
     for base in {b.name: b for b in baselines.values()}.values():
         featured(base)
