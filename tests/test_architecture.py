@@ -241,3 +241,38 @@ def test_the_circle_scan_sees_a_lazy_circle(tmp_path):
         "enginehealth/model/a.py <-> enginehealth/model/b.py: "
         "enginehealth/model/a.py:1 -> enginehealth/model/b.py, "
         "enginehealth/model/b.py:2 -> enginehealth/model/a.py"]
+
+
+def package_imports(inner: str, outer: str, root: Path = PACKAGE) -> list[str]:
+    """``file:line -> module`` for every import (lazy and type-checking ones included) of
+    the package ``outer`` by a module of the package ``inner`` (dotted names below
+    ``enginehealth``)."""
+    graph = import_graph(root)
+    inner, outer = f"{root.name}.{inner}", f"{root.name}.{outer}"
+    return [f"{a.replace('.', '/')}.py:{line} -> {b}"
+            for a, edges in sorted(graph.items())
+            if a == inner or a.startswith(inner + ".")
+            for b, line in sorted(edges.items(), key=lambda e: e[1])
+            if b == outer or b.startswith(outer + ".")]
+
+
+def test_risk_never_imports_the_diagnosis():
+    """inference/risk/ (zones, fuzzy engine, impact, risk, likelihood, reliability, FMEA)
+    sits below inference/diagnosis/: the diagnosis uses it, and what the likelihood reads
+    of a diagnosis is a protocol (likelihood.DiagnosisLike), not the diagnosis module."""
+    offenders = package_imports("inference.risk", "inference.diagnosis")
+    assert not offenders, "inference/risk imports inference/diagnosis:\n" + "\n".join(offenders)
+
+
+def test_the_package_scan_sees_a_type_checking_import(tmp_path):
+    pkg = tmp_path / "enginehealth"
+    for sub in ("inference", "inference/risk", "inference/diagnosis"):
+        (pkg / sub).mkdir(parents=True)
+        (pkg / sub / "__init__.py").write_text("")
+    (pkg / "__init__.py").write_text("")
+    (pkg / "inference" / "diagnosis" / "j.py").write_text("X = 1\n")
+    (pkg / "inference" / "risk" / "r.py").write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+        "    from enginehealth.inference.diagnosis.j import X\n")
+    assert package_imports("inference.risk", "inference.diagnosis", pkg) == [
+        "enginehealth/inference/risk/r.py:3 -> enginehealth.inference.diagnosis.j"]

@@ -16,7 +16,9 @@ Without an anomaly the action is the risk level's generic action
 action at that risk level, which is how a Level 1 piston anomaly inside the ISO zones
 still asks for the piston installation to be inspected. A rise transmitted from another
 component gets no separate action; an anomaly no mode of a fitting kind explains asks
-for an inspection of the component ("unclassified").
+for an inspection of the component ("unclassified")
+(:func:`enginehealth.inference.risk.knowledge.action_for`, beside the FMEA modes, so that
+the likelihood's re-scoring gives the same action without importing the diagnosis).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from enginehealth.inference.diagnosis.evidence import (
     PhaseInfo,
 )
 from enginehealth.inference.diagnosis.features import Features
-from enginehealth.inference.risk.knowledge import Knowledge, Match
+from enginehealth.inference.risk.knowledge import Knowledge, Match, action_for
 from enginehealth.inference.risk.likelihood_scale import likelihood_for
 from enginehealth.inference.settings import InferenceSettings
 from enginehealth.signals.metrics import band_limited
@@ -234,26 +236,6 @@ def _fired(frame: pd.DataFrame) -> list[tuple[str, float]]:
     return [(str(name), float(v)) for name, v in row.items() if float(v) > 0.0]
 
 
-def action_for(component: str, anomaly: Anomaly, source: str | None, match: Match | None,
-               level: int) -> tuple[str, str]:
-    """The failure-mode name and the action for a judged component (module docstring)."""
-    from enginehealth.inference.risk.matrix import RISK_LEVELS
-
-    generic = RISK_LEVELS[level].action
-    if not anomaly.flag:
-        return "none", generic
-    if source is not None:
-        src = source.replace("_", " ")
-        return (f"transmitted from {source}",
-                f"No separate action: this rise follows the {src} finding through the "
-                f"engine's couplings; recheck after the {src} is corrected.")
-    if match is None:
-        return ("unclassified",
-                f"{generic} Inspect the {component.replace('_', ' ')}: its vibration departs "
-                f"from the healthy baseline ({anomaly.kind}).")
-    return match.mode.name, match.mode.action(level)
-
-
 def _phase_withheld(component: str, anomaly: Anomaly, level: int) -> tuple[str, str]:
     from enginehealth.inference.risk.matrix import RISK_LEVELS
 
@@ -371,7 +353,6 @@ __all__ = [
     "TRACE_WINDOW_DEG",
     "Diagnosis",
     "Judgement",
-    "action_for",
     "judge_record",
     "level_traces",
     "likelihood_of",

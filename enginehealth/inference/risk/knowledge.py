@@ -4,7 +4,8 @@ The knowledge lives in ``enginehealth/reports/fmea_knowledge.toml`` (its header 
 the layout); :func:`load_knowledge` reads it, checks every key and value, and can extend
 it with a user's file of the same layout. :meth:`Knowledge.match` picks the failure mode
 whose vibration signature best fits an anomaly found against the healthy baseline
-(:mod:`enginehealth.inference.diagnosis.anomaly`).
+(:mod:`enginehealth.inference.diagnosis.anomaly`); :func:`action_for` gives a judged
+component its failure-mode name and action.
 
 Matching
 --------
@@ -31,7 +32,7 @@ import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from enginehealth import COMPONENTS
 from enginehealth.config import check_keys, closest
@@ -438,3 +439,39 @@ def _rating(value: Any, key: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 10:
         raise ConfigError(f"{key}: expected an integer 1..10, got {value!r}")
     return int(value)
+
+
+class AnomalyLike(Protocol):
+    """What :func:`action_for` reads of an anomaly
+    (:class:`enginehealth.inference.diagnosis.anomaly.Anomaly` is one): whether it is
+    flagged and its kind."""
+
+    @property
+    def flag(self) -> bool: ...
+
+    @property
+    def kind(self) -> str: ...
+
+
+def action_for(component: str, anomaly: AnomalyLike, source: str | None,
+               match: Match | None, level: int) -> tuple[str, str]:
+    """The failure-mode name and the action for a judged component at risk ``level``:
+    ``"none"`` and the level's action without an anomaly; "transmitted from" the
+    ``source`` and no separate action for a rise fed by another component; the matched
+    mode's name and action at the level; "unclassified" with the level's action and an
+    inspection of the part when no mode matched."""
+    from enginehealth.inference.risk.matrix import RISK_LEVELS
+
+    generic = RISK_LEVELS[level].action
+    if not anomaly.flag:
+        return "none", generic
+    if source is not None:
+        src = source.replace("_", " ")
+        return (f"transmitted from {source}",
+                f"No separate action: this rise follows the {src} finding through the "
+                f"engine's couplings; recheck after the {src} is corrected.")
+    if match is None:
+        return ("unclassified",
+                f"{generic} Inspect the {component.replace('_', ' ')}: its vibration departs "
+                f"from the healthy baseline ({anomaly.kind}).")
+    return match.mode.name, match.mode.action(level)

@@ -44,13 +44,14 @@ import math
 import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, Protocol, TypeVar
 
 import numpy as np
 
 from enginehealth import COMPONENTS
 from enginehealth.config import check_keys, number
 from enginehealth.errors import ConfigError, InputError
+from enginehealth.inference.risk.knowledge import AnomalyLike, Match, action_for
 from enginehealth.inference.risk.likelihood_scale import (
     DEFAULT_LIKELIHOOD,
     LIKELIHOOD_TERMS,
@@ -59,9 +60,12 @@ from enginehealth.inference.risk.likelihood_scale import (
 from enginehealth.inference.risk.reliability import DEFAULT_LIFE, WeibullLife, fit_weibull
 from enginehealth.measurement.history import HOURS_RANGE, MaintenanceHistory
 
-if TYPE_CHECKING:  # a diagnosis is what this module re-scores (diagnosis never imports it)
-    from enginehealth.inference.diagnosis.judgement import Diagnosis, Judgement
+if TYPE_CHECKING:
+    import pandas as pd
+
     from enginehealth.inference.risk.matrix import RiskSpread
+    from enginehealth.inference.settings import InferenceSettings
+    from enginehealth.signals.record import VibrationRecord
 
 __all__ = [
     "DEFAULT_HORIZON_H",
@@ -74,9 +78,12 @@ __all__ = [
     "RELIABILITY_KEYS",
     "STRONG_RATIO",
     "ComponentLife",
+    "DiagnosisLike",
+    "JudgementLike",
     "LifeSettings",
     "LikelihoodAssessment",
     "LikelihoodJudgement",
+    "RatedAnomaly",
     "assess_likelihood",
     "evidence_step",
     "life_class",
@@ -118,6 +125,93 @@ WEIBULL_KEYS: tuple[str, ...] = ("shape", "scale_hours", "source")
 _ZONE_CD = ("Unsatisfactory", "Unacceptable")
 
 
+# --------------------------------------------------------------------------------------
+# what is read of a diagnosis: protocols, so that risk never imports the diagnosis
+# --------------------------------------------------------------------------------------
+
+class RatedAnomaly(AnomalyLike, Protocol):
+    """What :func:`evidence_step` reads of an anomaly besides its flag and kind: the
+    whole-band RMS ratio to the baseline."""
+
+    @property
+    def deviation_ratio(self) -> float: ...
+
+
+class JudgementLike(Protocol):
+    """What is read of one judgement of a diagnosis
+    (:class:`enginehealth.inference.diagnosis.judgement.Judgement` is one): a frozen
+    dataclass, re-scored with :func:`dataclasses.replace` (``likelihood``, ``risk_score``,
+    ``risk_level``, ``risk_label``, ``action``, ``fired_rules``)."""
+
+    __dataclass_fields__: ClassVar[dict[str, Any]]
+
+    @property
+    def record(self) -> str: ...
+
+    @property
+    def component(self) -> str: ...
+
+    @property
+    def vrms_mm_s(self) -> float: ...
+
+    @property
+    def zone(self) -> str: ...
+
+    @property
+    def impact(self) -> float: ...
+
+    @property
+    def likelihood(self) -> float: ...
+
+    @property
+    def risk_level(self) -> int: ...
+
+    @property
+    def anomaly(self) -> RatedAnomaly: ...
+
+    @property
+    def transmitted_from(self) -> str | None: ...
+
+    @property
+    def match(self) -> Match | None: ...
+
+    @property
+    def failure_mode(self) -> str: ...
+
+    @property
+    def action(self) -> str: ...
+
+    @property
+    def fired_rules(self) -> tuple[tuple[str, str, float], ...]: ...
+
+
+class DiagnosisLike(Protocol):
+    """What :func:`assess_likelihood` reads of a diagnosis
+    (:class:`enginehealth.inference.diagnosis.judgement.Diagnosis` is one): a frozen
+    dataclass whose ``judgements`` and ``traces`` are replaced by the re-scored ones."""
+
+    __dataclass_fields__: ClassVar[dict[str, Any]]
+
+    @property
+    def judgements(self) -> tuple[JudgementLike, ...]: ...
+
+    @property
+    def traces(self) -> Mapping[str, pd.DataFrame]: ...
+
+    @property
+    def settings(self) -> InferenceSettings: ...
+
+    @property
+    def aligned(self) -> Mapping[str, VibrationRecord]: ...
+
+
+#: A diagnosis type (:class:`DiagnosisLike`): what :func:`assess_likelihood` is given
+#: is what its assessment holds, re-scored.
+D = TypeVar("D", bound=DiagnosisLike)
+#: A judgement type (:class:`JudgementLike`).
+J = TypeVar("J", bound=JudgementLike)
+
+
 def life_class(probability: Any) -> np.ndarray:
     """Likelihood class 1..5 of failure probabilities by :data:`PROBABILITY_BANDS`
     (an edge value belongs to the upper class)."""
@@ -125,7 +219,7 @@ def life_class(probability: Any) -> np.ndarray:
     return 1 + np.searchsorted(np.asarray(PROBABILITY_BANDS), p, side="right")
 
 
-def evidence_step(judgement: Judgement) -> tuple[int, str]:
+def evidence_step(judgement: JudgementLike) -> tuple[int, str]:
     """The class step the vibration evidence of a judgement adds, and why
     (:data:`EVIDENCE_RULES`)."""
     an = judgement.anomaly
@@ -464,14 +558,15 @@ class LikelihoodJudgement:
 
 
 @dataclass(frozen=True)
-class LikelihoodAssessment:
+class LikelihoodAssessment(Generic[D]):
     """A diagnosis re-scored with the likelihood from life and evidence.
 
     Attributes
     ----------
     diagnosis : Diagnosis
-        The diagnosis with each judgement's likelihood, risk score, level, label, risk
-        rules and (where the level changed) action replaced, and its traces' risk.
+        The diagnosis given (a :class:`DiagnosisLike`) with each judgement's likelihood,
+        risk score, level, label, risk rules and (where the level changed) action
+        replaced, and its traces' risk.
     judged : dict[tuple[str, str], LikelihoodJudgement]
         Per (record, component).
     lives : dict[str, ComponentLife]
@@ -480,7 +575,7 @@ class LikelihoodAssessment:
         What it was derived from.
     """
 
-    diagnosis: Diagnosis
+    diagnosis: D
     judged: dict[tuple[str, str], LikelihoodJudgement]
     lives: dict[str, ComponentLife]
     settings: LifeSettings
@@ -490,7 +585,7 @@ def _term(value: float) -> str:
     return f"{value:g} {LIKELIHOOD_TERMS[int(round(value)) - 1]}"
 
 
-def _likelihood(j: Judgement, life: ComponentLife, settings: LifeSettings
+def _likelihood(j: JudgementLike, life: ComponentLife, settings: LifeSettings
                 ) -> tuple[float, float, int, int, str]:
     """(value, probability, class, step, reason) of one judgement."""
     c = j.component
@@ -529,8 +624,7 @@ def _likelihood_samples(life: ComponentLife, settings: LifeSettings, step: int,
     return np.minimum(5, life_class(p) + step).astype(float)
 
 
-def _rescored_action(j: Judgement, level: int) -> str:
-    from enginehealth.inference.diagnosis.judgement import action_for
+def _rescored_action(j: JudgementLike, level: int) -> str:
     from enginehealth.inference.risk.matrix import RISK_LEVELS
 
     if level == j.risk_level:
@@ -542,7 +636,7 @@ def _rescored_action(j: Judgement, level: int) -> str:
     return action_for(j.component, j.anomaly, j.transmitted_from, j.match, level)[1]
 
 
-def _rescored(j: Judgement, value: float) -> tuple[Judgement, int]:
+def _rescored(j: J, value: float) -> tuple[J, int]:
     """A judgement at another likelihood: risk score, level, label, risk rules, action."""
     from enginehealth.inference.risk.matrix import RISK_LEVELS, risk, risk_system
 
@@ -563,16 +657,17 @@ def _stream(seed: int, record: str, component: str) -> np.random.Generator:
                                   COMPONENTS.index(component)])
 
 
-def assess_likelihood(diagnosis: Diagnosis, settings: LifeSettings,
+def assess_likelihood(diagnosis: D, settings: LifeSettings,
                       level_samples: Mapping[tuple[str, str], Any] | None = None
-                      ) -> LikelihoodAssessment:
+                      ) -> LikelihoodAssessment[D]:
     """Re-score a diagnosis with the likelihood from life model and vibration evidence,
     and give each judgement's risk its Monte Carlo spread.
 
     Parameters
     ----------
     diagnosis : Diagnosis
-        From :func:`enginehealth.inference.diagnosis.pipeline.diagnose`.
+        From :func:`enginehealth.inference.diagnosis.pipeline.diagnose` (what is read of
+        it: :class:`DiagnosisLike`).
     settings : LifeSettings
         Hours, history, life models, horizon and Monte Carlo settings.
     level_samples : mapping of (record, component) to array_like, optional
@@ -597,7 +692,7 @@ def assess_likelihood(diagnosis: Diagnosis, settings: LifeSettings,
     present = sorted({j.component for j in diagnosis.judgements}, key=COMPONENTS.index)
     life = {c: settings.component(c) for c in present}
     judged: dict[tuple[str, str], LikelihoodJudgement] = {}
-    out: list[Judgement] = []
+    out: list[JudgementLike] = []
     bands: dict[str, dict[str, np.ndarray]] = {}
     n = settings.samples
     for j in diagnosis.judgements:
