@@ -25,7 +25,6 @@ from enginehealth.inference.diagnosis.fingerprint import (
     Fingerprint,
     Provenance,
     Sensor,
-    calibration_offset,
     fingerprint_from_cycles,
     fingerprint_from_record,
     is_fingerprint,
@@ -33,9 +32,12 @@ from enginehealth.inference.diagnosis.fingerprint import (
     load_fingerprint,
     order_count,
     record_cycles,
-    record_levels,
     save_fingerprint,
     sensors_from_columns,
+)
+from enginehealth.inference.diagnosis.fingerprint_comparison import (
+    calibration_offset,
+    record_levels,
 )
 from enginehealth.inference.diagnosis.statistics import RECORD_MARGINS, compare_levels
 from enginehealth.signals.record import VibrationRecord

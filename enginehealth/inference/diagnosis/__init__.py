@@ -29,7 +29,9 @@ crank angle is exact, it has no sensor and no background):
 judgement is made).
 
 ``fingerprint`` is the other kind of baseline: a healthy engine's own stored record
-statistics, which a record's levels are compared with instead of a model run.
+statistics (the data and its file), which a record's levels are compared with instead
+of a model run; ``fingerprint_comparison`` tells a calibration difference against it
+from a fault.
 
 Plain module names, not numbered ones: the names are what every import spells, and the
 order is this list (and docs/development.md's diagram). The package exports nothing:
