@@ -6,6 +6,8 @@ section in one command and prints one markdown table per section, headed by the
 machine it ran on. Sections (each also runnable alone as ``python -m benchmarks.<name>``):
 
 * :mod:`benchmarks.integrators` -- CVODES vs scipy ``solve_ivp`` on the same CasADi RHS;
+* :mod:`benchmarks.steps` -- where CVODES' steps go (issue 31): counters, step size
+  along the cycle, the Jacobian's limiting modes, output cost, CVODES options;
 * :mod:`benchmarks.fuzzy` -- vectorised impact/risk vs ``skfuzzy.control``;
 * :mod:`benchmarks.end_to_end` -- ``enginehealth report --all`` vs bare imports, and the
   real-time factor of each preset;
@@ -18,7 +20,7 @@ See ``benchmarks/README.md`` for what each section measures and the last full ru
 """
 
 #: Section module names, in run order.
-SECTIONS: tuple[str, ...] = ("integrators", "fuzzy", "end_to_end", "scale", "formats",
+SECTIONS: tuple[str, ...] = ("integrators", "steps", "fuzzy", "end_to_end", "scale", "formats",
                              "monitor", "cluster")
 
 __all__ = ["SECTIONS"]

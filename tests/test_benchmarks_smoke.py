@@ -42,7 +42,7 @@ def test_table_markdown_is_aligned():
 
 
 #: sections that compile functions of their own, in a private cache only
-PRIVATE_CACHE = ("integrators", "end_to_end")
+PRIVATE_CACHE = ("integrators", "steps", "end_to_end")
 
 
 @pytest.mark.parametrize("name", SECTIONS)
