@@ -61,6 +61,7 @@ from benchmarks.machine import (
 TITLE = "1c. Integrator: where the steps go (issue 31)"
 ACCEPTABLE = 1e-4
 TIGHT = (1e-10, 1e-7)
+RT_TARGET = 5.0
 SECTOR_DEG = 20.0
 RESTART_DEG = 2.0
 
@@ -251,7 +252,8 @@ def make_case(name: str, cfg: Config, integrator: Any) -> Case:
 # --------------------------------------------------------------------------------------
 # parts
 # --------------------------------------------------------------------------------------
-def counters_table(cfg: Config, cases: dict[str, Case], integrator: Any) -> Table:
+def counters_table(cfg: Config, cases: dict[str, Case], integrator: Any,
+                   section: Section) -> Table:
     table = Table(
         f"CVODES counters and wall split, one steady-state cycle (cycle {cfg.warmup}), "
         f"default settings, 2400 outputs, {'compiled' if cfg.compile_it else 'interpreted'}, "
@@ -259,6 +261,7 @@ def counters_table(cfg: Config, cases: dict[str, Case], integrator: Any) -> Tabl
         ["preset", "rpm", "steps/cycle", "RHS/step", "Newton it./step", "Jacobians/step",
          "err-test fails/step", "conv. fails", "wall/cycle", "x real time", "wall/step",
          "RHS", "Jacobian", "rest"])
+    factors: dict[str, float] = {}
     for name, case in cases.items():
         say(f"steps: counters, {name}")
         runner = Runner(integrator, case.x0, case.pk)
@@ -272,6 +275,11 @@ def counters_table(cfg: Config, cases: dict[str, Case], integrator: Any) -> Tabl
             f"{st['netfails'] / n:.3f}", f"{st['nncfails']:.0f}", fmt_s(wall),
             f"{case.period / wall:.2f}", fmt_s(wall / n), f"{st['t_rhs'] / wall:.0%}",
             f"{st['t_jac'] / wall:.0%}", f"{1 - (st['t_rhs'] + st['t_jac']) / wall:.0%}"])
+        factors[name] = case.period / wall
+    worst = min(factors, key=factors.get)
+    section.target(f"issue 31: every preset's steady-state cycle >= {RT_TARGET:g}x real time "
+                   "(the CVODES call alone)", f"{factors[worst]:.2f}x ({worst})",
+                   factors[worst] >= RT_TARGET)
     return table
 
 
@@ -505,7 +513,7 @@ def _body(section: Section, cfg: Config) -> None:
     with private_compile_cache("bench_steps_"):
         default = cycle_integrator(2400, compile_it=cfg.compile_it)
         cases = {name: make_case(name, cfg, default) for name in presets}
-        section.tables.append(counters_table(cfg, cases, default))
+        section.tables.append(counters_table(cfg, cases, default, section))
         profiles = {}
         for name, case in cases.items():
             say(f"steps: profile, {name}")
