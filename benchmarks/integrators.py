@@ -630,8 +630,8 @@ class _CpuTimed:
         return out
 
 
-def _iso_rms(model: Any, settings: Any, p: np.ndarray, xf: np.ndarray, rpm: float
-             ) -> dict[str, float]:
+def iso_rms_of_states(model: Any, settings: Any, p: np.ndarray, xf: np.ndarray,
+                      rpm: float) -> dict[str, float]:
     """ISO RMS [mm/s] per component over the kept cycles of states ``xf`` (no x0)."""
     from enginehealth import COMPONENTS
     from enginehealth.signals.metrics import velocity_rms
@@ -704,14 +704,14 @@ def _chaining_table(cfg: Config, cache: str, section: Section) -> Table:
             times, last = alternate(funcs, cfg.chaining_reps)
             t_w, t_c = median(times["whole"]), median(times["chained"])
             cpu_w, cpu_c = median(funcs["whole"].cpu), median(funcs["chained"].cpu)
-            rms_w = _iso_rms(model, settings, p, last["whole"][0], sc.rpm)
-            rms_c = _iso_rms(model, settings, p, last["chained"][0], sc.rpm)
+            rms_w = iso_rms_of_states(model, settings, p, last["whole"][0], sc.rpm)
+            rms_c = iso_rms_of_states(model, settings, p, last["chained"][0], sc.rpm)
             dev = _rms_dev(rms_c, rms_w)
             tight_w = tight_c = "-"
             if whole_tight is not None:
-                ref_w = _iso_rms(model, tight, p,
+                ref_w = iso_rms_of_states(model, tight, p,
                                  evaluate(whole_tight, {"x0": x0, "p": p}, "xf")[0], sc.rpm)
-                ref_c = _iso_rms(model, tight, p, integrate_cycles(rt, tight, p, x0)[0],
+                ref_c = iso_rms_of_states(model, tight, p, integrate_cycles(rt, tight, p, x0)[0],
                                  sc.rpm)
                 tight_w, tight_c = fmt_e(_rms_dev(rms_w, ref_w)), fmt_e(_rms_dev(rms_c, ref_c))
                 worst["tight references apart"] = max(worst.get("tight references apart", 0.0),

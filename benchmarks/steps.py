@@ -434,7 +434,7 @@ def output_table(cfg: Config, case: Case) -> tuple[Table, str]:
 
 def _iso(case_name: str, cfg: Config, integrator: Any) -> dict[str, float]:
     """ISO RMS per component over the kept cycles of ``warmup + cycles`` chained calls."""
-    from benchmarks.integrators import _iso_rms
+    from benchmarks.integrators import iso_rms_of_states
     from enginehealth.model.runtime import Runtime
     from enginehealth.model.scenarios import PRESETS
     from enginehealth.model.settings import SimulationSettings
@@ -451,7 +451,7 @@ def _iso(case_name: str, cfg: Config, integrator: Any) -> dict[str, float]:
         block = evaluate(integrator, {"x0": x, "p": np.append(p, float(k))}, "xf")[0]
         xf[:, k * n:(k + 1) * n] = block
         x = block[:, -1]
-    return _iso_rms(model, settings, p, xf, sc.rpm)
+    return iso_rms_of_states(model, settings, p, xf, sc.rpm)
 
 
 def options_table(cfg: Config, case: Case, presets: tuple[str, ...]) -> tuple[Table, list[str]]:
