@@ -643,9 +643,11 @@ _SWEEP_HELP = {"rpm": "Speeds [rev/min]: START:STOP:COUNT or a comma list.",
 
 
 def _sweep_axes(f: Callable[..., Any]) -> Callable[..., Any]:
-    from enginehealth.jobs.sweep import AXES, option_name
-    from enginehealth.model.scenarios import field_range, healthy_value
-    for axis in reversed(AXES):
+    # from the scenario's fields, not jobs.sweep: importing a job loads every job (and
+    # scipy.signal), 2.3 s before --help or a usage error could answer
+    from enginehealth.model.scenarios import field_range, healthy_value, sweep_fields
+    from enginehealth.model.scenarios import sweep_option as option_name
+    for axis in reversed([f.name for f in sweep_fields()]):
         lo, hi = field_range(axis)
         healthy = "" if axis in _SWEEP_DEFAULTS else f"{healthy_value(axis):g}"
         f = click.option(

@@ -21,6 +21,18 @@ def test_cli_and_report_modules_do_not_import_the_plotting_stack():
     assert out == "", f"imported at start-up: {out}"
 
 
+def test_the_command_line_loads_no_job_until_a_command_runs():
+    """``enginehealth --help`` and a usage error answer without the jobs: importing one
+    job loads them all and scipy.signal (2.3 s of a 2.4 s start-up, measured)."""
+    code = ("import sys\n"
+            "import enginehealth.cli\n"
+            "print(','.join(m for m in ('enginehealth.jobs', 'scipy.signal', "
+            "'enginehealth.inference') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "", f"imported by the command line at start-up: {out}"
+
+
 def test_the_jobs_run_without_networkx():
     """networkx is a test-extra dependency: only skfuzzy.control (the reference
     evaluation of tests and benchmarks) needs it; a report must not."""

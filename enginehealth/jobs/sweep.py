@@ -43,6 +43,7 @@ from enginehealth.model.scenarios import (
     SCALED_PARAMETERS,
     Scenario,
     sweep_fields,
+    sweep_option,
 )
 from enginehealth.model.settings import SimulationSettings
 from enginehealth.model.simulate import simulate
@@ -59,8 +60,8 @@ CHUNK_RUNS = 4096
 
 def option_name(axis: str) -> str:
     """The command-line option of a sweep axis: ``piston_damping_factor`` ->
-    ``--piston-damping``."""
-    return "--" + axis.removesuffix("_factor").replace("_", "-")
+    ``--piston-damping`` (:func:`~enginehealth.model.scenarios.sweep_option`)."""
+    return sweep_option(axis)
 
 
 class SweepSpec:

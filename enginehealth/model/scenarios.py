@@ -424,6 +424,13 @@ def sweep_fields() -> tuple[Field[Any], ...]:
     return tuple(f for f in numeric_fields() if f.metadata["sweep"])
 
 
+def sweep_option(axis: str) -> str:
+    """The command-line option of a sweep axis: ``piston_damping_factor`` ->
+    ``--piston-damping`` (here, beside the fields, so that the command line builds its
+    options without importing a job)."""
+    return "--" + axis.removesuffix("_factor").replace("_", "-")
+
+
 def field_range(name: str) -> tuple[float, float]:
     """Allowed range [lo, hi] of the numeric field ``name``."""
     for f in numeric_fields():
