@@ -185,34 +185,11 @@ def import_graph(root: Path = PACKAGE) -> dict[str, dict[str, int]]:
 def import_circles(root: Path = PACKAGE) -> list[str]:
     """One line per group of modules that import each other round in a circle (a strongly
     connected component of the import graph): the circle's files with the import lines."""
+    import networkx as nx  # a test dependency (skfuzzy.control's reference evaluation)
+
     graph = import_graph(root)
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    groups: list[list[str]] = []
-
-    def visit(v: str) -> None:  # Tarjan's algorithm
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        for w in graph[v]:
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in stack:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            group = []
-            while True:
-                w = stack.pop()
-                group.append(w)
-                if w == v:
-                    break
-            if len(group) > 1:
-                groups.append(sorted(group))
-
-    for v in sorted(graph):
-        if v not in index:
-            visit(v)
+    groups = [sorted(c) for c in nx.strongly_connected_components(nx.DiGraph(
+        [(a, b) for a, edges in graph.items() for b in edges])) if len(c) > 1]
 
     def file_of(module: str) -> str:
         rel = module.replace(".", "/")
