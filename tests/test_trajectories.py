@@ -198,3 +198,18 @@ def test_a_cache_folder_writable_by_others_is_not_used(cache):
     assert tr.load("k" * 20, SHAPE, COUNTERS) is None
     tr.save("z" * 20, np.zeros(SHAPE), dict.fromkeys(COUNTERS, 0))
     assert not (cache / tr.FOLDER / ("z" * 20 + ".json")).exists()
+
+
+def test_a_killed_writers_temporary_file_is_removed_by_the_next_save(cache):
+    import subprocess
+    import sys
+
+    _entry(cache)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    leftover = cache / tr.FOLDER / f".tmp-{dead}-abc123_x"
+    leftover.write_bytes(b"half an entry")
+    mine = cache / tr.FOLDER / f".tmp-{os.getpid()}-being_written"
+    mine.write_bytes(b"this process is writing it")
+    tr.save("z" * 20, np.zeros(SHAPE), dict.fromkeys(COUNTERS, 0))
+    assert not leftover.exists() and mine.exists()

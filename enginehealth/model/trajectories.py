@@ -28,12 +28,14 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
+from enginehealth.fileio import remove_stale
 from enginehealth.model.compiled import cache_root, fingerprint, jit_enabled, trust_problem
 
 #: Environment variable: ``0`` turns the trajectory cache off.
@@ -46,6 +48,8 @@ FORMAT = "enginehealth-trajectory-1"
 MAX_BYTES = 1 << 30
 #: Largest side file read [bytes].
 _MAX_SIDE_BYTES = 4096
+#: A file being written (:func:`_replace`): process id, then mkstemp's letters.
+_TEMPORARY = re.compile(r"\.tmp-(?P<pid>[0-9]+)-[a-z0-9_]+")
 
 
 def enabled() -> bool:
@@ -148,7 +152,8 @@ def save(key: str, xf: np.ndarray, stats: Mapping[str, int]) -> None:
 
 
 def _replace(folder: Path, name: str, write) -> None:  # noqa: ANN001 - a callable of a file
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
+    # named by this process, so that a leftover of a killed one is found and removed
+    fd, tmp = tempfile.mkstemp(prefix=f".tmp-{os.getpid()}-", dir=folder)
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -162,8 +167,9 @@ def _replace(folder: Path, name: str, write) -> None:  # noqa: ANN001 - a callab
 def _prune(folder: Path) -> None:
     """Remove the least recently used entries until the folder holds :data:`MAX_BYTES`
     (a state file whose side file is missing, left by a process killed between the two,
-    counts as an entry of its own age)."""
+    counts as an entry of its own age), and the temporary files of killed writers."""
     max_bytes = MAX_BYTES
+    remove_stale(folder, _TEMPORARY, "file")
     entries: dict[str, tuple[float, int]] = {}
     for path in folder.glob("*.npy"):
         with contextlib.suppress(OSError):
