@@ -117,16 +117,11 @@ def cycle_integrator(samples: int = 2400, extra: dict[str, Any] | None = None,
     through ``compiled()`` under a key of this section, or interpreted)."""
     import casadi as ca
 
-    from enginehealth.cycle import cycle_period_s
     from enginehealth.model.compiled import compiled, fingerprint
-    from enginehealth.model.runtime import Runtime, cvodes_options
+    from enginehealth.model.runtime import Runtime, cvodes_options, cycle_ode
     from enginehealth.model.settings import SimulationSettings
 
-    model = Runtime().model()
-    t, x, p = model.rhs.sx_in()
-    s, k = ca.SX.sym("s"), ca.SX.sym("cycle_index")
-    period = cycle_period_s(p[model.index("rpm")])
-    ode = period * model.rhs((k + s) * period, x, p)
+    s, x, p, k, ode = cycle_ode(Runtime().model())
     grid = np.arange(1, samples + 1) / samples
     opts = {**cvodes_options(SimulationSettings()), **(extra or {})}
 
@@ -393,14 +388,9 @@ def cycle_integrator_at(s_points: list[float]) -> Any:
     ``s_points``: the states at the chosen instants."""
     import casadi as ca
 
-    from enginehealth.cycle import cycle_period_s
-    from enginehealth.model.runtime import Runtime
+    from enginehealth.model.runtime import Runtime, cycle_ode
 
-    model = Runtime().model()
-    t, x, p = model.rhs.sx_in()
-    s, k = ca.SX.sym("s"), ca.SX.sym("cycle_index")
-    period = cycle_period_s(p[model.index("rpm")])
-    ode = period * model.rhs((k + s) * period, x, p)
+    s, x, p, k, ode = cycle_ode(Runtime().model())
     return ca.integrator("steps_at", "cvodes", {"t": s, "x": x, "p": ca.vertcat(p, k),
                                                 "ode": ode},
                          0.0, np.asarray(s_points), {"reltol": 1e-10, "abstol": 1e-7,

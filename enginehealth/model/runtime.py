@@ -70,6 +70,17 @@ def cvodes_options(settings: SimulationSettings) -> dict[str, Any]:
             "linear_multistep_method": settings.method, **settings.cvodes_options}
 
 
+def cycle_ode(model: EngineModel) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+    """The model's ODE in cycle time ``s = t / T_cycle``: ``(s, x, p, k, ode)`` with the
+    cycle index ``k`` and ``ode = T_cycle f((k + s) T_cycle, x, p)`` (what every cycle
+    integrator integrates; :func:`build_cycle_integrator`)."""
+    t, x, p = model.rhs.sx_in()
+    s = ca.SX.sym("s")
+    k = ca.SX.sym("cycle_index")
+    period = cycle_period_s(p[model.index("rpm")])
+    return s, x, p, k, period * model.rhs((k + s) * period, x, p)
+
+
 def build_cycle_integrator(model: EngineModel, settings: SimulationSettings) -> ca.Function:
     """CVODES over ONE cycle of ``settings``'s grid (compiled and cached when possible).
 
@@ -94,11 +105,7 @@ def build_cycle_integrator(model: EngineModel, settings: SimulationSettings) -> 
     way), CPU time is 1.01x (median, report grid) and 1.08x (sweep grid), and results
     agree with the whole-grid integrator to the integrator's tolerance (docs/integration.md).
     """
-    t, x, p = model.rhs.sx_in()
-    s = ca.SX.sym("s")
-    k = ca.SX.sym("cycle_index")
-    period = cycle_period_s(p[model.index("rpm")])
-    ode = period * model.rhs((k + s) * period, x, p)
+    s, x, p, k, ode = cycle_ode(model)
     n = settings.samples_per_cycle
     grid = np.arange(1, n + 1) / n
     pk = ca.vertcat(p, k)
@@ -223,5 +230,6 @@ __all__ = [
     "Runtime",
     "build_cycle_integrator",
     "build_outputs_function",
+    "cycle_ode",
     "cvodes_options",
 ]

@@ -41,7 +41,13 @@ from enginehealth.cycle import cycle_period_s
 from enginehealth.errors import SolverError
 from enginehealth.model.compiled import compiled, fingerprint
 from enginehealth.model.parameters import ParameterSet
-from enginehealth.model.runtime import BUILD_VERSION, JIT_KEYS, Runtime, cvodes_options
+from enginehealth.model.runtime import (
+    BUILD_VERSION,
+    JIT_KEYS,
+    Runtime,
+    cvodes_options,
+    cycle_ode,
+)
 from enginehealth.model.scenarios import Scenario
 from enginehealth.model.settings import SimulationSettings
 from enginehealth.model.simulate import evaluate, integrate_cycles, scenario_vector
@@ -105,14 +111,9 @@ def _sensitivity_integrator(runtime: Runtime, settings: SimulationSettings) -> c
     compiled in the process: ~0.5 s for 10). The error control covers the sensitivities
     too (they are states), which makes them as accurate as the states.
     """
-    model = runtime.model()
-    t, x, p = model.rhs.sx_in()
-    s = ca.SX.sym("s")
-    k = ca.SX.sym("cycle_index")
+    s, x, p, k, ode = cycle_ode(runtime.model())
     sx = ca.SX.sym("S", x.numel(), DIRECTIONS)
     sp = ca.SX.sym("E", p.numel(), DIRECTIONS)
-    period = cycle_period_s(p[model.index("rpm")])
-    ode = period * model.rhs((k + s) * period, x, p)
     dode = ca.jtimes(ode, ca.vertcat(x, p), ca.vertcat(sx, sp))
     dae = {"t": s, "x": ca.vertcat(x, ca.vec(sx)), "p": ca.vertcat(p, k, ca.vec(sp)),
            "ode": ca.vertcat(ode, ca.vec(dode))}
